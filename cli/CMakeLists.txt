@@ -1,0 +1,8 @@
+# The `higher` executable: CLI11 parsing in main.cc, one file per command family.
+add_executable(higher
+  main.cc
+  config_file.cc
+  world_commands.cc
+  bench_commands.cc
+)
+target_link_libraries(higher PRIVATE envs CLI11::CLI11)

@@ -1,0 +1,46 @@
+// The `higher` subcommands. Each takes its parsed options and returns the exit code.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+namespace higher {
+
+struct SceneOptions {
+  std::string config;
+  bool xml = false;
+};
+int RunScene(const SceneOptions& options);
+
+struct RenderOptions {
+  std::string config;
+  uint64_t seed = 0;
+  std::string out;
+  std::string instruction;  // empty: the scene's sampled task
+  int width = 640;
+  int height = 480;
+};
+int RunRender(const RenderOptions& options);
+
+struct OracleOptions {
+  std::string config;
+  uint64_t seed = 0;
+  std::string instruction;  // for check
+  bool json = false;
+};
+int RunOracleDescribe(const OracleOptions& options);
+// Exit 0: the instruction holds in the scene; 1: it does not; 2: it does not parse.
+int RunOracleCheck(const OracleOptions& options);
+
+struct BenchOptions {
+  std::string config;
+  uint64_t seed = 0;
+  int episodes = 1000;   // bench random: per goal kind
+  double seconds = 2.0;  // bench env: time per measured round
+  int rounds = 5;        // bench env: alternating rounds; medians are reported
+  bool json = false;
+};
+int RunBenchRandom(const BenchOptions& options);
+int RunBenchEnv(const BenchOptions& options);
+
+}  // namespace higher

@@ -1,0 +1,100 @@
+// higher: teach language-conditioned agents with hindsight. Parses the command line (CLI11)
+// and dispatches to the commands in cli/*_commands.cc.
+#include <iostream>
+
+#include <CLI/CLI.hpp>
+
+#include "cli/commands.h"
+#include "envs/file_util.h"
+#include "envs/json_fields.h"
+#include "envs/render.h"
+
+namespace {
+
+// Every command that reads the world takes --config.
+void AddConfig(CLI::App* command, std::string* path) {
+  command->add_option("--config", *path, "Config JSON (default: built-in defaults, as configs/default.json)")
+      ->check(CLI::ExistingFile);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace higher;
+  CLI::App app{"higher: language-conditioned agents trained with hindsight (HIGhER) in a MuJoCo block world"};
+  app.require_subcommand(1);
+  int exit_code = 0;
+
+  SceneOptions scene;
+  CLI::App* scene_command = app.add_subcommand("scene", "Describe the block world's model; --xml prints its MJCF");
+  AddConfig(scene_command, &scene.config);
+  scene_command->add_flag("--xml", scene.xml, "Print the generated MJCF (open it in MuJoCo's simulate)");
+  scene_command->callback([&] { exit_code = RunScene(scene); });
+
+  RenderOptions render;
+  CLI::App* render_command = app.add_subcommand("render", "Render a scene headless to a PNG");
+  AddConfig(render_command, &render.config);
+  render_command->add_option("--seed", render.seed, "Scene seed")->required();
+  render_command->add_option("--out", render.out, "Output PNG path")->required();
+  render_command->add_option("--instruction", render.instruction,
+                             "Text drawn over the scene (default: the scene's sampled task)");
+  render_command->add_option("--width", render.width, "Image width")->check(CLI::Range(16, 1280));
+  render_command->add_option("--height", render.height, "Image height")->check(CLI::Range(16, 960));
+  render_command->callback([&] { exit_code = RunRender(render); });
+
+  OracleOptions oracle;
+  CLI::App* oracle_command = app.add_subcommand("oracle", "Ask the oracle about a scene");
+  oracle_command->require_subcommand(1);
+  CLI::App* describe = oracle_command->add_subcommand("describe", "List every true statement of a scene");
+  AddConfig(describe, &oracle.config);
+  describe->add_option("--seed", oracle.seed, "Scene seed")->required();
+  describe->add_flag("--json", oracle.json, "Print JSON");
+  describe->callback([&] { exit_code = RunOracleDescribe(oracle); });
+  CLI::App* check = oracle_command->add_subcommand(
+      "check", "Whether an instruction holds in a scene (exit 0 true, 1 false, 2 unparseable)");
+  AddConfig(check, &oracle.config);
+  check->add_option("--seed", oracle.seed, "Scene seed")->required();
+  check->add_option("instruction", oracle.instruction, "e.g. \"push the red block left of the blue block\"")
+      ->required();
+  check->callback([&] { exit_code = RunOracleCheck(oracle); });
+
+  BenchOptions bench;
+  CLI::App* bench_command = app.add_subcommand("bench", "Benchmarks that print JSON");
+  bench_command->require_subcommand(1);
+  CLI::App* random = bench_command->add_subcommand(
+      "random", "Success of a uniformly random policy per goal kind (the difficulty guard)");
+  AddConfig(random, &bench.config);
+  random->add_option("--episodes", bench.episodes, "Episodes per goal kind")->check(CLI::Range(2, 10000000));
+  random->add_option("--seed", bench.seed, "Seed");
+  random->add_flag("--json", bench.json, "One-line JSON");
+  random->callback([&] { exit_code = RunBenchRandom(bench); });
+  CLI::App* env = bench_command->add_subcommand("env", "Environment throughput against a bare mj_step loop");
+  AddConfig(env, &bench.config);
+  env->add_option("--seconds", bench.seconds, "Seconds per measured round")->check(CLI::Range(0.05, 600.0));
+  env->add_option("--rounds", bench.rounds, "Alternating rounds (medians are reported)")->check(CLI::Range(1, 1000));
+  env->add_option("--seed", bench.seed, "Seed");
+  env->add_flag("--json", bench.json, "One-line JSON");
+  env->callback([&] { exit_code = RunBenchEnv(bench); });
+
+  // Usage errors: one line and exit 2. Errors of the commands themselves: one line, exit 1
+  // (oracle check's "false" is also 1, but prints its verdict on stdout instead).
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::cout << app.help();
+    return 0;
+  } catch (const CLI::CallForAllHelp&) {
+    std::cout << app.help("", CLI::AppFormatMode::All);
+    return 0;
+  } catch (const CLI::ParseError& e) {
+    std::cerr << "higher: " << e.what() << " (see --help)\n";
+    return 2;
+  } catch (const ConfigError& e) {
+    std::cerr << "higher: config error: " << e.what() << "\n";
+    return 2;
+  } catch (const std::exception& e) {
+    std::cerr << "higher: error: " << e.what() << "\n";
+    return 1;
+  }
+  return exit_code;
+}

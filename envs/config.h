@@ -1,0 +1,46 @@
+// The block world's configuration: scene, actions, oracle thresholds and task mix.
+#pragma once
+
+#include <array>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "envs/json_fields.h"
+
+namespace higher {
+
+enum class ActionMode { kDiscretePush, kContinuous };
+
+// Defaults are the project's default task (configs/default.json repeats them).
+struct EnvConfig {
+  // Scene
+  int num_blocks = 3;               // cubes on the table, 2..5 (each a distinct palette colour)
+  double table_size = 0.8;          // m, side of the square table; walls stand at its edge
+  double block_size = 0.05;         // m, cube edge
+  double min_separation = 0.1;      // m, least distance between block centres at reset
+  double timestep = 0.01;           // s, physics step (Euler)
+  // Actions
+  ActionMode action_mode = ActionMode::kDiscretePush;
+  int max_steps = 10;               // agent steps before the episode is truncated
+  double push_speed = 0.5;          // m/s, pusher speed during a push and its retreat
+  int push_steps = 30;              // physics steps of one push
+  int settle_steps = 10;            // physics steps of retreat while the blocks settle
+  double push_gap = 0.045;          // m, pusher start distance behind the block centre
+  double max_speed = 0.5;           // m/s, continuous mode: pusher speed at |action| = 1
+  int control_steps = 10;           // continuous mode: physics steps per action
+  // Oracle thresholds
+  double relation_cos = 0.8;        // "A left of B": cos(angle of A−B to −x) above this ...
+  double relation_distance = 0.12;  // ... and |A−B| below this (m)
+  double near_distance = 0.1;       // "A near B": |A−B| below this (m)
+  // Task mix: relative weights of the goal kinds the task sampler draws (relation, region, near)
+  std::array<double, 3> task_weights = {1.0, 1.0, 1.0};
+};
+
+// Reads the "env" section of a config; unknown keys and bad values throw ConfigError.
+EnvConfig EnvConfigFromJson(const nlohmann::json& env, const std::string& where = "env");
+nlohmann::json EnvConfigToJson(const EnvConfig& config);
+// Throws ConfigError naming the first invalid field.
+void ValidateEnvConfig(const EnvConfig& config, const std::string& where = "env");
+
+}  // namespace higher

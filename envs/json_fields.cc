@@ -1,0 +1,100 @@
+#include "envs/json_fields.h"
+
+#include <fstream>
+#include <sstream>
+#include <vector>
+
+#include "envs/text_util.h"
+
+namespace higher {
+
+JsonFields::JsonFields(const nlohmann::json& object, std::string where)
+    : object_(object), where_(std::move(where)) {
+  if (!object_.is_object()) {
+    throw ConfigError(where_ + ": expected a JSON object, got " + object_.type_name());
+  }
+}
+
+const nlohmann::json* JsonFields::Find(const std::string& key, const char* expected_type,
+                                       bool (nlohmann::json::*is_type)() const noexcept) {
+  known_.insert(key);
+  auto it = object_.find(key);
+  if (it == object_.end()) return nullptr;
+  if (!((*it).*is_type)()) {
+    throw ConfigError(Name(key) + ": expected " + expected_type + ", got " + it->dump());
+  }
+  return &*it;
+}
+
+void JsonFields::Read(const std::string& key, int* out) {
+  const nlohmann::json* value = Find(key, "an integer", &nlohmann::json::is_number_integer);
+  if (value == nullptr) return;
+  const auto wide = value->get<long long>();
+  Require(wide >= -2147483647LL && wide <= 2147483647LL, Name(key), "integer out of range");
+  *out = static_cast<int>(wide);
+}
+
+void JsonFields::Read(const std::string& key, double* out) {
+  const nlohmann::json* value = Find(key, "a number", &nlohmann::json::is_number);
+  if (value != nullptr) *out = value->get<double>();
+}
+
+void JsonFields::Read(const std::string& key, bool* out) {
+  const nlohmann::json* value = Find(key, "true or false", &nlohmann::json::is_boolean);
+  if (value != nullptr) *out = value->get<bool>();
+}
+
+void JsonFields::Read(const std::string& key, std::string* out) {
+  const nlohmann::json* value = Find(key, "a string", &nlohmann::json::is_string);
+  if (value != nullptr) *out = value->get<std::string>();
+}
+
+const nlohmann::json* JsonFields::Object(const std::string& key) {
+  return Find(key, "an object", &nlohmann::json::is_object);
+}
+
+void JsonFields::RejectUnknownKeys() const {
+  const std::vector<std::string> known(known_.begin(), known_.end());
+  for (auto it = object_.begin(); it != object_.end(); ++it) {
+    if (known_.count(it.key())) continue;
+    std::string message = where_ + ": unknown key \"" + it.key() + "\"";
+    const std::string closest = ClosestWord(it.key(), known);
+    if (!closest.empty()) message += " (did you mean \"" + closest + "\"?)";
+    message += "; valid keys: " + Join(known, ", ");
+    throw ConfigError(message);
+  }
+}
+
+void Require(bool ok, const std::string& name, const std::string& what) {
+  if (!ok) throw ConfigError(name + ": " + what);
+}
+
+nlohmann::json ReadJsonFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw ConfigError(path + ": cannot open file");
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string content = text.str();
+  try {
+    return nlohmann::json::parse(content);
+  } catch (const nlohmann::json::parse_error& e) {
+    // Turn the byte offset into line:column, which is what an editor jumps to.
+    const size_t offset = std::min(e.byte == 0 ? 0 : e.byte - 1, content.size());
+    int line = 1, column = 1;
+    for (size_t i = 0; i < offset; ++i) {
+      if (content[i] == '\n') {
+        ++line;
+        column = 1;
+      } else {
+        ++column;
+      }
+    }
+    const std::string what = e.what();
+    const size_t detail = what.find("syntax error");
+    throw ConfigError(path + ":" + std::to_string(line) + ":" + std::to_string(column) +
+                      ": invalid JSON" +
+                      (detail == std::string::npos ? "" : ": " + what.substr(detail)));
+  }
+}
+
+}  // namespace higher

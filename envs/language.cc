@@ -1,0 +1,328 @@
+#include "envs/language.h"
+
+#include <algorithm>
+#include <array>
+#include <cctype>
+#include <set>
+
+#include "envs/text_util.h"
+
+namespace higher {
+namespace {
+
+// Word lists. Realizers use the first wording of each entry; parsers accept all of them.
+const std::vector<std::string> kVerbs = {"push", "move", "slide", "put"};
+const std::vector<std::string> kNouns = {"block", "cube", "box"};
+const std::vector<std::string> kRelationPhrases[kNumRelations] = {
+    {"left of", "to the left of", "on the left side of"},
+    {"right of", "to the right of", "on the right side of"},
+    {"in front of", "to the front of", "on the front side of"},
+    {"behind", "in back of", "on the back side of"}};
+const std::vector<std::string> kNearPhrases = {"near", "next to", "close to"};
+const std::vector<std::string> kRegionPrepositions = {"to", "into", "in"};
+// Accepted spellings of each region name beyond RegionName(region) itself.
+const std::vector<std::string> kRegionAlternatives[kNumRegions] = {
+    {}, {}, {}, {}, {"center", "middle"}, {}, {}, {}, {}};
+constexpr int kNumTemplates = 2;
+constexpr int kHeldoutTemplate = 1;
+
+// The grammar's slots, and a template per goal kind and word order.
+enum Slot { kVerb, kThe, kSubject, kReference, kNoun, kRelationPhrase, kNearPhrase,
+            kRegionPreposition, kRegionName, kNumSlots };
+const std::vector<Slot> kTemplates[kNumGoalKinds][kNumTemplates] = {
+    {{kVerb, kThe, kSubject, kNoun, kRelationPhrase, kThe, kReference, kNoun},
+     {kRelationPhrase, kThe, kReference, kNoun, kVerb, kThe, kSubject, kNoun}},
+    {{kVerb, kThe, kSubject, kNoun, kRegionPreposition, kThe, kRegionName},
+     {kRegionPreposition, kThe, kRegionName, kVerb, kThe, kSubject, kNoun}},
+    {{kVerb, kThe, kSubject, kNoun, kNearPhrase, kThe, kReference, kNoun},
+     {kNearPhrase, kThe, kReference, kNoun, kVerb, kThe, kSubject, kNoun}}};
+
+// A word of the input: lower-cased text and where it starts.
+struct Word {
+  std::string text;
+  int column;
+};
+
+std::vector<Word> SplitWords(std::string_view text) {
+  // Word characters: ASCII letters and digits, and any non-ASCII byte (so an unknown
+  // non-ASCII word is reported, not silently dropped). All else separates words.
+  std::vector<Word> words;
+  for (size_t i = 0; i < text.size();) {
+    const unsigned char ch = static_cast<unsigned char>(text[i]);
+    if (!(std::isalnum(ch) || ch >= 0x80)) {
+      ++i;
+      continue;
+    }
+    Word word{"", static_cast<int>(i)};
+    while (i < text.size()) {
+      const unsigned char c = static_cast<unsigned char>(text[i]);
+      if (!(std::isalnum(c) || c >= 0x80)) break;
+      word.text += static_cast<char>(c < 0x80 ? std::tolower(c) : c);
+      ++i;
+    }
+    words.push_back(std::move(word));
+  }
+  return words;
+}
+
+std::vector<std::string> SplitSpaces(const std::string& phrase) {
+  std::vector<std::string> words;
+  for (const Word& word : SplitWords(phrase)) words.push_back(word.text);
+  return words;
+}
+
+// One way to fill a slot: its words and the value it stands for.
+struct Alternative {
+  std::vector<std::string> words;
+  int value;
+};
+struct Category {
+  std::string label;  // for error messages: "a noun"
+  std::vector<Alternative> alternatives;
+  bool optional = false;
+};
+
+std::array<Category, kNumSlots> BuildCategories() {
+  std::array<Category, kNumSlots> categories;
+  auto add_list = [](Category* category, const std::vector<std::string>& phrases, int value) {
+    for (const std::string& phrase : phrases) category->alternatives.push_back({SplitSpaces(phrase), value});
+  };
+  categories[kVerb].label = "a verb";
+  for (size_t i = 0; i < kVerbs.size(); ++i) add_list(&categories[kVerb], {kVerbs[i]}, i);
+  categories[kThe] = {"\"the\"", {{{"the"}, 0}}, true};
+  categories[kSubject].label = "a colour";
+  for (int c = 0; c < kNumColors; ++c) {
+    add_list(&categories[kSubject], {ColorName(static_cast<Color>(c))}, c);
+  }
+  categories[kReference] = categories[kSubject];
+  categories[kNoun].label = "a noun";
+  for (size_t i = 0; i < kNouns.size(); ++i) add_list(&categories[kNoun], {kNouns[i]}, i);
+  categories[kRelationPhrase].label = "a relation (left of, right of, in front of, behind)";
+  for (int r = 0; r < kNumRelations; ++r) add_list(&categories[kRelationPhrase], kRelationPhrases[r], r);
+  categories[kNearPhrase].label = "\"near\"";
+  add_list(&categories[kNearPhrase], kNearPhrases, 0);
+  categories[kRegionPreposition].label = "\"to\", \"into\" or \"in\"";
+  add_list(&categories[kRegionPreposition], kRegionPrepositions, 0);
+  categories[kRegionName].label = "a region (a corner, a side, front, back or centre)";
+  for (int r = 0; r < kNumRegions; ++r) {
+    add_list(&categories[kRegionName], {RegionName(static_cast<Region>(r))}, r);
+    add_list(&categories[kRegionName], kRegionAlternatives[r], r);
+  }
+  return categories;
+}
+
+const std::array<Category, kNumSlots>& Categories() {
+  static const std::array<Category, kNumSlots> categories = BuildCategories();
+  return categories;
+}
+
+// Backtracking match of one template, remembering the farthest point any attempt reached
+// and what would have let it go on there (that is where the error is reported).
+class Matcher {
+ public:
+  explicit Matcher(const std::vector<Word>& words) : words_(words) {}
+
+  bool Match(const std::vector<Slot>& slots) { return MatchFrom(slots, 0, 0); }
+  int value(Slot slot) const { return values_[slot]; }
+  int position(Slot slot) const { return positions_[slot]; }
+
+  size_t fail_position = 0;
+  std::vector<std::string> expected_labels;
+  std::vector<std::string> expected_words;
+
+ private:
+  bool MatchFrom(const std::vector<Slot>& slots, size_t slot_index, size_t pos) {
+    if (slot_index == slots.size()) {
+      if (pos == words_.size()) return true;
+      Fail(pos, "the end of the instruction", "");
+      return false;
+    }
+    const Slot slot = slots[slot_index];
+    const Category& category = Categories()[slot];
+    for (const Alternative& alternative : category.alternatives) {
+      size_t k = 0;
+      while (k < alternative.words.size() && pos + k < words_.size() &&
+             words_[pos + k].text == alternative.words[k]) {
+        ++k;
+      }
+      if (k < alternative.words.size()) {
+        Fail(pos + k, category.label, alternative.words[k]);
+        continue;
+      }
+      values_[slot] = alternative.value;
+      positions_[slot] = static_cast<int>(pos);
+      if (MatchFrom(slots, slot_index + 1, pos + k)) return true;
+    }
+    return category.optional && MatchFrom(slots, slot_index + 1, pos);
+  }
+
+  void Fail(size_t pos, const std::string& label, const std::string& word) {
+    if (pos < fail_position) return;
+    if (pos > fail_position) {
+      fail_position = pos;
+      expected_labels.clear();
+      expected_words.clear();
+    }
+    auto add = [](std::vector<std::string>* list, const std::string& item) {
+      if (!item.empty() && std::find(list->begin(), list->end(), item) == list->end()) {
+        list->push_back(item);
+      }
+    };
+    add(&expected_labels, label);
+    add(&expected_words, word);
+  }
+
+  const std::vector<Word>& words_;
+  std::array<int, kNumSlots> values_{};
+  std::array<int, kNumSlots> positions_{};
+};
+
+ParseResult Failure(const std::vector<Word>& words, size_t position, std::string expected,
+                    const std::vector<std::string>& candidates) {
+  ParseResult result;
+  ParseError& error = result.error;
+  error.expected = std::move(expected);
+  if (position < words.size()) {
+    error.word_index = static_cast<int>(position) + 1;
+    error.column = words[position].column;
+    error.word = words[position].text;
+    error.suggestion = ClosestWord(error.word, candidates);
+    error.message = "word " + std::to_string(error.word_index) + " \"" + error.word +
+                    "\" (column " + std::to_string(error.column + 1) + "): expected " +
+                    error.expected;
+    if (!error.suggestion.empty()) error.message += "; did you mean \"" + error.suggestion + "\"?";
+  } else if (words.empty()) {
+    error.message = "empty instruction: expected " + error.expected;
+  } else {
+    error.column = words.back().column + static_cast<int>(words.back().text.size());
+    error.message = "the instruction ends after word " + std::to_string(words.size()) + " \"" +
+                    words.back().text + "\": expected " + error.expected;
+  }
+  return result;
+}
+
+std::string NounPhrase(Color color, const Phrasing& phrasing) {
+  return std::string("the ") + ColorName(color) + " " + kNouns[phrasing.noun];
+}
+
+// The target phrase of a goal: "left of the blue block", "to the centre", "near the blue box".
+std::string TargetPhrase(const Goal& goal, const Phrasing& phrasing) {
+  switch (goal.kind) {
+    case GoalKind::kRelation:
+      return kRelationPhrases[static_cast<int>(goal.relation)][phrasing.paraphrase] + " " +
+             NounPhrase(goal.reference, phrasing);
+    case GoalKind::kRegion:
+      return kRegionPrepositions[phrasing.paraphrase] + " the " + RegionName(goal.region);
+    case GoalKind::kNear:
+      return kNearPhrases[phrasing.paraphrase] + " " + NounPhrase(goal.reference, phrasing);
+  }
+  return "";
+}
+
+}  // namespace
+
+PhrasingSplit SplitOf(const Phrasing& phrasing) {
+  return phrasing.template_id == kHeldoutTemplate ? PhrasingSplit::kHeldout : PhrasingSplit::kTrain;
+}
+
+std::vector<Phrasing> AllPhrasings(GoalKind kind) {
+  const size_t paraphrases = kind == GoalKind::kRelation ? kRelationPhrases[0].size()
+                             : kind == GoalKind::kRegion ? kRegionPrepositions.size()
+                                                         : kNearPhrases.size();
+  std::vector<Phrasing> phrasings;
+  for (int t = 0; t < kNumTemplates; ++t) {
+    for (size_t v = 0; v < kVerbs.size(); ++v) {
+      for (size_t n = 0; n < kNouns.size(); ++n) {
+        for (size_t p = 0; p < paraphrases; ++p) {
+          phrasings.push_back({t, static_cast<int>(v), static_cast<int>(n), static_cast<int>(p)});
+        }
+      }
+    }
+  }
+  return phrasings;
+}
+
+std::string Realize(const Goal& goal, const Phrasing& phrasing) {
+  const std::string action = kVerbs[phrasing.verb] + " " + NounPhrase(goal.subject, phrasing);
+  const std::string target = TargetPhrase(goal, phrasing);
+  if (phrasing.template_id == kHeldoutTemplate) return target + ", " + action;
+  return action + " " + target;
+}
+
+std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64& rng) {
+  std::vector<Phrasing> phrasings;
+  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+    if (SplitOf(phrasing) == split) phrasings.push_back(phrasing);
+  }
+  std::uniform_int_distribution<size_t> pick(0, phrasings.size() - 1);
+  return Realize(goal, phrasings[pick(rng)]);
+}
+
+std::string Describe(const Goal& goal) { return Realize(goal, Phrasing{}); }
+
+std::string Statement(const Goal& goal) {
+  const Phrasing plain;
+  std::string target = TargetPhrase(goal, plain);
+  if (goal.kind == GoalKind::kRegion) target = "in the " + std::string(RegionName(goal.region));
+  return NounPhrase(goal.subject, plain) + " is " + target;
+}
+
+ParseResult Parse(std::string_view text) {
+  const std::vector<Word> words = SplitWords(text);
+  Matcher matcher(words);
+  for (int kind = 0; kind < kNumGoalKinds; ++kind) {
+    for (int t = 0; t < kNumTemplates; ++t) {
+      if (!matcher.Match(kTemplates[kind][t])) continue;
+
+      // A full match: read the goal off the slots.
+      const Color subject = static_cast<Color>(matcher.value(kSubject));
+      const Color reference = static_cast<Color>(matcher.value(kReference));
+      ParseResult result;
+      result.ok = true;
+      switch (static_cast<GoalKind>(kind)) {
+        case GoalKind::kRelation:
+          result.goal = Goal::MakeRelation(
+              subject, static_cast<Relation>(matcher.value(kRelationPhrase)), reference);
+          break;
+        case GoalKind::kRegion:
+          result.goal = Goal::MakeRegion(subject, static_cast<Region>(matcher.value(kRegionName)));
+          return result;
+        case GoalKind::kNear: result.goal = Goal::MakeNear(subject, reference); break;
+      }
+      if (subject == reference) {
+        return Failure(words, matcher.position(kReference),
+                       "a colour other than the subject's (\"" + std::string(ColorName(subject)) +
+                           "\"): a block cannot be placed relative to itself",
+                       {});
+      }
+      return result;
+    }
+  }
+  return Failure(words, matcher.fail_position,
+                 Join(matcher.expected_labels, " or ") +
+                     (matcher.expected_words.empty()
+                          ? ""
+                          : " (" + Join(matcher.expected_words, ", ") + ")"),
+                 matcher.expected_words);
+}
+
+std::string NormalizeText(std::string_view text) {
+  std::string normalized;
+  for (const Word& word : SplitWords(text)) {
+    if (!normalized.empty()) normalized += ' ';
+    normalized += word.text;
+  }
+  return normalized;
+}
+
+std::vector<std::string> Vocabulary() {
+  std::set<std::string> words;
+  for (const Category& category : Categories()) {
+    for (const Alternative& alternative : category.alternatives) {
+      words.insert(alternative.words.begin(), alternative.words.end());
+    }
+  }
+  return {words.begin(), words.end()};
+}
+
+}  // namespace higher

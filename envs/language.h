@@ -1,0 +1,63 @@
+// The instruction language: a realizer turns goals into text, a parser turns any accepted
+// phrasing back into the goal. docs/language.md lists the grammar and the phrasing split.
+#pragma once
+
+#include <random>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "envs/goal.h"
+
+namespace higher {
+
+// One way of saying a goal. Template 0 puts the verb first ("push the red block left of the
+// blue block"); template 1 fronts the target phrase ("left of the blue block, push the red
+// block") and is held out for evaluation.
+struct Phrasing {
+  int template_id = 0;
+  int verb = 0;        // push, move, slide, put
+  int noun = 0;        // block, cube, box
+  int paraphrase = 0;  // which wording of the relation / region preposition / "near"
+};
+enum class PhrasingSplit { kTrain, kHeldout };
+PhrasingSplit SplitOf(const Phrasing& phrasing);
+// Every phrasing of a goal kind (the same list for every goal of the kind).
+std::vector<Phrasing> AllPhrasings(GoalKind kind);
+
+std::string Realize(const Goal& goal, const Phrasing& phrasing);
+// A phrasing drawn uniformly from the split.
+std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64& rng);
+// The first training phrasing: the instruction that asks for the goal.
+std::string Describe(const Goal& goal);
+// The goal as a statement of fact: "the red block is left of the blue block".
+std::string Statement(const Goal& goal);
+
+// Why a text did not parse. word_index is 1-based (0: the text ended too early);
+// column is the 0-based byte offset of that word in the input.
+struct ParseError {
+  std::string message;     // one line: position, word, what was expected, suggestion
+  int word_index = 0;
+  int column = 0;
+  std::string word;        // the offending word, "" at the end of the text
+  std::string expected;    // e.g. "a noun (block, cube, box)"
+  std::string suggestion;  // the closest expected word, or ""
+};
+
+struct ParseResult {
+  bool ok = false;
+  Goal goal;         // when ok
+  ParseError error;  // when not ok
+};
+
+// Case- and punctuation-tolerant; hyphens separate words ("front-left" = "front left").
+ParseResult Parse(std::string_view text);
+
+// Lower case, words separated by single spaces, punctuation dropped: the form the parser
+// reads and the tokenizer sees.
+std::string NormalizeText(std::string_view text);
+
+// Every word the grammar knows, sorted.
+std::vector<std::string> Vocabulary();
+
+}  // namespace higher

@@ -1,0 +1,54 @@
+// The oracle: knows the block world's predicates. It supervises (task sampling, rewards,
+// oracle hindsight labels) and evaluates; the learned generator never sees it.
+#pragma once
+
+#include <optional>
+#include <random>
+#include <vector>
+
+#include "envs/config.h"
+#include "envs/goal.h"
+
+namespace higher {
+
+class Oracle {
+ public:
+  explicit Oracle(const EnvConfig& config);
+
+  // Whether the goal holds in the state; false when a named block is not in the scene.
+  bool Satisfied(const Goal& goal, const WorldState& state) const;
+  // Every goal true in the state, in a fixed order (kind, subject slot, ...).
+  std::vector<Goal> Enumerate(const WorldState& state) const;
+  // Goals true at the end and false at the start: the hindsight labels of a trajectory.
+  std::vector<Goal> Achieved(const WorldState& start, const WorldState& end) const;
+  // Every goal expressible about the scene's blocks, true or not.
+  std::vector<Goal> Candidates(const WorldState& state) const;
+
+  // The 3 x 3 region that contains a point.
+  Region RegionOf(const Eigen::Vector2d& position) const;
+
+ private:
+  double table_size_;
+  double relation_cos_;
+  double relation_distance_;
+  double near_distance_;
+};
+
+// Draws tasks: a goal kind by the config's weights, then a goal of that kind from the split
+// that is false in the given state.
+class TaskSampler {
+ public:
+  TaskSampler(const EnvConfig& config, GoalSplit split);
+  // nullopt when no goal of any weighted kind is false in the state (the caller redraws).
+  std::optional<Goal> Sample(const WorldState& state, std::mt19937_64& rng) const;
+  GoalSplit split() const { return split_; }
+  // Restricts sampling to a single kind (used to measure each kind separately).
+  void SetOnlyKind(GoalKind kind);
+
+ private:
+  Oracle oracle_;
+  GoalSplit split_;
+  std::array<double, kNumGoalKinds> weights_;
+};
+
+}  // namespace higher

@@ -1,0 +1,151 @@
+#include "envs/render.h"
+
+#include <GL/osmesa.h>
+#include <png.h>
+
+
+#include "envs/file_util.h"
+
+namespace higher {
+namespace {
+
+constexpr int kMaxGeoms = 200;  // scene capacity: table, walls, blocks, pusher, decorations
+
+// Display colours of the palette, in Color order.
+constexpr float kPaletteRgba[kNumColors][4] = {
+    {0.85f, 0.15f, 0.15f, 1}, {0.15f, 0.7f, 0.2f, 1}, {0.15f, 0.35f, 0.9f, 1},
+    {0.95f, 0.85f, 0.1f, 1},  {0.6f, 0.2f, 0.75f, 1}};
+
+}  // namespace
+
+struct Renderer::Context {
+  OSMesaContext gl = nullptr;
+  std::vector<unsigned char> gl_buffer;  // OSMesa's default framebuffer (unused by mjr)
+  mjvScene scene;
+  mjvCamera camera;
+  mjvOption option;
+  mjrContext render;
+  mjrRect viewport{0, 0, 0, 0};
+  const WorldModel* model = nullptr;
+};
+
+Renderer::Renderer(const WorldModel& model, int width, int height)
+    : context_(std::make_unique<Context>()) {
+  const mjModel* m = model.model();
+  if (width < 16 || height < 16 || width > m->vis.global.offwidth ||
+      height > m->vis.global.offheight) {
+    throw RenderError("render size " + std::to_string(width) + "x" + std::to_string(height) +
+                      " outside 16x16.." + std::to_string(m->vis.global.offwidth) + "x" +
+                      std::to_string(m->vis.global.offheight));
+  }
+  Context& c = *context_;
+  c.model = &model;
+
+  // An OSMesa context made current: software OpenGL, no display needed.
+  c.gl = OSMesaCreateContextExt(OSMESA_RGBA, 24, 8, 0, nullptr);
+  if (c.gl == nullptr) throw RenderError("OSMesa: cannot create a GL context");
+  c.gl_buffer.resize(static_cast<size_t>(width) * height * 4);
+  if (!OSMesaMakeCurrent(c.gl, c.gl_buffer.data(), GL_UNSIGNED_BYTE, width, height)) {
+    OSMesaDestroyContext(c.gl);
+    throw RenderError("OSMesa: cannot make the GL context current");
+  }
+
+  // MuJoCo's abstract scene and its GL resources, drawing to the offscreen buffer.
+  mjv_defaultScene(&c.scene);
+  mjv_makeScene(m, &c.scene, kMaxGeoms);
+  mjv_defaultOption(&c.option);
+  mjv_defaultCamera(&c.camera);
+  c.camera.type = mjCAMERA_FIXED;
+  c.camera.fixedcamid = mj_name2id(m, mjOBJ_CAMERA, "front");
+  mjr_defaultContext(&c.render);
+  mjr_makeContext(m, &c.render, mjFONTSCALE_100);
+  mjr_setBuffer(mjFB_OFFSCREEN, &c.render);
+  if (c.render.currentBuffer != mjFB_OFFSCREEN) {
+    mjr_freeContext(&c.render);
+    mjv_freeScene(&c.scene);
+    OSMesaDestroyContext(c.gl);
+    throw RenderError("MuJoCo: offscreen rendering is not supported by this GL context");
+  }
+  c.viewport = {0, 0, width, height};
+}
+
+Renderer::~Renderer() {
+  Context& c = *context_;
+  mjr_freeContext(&c.render);
+  mjv_freeScene(&c.scene);
+  OSMesaDestroyContext(c.gl);
+}
+
+Image Renderer::Render(BlockWorld& world, const std::string& overlay) {
+  Context& c = *context_;
+  const WorldModel& model = world.world_model();
+  OSMesaMakeCurrent(c.gl, c.gl_buffer.data(), GL_UNSIGNED_BYTE, c.viewport.width,
+                    c.viewport.height);
+
+  // Build the scene, then paint each block in its episode colour (the model is shared).
+  mjv_updateScene(model.model(), world.data(), &c.option, nullptr, &c.camera, mjCAT_ALL,
+                  &c.scene);
+  const WorldState state = world.State();
+  for (int g = 0; g < c.scene.ngeom; ++g) {
+    mjvGeom& geom = c.scene.geoms[g];
+    if (geom.objtype != mjOBJ_GEOM) continue;
+    for (int slot = 0; slot < state.num_blocks; ++slot) {
+      if (geom.objid != model.block_geom(slot)) continue;
+      const float* rgba = kPaletteRgba[static_cast<int>(state.colors[slot])];
+      for (int k = 0; k < 4; ++k) geom.rgba[k] = rgba[k];
+    }
+  }
+
+  // Draw, overlay the text, read back (GL rows run bottom-up: flip them).
+  mjr_render(c.viewport, &c.scene, &c.render);
+  if (!overlay.empty()) {
+    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, overlay.c_str(), nullptr, &c.render);
+  }
+  Image image;
+  image.width = c.viewport.width;
+  image.height = c.viewport.height;
+  std::vector<uint8_t> bottom_up(static_cast<size_t>(image.width) * image.height * 3);
+  mjr_readPixels(bottom_up.data(), nullptr, c.viewport, &c.render);
+  image.rgb.resize(bottom_up.size());
+  const size_t row = static_cast<size_t>(image.width) * 3;
+  for (int y = 0; y < image.height; ++y) {
+    std::copy_n(bottom_up.data() + (image.height - 1 - y) * row, row, image.rgb.data() + y * row);
+  }
+  return image;
+}
+
+std::string EncodePng(const Image& image) {
+  png_structp png = png_create_write_struct(PNG_LIBPNG_VER_STRING, nullptr, nullptr, nullptr);
+  png_infop info = png != nullptr ? png_create_info_struct(png) : nullptr;
+  if (info == nullptr) {
+    png_destroy_write_struct(&png, nullptr);
+    throw RenderError("libpng: out of memory");
+  }
+  // libpng reports errors by longjmp; nothing below owns resources beyond png/info and bytes.
+  std::string bytes;
+  if (setjmp(png_jmpbuf(png)) != 0) {
+    png_destroy_write_struct(&png, &info);
+    throw RenderError("libpng: encoding failed");
+  }
+  png_set_write_fn(
+      png, &bytes,
+      [](png_structp p, png_bytep data, png_size_t size) {
+        static_cast<std::string*>(png_get_io_ptr(p))->append(reinterpret_cast<char*>(data), size);
+      },
+      nullptr);
+  png_set_IHDR(png, info, image.width, image.height, 8, PNG_COLOR_TYPE_RGB, PNG_INTERLACE_NONE,
+               PNG_COMPRESSION_TYPE_DEFAULT, PNG_FILTER_TYPE_DEFAULT);
+  png_write_info(png, info);
+  for (int y = 0; y < image.height; ++y) {
+    png_write_row(png, const_cast<png_bytep>(image.rgb.data() + static_cast<size_t>(y) * image.width * 3));
+  }
+  png_write_end(png, nullptr);
+  png_destroy_write_struct(&png, &info);
+  return bytes;
+}
+
+void WritePng(const std::string& path, const Image& image) {
+  WriteFileAtomically(path, EncodePng(image));
+}
+
+}  // namespace higher
