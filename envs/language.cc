@@ -263,7 +263,10 @@ std::string Describe(const Goal& goal) { return Realize(goal, Phrasing{}); }
 std::string Statement(const Goal& goal) {
   const Phrasing plain;
   std::string target = TargetPhrase(goal, plain);
-  if (goal.kind == GoalKind::kRegion) target = "in the " + std::string(RegionName(goal.region));
+  if (goal.kind == GoalKind::kRegion) {
+    const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+    target = (side ? "on the " : "in the ") + std::string(RegionName(goal.region));
+  }
   return NounPhrase(goal.subject, plain) + " is " + target;
 }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "envs/block_world.h"
+#include "envs/file_util.h"
 
 namespace higher {
 

@@ -7,7 +7,7 @@
 
 namespace higher {
 
-// Levenshtein distance between two words.
+// Edit distance between two words, an adjacent transposition counting as one edit.
 int EditDistance(std::string_view a, std::string_view b);
 
 // The candidate closest to `word` by edit distance, or "" when none is within

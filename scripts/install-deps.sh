@@ -4,7 +4,7 @@
 set -euo pipefail
 
 packages=(
-  build-essential cmake pkg-config
+  build-essential cmake ninja-build pkg-config
   libtorch-dev          # agent and instruction generator
   libopenblas0-pthread  # without it libtorch falls back to the reference BLAS (3x slower)
   libmujoco-dev         # the block world's physics and renderer

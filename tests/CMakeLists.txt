@@ -1,0 +1,26 @@
+# GoogleTest suites, mirroring the module folders.
+include(GoogleTest)
+
+function(higher_test name)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE envs GTest::gtest_main)
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
+endfunction()
+
+higher_test(envs_test
+  envs/block_world_test.cc
+  envs/config_test.cc
+  envs/file_util_test.cc
+  envs/goal_test.cc
+  envs/language_test.cc
+  envs/oracle_test.cc
+  envs/render_test.cc
+  envs/text_util_test.cc
+  envs/vec_env_test.cc
+)
+
+# The executable, driven as a user would.
+higher_test(cli_test cli/cli_test.cc)
+target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>"
+                                            HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(cli_test higher)

@@ -1,0 +1,117 @@
+// The higher executable, driven as a user would drive it.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <algorithm>
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+namespace {
+
+struct Output {
+  int exit_code;
+  std::string text;  // stdout and stderr together
+};
+
+Output RunHigher(const std::string& arguments) {
+  const std::string command = std::string(HIGHER_BINARY) + " " + arguments + " 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  Output output{-1, ""};
+  if (pipe == nullptr) return output;
+  std::array<char, 4096> buffer;
+  size_t n;
+  while ((n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0) output.text.append(buffer.data(), n);
+  const int status = pclose(pipe);
+  output.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return output;
+}
+
+int Lines(const std::string& text) { return static_cast<int>(std::count(text.begin(), text.end(), '\n')); }
+
+TEST(Cli, HelpListsTheCommands) {
+  const Output out = RunHigher("--help");
+  EXPECT_EQ(out.exit_code, 0);
+  for (const char* command : {"scene", "render", "oracle", "bench"}) {
+    EXPECT_NE(out.text.find(command), std::string::npos) << command;
+  }
+  const Output render = RunHigher("render --help");
+  EXPECT_EQ(render.exit_code, 0);
+  EXPECT_NE(render.text.find("--instruction"), std::string::npos);
+}
+
+TEST(Cli, OracleCheckExitCodes) {
+  // Seed 1's scene has the purple block in the front-right corner and the red one far from
+  // the yellow one (see `higher oracle describe --seed 1`).
+  const Output truth = RunHigher("oracle check --seed 1 \"move the purple cube into the front-right corner\"");
+  EXPECT_EQ(truth.exit_code, 0) << truth.text;
+  EXPECT_EQ(truth.text.rfind("true:", 0), 0u) << truth.text;
+  const Output falsehood = RunHigher("oracle check --seed 1 \"push the red block near the yellow block\"");
+  EXPECT_EQ(falsehood.exit_code, 1) << falsehood.text;
+  EXPECT_NE(falsehood.text.find("distance"), std::string::npos);
+  const Output bad = RunHigher("oracle check --seed 1 \"push the red blok near the yellow block\"");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.text.find("word 4 \"blok\""), std::string::npos) << bad.text;
+  EXPECT_NE(bad.text.find("did you mean \"block\""), std::string::npos) << bad.text;
+  EXPECT_EQ(Lines(bad.text), 1);
+}
+
+TEST(Cli, DescribeAgreesWithCheck) {
+  const Output described = RunHigher("oracle describe --seed 5 --json");
+  ASSERT_EQ(described.exit_code, 0) << described.text;
+  // Every statement described as true is confirmed by check with its instruction.
+  size_t pos = 0;
+  int checked = 0;
+  while ((pos = described.text.find("\"instruction\": \"", pos)) != std::string::npos) {
+    pos += 16;
+    const std::string instruction = described.text.substr(pos, described.text.find('"', pos) - pos);
+    EXPECT_EQ(RunHigher("oracle check --seed 5 \"" + instruction + "\"").exit_code, 0) << instruction;
+    ++checked;
+  }
+  EXPECT_GE(checked, 3);  // at least each block's region
+}
+
+TEST(Cli, BadValuesGiveOneLineAndNonZeroExit) {
+  for (const char* arguments : {"render --seed x --out a.png", "render --out a.png",
+                                "bench random --episodes 0", "oracle", "frobnicate"}) {
+    const Output out = RunHigher(arguments);
+    EXPECT_NE(out.exit_code, 0) << arguments;
+    EXPECT_EQ(Lines(out.text), 1) << arguments << ":\n" << out.text;
+  }
+}
+
+TEST(Cli, ConfigErrorsNameTheKey) {
+  const std::string path = testing::TempDir() + "/cli_bad.json";
+  std::ofstream(path) << R"({"env": {"num_blocks": 9}})";
+  Output out = RunHigher("oracle describe --seed 1 --config " + path);
+  EXPECT_EQ(out.exit_code, 2);
+  EXPECT_NE(out.text.find("env.num_blocks"), std::string::npos) << out.text;
+  std::ofstream(path) << R"({"envs": {}})";
+  out = RunHigher("scene --config " + path);
+  EXPECT_EQ(out.exit_code, 2);
+  EXPECT_NE(out.text.find("did you mean \"env\""), std::string::npos) << out.text;
+  out = RunHigher(std::string("scene --config ") + HIGHER_SOURCE_DIR + "/configs/default.json");
+  EXPECT_EQ(out.exit_code, 0) << out.text;
+}
+
+TEST(Cli, SceneXmlIsTheMjcf) {
+  const Output out = RunHigher("scene --xml");
+  EXPECT_EQ(out.exit_code, 0);
+  EXPECT_EQ(out.text.rfind("<mujoco", 0), 0u);
+  EXPECT_NE(out.text.find("pusher_x"), std::string::npos);
+}
+
+TEST(Cli, RenderWritesAPng) {
+  const std::string path = testing::TempDir() + "/cli_scene.png";
+  std::filesystem::remove(path);
+  const Output out = RunHigher("render --seed 3 --width 160 --height 120 --out " + path +
+                         " --instruction \"push the red block behind the blue block\"");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  std::ifstream in(path, std::ios::binary);
+  char signature[4] = {};
+  in.read(signature, 4);
+  EXPECT_EQ(std::string(signature + 1, 3), "PNG");
+}
+
+}  // namespace

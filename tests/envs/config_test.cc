@@ -1,0 +1,88 @@
+#include "envs/config.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+namespace higher {
+namespace {
+
+// The ConfigError message for an env section, or "" when it is accepted.
+std::string ErrorFor(const std::string& json_text) {
+  try {
+    EnvConfigFromJson(nlohmann::json::parse(json_text));
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(EnvConfig, DefaultsAreValidAndRoundTripThroughJson) {
+  const EnvConfig defaults;
+  EXPECT_NO_THROW(ValidateEnvConfig(defaults));
+  const EnvConfig again = EnvConfigFromJson(EnvConfigToJson(defaults));
+  EXPECT_EQ(EnvConfigToJson(again), EnvConfigToJson(defaults));
+}
+
+TEST(EnvConfig, ReadsValues) {
+  const EnvConfig config = EnvConfigFromJson(nlohmann::json::parse(
+      R"({"num_blocks": 4, "relation_cos": 0.7, "action_mode": "continuous",
+          "task_weights": {"region": 0}})"));
+  EXPECT_EQ(config.num_blocks, 4);
+  EXPECT_DOUBLE_EQ(config.relation_cos, 0.7);
+  EXPECT_EQ(config.action_mode, ActionMode::kContinuous);
+  EXPECT_DOUBLE_EQ(config.task_weights[1], 0.0);
+  EXPECT_DOUBLE_EQ(config.task_weights[0], 1.0);
+}
+
+TEST(EnvConfig, NumBlocksOutOfRange) {
+  EXPECT_NE(ErrorFor(R"({"num_blocks": 0})").find("env.num_blocks: expected an integer from 2 to 5"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"num_blocks": 9})").find("env.num_blocks"), std::string::npos);
+  EXPECT_EQ(ErrorFor(R"({"num_blocks": 5})"), "");
+}
+
+TEST(EnvConfig, NegativeThresholds) {
+  EXPECT_NE(ErrorFor(R"({"relation_distance": -0.1})").find("env.relation_distance: expected a positive"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"near_distance": 0})").find("env.near_distance"), std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"relation_cos": 1.5})").find("env.relation_cos"), std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"task_weights": {"near": -1}})").find("env.task_weights.near"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"task_weights": {"relation": 0, "region": 0, "near": 0}})")
+                .find("at least one positive weight"),
+            std::string::npos);
+}
+
+TEST(EnvConfig, UnknownKeysNameTheNearestValidOne) {
+  const std::string error = ErrorFor(R"({"num_block": 3})");
+  EXPECT_NE(error.find("unknown key \"num_block\""), std::string::npos) << error;
+  EXPECT_NE(error.find("did you mean \"num_blocks\""), std::string::npos) << error;
+  EXPECT_NE(ErrorFor(R"({"task_weights": {"relations": 1}})").find("did you mean \"relation\""),
+            std::string::npos);
+}
+
+TEST(EnvConfig, WrongTypes) {
+  EXPECT_NE(ErrorFor(R"({"num_blocks": "three"})").find("env.num_blocks: expected an integer"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"num_blocks": 3.5})").find("expected an integer"), std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"table_size": true})").find("expected a number"), std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"action_mode": "teleport"})").find("\"push\" or \"continuous\""),
+            std::string::npos);
+  EXPECT_NE(ErrorFor(R"([1, 2])").find("expected a JSON object"), std::string::npos);
+}
+
+TEST(ReadJsonFile, SyntaxErrorsNameFileLineAndColumn) {
+  const std::string path = testing::TempDir() + "/bad_config.json";
+  std::ofstream(path) << "{\n  \"env\": {\n    \"num_blocks\": 3,,\n  }\n}\n";
+  try {
+    ReadJsonFile(path);
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ":3:"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(ReadJsonFile(path + ".missing"), ConfigError);
+}
+
+}  // namespace
+}  // namespace higher

@@ -1,0 +1,163 @@
+#include "envs/language.h"
+
+#include <gtest/gtest.h>
+
+#include <set>
+
+#include "envs/oracle.h"
+
+namespace higher {
+namespace {
+
+// Every goal the palette allows, of every kind.
+std::vector<Goal> AllGoals() {
+  WorldState all;
+  all.num_blocks = kNumColors;
+  for (int c = 0; c < kNumColors; ++c) all.colors[c] = static_cast<Color>(c);
+  return Oracle(EnvConfig{}).Candidates(all);
+}
+
+TEST(Language, EveryPhrasingOfEveryGoalParsesBack) {
+  const std::vector<Goal> goals = AllGoals();
+  ASSERT_EQ(goals.size(), 80u + 45u + 20u);
+  for (const Goal& goal : goals) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+      const std::string text = Realize(goal, phrasing);
+      const ParseResult parsed = Parse(text);
+      ASSERT_TRUE(parsed.ok) << text << ": " << parsed.error.message;
+      EXPECT_EQ(parsed.goal, goal) << text << " parsed as " << GoalKey(parsed.goal);
+    }
+  }
+}
+
+TEST(Language, PhrasingsAreDistinctAndSomeAreHeldOutPerKind) {
+  for (int k = 0; k < kNumGoalKinds; ++k) {
+    const GoalKind kind = static_cast<GoalKind>(k);
+    Goal goal;
+    for (const Goal& candidate : AllGoals()) {
+      if (candidate.kind == kind) {
+        goal = candidate;
+        break;
+      }
+    }
+    ASSERT_EQ(goal.kind, kind);
+    std::set<std::string> texts;
+    int train = 0, heldout = 0;
+    for (const Phrasing& phrasing : AllPhrasings(kind)) {
+      texts.insert(Realize(goal, phrasing));
+      (SplitOf(phrasing) == PhrasingSplit::kTrain ? train : heldout)++;
+    }
+    EXPECT_EQ(texts.size(), AllPhrasings(kind).size()) << GoalKindName(kind);
+    EXPECT_GT(train, 0);
+    EXPECT_GT(heldout, 0);
+  }
+}
+
+TEST(Language, RealizeRandomKeepsToItsSplit) {
+  std::mt19937_64 rng(3);
+  const Goal goal = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
+  std::set<std::string> heldout_texts;
+  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+    if (SplitOf(phrasing) == PhrasingSplit::kHeldout) heldout_texts.insert(Realize(goal, phrasing));
+  }
+  for (int i = 0; i < 200; ++i) {
+    EXPECT_EQ(heldout_texts.count(RealizeRandom(goal, PhrasingSplit::kTrain, rng)), 0u);
+    EXPECT_EQ(heldout_texts.count(RealizeRandom(goal, PhrasingSplit::kHeldout, rng)), 1u);
+  }
+}
+
+TEST(Language, ParserToleratesCaseAndPunctuation) {
+  const ParseResult parsed = Parse("  Push THE Red block, to the LEFT of the blue cube!!  ");
+  ASSERT_TRUE(parsed.ok) << parsed.error.message;
+  EXPECT_EQ(parsed.goal, Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue));
+  const ParseResult region = Parse("move green box to the Front-Left corner.");
+  ASSERT_TRUE(region.ok) << region.error.message;
+  EXPECT_EQ(region.goal, Goal::MakeRegion(Color::kGreen, Region::kFrontLeftCorner));
+  EXPECT_EQ(Parse("slide the yellow cube into the center").goal,
+            Goal::MakeRegion(Color::kYellow, Region::kCentre));
+}
+
+TEST(Language, AmbiguousPrefixesResolveByBacktracking) {
+  // "to the left ..." is a region ("left side") or a relation ("left of") only at its end.
+  EXPECT_EQ(Parse("push the red block to the left side").goal,
+            Goal::MakeRegion(Color::kRed, Region::kLeftSide));
+  EXPECT_EQ(Parse("push the red block to the left of the blue block").goal,
+            Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue));
+  EXPECT_EQ(Parse("push the red block in front of the blue block").goal,
+            Goal::MakeRelation(Color::kRed, Relation::kInFrontOf, Color::kBlue));
+  EXPECT_EQ(Parse("push the red block in the front").goal,
+            Goal::MakeRegion(Color::kRed, Region::kFront));
+}
+
+TEST(Language, MisspeltWordIsNamedWithPositionAndSuggestion) {
+  const ParseResult parsed = Parse("push the red blok left of the blue block");
+  ASSERT_FALSE(parsed.ok);
+  EXPECT_EQ(parsed.error.word_index, 4);
+  EXPECT_EQ(parsed.error.column, 13);
+  EXPECT_EQ(parsed.error.word, "blok");
+  EXPECT_EQ(parsed.error.suggestion, "block");
+  EXPECT_NE(parsed.error.message.find("expected a noun"), std::string::npos) << parsed.error.message;
+  EXPECT_NE(parsed.error.message.find("did you mean \"block\""), std::string::npos);
+}
+
+TEST(Language, UnknownColourSuggestsTheClosest) {
+  const ParseResult parsed = Parse("push the rde block near the blue block");
+  ASSERT_FALSE(parsed.ok);
+  EXPECT_EQ(parsed.error.word_index, 3);
+  EXPECT_EQ(parsed.error.suggestion, "red");
+  EXPECT_NE(parsed.error.expected.find("a colour"), std::string::npos);
+}
+
+TEST(Language, TruncatedTextSaysWhatWasExpectedAtTheEnd) {
+  const ParseResult parsed = Parse("push the red block left of the");
+  ASSERT_FALSE(parsed.ok);
+  EXPECT_EQ(parsed.error.word_index, 0);
+  EXPECT_NE(parsed.error.message.find("ends after word 7"), std::string::npos) << parsed.error.message;
+  EXPECT_NE(parsed.error.expected.find("a colour"), std::string::npos);
+}
+
+TEST(Language, ExtraWordsAndEmptyTextAreRejected) {
+  const ParseResult extra = Parse("push the red block near the blue block please");
+  ASSERT_FALSE(extra.ok);
+  EXPECT_EQ(extra.error.word_index, 9);
+  EXPECT_NE(extra.error.expected.find("end of the instruction"), std::string::npos);
+  const ParseResult empty = Parse(" ?! ");
+  ASSERT_FALSE(empty.ok);
+  EXPECT_NE(empty.error.message.find("empty instruction"), std::string::npos);
+}
+
+TEST(Language, SameBlockTwiceIsAnError) {
+  const ParseResult parsed = Parse("push the red block left of the red block");
+  ASSERT_FALSE(parsed.ok);
+  EXPECT_EQ(parsed.error.word_index, 8);
+  EXPECT_NE(parsed.error.message.find("itself"), std::string::npos);
+}
+
+TEST(Language, NonAsciiBytesAreReportedNotDropped) {
+  const ParseResult parsed = Parse("push the r\xc3\xa9" "d block near the blue block");
+  ASSERT_FALSE(parsed.ok);
+  EXPECT_EQ(parsed.error.word_index, 3);
+  const ParseResult binary = Parse(std::string("push\0\xff\x01 the", 10));
+  EXPECT_FALSE(binary.ok);
+}
+
+TEST(Language, NormalizeTextMatchesWhatTheParserReads) {
+  EXPECT_EQ(NormalizeText("  Move the RED cube, into the front-left corner! "),
+            "move the red cube into the front left corner");
+  const std::vector<std::string> vocabulary = Vocabulary();
+  for (const char* word : {"push", "slide", "cube", "purple", "behind", "corner", "centre"}) {
+    EXPECT_TRUE(std::binary_search(vocabulary.begin(), vocabulary.end(), word)) << word;
+  }
+}
+
+TEST(Language, StatementsReadAsFacts) {
+  EXPECT_EQ(Statement(Goal::MakeRelation(Color::kRed, Relation::kBehind, Color::kBlue)),
+            "the red block is behind the blue block");
+  EXPECT_EQ(Statement(Goal::MakeRegion(Color::kGreen, Region::kCentre)),
+            "the green block is in the centre");
+  EXPECT_EQ(Statement(Goal::MakeRegion(Color::kGreen, Region::kLeftSide)),
+            "the green block is on the left side");
+}
+
+}  // namespace
+}  // namespace higher
