@@ -20,9 +20,12 @@ find_package(PNG REQUIRED)
 find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
+pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
 
 # Modules, each using only those before it.
 add_subdirectory(envs)
+add_subdirectory(tokenizer)
+add_subdirectory(data)
 add_subdirectory(cli)
 
 option(HIGHER_BUILD_TESTS "Build the GoogleTest suite" ON)

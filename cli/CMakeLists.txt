@@ -4,5 +4,7 @@ add_executable(higher
   config_file.cc
   world_commands.cc
   bench_commands.cc
+  data_commands.cc
+  progress.cc
 )
-target_link_libraries(higher PRIVATE envs CLI11::CLI11)
+target_link_libraries(higher PRIVATE envs tokenizer data CLI11::CLI11)

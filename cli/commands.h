@@ -44,3 +44,37 @@ int RunBenchRandom(const BenchOptions& options);
 int RunBenchEnv(const BenchOptions& options);
 
 }  // namespace higher
+
+namespace higher {
+
+struct TokenizerOptions {
+  std::string corpus;        // train: a text file, one sentence a line
+  bool from_grammar = false; // train: every training phrasing of every goal
+  int vocab_size = 128;
+  std::string model_type = "bpe";
+  std::string out;           // train: model path
+  std::string model;         // encode: model path
+  std::string text;          // encode
+  int max_length = 24;
+};
+int RunTokenizerTrain(const TokenizerOptions& options);
+int RunTokenizerEncode(const TokenizerOptions& options);
+
+struct DataOptions {
+  std::string config;
+  int episodes = 1000;
+  std::string policy = "random";
+  uint64_t seed = 0;
+  std::string split = "train";
+  std::string phrasing = "train";
+  std::string out;
+  bool pairs = false;
+  bool named_states = false;
+  std::string file;  // check
+  bool skip_bad = false;
+  bool json = false;
+};
+int RunDataGenerate(const DataOptions& options);
+int RunDataCheck(const DataOptions& options);
+
+}  // namespace higher

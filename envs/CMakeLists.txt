@@ -10,6 +10,7 @@ add_library(envs
   render.cc
   text_util.cc
   file_util.cc
+  expert.cc
 )
 target_include_directories(envs PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(envs

@@ -10,28 +10,67 @@
 
 namespace higher {
 
-void WriteFileAtomically(const std::string& path, const std::string& content) {
-  // A unique temporary beside the target, so the rename stays within one file system.
-  std::string temporary = path + ".tmp.XXXXXX";
-  const int fd = mkstemp(temporary.data());
-  if (fd < 0) throw FileError(path + ": cannot create a temporary file: " + std::strerror(errno));
-  fchmod(fd, 0644);
+namespace {
 
+constexpr size_t kFlushBytes = 1 << 16;
+
+// Writes everything or returns errno.
+int WriteAll(int fd, const char* data, size_t size) {
   size_t written = 0;
-  while (written < content.size()) {
-    const ssize_t n = write(fd, content.data() + written, content.size() - written);
+  while (written < size) {
+    const ssize_t n = write(fd, data + written, size - written);
     if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) break;
+    if (n <= 0) return n < 0 ? errno : EIO;
     written += static_cast<size_t>(n);
   }
-  const int error = written == content.size() ? 0 : errno;
-  const bool synced = error == 0 && fsync(fd) == 0;
-  close(fd);
-  if (!synced || std::rename(temporary.c_str(), path.c_str()) != 0) {
-    const int cause = error != 0 ? error : errno;
-    std::remove(temporary.c_str());
-    throw FileError(path + ": cannot write: " + std::strerror(cause));
+  return 0;
+}
+
+}  // namespace
+
+AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
+  // A unique temporary beside the target, so the rename stays within one file system.
+  temporary_ = path_ + ".tmp.XXXXXX";
+  fd_ = mkstemp(temporary_.data());
+  if (fd_ < 0) throw FileError(path_ + ": cannot create a temporary file: " + std::strerror(errno));
+  fchmod(fd_, 0644);
+}
+
+AtomicFile::~AtomicFile() {
+  if (fd_ >= 0) {
+    close(fd_);
+    std::remove(temporary_.c_str());
   }
+}
+
+void AtomicFile::Write(const std::string& data) {
+  if (fd_ < 0) throw FileError(path_ + ": write after commit");
+  buffer_ += data;
+  if (buffer_.size() < kFlushBytes) return;
+  if (const int error = WriteAll(fd_, buffer_.data(), buffer_.size())) {
+    throw FileError(path_ + ": cannot write: " + std::strerror(error));
+  }
+  buffer_.clear();
+}
+
+void AtomicFile::Commit() {
+  if (fd_ < 0) throw FileError(path_ + ": committed twice");
+  int error = WriteAll(fd_, buffer_.data(), buffer_.size());
+  buffer_.clear();
+  if (error == 0 && fsync(fd_) != 0) error = errno;
+  close(fd_);
+  fd_ = -1;
+  if (error == 0 && std::rename(temporary_.c_str(), path_.c_str()) != 0) error = errno;
+  if (error != 0) {
+    std::remove(temporary_.c_str());
+    throw FileError(path_ + ": cannot write: " + std::strerror(error));
+  }
+}
+
+void WriteFileAtomically(const std::string& path, const std::string& content) {
+  AtomicFile file(path);
+  file.Write(content);
+  file.Commit();
 }
 
 }  // namespace higher

@@ -15,3 +15,27 @@ struct FileError : std::runtime_error {
 void WriteFileAtomically(const std::string& path, const std::string& content);
 
 }  // namespace higher
+
+namespace higher {
+
+// A file written in pieces and published whole: Write appends to a temporary beside the
+// target; Commit flushes, syncs and renames it; destroying an uncommitted one removes it.
+class AtomicFile {
+ public:
+  explicit AtomicFile(std::string path);  // throws FileError
+  ~AtomicFile();
+  AtomicFile(const AtomicFile&) = delete;
+  AtomicFile& operator=(const AtomicFile&) = delete;
+
+  void Write(const std::string& data);  // throws FileError
+  void Commit();                        // throws FileError
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+  std::string temporary_;
+  int fd_ = -1;
+  std::string buffer_;  // batched writes: one syscall per 64 kB
+};
+
+}  // namespace higher

@@ -3,13 +3,14 @@ include(GoogleTest)
 
 function(higher_test name)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE envs GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE envs tokenizer data GTest::gtest_main)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
 higher_test(envs_test
   envs/block_world_test.cc
   envs/config_test.cc
+  envs/expert_test.cc
   envs/file_util_test.cc
   envs/goal_test.cc
   envs/language_test.cc
@@ -18,6 +19,9 @@ higher_test(envs_test
   envs/text_util_test.cc
   envs/vec_env_test.cc
 )
+
+higher_test(tokenizer_test tokenizer/tokenizer_test.cc)
+higher_test(data_test data/records_test.cc data/dataset_tools_test.cc)
 
 # The executable, driven as a user would.
 higher_test(cli_test cli/cli_test.cc)

@@ -115,3 +115,38 @@ TEST(Cli, RenderWritesAPng) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(Cli, TokenizerTrainAndEncode) {
+  const std::string model = testing::TempDir() + "/cli_tokenizer.model";
+  const Output trained = RunHigher("tokenizer train --from-grammar --out " + model);
+  ASSERT_EQ(trained.exit_code, 0) << trained.text;
+  const Output encoded = RunHigher("tokenizer encode " + model + " \"Push the red block near the blue block\"");
+  ASSERT_EQ(encoded.exit_code, 0) << encoded.text;
+  EXPECT_NE(encoded.text.find("ids: 2 "), std::string::npos) << encoded.text;
+  EXPECT_NE(encoded.text.find("decoded: push the red block near the blue block"), std::string::npos);
+  EXPECT_NE(RunHigher("tokenizer train --out " + model).exit_code, 0);  // no corpus given
+}
+
+TEST(Cli, DataGenerateThenCheck) {
+  const std::string path = testing::TempDir() + "/cli_data.jsonl";
+  const Output generated = RunHigher("data generate --episodes 12 --policy expert --seed 3 --json --out " + path);
+  ASSERT_EQ(generated.exit_code, 0) << generated.text;
+  EXPECT_NE(generated.text.find("\"records\":12"), std::string::npos) << generated.text;
+  const Output checked = RunHigher("data check --json " + path);
+  ASSERT_EQ(checked.exit_code, 0) << checked.text;
+  EXPECT_NE(checked.text.find("\"episodes\": 12"), std::string::npos) << checked.text;
+
+  // A bad line: its number in the error, or counted with --skip-bad.
+  { std::ofstream(path, std::ios::app) << "{\"format\": \"higher.episode/2\"}\n"; }
+  const Output bad = RunHigher("data check " + path);
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.text.find(path + ":13: unknown format"), std::string::npos) << bad.text;
+  const Output skipped = RunHigher("data check --skip-bad --json " + path);
+  EXPECT_EQ(skipped.exit_code, 1);
+  EXPECT_NE(skipped.text.find("\"skipped\": 1"), std::string::npos) << skipped.text;
+  EXPECT_NE(skipped.text.find("\"records\": 12"), std::string::npos);
+}
+
+}  // namespace

@@ -1,0 +1,62 @@
+// Making and checking datasets: rollouts labelled by the oracle, and statistics of a file.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <map>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "data/records.h"
+#include "envs/config.h"
+#include "envs/file_util.h"
+#include "envs/language.h"
+#include "envs/oracle.h"
+
+namespace higher {
+
+enum class DataPolicy { kRandom, kExpert };
+
+struct GenerateOptions {
+  int episodes = 1000;                            // rollouts
+  DataPolicy policy = DataPolicy::kRandom;
+  uint64_t seed = 0;                              // episode i uses a seed derived from (seed, i)
+  GoalSplit split = GoalSplit::kTrain;            // which goals the tasks are drawn from
+  PhrasingSplit phrasing = PhrasingSplit::kTrain; // which phrasings instructions use
+  bool pairs = false;  // write pair records: (start, end, the instruction or an achieved goal)
+  StateForm form = StateForm::kVector;
+};
+
+struct GenerateSummary {
+  int64_t episodes = 0;
+  int64_t records = 0;
+  int64_t successes = 0;
+  double seconds = 0;
+};
+
+// Rolls out options.episodes episodes and writes one record line each (pairs: one for each
+// episode that achieved anything) to out. progress(done) is called after every episode.
+GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& options,
+                                AtomicFile* out, const std::function<void(int64_t)>& progress);
+
+// Statistics of a dataset file, gathered while streaming it.
+struct DatasetStats {
+  int64_t records = 0, episodes = 0, pairs = 0, successes = 0, skipped = 0;
+  std::array<int64_t, kNumGoalKinds> by_kind{};          // records per instruction goal kind
+  std::array<int64_t, kNumGoalKinds> successes_by_kind{};
+  std::array<int64_t, kNumRelations> by_relation{};
+  std::map<int, int64_t> lengths;                        // episode length -> count
+  std::map<std::string, int64_t> words;                  // instruction word -> count
+  std::vector<std::string> skipped_errors;
+
+  void Add(const Record& record);
+  nlohmann::json ToJson() const;
+  std::string ToText() const;
+};
+
+// Streams the file; with skip_bad, bad lines are counted instead of stopping (DataError).
+DatasetStats CheckDataset(const std::string& path, bool skip_bad);
+
+}  // namespace higher

@@ -1,0 +1,87 @@
+#include <chrono>
+
+#include "data/dataset_tools.h"
+#include "envs/expert.h"
+
+namespace higher {
+namespace {
+
+// SplitMix64: decorrelated per-episode seeds from (seed, index).
+uint64_t EpisodeSeed(uint64_t seed, uint64_t index) {
+  uint64_t z = seed * 0x9E3779B97F4A7C15ULL + index + 0x632BE59BD9B4E019ULL;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+}  // namespace
+
+GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& options,
+                                AtomicFile* out, const std::function<void(int64_t)>& progress) {
+  const auto start_time = std::chrono::steady_clock::now();
+  auto model = std::make_shared<const WorldModel>(config);
+  BlockWorld world(model, options.split);
+  const ExpertPolicy expert(*model);
+  const Oracle& oracle = world.oracle();
+  const int size = world.observation_size();
+  GenerateSummary summary;
+
+  EpisodeRecord episode;
+  for (int64_t index = 0; index < options.episodes; ++index) {
+    // Scene, task and its wording, all from the episode's own seed.
+    const uint64_t seed = EpisodeSeed(options.seed, index);
+    std::mt19937_64 rng(seed);
+    episode.states.resize(size);
+    world.Reset(seed, episode.states.data());
+    episode.num_blocks = config.num_blocks;
+    const WorldState start = world.State();
+    episode.colors.assign(start.colors.begin(), start.colors.begin() + config.num_blocks);
+    episode.seed = seed;
+    episode.goal = world.goal();
+    episode.instruction = RealizeRandom(world.goal(), options.phrasing, rng);
+    episode.actions.clear();
+
+    // Roll out until the goal holds or the step limit.
+    std::uniform_int_distribution<int> random_action(0, world.num_actions() - 1);
+    StepResult result;
+    do {
+      const int action = options.policy == DataPolicy::kExpert ? expert.Act(world.State(), world.goal())
+                                                               : random_action(rng);
+      episode.actions.push_back(action);
+      episode.states.resize(episode.states.size() + size);
+      world.Step(action, episode.states.data() + episode.states.size() - size, &result);
+    } while (!result.terminated && !result.truncated);
+    episode.success = result.terminated;
+    const std::vector<Goal> achieved = oracle.Achieved(start, world.State());
+    episode.achieved.clear();
+    for (const Goal& goal : achieved) episode.achieved.push_back(Describe(goal));
+    ++summary.episodes;
+    summary.successes += episode.success ? 1 : 0;
+
+    if (!options.pairs) {
+      out->Write(EpisodeToJson(episode, options.form) + "\n");
+      ++summary.records;
+    } else if (episode.success || !achieved.empty()) {
+      // The episode's own instruction when it succeeded, else one achieved goal.
+      PairRecord pair;
+      pair.num_blocks = episode.num_blocks;
+      pair.start_state.assign(episode.state(0), episode.state(0) + size);
+      pair.end_state.assign(episode.state(episode.steps()), episode.state(episode.steps()) + size);
+      if (episode.success) {
+        pair.instruction = episode.instruction;
+        pair.goal = episode.goal;
+      } else {
+        std::uniform_int_distribution<size_t> pick(0, achieved.size() - 1);
+        pair.goal = achieved[pick(rng)];
+        pair.instruction = RealizeRandom(*pair.goal, options.phrasing, rng);
+      }
+      out->Write(PairToJson(pair, options.form) + "\n");
+      ++summary.records;
+    }
+    if (progress) progress(index + 1);
+  }
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+  return summary;
+}
+
+}  // namespace higher

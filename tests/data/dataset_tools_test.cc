@@ -1,0 +1,112 @@
+#include "data/dataset_tools.h"
+
+#include <gtest/gtest.h>
+
+#include <fstream>
+#include <sstream>
+
+namespace higher {
+namespace {
+
+std::string Read(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+std::string Generate(const std::string& name, GenerateOptions options) {
+  const std::string path = testing::TempDir() + "/" + name;
+  AtomicFile out(path);
+  GenerateDataset(EnvConfig{}, options, &out, nullptr);
+  out.Commit();
+  return path;
+}
+
+TEST(GenerateDataset, SameSeedGivesIdenticalFiles) {
+  GenerateOptions options;
+  options.episodes = 20;
+  options.seed = 5;
+  const std::string a = Read(Generate("same_a.jsonl", options));
+  const std::string b = Read(Generate("same_b.jsonl", options));
+  EXPECT_EQ(a, b);
+  options.seed = 6;
+  EXPECT_NE(Read(Generate("same_c.jsonl", options)), a);
+}
+
+TEST(GenerateDataset, EpisodesAreLabelledByTheOracle) {
+  GenerateOptions options;
+  options.episodes = 30;
+  options.policy = DataPolicy::kExpert;
+  const std::string path = Generate("expert.jsonl", options);
+  const Oracle oracle{EnvConfig{}};
+  RecordReader reader(path, false);
+  Record record;
+  int episodes = 0, successes = 0;
+  while (reader.Next(&record)) {
+    const EpisodeRecord& episode = record.episode;
+    WorldState start, end;
+    ASSERT_EQ(DecodeObservation(episode.state(0), episode.num_blocks, &start), "");
+    ASSERT_EQ(DecodeObservation(episode.state(episode.steps()), episode.num_blocks, &end), "");
+    EXPECT_FALSE(oracle.Satisfied(*episode.goal, start));
+    EXPECT_EQ(episode.success, oracle.Satisfied(*episode.goal, end));
+    EXPECT_EQ(episode.achieved.size(), oracle.Achieved(start, end).size());
+    for (const std::string& text : episode.achieved) {
+      const Goal goal = Parse(text).goal;
+      EXPECT_TRUE(oracle.Satisfied(goal, end) && !oracle.Satisfied(goal, start)) << text;
+    }
+    EXPECT_EQ(SplitOf(*episode.goal), GoalSplit::kTrain);
+    ++episodes;
+    successes += episode.success;
+  }
+  EXPECT_EQ(episodes, 30);
+  EXPECT_GE(successes, 25);  // the expert solves nearly all
+}
+
+TEST(GenerateDataset, PairsDescribeWhatWasAchieved) {
+  GenerateOptions options;
+  options.episodes = 40;
+  options.pairs = true;
+  options.split = GoalSplit::kHeldout;
+  options.phrasing = PhrasingSplit::kHeldout;
+  const std::string path = Generate("pairs.jsonl", options);
+  const Oracle oracle{EnvConfig{}};
+  RecordReader reader(path, false);
+  Record record;
+  int pairs = 0;
+  while (reader.Next(&record)) {
+    ASSERT_EQ(record.kind, Record::Kind::kPair);
+    WorldState start, end;
+    DecodeObservation(record.pair.start_state.data(), record.pair.num_blocks, &start);
+    DecodeObservation(record.pair.end_state.data(), record.pair.num_blocks, &end);
+    EXPECT_TRUE(oracle.Satisfied(*record.pair.goal, end));
+    EXPECT_FALSE(oracle.Satisfied(*record.pair.goal, start));
+    ++pairs;
+  }
+  EXPECT_GT(pairs, 20);  // most random episodes achieve something (every block is in a region)
+  EXPECT_LE(pairs, 40);
+}
+
+TEST(CheckDataset, CountsWhatTheFileHolds) {
+  GenerateOptions options;
+  options.episodes = 25;
+  options.form = StateForm::kNamed;
+  const std::string path = Generate("check.jsonl", options);
+  const DatasetStats stats = CheckDataset(path, false);
+  EXPECT_EQ(stats.records, 25);
+  EXPECT_EQ(stats.episodes, 25);
+  EXPECT_EQ(stats.by_kind[0] + stats.by_kind[1] + stats.by_kind[2], 25);
+  int64_t lengths = 0;
+  for (const auto& [length, count] : stats.lengths) {
+    EXPECT_GE(length, 1);
+    EXPECT_LE(length, 10);
+    lengths += count;
+  }
+  EXPECT_EQ(lengths, 25);
+  const nlohmann::json json = stats.ToJson();
+  EXPECT_GT(json["vocabulary_coverage"].get<double>(), 0.3);
+  EXPECT_EQ(json["records"], 25);
+}
+
+}  // namespace
+}  // namespace higher

@@ -1,0 +1,94 @@
+#include "tokenizer/tokenizer.h"
+
+#include <gtest/gtest.h>
+
+#include "envs/language.h"
+#include "envs/oracle.h"
+
+namespace higher {
+namespace {
+
+const Tokenizer& GrammarTokenizer() {
+  static const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  return tokenizer;
+}
+
+TEST(Tokenizer, DecodeOfEncodeIsTheNormalisedTextForEveryPhrasing) {
+  const Tokenizer& tokenizer = GrammarTokenizer();
+  WorldState all;
+  all.num_blocks = kNumColors;
+  for (int c = 0; c < kNumColors; ++c) all.colors[c] = static_cast<Color>(c);
+  std::vector<int32_t> ids(tokenizer.max_length());
+  int checked = 0;
+  for (const Goal& goal : Oracle(EnvConfig{}).Candidates(all)) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {  // held-out phrasings too
+      const std::string text = Realize(goal, phrasing);
+      const int length = tokenizer.EncodePadded(text, ids.data());
+      ASSERT_EQ(tokenizer.Decode(ids.data(), length), NormalizeText(text)) << text;
+      EXPECT_EQ(tokenizer.CountUnknown(text), 0) << text;
+      ++checked;
+    }
+  }
+  EXPECT_EQ(checked, 145 * 72);
+}
+
+TEST(Tokenizer, PaddedEncodingHasBosEosAndPadding) {
+  const Tokenizer& tokenizer = GrammarTokenizer();
+  std::vector<int32_t> ids(tokenizer.max_length(), -7);
+  const int length = tokenizer.EncodePadded("Push the red block near the blue block.", ids.data());
+  ASSERT_GE(length, 3);
+  EXPECT_EQ(ids[0], kBosId);
+  EXPECT_EQ(ids[length - 1], kEosId);
+  for (int i = length; i < tokenizer.max_length(); ++i) EXPECT_EQ(ids[i], kPadId);
+  // Every grammar word is one piece at the default vocabulary size.
+  EXPECT_EQ(length, 8 + 2);
+  // Decoding stops at EOS, whatever follows.
+  ids[length] = ids[1];
+  EXPECT_EQ(tokenizer.Decode(ids.data(), tokenizer.max_length()), "push the red block near the blue block");
+}
+
+TEST(Tokenizer, TooLongTextIsAnError) {
+  const Tokenizer& tokenizer = GrammarTokenizer();
+  std::vector<int32_t> ids(tokenizer.max_length());
+  std::string text;
+  for (int i = 0; i < 30; ++i) text += "push ";
+  EXPECT_THROW(tokenizer.EncodePadded(text, ids.data()), TokenizerError);
+}
+
+TEST(Tokenizer, UnknownPiecesAreCounted) {
+  // No grammar word has a 'z' or a 'q'.
+  EXPECT_GE(GrammarTokenizer().CountUnknown("push the zebra block"), 1);
+  EXPECT_GE(GrammarTokenizer().CountUnknown("quiz"), 2);
+}
+
+TEST(Tokenizer, BytesRoundTripAndTrainingIsDeterministic) {
+  const Tokenizer& tokenizer = GrammarTokenizer();
+  const Tokenizer loaded = Tokenizer::FromBytes(tokenizer.bytes(), tokenizer.max_length());
+  EXPECT_EQ(loaded.Ids("slide the green cube behind the yellow box"),
+            tokenizer.Ids("slide the green cube behind the yellow box"));
+  EXPECT_EQ(Tokenizer::Train(GrammarCorpus(), TokenizerConfig{}).bytes(), tokenizer.bytes());
+  const std::string path = testing::TempDir() + "/tokenizer_test.model";
+  tokenizer.Save(path);
+  EXPECT_EQ(Tokenizer::Load(path, 24).bytes(), tokenizer.bytes());
+}
+
+TEST(Tokenizer, CorruptModelsAreRejected) {
+  EXPECT_THROW(Tokenizer::FromBytes("not a model", 24), TokenizerError);
+  const std::string& bytes = GrammarTokenizer().bytes();
+  EXPECT_THROW(Tokenizer::FromBytes(bytes.substr(0, bytes.size() / 2), 24), TokenizerError);
+  EXPECT_THROW(Tokenizer::Load(testing::TempDir() + "/missing.model", 24), TokenizerError);
+}
+
+TEST(TokenizerConfig, BadValuesAreNamed) {
+  try {
+    TokenizerConfigFromJson(nlohmann::json::parse(R"({"model_type": "bytes"})"));
+    FAIL();
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("tokenizer.model_type"), std::string::npos);
+  }
+  EXPECT_THROW(TokenizerConfigFromJson(nlohmann::json::parse(R"({"vocab": 3})")), ConfigError);
+  EXPECT_EQ(TokenizerConfigFromJson(nlohmann::json::parse(R"({"vocab_size": 200})")).vocab_size, 200);
+}
+
+}  // namespace
+}  // namespace higher
