@@ -21,12 +21,15 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
+find_package(Torch REQUIRED)  # imported at the top so every directory sees its targets
 
 # Modules, each using only those before it.
 add_subdirectory(envs)
 add_subdirectory(tokenizer)
 add_subdirectory(data)
+add_subdirectory(agent)
 add_subdirectory(cli)
+add_subdirectory(bench)
 
 option(HIGHER_BUILD_TESTS "Build the GoogleTest suite" ON)
 if(HIGHER_BUILD_TESTS)

@@ -11,6 +11,7 @@ add_library(envs
   text_util.cc
   file_util.cc
   expert.cc
+  bit_flip.cc
 )
 target_include_directories(envs PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(envs

@@ -146,6 +146,28 @@ std::string GoalKey(const Goal& goal) {
   return key;
 }
 
+int GoalIndex(const Goal& goal) {
+  const int s = static_cast<int>(goal.subject);
+  const int r = static_cast<int>(goal.reference);
+  switch (goal.kind) {
+    case GoalKind::kRelation: return (s * kNumColors + r) * kNumRelations + static_cast<int>(goal.relation);
+    case GoalKind::kRegion: return 100 + s * kNumRegions + static_cast<int>(goal.region);
+    case GoalKind::kNear: return 145 + s * kNumColors + r;
+  }
+  return -1;
+}
+
+Goal GoalFromIndex(int index) {
+  if (index < 100) {
+    return Goal::MakeRelation(static_cast<Color>(index / 20), static_cast<Relation>(index % 4),
+                              static_cast<Color>(index / 4 % 5));
+  }
+  if (index < 145) {
+    return Goal::MakeRegion(static_cast<Color>((index - 100) / 9), static_cast<Region>((index - 100) % 9));
+  }
+  return Goal::MakeNear(static_cast<Color>((index - 145) / 5), static_cast<Color>((index - 145) % 5));
+}
+
 // Held out: combinations whose index sum below is 0 mod 5. With 5 colours this picks exactly
 // 16 of 80 relation goals, 9 of 45 region goals and 4 of 20 near goals (20% each), and leaves
 // every colour, relation and region in training many times over (tests/envs/goal_test.cc).

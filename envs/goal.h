@@ -74,6 +74,12 @@ struct Goal {
 // A compact, stable key: "relation:red:left_of:blue", "region:red:centre", "near:red:blue".
 std::string GoalKey(const Goal& goal);
 
+// A dense index over every goal the palette allows (some indices, e.g. a block relative to
+// itself, name no goal): for tables of precomputed instruction tokens.
+constexpr int kNumGoalIndices = 100 + 45 + 25;
+int GoalIndex(const Goal& goal);
+Goal GoalFromIndex(int index);
+
 // Fixed goal split. About 20% of each kind's colour combinations are held out for
 // evaluation (the rule is in goal.cc and docs/language.md); every word still occurs in training.
 enum class GoalSplit { kTrain, kHeldout };

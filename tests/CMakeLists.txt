@@ -1,13 +1,15 @@
 # GoogleTest suites, mirroring the module folders.
 include(GoogleTest)
 
+# higher_test(name LIBRARIES lib... SOURCES file...)
 function(higher_test name)
-  add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE envs tokenizer data GTest::gtest_main)
+  cmake_parse_arguments(TEST "" "" "LIBRARIES;SOURCES" ${ARGN})
+  add_executable(${name} ${TEST_SOURCES})
+  target_link_libraries(${name} PRIVATE ${TEST_LIBRARIES} GTest::gtest_main)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-higher_test(envs_test
+higher_test(envs_test LIBRARIES envs SOURCES
   envs/block_world_test.cc
   envs/config_test.cc
   envs/expert_test.cc
@@ -20,11 +22,13 @@ higher_test(envs_test
   envs/vec_env_test.cc
 )
 
-higher_test(tokenizer_test tokenizer/tokenizer_test.cc)
-higher_test(data_test data/records_test.cc data/dataset_tools_test.cc)
+higher_test(tokenizer_test LIBRARIES tokenizer SOURCES tokenizer/tokenizer_test.cc)
+higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_tools_test.cc)
+higher_test(agent_test LIBRARIES agent_relabel SOURCES agent/replay_test.cc agent/relabel_test.cc)
+higher_test(learner_test LIBRARIES agent_torch SOURCES agent/learner_test.cc)
 
 # The executable, driven as a user would.
-higher_test(cli_test cli/cli_test.cc)
+higher_test(cli_test SOURCES cli/cli_test.cc)
 target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>"
                                             HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test higher)

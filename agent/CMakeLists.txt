@@ -1,0 +1,19 @@
+# The learning core, in three libraries so that no executable needs both torch and
+# SentencePiece before that pairing is solved (both bring protobuf: libtorch the shared
+# libprotobuf, libsentencepiece its own bundled copy, and whichever loads second is broken by
+# the other's symbols; see docs/agent.md).
+#   agent_core:    config and the replay buffer with hindsight (plain C++)
+#   agent_torch:   the Q-network and learner; torch stays in these two files, behind a
+#                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)
+#   agent_relabel: the oracle relabel source and its instruction token tables (SentencePiece)
+add_library(agent_core STATIC config.cc replay.cc)
+target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
+
+add_library(agent_torch STATIC q_network.cc learner.cc)
+target_link_libraries(agent_torch PUBLIC agent_core ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})
+target_compile_options(agent_torch PRIVATE ${TORCH_CXX_FLAGS})
+target_precompile_headers(agent_torch PRIVATE <torch/torch.h>)
+
+add_library(agent_relabel STATIC relabel.cc)
+target_link_libraries(agent_relabel PUBLIC agent_core tokenizer)

@@ -1,0 +1,126 @@
+#include "agent/config.h"
+
+#include <cmath>
+
+#include "envs/json_fields.h"
+
+namespace higher {
+
+AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& where) {
+  AgentConfig c;
+  JsonFields f(json, where);
+  f.Read("embedding_dim", &c.embedding_dim);
+  f.Read("gru_hidden", &c.gru_hidden);
+  f.Read("flat_encoder", &c.flat_encoder);
+  f.Read("hidden", &c.hidden);
+  f.Read("dueling", &c.dueling);
+  f.Read("learning_rate", &c.learning_rate);
+  f.Read("gamma", &c.gamma);
+  f.Read("batch_size", &c.batch_size);
+  f.Read("grad_clip", &c.grad_clip);
+  f.Read("huber_delta", &c.huber_delta);
+  std::string target = c.target_update == TargetUpdate::kHard ? "hard" : "polyak";
+  f.Read("target_update", &target);
+  Require(target == "hard" || target == "polyak", f.Name("target_update"),
+          "expected \"polyak\" or \"hard\", got \"" + target + "\"");
+  c.target_update = target == "hard" ? TargetUpdate::kHard : TargetUpdate::kPolyak;
+  f.Read("tau", &c.tau);
+  f.Read("target_every", &c.target_every);
+  f.Read("double_dqn", &c.double_dqn);
+  f.Read("clip_target", &c.clip_target);
+  f.Read("success_reward", &c.success_reward);
+  f.Read("step_reward", &c.step_reward);
+  f.Read("n_step", &c.n_step);
+  f.Read("epsilon_start", &c.epsilon_start);
+  f.Read("epsilon_end", &c.epsilon_end);
+  f.Read("epsilon_steps", &c.epsilon_steps);
+  f.Read("replay_capacity", &c.replay_capacity);
+  std::string strategy = c.strategy == GoalStrategy::kFinal     ? "final"
+                         : c.strategy == GoalStrategy::kEpisode ? "episode"
+                                                                : "future";
+  f.Read("strategy", &strategy);
+  Require(strategy == "final" || strategy == "future" || strategy == "episode", f.Name("strategy"),
+          "expected \"final\", \"future\" or \"episode\", got \"" + strategy + "\"");
+  c.strategy = strategy == "final"     ? GoalStrategy::kFinal
+               : strategy == "episode" ? GoalStrategy::kEpisode
+                                       : GoalStrategy::kFuture;
+  f.Read("relabel_k", &c.relabel_k);
+  f.Read("learning_starts", &c.learning_starts);
+  f.Read("updates_per_step", &c.updates_per_step);
+  f.Read("num_envs", &c.num_envs);
+  f.Read("env_threads", &c.env_threads);
+  f.Read("eval_every", &c.eval_every);
+  f.Read("eval_episodes", &c.eval_episodes);
+  f.RejectUnknownKeys();
+
+  // Ranges.
+  auto at_least = [&](int value, int low, const char* key) {
+    Require(value >= low, f.Name(key), "expected at least " + std::to_string(low) + ", got " + std::to_string(value));
+  };
+  at_least(c.embedding_dim, 1, "embedding_dim");
+  at_least(c.gru_hidden, 1, "gru_hidden");
+  at_least(c.hidden, 1, "hidden");
+  at_least(c.batch_size, 1, "batch_size");
+  at_least(c.target_every, 1, "target_every");
+  at_least(c.n_step, 1, "n_step");
+  at_least(c.epsilon_steps, 1, "epsilon_steps");
+  at_least(c.replay_capacity, 100, "replay_capacity");
+  at_least(c.relabel_k, 0, "relabel_k");
+  at_least(c.learning_starts, 1, "learning_starts");
+  at_least(c.num_envs, 1, "num_envs");
+  at_least(c.env_threads, 0, "env_threads");
+  at_least(c.eval_every, 1, "eval_every");
+  at_least(c.eval_episodes, 1, "eval_episodes");
+  auto in_range = [&](double value, double low, double high, const char* key) {
+    Require(std::isfinite(value) && value >= low && value <= high, f.Name(key),
+            "expected a number from " + std::to_string(low) + " to " + std::to_string(high));
+  };
+  in_range(c.learning_rate, 1e-8, 1.0, "learning_rate");
+  in_range(c.gamma, 0.0, 0.999, "gamma");
+  in_range(c.grad_clip, 1e-6, 1e6, "grad_clip");
+  in_range(c.huber_delta, 1e-6, 1e6, "huber_delta");
+  in_range(c.tau, 1e-6, 1.0, "tau");
+  in_range(c.epsilon_start, 0.0, 1.0, "epsilon_start");
+  in_range(c.epsilon_end, 0.0, 1.0, "epsilon_end");
+  in_range(c.updates_per_step, 0.0, 64.0, "updates_per_step");
+  return c;
+}
+
+nlohmann::json AgentConfigToJson(const AgentConfig& c) {
+  return {
+      {"embedding_dim", c.embedding_dim},
+      {"gru_hidden", c.gru_hidden},
+      {"flat_encoder", c.flat_encoder},
+      {"hidden", c.hidden},
+      {"dueling", c.dueling},
+      {"learning_rate", c.learning_rate},
+      {"gamma", c.gamma},
+      {"batch_size", c.batch_size},
+      {"grad_clip", c.grad_clip},
+      {"huber_delta", c.huber_delta},
+      {"target_update", c.target_update == TargetUpdate::kHard ? "hard" : "polyak"},
+      {"tau", c.tau},
+      {"target_every", c.target_every},
+      {"double_dqn", c.double_dqn},
+      {"clip_target", c.clip_target},
+      {"success_reward", c.success_reward},
+      {"step_reward", c.step_reward},
+      {"n_step", c.n_step},
+      {"epsilon_start", c.epsilon_start},
+      {"epsilon_end", c.epsilon_end},
+      {"epsilon_steps", c.epsilon_steps},
+      {"replay_capacity", c.replay_capacity},
+      {"strategy", c.strategy == GoalStrategy::kFinal     ? "final"
+                   : c.strategy == GoalStrategy::kEpisode ? "episode"
+                                                          : "future"},
+      {"relabel_k", c.relabel_k},
+      {"learning_starts", c.learning_starts},
+      {"updates_per_step", c.updates_per_step},
+      {"num_envs", c.num_envs},
+      {"env_threads", c.env_threads},
+      {"eval_every", c.eval_every},
+      {"eval_episodes", c.eval_episodes},
+  };
+}
+
+}  // namespace higher

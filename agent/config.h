@@ -1,0 +1,56 @@
+// The agent's configuration: network, learner, exploration, replay with hindsight, collection.
+#pragma once
+
+#include <cstdint>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+namespace higher {
+
+enum class GoalStrategy { kFinal, kFuture, kEpisode };
+enum class TargetUpdate { kPolyak, kHard };
+
+struct AgentConfig {
+  // Network: instruction encoder (embedding + GRU) and state MLP, FiLM-conditioned, dueling head
+  int embedding_dim = 32;           // token embedding width
+  int gru_hidden = 64;              // instruction encoding width
+  bool flat_encoder = false;        // instead of the GRU: position-wise embeddings, concatenated,
+                                    // through one layer (for fixed-length token goals, e.g. bits)
+  int hidden = 128;                 // width of the two state layers
+  bool dueling = true;              // Q = V + A − mean(A)
+  // Learner: double DQN, Huber loss, Adam
+  double learning_rate = 5e-4;
+  double gamma = 0.5;               // discount; see ../shared/calibration.md (0.5 learnt fastest)
+  int batch_size = 128;
+  double grad_clip = 10.0;          // global gradient-norm clip
+  double huber_delta = 1.0;
+  TargetUpdate target_update = TargetUpdate::kPolyak;
+  double tau = 0.005;               // Polyak rate per update
+  int target_every = 500;           // hard copy period, in updates
+  bool double_dqn = true;
+  bool clip_target = true;          // clip bootstrapped targets to the returns rewards allow: keeps Q bounded
+  double success_reward = 1.0;      // reward on reaching the goal (relabelled transitions) ...
+  double step_reward = 0.0;         // ... and on every other step
+  int n_step = 1;                   // n-step returns (1: one-step TD)
+  // Exploration: epsilon decays linearly per env step
+  double epsilon_start = 1.0;
+  double epsilon_end = 0.05;
+  int epsilon_steps = 50000;
+  // Replay with hindsight, relabelled at sample time
+  int replay_capacity = 500000;     // stored states (an episode of T steps uses T + 1)
+  GoalStrategy strategy = GoalStrategy::kFuture;
+  int relabel_k = 4;                // relabels per real transition: a share k/(k+1) of each batch
+  int learning_starts = 2000;       // transitions stored before the first update
+  double updates_per_step = 0.5;    // gradient updates per environment step
+  // Collection and evaluation
+  int num_envs = 8;                 // environments stepped together
+  int env_threads = 1;              // their worker threads (they step while the learner updates)
+  int eval_every = 20000;           // env steps between evaluations (and checkpoints)
+  int eval_episodes = 300;          // per evaluation split
+};
+
+AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& where = "agent");
+nlohmann::json AgentConfigToJson(const AgentConfig& config);
+
+}  // namespace higher

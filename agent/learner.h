@@ -1,0 +1,55 @@
+// The double-DQN learner: online and target Q-networks, Adam, target updates. The header has
+// no torch in it (torch stays in learner.cc and q_network.cc), so the training loop, the CLI
+// and most tests compile fast.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "agent/batch.h"
+#include "agent/config.h"
+
+namespace higher {
+
+struct UpdateStats {
+  float loss = 0;
+  float mean_q = 0;     // mean Q(s, a) of the batch
+  bool finite = true;   // false: the update was skipped (non-finite loss or Q)
+};
+
+class Learner {
+ public:
+  Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
+          int token_length, uint64_t seed);
+  ~Learner();
+  Learner(const Learner&) = delete;
+  Learner& operator=(const Learner&) = delete;
+
+  // Q-values [n x num_actions] of the online network.
+  void QValues(const float* observations, const int32_t* tokens, const int32_t* lengths, int n,
+               int token_length, float* q) const;
+  // Greedy actions (argmax Q) for n rows.
+  void GreedyActions(const float* observations, const int32_t* tokens, const int32_t* lengths,
+                     int n, int token_length, int* actions) const;
+
+  UpdateStats Update(const Batch& batch);
+  int64_t updates() const;
+
+  // Networks, optimizer and update count as bytes (a torch archive), and back.
+  std::string Serialize() const;
+  void Deserialize(const std::string& bytes);  // throws std::runtime_error on bad bytes
+
+  int num_actions() const;
+  int observation_size() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+// One torch thread (and one OpenBLAS thread): for these small networks more threads ran
+// 4x slower on a 2-core machine, and the other core steps the environments.
+void UseOneComputeThread();
+
+}  // namespace higher

@@ -1,0 +1,62 @@
+#include "agent/relabel.h"
+
+#include "envs/language.h"
+
+namespace higher {
+
+InstructionTable::InstructionTable(const Tokenizer& tokenizer, PhrasingSplit split)
+    : token_length_(tokenizer.max_length()) {
+  // The same number of phrasings per goal kind; size the table for the largest.
+  per_goal_ = 0;
+  for (int kind = 0; kind < kNumGoalKinds; ++kind) {
+    int n = 0;
+    for (const Phrasing& phrasing : AllPhrasings(static_cast<GoalKind>(kind))) n += SplitOf(phrasing) == split;
+    per_goal_ = std::max(per_goal_, n);
+  }
+  ids_.assign(static_cast<size_t>(kNumGoalIndices) * per_goal_ * token_length_, 0);
+  counts_.assign(static_cast<size_t>(kNumGoalIndices) * per_goal_, 0);
+  for (int index = 0; index < kNumGoalIndices; ++index) {
+    const Goal goal = GoalFromIndex(index);
+    if (goal.kind != GoalKind::kRegion && goal.subject == goal.reference) continue;  // no such goal
+    int p = 0;
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+      if (SplitOf(phrasing) != split) continue;
+      const size_t row = static_cast<size_t>(index) * per_goal_ + p;
+      counts_[row] = tokenizer.EncodePadded(Realize(goal, phrasing), ids_.data() + row * token_length_);
+      ++p;
+    }
+    count_[index] = p;
+  }
+}
+
+const int32_t* InstructionTable::Tokens(const Goal& goal, int p, int* count) const {
+  const size_t row = static_cast<size_t>(GoalIndex(goal)) * per_goal_ + p;
+  *count = counts_[row];
+  return ids_.data() + row * token_length_;
+}
+
+OracleRelabel::OracleRelabel(const EnvConfig& config, const InstructionTable& table)
+    : oracle_(config), num_blocks_(config.num_blocks), table_(table) {}
+
+bool OracleRelabel::Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
+                           HindsightGoal* goal) {
+  WorldState from, to;
+  DecodeObservation(episode.state(from_state), num_blocks_, &from);
+  DecodeObservation(episode.state(goal_state), num_blocks_, &to);
+  const std::vector<Goal> achieved = oracle_.Achieved(from, to);
+  if (achieved.empty()) return false;
+  const Goal& chosen = achieved[std::uniform_int_distribution<size_t>(0, achieved.size() - 1)(rng)];
+  const int phrasing = std::uniform_int_distribution<int>(0, table_.phrasings(chosen) - 1)(rng);
+  goal->tokens = table_.Tokens(chosen, phrasing, &goal->token_count);
+  goal->goal_state = goal_state;
+  goal->label = GoalIndex(chosen);
+  return true;
+}
+
+bool OracleRelabel::Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) {
+  WorldState world;
+  DecodeObservation(episode.state(state), num_blocks_, &world);
+  return oracle_.Satisfied(GoalFromIndex(static_cast<int>(goal.label)), world);
+}
+
+}  // namespace higher

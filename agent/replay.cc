@@ -1,0 +1,255 @@
+#include "agent/replay.h"
+
+#include <cstring>
+#include <stdexcept>
+
+namespace higher {
+namespace {
+
+constexpr char kReplayMagic[8] = {'H', 'R', 'E', 'P', 'L', 'A', 'Y', '1'};
+
+template <typename T>
+void Put(std::string* out, const T& value) {
+  out->append(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+template <typename T>
+void PutVector(std::string* out, const std::vector<T>& values) {
+  Put(out, static_cast<uint64_t>(values.size()));
+  out->append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+}
+
+// Reads back what Put wrote, refusing to run past the end.
+struct Reader {
+  const std::string& bytes;
+  size_t offset = 0;
+  template <typename T>
+  T Get() {
+    if (offset + sizeof(T) > bytes.size()) throw std::runtime_error("replay buffer bytes are truncated");
+    T value;
+    std::memcpy(&value, bytes.data() + offset, sizeof(T));
+    offset += sizeof(T);
+    return value;
+  }
+  template <typename T>
+  void GetVector(std::vector<T>* values, size_t expected) {
+    const uint64_t size = Get<uint64_t>();
+    if (size != expected || offset + size * sizeof(T) > bytes.size()) {
+      throw std::runtime_error("replay buffer bytes have the wrong shape");
+    }
+    values->resize(size);
+    std::memcpy(values->data(), bytes.data() + offset, size * sizeof(T));
+    offset += size * sizeof(T);
+  }
+};
+
+}  // namespace
+
+ReplayBuffer::ReplayBuffer(int capacity_states, int observation_size, int token_length)
+    : capacity_(capacity_states),
+      observation_size_(observation_size),
+      token_length_(token_length),
+      // Every episode takes at least two rows, so this many slots never run out.
+      max_episodes_(capacity_states / 2 + 1),
+      states_(static_cast<size_t>(capacity_states) * observation_size),
+      actions_(capacity_states),
+      rewards_(capacity_states),
+      row_episode_(capacity_states, -1),
+      slots_(max_episodes_),
+      tokens_(static_cast<size_t>(max_episodes_) * token_length) {
+  if (capacity_states < 2) throw std::invalid_argument("replay capacity must be at least 2 states");
+}
+
+const ReplayBuffer::EpisodeSlot* ReplayBuffer::Slot(int64_t id) const {
+  if (id < 0) return nullptr;
+  const EpisodeSlot& slot = slots_[id % max_episodes_];
+  return slot.id == id ? &slot : nullptr;
+}
+
+bool ReplayBuffer::Valid(int64_t id) const { return Slot(id) != nullptr; }
+
+int64_t ReplayBuffer::valid_episodes() const {
+  int64_t count = 0;
+  for (const EpisodeSlot& slot : slots_) count += slot.id >= 0 ? 1 : 0;
+  return count;
+}
+
+void ReplayBuffer::Invalidate(int64_t id) {
+  EpisodeSlot& slot = slots_[id % max_episodes_];
+  if (slot.id != id) return;
+  for (int row = slot.start_row; row <= slot.start_row + slot.length; ++row) row_episode_[row] = -1;
+  transitions_ -= slot.length;
+  slot.id = -1;
+}
+
+int64_t ReplayBuffer::Add(const float* states, int length, const int* actions, const float* rewards,
+                          bool terminated, const int32_t* tokens, int token_count) {
+  const int rows = length + 1;
+  if (length < 1 || rows > capacity_) {
+    throw std::invalid_argument("replay: an episode of " + std::to_string(length) +
+                                " steps does not fit a buffer of " + std::to_string(capacity_) + " states");
+  }
+  if (token_count < 1 || token_count > token_length_) {
+    throw std::invalid_argument("replay: instruction of " + std::to_string(token_count) + " ids, buffer holds " +
+                                std::to_string(token_length_));
+  }
+  // Wrap when the episode does not fit before the end; old episodes under the new rows go whole.
+  if (write_row_ + rows > capacity_) write_row_ = 0;
+  for (int row = write_row_; row < write_row_ + rows; ++row) {
+    if (row_episode_[row] >= 0) Invalidate(row_episode_[row]);
+  }
+  const int64_t id = next_id_++;
+  if (id >= max_episodes_) Invalidate(id - max_episodes_);  // the slot's previous tenant, if any
+
+  // Copy rows, actions, rewards and the instruction.
+  std::memcpy(states_.data() + static_cast<size_t>(write_row_) * observation_size_, states,
+              sizeof(float) * rows * observation_size_);
+  std::memcpy(actions_.data() + write_row_, actions, sizeof(int) * length);
+  std::memcpy(rewards_.data() + write_row_, rewards, sizeof(float) * length);
+  for (int row = write_row_; row < write_row_ + rows; ++row) row_episode_[row] = id;
+  EpisodeSlot& slot = slots_[id % max_episodes_];
+  slot = {id, write_row_, length, terminated, token_count};
+  int32_t* slot_tokens = tokens_.data() + static_cast<size_t>(id % max_episodes_) * token_length_;
+  std::fill(slot_tokens, slot_tokens + token_length_, 0);
+  std::memcpy(slot_tokens, tokens, sizeof(int32_t) * token_count);
+
+  write_row_ += rows;
+  filled_rows_ = std::max(filled_rows_, write_row_);
+  transitions_ += length;
+  return id;
+}
+
+EpisodeView ReplayBuffer::Episode(int64_t id) const {
+  const EpisodeSlot* slot = Slot(id);
+  if (slot == nullptr) throw std::out_of_range("replay: episode " + std::to_string(id) + " is not stored");
+  EpisodeView view;
+  view.id = id;
+  view.length = slot->length;
+  view.observation_size = observation_size_;
+  view.states = states_.data() + static_cast<size_t>(slot->start_row) * observation_size_;
+  view.actions = actions_.data() + slot->start_row;
+  view.rewards = rewards_.data() + slot->start_row;
+  view.terminated = slot->terminated;
+  view.tokens = tokens_.data() + static_cast<size_t>(id % max_episodes_) * token_length_;
+  view.token_count = slot->token_count;
+  return view;
+}
+
+void ReplayBuffer::FillRow(const EpisodeView& episode, int t, const HindsightGoal* goal, RelabelSource* source,
+                           const SampleOptions& options, Batch* batch, int row) const {
+  const size_t obs = static_cast<size_t>(observation_size_);
+  std::memcpy(batch->observations.data() + row * obs, episode.state(t), sizeof(float) * obs);
+  batch->actions[row] = episode.actions[t];
+
+  // n-step return under the goal: stop where it is satisfied (terminated) or the episode ends.
+  double total = 0, discount = 1;
+  int steps = 0;
+  for (int i = 0; i < options.n_step && t + i < episode.length; ++i) {
+    const int from = t + i;
+    bool terminated;
+    float reward;
+    if (goal != nullptr) {
+      terminated = source->Reached(episode, *goal, from + 1);
+      reward = terminated ? options.success_reward : options.step_reward;
+    } else {
+      terminated = episode.terminated && from + 1 == episode.length;
+      reward = episode.rewards[from];
+    }
+    total += discount * reward;
+    discount *= options.gamma;
+    steps = i + 1;
+    if (terminated) {
+      discount = 0;
+      break;
+    }
+  }
+  std::memcpy(batch->next_observations.data() + row * obs, episode.state(t + steps), sizeof(float) * obs);
+  batch->returns[row] = static_cast<float>(total);
+  batch->discounts[row] = static_cast<float>(discount);
+
+  const int32_t* tokens = goal != nullptr ? goal->tokens : episode.tokens;
+  const int count = goal != nullptr ? goal->token_count : episode.token_count;
+  std::copy_n(tokens, count, batch->tokens.data() + static_cast<size_t>(row) * token_length_);
+  batch->lengths[row] = count;
+}
+
+void ReplayBuffer::Sample(const SampleOptions& options, RelabelSource* source, std::mt19937_64& rng,
+                          Batch* batch) const {
+  if (transitions_ == 0) throw std::logic_error("replay: sampling from an empty buffer");
+  batch->Resize(options.batch_size, observation_size_, token_length_);
+  std::uniform_int_distribution<int> pick_row(0, filled_rows_ - 1);
+  std::uniform_real_distribution<double> unit(0, 1);
+  const double relabel_share = options.relabel_k / (options.relabel_k + 1.0);
+
+  for (int row = 0; row < options.batch_size; ++row) {
+    // A uniformly random stored transition: rows of final states and gaps are redrawn.
+    int64_t id;
+    int t;
+    for (;;) {
+      const int r = pick_row(rng);
+      id = row_episode_[r];
+      if (id < 0) continue;
+      t = r - Slot(id)->start_row;
+      if (t < Slot(id)->length) break;
+    }
+    const EpisodeView episode = Episode(id);
+
+    // Hindsight: a goal state by the strategy, and the source's goal for it.
+    HindsightGoal goal;
+    bool relabel = false;
+    if (source != nullptr && options.relabel_k > 0 && unit(rng) < relabel_share) {
+      int goal_state = episode.length;  // final
+      if (options.strategy == GoalStrategy::kFuture) {
+        goal_state = std::uniform_int_distribution<int>(t + 1, episode.length)(rng);
+      } else if (options.strategy == GoalStrategy::kEpisode) {
+        goal_state = std::uniform_int_distribution<int>(1, episode.length)(rng);
+      }
+      relabel = source->Choose(episode, t, goal_state, rng, &goal);
+    }
+    FillRow(episode, t, relabel ? &goal : nullptr, source, options, batch, row);
+    batch->relabelled += relabel ? 1 : 0;
+  }
+}
+
+std::string ReplayBuffer::Serialize() const {
+  std::string out(kReplayMagic, sizeof(kReplayMagic));
+  Put(&out, capacity_);
+  Put(&out, observation_size_);
+  Put(&out, token_length_);
+  Put(&out, write_row_);
+  Put(&out, filled_rows_);
+  Put(&out, next_id_);
+  Put(&out, transitions_);
+  PutVector(&out, states_);
+  PutVector(&out, actions_);
+  PutVector(&out, rewards_);
+  PutVector(&out, row_episode_);
+  PutVector(&out, slots_);
+  PutVector(&out, tokens_);
+  return out;
+}
+
+void ReplayBuffer::Deserialize(const std::string& bytes) {
+  if (bytes.size() < sizeof(kReplayMagic) || std::memcmp(bytes.data(), kReplayMagic, sizeof(kReplayMagic)) != 0) {
+    throw std::runtime_error("not replay buffer bytes (bad magic)");
+  }
+  Reader in{bytes, sizeof(kReplayMagic)};
+  const int capacity = in.Get<int>(), observation_size = in.Get<int>(), token_length = in.Get<int>();
+  if (capacity != capacity_ || observation_size != observation_size_ || token_length != token_length_) {
+    throw std::runtime_error("replay buffer was saved with capacity " + std::to_string(capacity) +
+                             ", observation size " + std::to_string(observation_size) + ", token length " +
+                             std::to_string(token_length) + "; this run has " + std::to_string(capacity_) + ", " +
+                             std::to_string(observation_size_) + ", " + std::to_string(token_length_));
+  }
+  write_row_ = in.Get<int>();
+  filled_rows_ = in.Get<int>();
+  next_id_ = in.Get<int64_t>();
+  transitions_ = in.Get<int64_t>();
+  in.GetVector(&states_, states_.size());
+  in.GetVector(&actions_, actions_.size());
+  in.GetVector(&rewards_, rewards_.size());
+  in.GetVector(&row_episode_, row_episode_.size());
+  in.GetVector(&slots_, slots_.size());
+  in.GetVector(&tokens_, tokens_.size());
+}
+
+}  // namespace higher

@@ -1,0 +1,3 @@
+# Benchmarks: commands that print JSON (learning quality and speed live here, not in tests).
+add_executable(bench_her_bit_flip her_bit_flip.cc)
+target_link_libraries(bench_her_bit_flip PRIVATE agent_torch CLI11::CLI11)

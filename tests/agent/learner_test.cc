@@ -1,0 +1,110 @@
+#include "agent/learner.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+namespace higher {
+namespace {
+
+constexpr int kObs = 5, kActions = 4, kVocab = 8, kTokens = 6;
+
+Batch FixedBatch(int rows, float reward) {
+  Batch batch;
+  batch.Resize(rows, kObs, kTokens);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<float> unit(-1, 1);
+  for (float& x : batch.observations) x = unit(rng);
+  for (float& x : batch.next_observations) x = unit(rng);
+  for (int i = 0; i < rows; ++i) {
+    batch.tokens[i * kTokens] = 2;
+    batch.tokens[i * kTokens + 1] = 4 + i % 3;
+    batch.tokens[i * kTokens + 2] = 3;
+    batch.lengths[i] = 3;
+    batch.actions[i] = i % kActions;
+    batch.returns[i] = reward;
+    batch.discounts[i] = 0.5f;
+  }
+  return batch;
+}
+
+std::vector<float> Q(const Learner& learner, const Batch& batch) {
+  std::vector<float> q(batch.size * kActions);
+  learner.QValues(batch.observations.data(), batch.tokens.data(), batch.lengths.data(), batch.size, kTokens, q.data());
+  return q;
+}
+
+TEST(Learner, CheckpointRoundTripGivesIdenticalQValues) {
+  UseOneComputeThread();
+  AgentConfig config;
+  config.gamma = 0.5;
+  Learner learner(config, kObs, kActions, kVocab, kTokens, 1);
+  const Batch batch = FixedBatch(16, 1.0f);
+  for (int i = 0; i < 5; ++i) learner.Update(batch);
+  const std::string bytes = learner.Serialize();
+
+  Learner restored(config, kObs, kActions, kVocab, kTokens, 99);  // other initial weights
+  EXPECT_NE(Q(restored, batch), Q(learner, batch));
+  restored.Deserialize(bytes);
+  EXPECT_EQ(Q(restored, batch), Q(learner, batch));
+  EXPECT_EQ(restored.updates(), 5);
+  // The optimizer state came along: the next update matches too.
+  learner.Update(batch);
+  restored.Update(batch);
+  EXPECT_EQ(Q(restored, batch), Q(learner, batch));
+
+  EXPECT_THROW(restored.Deserialize(bytes.substr(0, bytes.size() / 2)), std::runtime_error);
+  Learner wider(config, kObs + 1, kActions, kVocab, kTokens, 1);
+  EXPECT_THROW(wider.Deserialize(bytes), std::runtime_error);
+}
+
+TEST(Learner, UpdatesFitTheTargetsAndClipKeepsQBounded) {
+  AgentConfig config;
+  config.gamma = 0.9;
+  config.learning_rate = 1e-2;
+  Learner learner(config, kObs, kActions, kVocab, kTokens, 2);
+  Batch batch = FixedBatch(32, 1.0f);
+  // Every transition bootstraps from itself with reward 1: unclipped, Q would grow towards 10.
+  batch.next_observations = batch.observations;
+  batch.discounts.assign(batch.size, 0.9f);
+  float first_loss = 0, mean_q = 0;
+  for (int i = 0; i < 400; ++i) {
+    const UpdateStats stats = learner.Update(batch);
+    if (i == 0) first_loss = stats.loss;
+    mean_q = stats.mean_q;
+    ASSERT_TRUE(stats.finite);
+  }
+  EXPECT_LE(mean_q, 1.0f / (1 - 0.9f) + 0.5f);
+  EXPECT_GT(mean_q, 1.0f);
+  EXPECT_GT(first_loss, 0.0f);
+}
+
+TEST(Learner, NonFiniteBatchesAreSkipped) {
+  AgentConfig config;
+  Learner learner(config, kObs, kActions, kVocab, kTokens, 3);
+  Batch batch = FixedBatch(8, 1.0f);
+  const std::vector<float> before = Q(learner, batch);
+  Batch poisoned = batch;
+  poisoned.returns[0] = std::nanf("");
+  const UpdateStats stats = learner.Update(poisoned);
+  EXPECT_FALSE(stats.finite);
+  EXPECT_EQ(learner.updates(), 0);
+  EXPECT_EQ(Q(learner, batch), before);
+}
+
+TEST(Learner, GreedyActionsAreTheArgmax) {
+  AgentConfig config;
+  Learner learner(config, kObs, kActions, kVocab, kTokens, 4);
+  const Batch batch = FixedBatch(10, 0.0f);
+  const std::vector<float> q = Q(learner, batch);
+  std::vector<int> actions(batch.size);
+  learner.GreedyActions(batch.observations.data(), batch.tokens.data(), batch.lengths.data(), batch.size, kTokens,
+                        actions.data());
+  for (int i = 0; i < batch.size; ++i) {
+    for (int a = 0; a < kActions; ++a) EXPECT_GE(q[i * kActions + actions[i]], q[i * kActions + a]);
+  }
+}
+
+}  // namespace
+}  // namespace higher

@@ -1,0 +1,82 @@
+#include "agent/relabel.h"
+
+#include <gtest/gtest.h>
+
+#include "envs/block_world.h"
+#include "envs/language.h"
+
+namespace higher {
+namespace {
+
+SampleOptions Options(GoalStrategy strategy, int k) {
+  SampleOptions options;
+  options.batch_size = 256;
+  options.strategy = strategy;
+  options.relabel_k = k;
+  options.gamma = 0.5;
+  return options;
+}
+
+TEST(InstructionTable, HoldsEveryTrainingPhrasingOfEveryGoal) {
+  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
+  const Goal goal = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
+  ASSERT_EQ(table.phrasings(goal), 36);
+  for (int p = 0; p < table.phrasings(goal); ++p) {
+    int count = 0;
+    const int32_t* ids = table.Tokens(goal, p, &count);
+    const ParseResult parsed = Parse(tokenizer.Decode(ids, count));
+    ASSERT_TRUE(parsed.ok);
+    EXPECT_EQ(parsed.goal, goal);
+  }
+}
+
+TEST(OracleRelabel, RewardsAreTheOraclesVerdictOnTheNextState) {
+  // Random block-world episodes, relabelled by the oracle.
+  const EnvConfig config;
+  auto model = std::make_shared<const WorldModel>(config);
+  BlockWorld world(model);
+  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
+  OracleRelabel source(config, table);
+  ReplayBuffer replay(2000, world.observation_size(), tokenizer.max_length());
+  std::mt19937_64 rng(8);
+  for (int episode = 0; episode < 20; ++episode) {
+    std::vector<float> states(world.observation_size());
+    world.Reset(episode, states.data());
+    std::vector<int> actions;
+    std::vector<float> rewards;
+    StepResult result;
+    do {
+      actions.push_back(static_cast<int>(rng() % world.num_actions()));
+      states.resize(states.size() + world.observation_size());
+      world.Step(actions.back(), states.data() + states.size() - world.observation_size(), &result);
+      rewards.push_back(result.reward);
+    } while (!result.terminated && !result.truncated);
+    std::vector<int32_t> tokens(tokenizer.max_length());
+    const int count = tokenizer.EncodePadded(Describe(world.goal()), tokens.data());
+    replay.Add(states.data(), static_cast<int>(actions.size()), actions.data(), rewards.data(), result.terminated,
+               tokens.data(), count);
+  }
+  Batch batch;
+  replay.Sample(Options(GoalStrategy::kFuture, 1000000), &source, rng, &batch);
+  const Oracle oracle(config);
+  int relabelled = 0, rewarded = 0;
+  for (int row = 0; row < batch.size; ++row) {
+    const std::string text = tokenizer.Decode(batch.tokens.data() + row * batch.token_length, batch.lengths[row]);
+    const ParseResult parsed = Parse(text);
+    ASSERT_TRUE(parsed.ok) << text;
+    WorldState before, after;
+    DecodeObservation(batch.observations.data() + row * batch.observation_size, 3, &before);
+    DecodeObservation(batch.next_observations.data() + row * batch.observation_size, 3, &after);
+    EXPECT_EQ(batch.returns[row] > 0, oracle.Satisfied(parsed.goal, after)) << text;
+    EXPECT_FALSE(oracle.Satisfied(parsed.goal, before)) << text;  // achieved since the transition began
+    relabelled += 1;
+    rewarded += batch.returns[row] > 0;
+  }
+  EXPECT_GT(relabelled, 100);
+  EXPECT_GT(rewarded, 10);
+}
+
+}  // namespace
+}  // namespace higher
