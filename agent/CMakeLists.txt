@@ -1,7 +1,4 @@
-# The learning core, in three libraries so that no executable needs both torch and
-# SentencePiece before that pairing is solved (both bring protobuf: libtorch the shared
-# libprotobuf, libsentencepiece its own bundled copy, and whichever loads second is broken by
-# the other's symbols; see docs/agent.md).
+# The learning core, in three libraries so that each program links only what it uses:
 #   agent_core:    config and the replay buffer with hindsight (plain C++)
 #   agent_torch:   the Q-network and learner; torch stays in these two files, behind a
 #                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)

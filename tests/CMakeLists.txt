@@ -24,8 +24,9 @@ higher_test(envs_test LIBRARIES envs SOURCES
 
 higher_test(tokenizer_test LIBRARIES tokenizer SOURCES tokenizer/tokenizer_test.cc)
 higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_tools_test.cc)
-higher_test(agent_test LIBRARIES agent_relabel SOURCES agent/replay_test.cc agent/relabel_test.cc)
-higher_test(learner_test LIBRARIES agent_torch SOURCES agent/learner_test.cc)
+# torch and SentencePiece in one process: the test binary itself checks they coexist.
+higher_test(agent_test LIBRARIES agent_relabel agent_torch
+            SOURCES agent/replay_test.cc agent/relabel_test.cc agent/learner_test.cc)
 
 # The executable, driven as a user would.
 higher_test(cli_test SOURCES cli/cli_test.cc)

@@ -1,34 +1,102 @@
 #include "tokenizer/tokenizer.h"
 
-#include <sentencepiece_processor.h>
-#include <sentencepiece_trainer.h>
+#include <dlfcn.h>
+#include <unistd.h>
 
 #include <fstream>
+#include <mutex>
 #include <set>
 #include <sstream>
+#include <type_traits>
 #include <unordered_map>
+#include <utility>
 
 #include "envs/file_util.h"
 #include "envs/json_fields.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
+#include "tokenizer/spm_bridge.h"
 
 namespace higher {
 namespace {
 
-// Feeds the trainer from memory.
-class VectorIterator : public sentencepiece::SentenceIterator {
- public:
-  explicit VectorIterator(const std::vector<std::string>& sentences) : sentences_(sentences) {}
-  bool done() const override { return index_ >= sentences_.size(); }
-  void Next() override { ++index_; }
-  const std::string& value() const override { return sentences_[index_]; }
-  sentencepiece::util::Status status() const override { return {}; }
-
- private:
-  const std::vector<std::string>& sentences_;
-  size_t index_ = 0;
+// The bridge's functions, resolved once from libhigher_spm.so (see spm_bridge.h for why it is
+// loaded apart).
+struct Bridge {
+  decltype(&hspm_train) train;
+  decltype(&hspm_load) load;
+  decltype(&hspm_free) free;
+  decltype(&hspm_free_buffer) free_buffer;
+  decltype(&hspm_piece_size) piece_size;
+  decltype(&hspm_pad_id) pad_id;
+  decltype(&hspm_unk_id) unk_id;
+  decltype(&hspm_bos_id) bos_id;
+  decltype(&hspm_eos_id) eos_id;
+  decltype(&hspm_is_unknown) is_unknown;
+  decltype(&hspm_id_to_piece) id_to_piece;
+  decltype(&hspm_encode) encode;
+  decltype(&hspm_decode) decode;
 };
+
+// Where the bridge may be: $HIGHER_SPM_LIBRARY, beside the executable, the build folder.
+std::vector<std::string> BridgePaths() {
+  std::vector<std::string> paths;
+  if (const char* path = std::getenv("HIGHER_SPM_LIBRARY")) paths.push_back(path);
+  char executable[4096];
+  const ssize_t n = readlink("/proc/self/exe", executable, sizeof(executable) - 1);
+  if (n > 0) {
+    std::string folder(executable, n);
+    folder = folder.substr(0, folder.rfind('/'));
+    paths.push_back(folder + "/libhigher_spm.so");
+  }
+  paths.push_back(HIGHER_SPM_BUILD_PATH);
+  return paths;
+}
+
+const Bridge& LoadBridge() {
+  static Bridge bridge;
+  static std::string failure;
+  static std::once_flag once;
+  std::call_once(once, [] {
+    void* library = nullptr;
+    std::string tried;
+    for (const std::string& path : BridgePaths()) {
+      library = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL | RTLD_DEEPBIND);
+      if (library != nullptr) break;
+      tried += "\n  " + path + ": " + dlerror();
+    }
+    if (library == nullptr) {
+      failure = "tokenizer: cannot load libhigher_spm.so (set HIGHER_SPM_LIBRARY); tried:" + tried;
+      return;
+    }
+    auto resolve = [&](auto* function, const char* name) {
+      *function = reinterpret_cast<std::remove_pointer_t<decltype(function)>>(dlsym(library, name));
+      if (*function == nullptr && failure.empty()) failure = std::string("tokenizer: libhigher_spm.so lacks ") + name;
+    };
+    resolve(&bridge.train, "hspm_train");
+    resolve(&bridge.load, "hspm_load");
+    resolve(&bridge.free, "hspm_free");
+    resolve(&bridge.free_buffer, "hspm_free_buffer");
+    resolve(&bridge.piece_size, "hspm_piece_size");
+    resolve(&bridge.pad_id, "hspm_pad_id");
+    resolve(&bridge.unk_id, "hspm_unk_id");
+    resolve(&bridge.bos_id, "hspm_bos_id");
+    resolve(&bridge.eos_id, "hspm_eos_id");
+    resolve(&bridge.is_unknown, "hspm_is_unknown");
+    resolve(&bridge.id_to_piece, "hspm_id_to_piece");
+    resolve(&bridge.encode, "hspm_encode");
+    resolve(&bridge.decode, "hspm_decode");
+  });
+  if (!failure.empty()) throw TokenizerError(failure);
+  return bridge;
+}
+
+// Takes a bridge error message.
+std::string TakeError(char* error) {
+  std::string message = error != nullptr ? error : "unknown error";
+  LoadBridge().free_buffer(error);
+  return message;
+}
 
 }  // namespace
 
@@ -55,23 +123,38 @@ nlohmann::json TokenizerConfigToJson(const TokenizerConfig& config) {
           {"max_length", config.max_length}};
 }
 
-Tokenizer::Tokenizer(std::string bytes, int max_length)
-    : bytes_(std::move(bytes)),
-      max_length_(max_length),
-      processor_(std::make_unique<sentencepiece::SentencePieceProcessor>()) {
+Tokenizer::Tokenizer(std::string bytes, int max_length) : bytes_(std::move(bytes)), max_length_(max_length) {
   if (max_length_ < 3) throw TokenizerError("tokenizer: max_length must be at least 3");
-  const auto status = processor_->LoadFromSerializedProto(bytes_);
-  if (!status.ok()) throw TokenizerError("tokenizer: not a SentencePiece model: " + status.ToString());
+  const Bridge& spm = LoadBridge();
+  char* error = nullptr;
+  if (spm.load(bytes_.data(), bytes_.size(), &processor_, &error) != 0) {
+    throw TokenizerError("tokenizer: not a SentencePiece model: " + TakeError(error));
+  }
   // The ids the rest of the project relies on.
-  if (processor_->pad_id() != kPadId || processor_->unk_id() != kUnkId ||
-      processor_->bos_id() != kBosId || processor_->eos_id() != kEosId) {
+  if (spm.pad_id(processor_) != kPadId || spm.unk_id(processor_) != kUnkId || spm.bos_id(processor_) != kBosId ||
+      spm.eos_id(processor_) != kEosId) {
+    spm.free(processor_);
+    processor_ = nullptr;
     throw TokenizerError("tokenizer: the model's special ids are not pad 0, unk 1, bos 2, eos 3");
   }
 }
 
-Tokenizer::Tokenizer(Tokenizer&&) noexcept = default;
-Tokenizer& Tokenizer::operator=(Tokenizer&&) noexcept = default;
-Tokenizer::~Tokenizer() = default;
+Tokenizer::Tokenizer(Tokenizer&& other) noexcept
+    : bytes_(std::move(other.bytes_)), max_length_(other.max_length_), processor_(std::exchange(other.processor_, nullptr)) {}
+
+Tokenizer& Tokenizer::operator=(Tokenizer&& other) noexcept {
+  if (this != &other) {
+    if (processor_ != nullptr) LoadBridge().free(processor_);
+    bytes_ = std::move(other.bytes_);
+    max_length_ = other.max_length_;
+    processor_ = std::exchange(other.processor_, nullptr);
+  }
+  return *this;
+}
+
+Tokenizer::~Tokenizer() {
+  if (processor_ != nullptr) LoadBridge().free(processor_);
+}
 
 Tokenizer Tokenizer::Train(const std::vector<std::string>& sentences, const TokenizerConfig& config) {
   if (sentences.empty()) throw TokenizerError("tokenizer: no sentences to train on");
@@ -96,10 +179,22 @@ Tokenizer Tokenizer::Train(const std::vector<std::string>& sentences, const Toke
       {"num_threads", "1"},
       {"minloglevel", "2"},
   };
-  VectorIterator iterator(normalized);
-  std::string bytes;
-  const auto status = sentencepiece::SentencePieceTrainer::Train(options, &iterator, &bytes);
-  if (!status.ok()) throw TokenizerError("tokenizer: training failed: " + status.ToString());
+  std::vector<const char*> sentence_pointers, keys, values;
+  for (const std::string& sentence : normalized) sentence_pointers.push_back(sentence.c_str());
+  for (const auto& [key, value] : options) {
+    keys.push_back(key.c_str());
+    values.push_back(value.c_str());
+  }
+  const Bridge& spm = LoadBridge();
+  char* model = nullptr;
+  size_t model_size = 0;
+  char* error = nullptr;
+  if (spm.train(sentence_pointers.data(), static_cast<int>(sentence_pointers.size()), keys.data(), values.data(),
+                static_cast<int>(keys.size()), &model, &model_size, &error) != 0) {
+    throw TokenizerError("tokenizer: training failed: " + TakeError(error));
+  }
+  std::string bytes(model, model_size);
+  spm.free_buffer(model);
   return Tokenizer(std::move(bytes), config.max_length);
 }
 
@@ -121,17 +216,22 @@ Tokenizer Tokenizer::Load(const std::string& path, int max_length) {
 
 void Tokenizer::Save(const std::string& path) const { WriteFileAtomically(path, bytes_); }
 
-int Tokenizer::vocab_size() const { return processor_->GetPieceSize(); }
+int Tokenizer::vocab_size() const { return LoadBridge().piece_size(processor_); }
 
 std::vector<std::string> Tokenizer::Pieces(std::string_view text) const {
   std::vector<std::string> pieces;
-  processor_->Encode(NormalizeText(text), &pieces).IgnoreError();
+  for (int id : Ids(text)) pieces.push_back(IdToPiece(id));
   return pieces;
 }
 
 std::vector<int> Tokenizer::Ids(std::string_view text) const {
-  std::vector<int> ids;
-  processor_->Encode(NormalizeText(text), &ids).IgnoreError();
+  const std::string normalized = NormalizeText(text);
+  std::vector<int> ids(normalized.size() + 1);
+  const int count = LoadBridge().encode(processor_, normalized.c_str(), ids.data(), static_cast<int>(ids.size()));
+  ids.resize(count);
+  if (count > static_cast<int>(normalized.size()) + 1) {  // never more pieces than bytes, but be safe
+    LoadBridge().encode(processor_, normalized.c_str(), ids.data(), count);
+  }
   return ids;
 }
 
@@ -156,20 +256,27 @@ std::string Tokenizer::Decode(const int32_t* ids, int count) const {
     if (ids[i] < 0 || ids[i] >= vocab_size()) continue;  // not a piece of this model
     pieces.push_back(ids[i]);
   }
-  std::string text;
-  processor_->Decode(pieces, &text).IgnoreError();
-  return text;
+  const Bridge& spm = LoadBridge();
+  char* text = nullptr;
+  char* error = nullptr;
+  if (spm.decode(processor_, pieces.data(), static_cast<int>(pieces.size()), &text, &error) != 0) {
+    TakeError(error);
+    return "";
+  }
+  std::string decoded(text);
+  spm.free_buffer(text);
+  return decoded;
 }
 
 int Tokenizer::CountUnknown(std::string_view text) const {
   int unknown = 0;
-  for (int id : Ids(text)) unknown += processor_->IsUnknown(id) ? 1 : 0;
+  for (int id : Ids(text)) unknown += LoadBridge().is_unknown(processor_, id);
   return unknown;
 }
 
 std::string Tokenizer::IdToPiece(int id) const {
   if (id < 0 || id >= vocab_size()) return "<invalid>";
-  return processor_->IdToPiece(id);
+  return LoadBridge().id_to_piece(processor_, id);
 }
 
 std::vector<std::string> GrammarCorpus() {

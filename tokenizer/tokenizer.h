@@ -12,10 +12,6 @@
 
 #include <nlohmann/json.hpp>
 
-namespace sentencepiece {
-class SentencePieceProcessor;
-}
-
 namespace higher {
 
 struct TokenizerError : std::runtime_error {
@@ -72,7 +68,7 @@ class Tokenizer {
   Tokenizer(std::string bytes, int max_length);
   std::string bytes_;
   int max_length_;
-  std::unique_ptr<sentencepiece::SentencePieceProcessor> processor_;
+  void* processor_ = nullptr;  // a SentencePieceProcessor inside libhigher_spm.so (spm_bridge.h)
 };
 
 // Every training-split phrasing of every goal: the corpus of `tokenizer train --from-grammar`.
