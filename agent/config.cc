@@ -11,7 +11,9 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   JsonFields f(json, where);
   f.Read("embedding_dim", &c.embedding_dim);
   f.Read("gru_hidden", &c.gru_hidden);
-  f.Read("flat_encoder", &c.flat_encoder);
+  f.Read("encoder", &c.encoder);
+  Require(c.encoder == "flat" || c.encoder == "gru", f.Name("encoder"),
+          "expected \"flat\" or \"gru\", got \"" + c.encoder + "\"");
   f.Read("hidden", &c.hidden);
   f.Read("dueling", &c.dueling);
   f.Read("learning_rate", &c.learning_rate);
@@ -90,7 +92,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
   return {
       {"embedding_dim", c.embedding_dim},
       {"gru_hidden", c.gru_hidden},
-      {"flat_encoder", c.flat_encoder},
+      {"encoder", c.encoder},
       {"hidden", c.hidden},
       {"dueling", c.dueling},
       {"learning_rate", c.learning_rate},

@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <string>
 
+
 #include <nlohmann/json.hpp>
 
 namespace higher {
@@ -15,8 +16,10 @@ struct AgentConfig {
   // Network: instruction encoder (embedding + GRU) and state MLP, FiLM-conditioned, dueling head
   int embedding_dim = 32;           // token embedding width
   int gru_hidden = 64;              // instruction encoding width
-  bool flat_encoder = false;        // instead of the GRU: position-wise embeddings, concatenated,
-                                    // through one layer (for fixed-length token goals, e.g. bits)
+  // Instruction encoder: "flat" (each position's embedding, concatenated, through one layer) or
+  // "gru". Flat is the default because it is 3.3x cheaper per update here (4.7 against 15.7 ms at
+  // batch 128, docs/agent.md), which the 15-minute training budget needs.
+  std::string encoder = "flat";
   int hidden = 128;                 // width of the two state layers
   bool dueling = true;              // Q = V + A − mean(A)
   // Learner: double DQN, Huber loss, Adam
@@ -38,7 +41,7 @@ struct AgentConfig {
   double epsilon_end = 0.05;
   int epsilon_steps = 50000;
   // Replay with hindsight, relabelled at sample time
-  int replay_capacity = 500000;     // stored states (an episode of T steps uses T + 1)
+  int replay_capacity = 300000;     // stored states (an episode of T steps uses T + 1)
   GoalStrategy strategy = GoalStrategy::kFuture;
   int relabel_k = 4;                // relabels per real transition: a share k/(k+1) of each batch
   int learning_starts = 2000;       // transitions stored before the first update

@@ -3,15 +3,16 @@
 namespace higher {
 
 QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape)
-    : dueling_(config.dueling), flat_(config.flat_encoder), token_length_(shape.token_length) {
+    : dueling_(config.dueling), flat_(config.encoder == "flat"), token_length_(shape.token_length) {
   embedding_ = register_module(
       "embedding", torch::nn::Embedding(torch::nn::EmbeddingOptions(shape.vocab_size, config.embedding_dim)
                                             .padding_idx(0)));
-  gru_ = register_module(
-      "gru", torch::nn::GRU(torch::nn::GRUOptions(config.embedding_dim, config.gru_hidden).batch_first(true)));
   if (flat_) {
     flat_layer_ = register_module(
         "flat", torch::nn::Linear(shape.token_length * config.embedding_dim, config.gru_hidden));
+  } else {
+    gru_ = register_module(
+        "gru", torch::nn::GRU(torch::nn::GRUOptions(config.embedding_dim, config.gru_hidden).batch_first(true)));
   }
   layer1_ = register_module("layer1", torch::nn::Linear(shape.observation_size + config.gru_hidden, config.hidden));
   layer2_ = register_module("layer2", torch::nn::Linear(config.hidden, config.hidden));

@@ -1,6 +1,7 @@
-// The language-conditioned Q-network (torch): a GRU encodes the instruction, an MLP encodes the
-// state, FiLM (as in BabyAI) lets the instruction scale and shift each state layer, and a
-// dueling head gives one Q-value per discrete push.
+// The language-conditioned Q-network (torch): token embeddings and an encoder (flat or GRU)
+// encode the instruction, an MLP encodes the state (with the instruction code beside it), FiLM
+// (as in BabyAI) lets the instruction scale and shift each state layer, and a dueling head
+// gives one Q-value per discrete push.
 #pragma once
 
 #include <torch/torch.h>

@@ -56,7 +56,7 @@ Result Train(const Options& o, bool relabel) {
   AgentConfig config;
   config.embedding_dim = 16;
   config.hidden = 64;
-  config.flat_encoder = o.flat_encoder;
+  config.encoder = o.flat_encoder ? "flat" : "gru";
   config.learning_rate = o.learning_rate;
   config.gamma = o.gamma;
   config.batch_size = 32;

@@ -6,5 +6,6 @@ add_executable(higher
   bench_commands.cc
   data_commands.cc
   progress.cc
+  train_commands.cc
 )
-target_link_libraries(higher PRIVATE envs tokenizer data CLI11::CLI11)
+target_link_libraries(higher PRIVATE envs tokenizer data agent_train CLI11::CLI11)

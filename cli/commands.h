@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 namespace higher {
 
@@ -76,5 +77,31 @@ struct DataOptions {
 };
 int RunDataGenerate(const DataOptions& options);
 int RunDataCheck(const DataOptions& options);
+
+}  // namespace higher
+
+namespace higher {
+
+struct TrainCommandOptions {
+  std::string config;
+  std::string relabel = "oracle";
+  int64_t steps = 300000;
+  uint64_t seed = 0;
+  std::string out;
+  bool resume = false;
+  std::string instructions;
+  std::vector<std::string> datasets;
+  bool offline = false;
+};
+int RunTrain(const TrainCommandOptions& options);
+
+struct BenchLearnOptions {
+  std::string config;
+  int64_t steps = 300000;
+  uint64_t seed = 0;
+  std::string out = "runs/bench_learn";
+  bool json = false;
+};
+int RunBenchLearn(const BenchLearnOptions& options);
 
 }  // namespace higher

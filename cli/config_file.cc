@@ -10,6 +10,12 @@ ProjectConfig LoadProjectConfig(const std::string& path) {
   if (const nlohmann::json* env = sections.Object("env")) {
     config.env = EnvConfigFromJson(*env, path + ": env");
   }
+  if (const nlohmann::json* agent = sections.Object("agent")) {
+    config.agent = AgentConfigFromJson(*agent, path + ": agent");
+  }
+  if (const nlohmann::json* tokenizer = sections.Object("tokenizer")) {
+    config.tokenizer = TokenizerConfigFromJson(*tokenizer, path + ": tokenizer");
+  }
   sections.RejectUnknownKeys();
   return config;
 }

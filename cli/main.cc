@@ -125,6 +125,33 @@ int main(int argc, char** argv) {
   check_data->add_flag("--json", data.json, "Print JSON");
   check_data->callback([&] { exit_code = RunDataCheck(data); });
 
+  TrainCommandOptions train;
+  CLI::App* train_command = app.add_subcommand("train", "Train a language-conditioned agent with hindsight replay");
+  AddConfig(train_command, &train.config);
+  train_command->add_option("--relabel", train.relabel, "Hindsight relabelling: none, oracle or higher")
+      ->check(CLI::IsMember({"none", "oracle", "higher"}));
+  train_command->add_option("--steps", train.steps, "Environment steps")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
+  train_command->add_option("--seed", train.seed, "Seed");
+  train_command->add_option("--out", train.out, "Run directory")->required();
+  train_command->add_flag("--resume", train.resume, "Continue the run in --out from its last checkpoint");
+  train_command->add_option("--instructions", train.instructions, "Train on these instructions, one a line")
+      ->check(CLI::ExistingFile);
+  train_command->add_option("--dataset", train.datasets, "Episode JSONL files for the replay buffer (comma-separated)")
+      ->delimiter(',')
+      ->check(CLI::ExistingFile);
+  train_command->add_flag("--offline", train.offline, "Learn from the datasets alone (the env only evaluates)");
+  train_command->callback([&] { exit_code = RunTrain(train); });
+
+  BenchLearnOptions learn;
+  CLI::App* learn_command = bench_command->add_subcommand(
+      "learn", "Oracle hindsight against no relabelling, same seed and budget (long: minutes)");
+  AddConfig(learn_command, &learn.config);
+  learn_command->add_option("--steps", learn.steps, "Environment steps per run")->check(CLI::Range(int64_t{100}, int64_t{100000000}));
+  learn_command->add_option("--seed", learn.seed, "Seed");
+  learn_command->add_option("--out", learn.out, "Folder for the two runs");
+  learn_command->add_flag("--json", learn.json, "One-line JSON");
+  learn_command->callback([&] { exit_code = RunBenchLearn(learn); });
+
   // Usage errors: one line and exit 2. Errors of the commands themselves: one line, exit 1
   // (oracle check's "false" is also 1, but prints its verdict on stdout instead).
   try {

@@ -1,0 +1,489 @@
+#include "agent/train.h"
+
+#include <chrono>
+#include <deque>
+#include <map>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "agent/learner.h"
+#include "agent/relabel.h"
+#include "agent/replay.h"
+#include "data/records.h"
+#include "envs/file_util.h"
+#include "envs/language.h"
+#include "envs/vec_env.h"
+
+namespace higher {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+constexpr char kCheckpointMagic[] = "HIGHER-CHECKPOINT/1\n";
+constexpr uint64_t kEvalSeedBase = 1000000007ULL;  // evaluation scenes never met in training
+constexpr int kEvalEnvs = 16;
+constexpr int kRecentEpisodes = 200;               // window of the training success shown
+
+// FNV-1a, 64 bit: a checksum for checkpoint files.
+uint64_t Checksum(const char* data, size_t size) {
+  uint64_t hash = 1469598103934665603ULL;
+  for (size_t i = 0; i < size; ++i) {
+    hash ^= static_cast<unsigned char>(data[i]);
+    hash *= 1099511628211ULL;
+  }
+  return hash;
+}
+
+// A checkpoint: named sections, then the checksum of everything before it.
+std::string PackSections(const std::vector<std::pair<std::string, std::string>>& sections) {
+  std::string out(kCheckpointMagic);
+  for (const auto& [name, bytes] : sections) {
+    const uint64_t name_size = name.size(), size = bytes.size();
+    out.append(reinterpret_cast<const char*>(&name_size), 8).append(name);
+    out.append(reinterpret_cast<const char*>(&size), 8).append(bytes);
+  }
+  const uint64_t checksum = Checksum(out.data(), out.size());
+  out.append(reinterpret_cast<const char*>(&checksum), 8);
+  return out;
+}
+
+std::map<std::string, std::string> UnpackSections(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open checkpoint");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string bytes = buffer.str();
+  const size_t magic = std::strlen(kCheckpointMagic);
+  if (bytes.size() < magic + 8 || bytes.compare(0, magic, kCheckpointMagic) != 0) {
+    throw std::runtime_error(path + ": not a higher checkpoint (or another format version)");
+  }
+  uint64_t stored;
+  std::memcpy(&stored, bytes.data() + bytes.size() - 8, 8);
+  if (stored != Checksum(bytes.data(), bytes.size() - 8)) {
+    throw std::runtime_error(path + ": checksum mismatch (the file is truncated or corrupted)");
+  }
+  std::map<std::string, std::string> sections;
+  size_t offset = magic;
+  const size_t end = bytes.size() - 8;
+  auto read_size = [&]() {
+    if (offset + 8 > end) throw std::runtime_error(path + ": truncated section header");
+    uint64_t size;
+    std::memcpy(&size, bytes.data() + offset, 8);
+    offset += 8;
+    if (size > end - offset) throw std::runtime_error(path + ": section runs past the end");
+    return size;
+  };
+  while (offset < end) {
+    const uint64_t name_size = read_size();
+    const std::string name = bytes.substr(offset, name_size);
+    offset += name_size;
+    const uint64_t size = read_size();
+    sections[name] = bytes.substr(offset, size);
+    offset += size;
+  }
+  return sections;
+}
+
+std::string RngState(const std::mt19937_64& rng) {
+  std::ostringstream out;
+  out << rng;
+  return out.str();
+}
+
+void SetRngState(const std::string& state, std::mt19937_64* rng) {
+  std::istringstream in(state);
+  in >> *rng;
+}
+
+double Epsilon(const AgentConfig& c, int64_t env_steps) {
+  const double progress = std::min(1.0, static_cast<double>(env_steps) / c.epsilon_steps);
+  return c.epsilon_start + (c.epsilon_end - c.epsilon_start) * progress;
+}
+
+// The instruction an episode is given, as padded token ids.
+struct Instruction {
+  std::vector<int32_t> tokens;
+  int count = 0;
+};
+
+// Draws a user-given goal that is open in the world's scene; false when none is.
+bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions, BlockWorld* world,
+                   std::mt19937_64& rng, std::string* text) {
+  const WorldState state = world->State();
+  std::vector<size_t> open;
+  for (size_t i = 0; i < instructions.size(); ++i) {
+    const Goal& goal = instructions[i].second;
+    const bool present = state.SlotOf(goal.subject) >= 0 &&
+                         (goal.kind == GoalKind::kRegion || state.SlotOf(goal.reference) >= 0);
+    if (present && !world->oracle().Satisfied(goal, state)) open.push_back(i);
+  }
+  if (open.empty()) return false;
+  const size_t chosen = open[std::uniform_int_distribution<size_t>(0, open.size() - 1)(rng)];
+  world->SetGoal(instructions[chosen].second);
+  *text = instructions[chosen].first;
+  return true;
+}
+
+}  // namespace
+
+nlohmann::json EvalResult::ToJson() const {
+  nlohmann::json kinds, relations;
+  for (int k = 0; k < kNumGoalKinds; ++k) {
+    if (episodes_by_kind[k] > 0) kinds[GoalKindName(static_cast<GoalKind>(k))] = success_by_kind[k];
+  }
+  for (int r = 0; r < kNumRelations; ++r) {
+    if (episodes_by_relation[r] > 0) relations[RelationName(static_cast<Relation>(r))] = success_by_relation[r];
+  }
+  return {{"success", success}, {"by_kind", kinds}, {"by_relation", relations}, {"episodes", episodes},
+          {"mean_steps_to_success", mean_steps_to_success}};
+}
+
+// Greedy episodes on one split: the same scenes every time (fixed seeds), kinds in equal shares
+// among the kinds the config weights.
+EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
+                    GoalSplit goals, PhrasingSplit phrasings, int episodes) {
+  std::vector<GoalKind> kinds;
+  for (int k = 0; k < kNumGoalKinds; ++k) {
+    if (model->config().task_weights[k] > 0) kinds.push_back(static_cast<GoalKind>(k));
+  }
+  const int num_envs = std::min(kEvalEnvs, episodes);
+  std::vector<std::unique_ptr<BlockWorld>> worlds;
+  for (int i = 0; i < num_envs; ++i) worlds.push_back(std::make_unique<BlockWorld>(model, goals));
+  const int obs_size = worlds[0]->observation_size();
+  const int token_length = tokenizer.max_length();
+  std::vector<float> observations(num_envs * obs_size);
+  std::vector<int32_t> tokens(num_envs * token_length), lengths(num_envs);
+  std::vector<int> actions(num_envs), episode_of(num_envs, -1);
+  int started = 0, finished = 0;
+  EvalResult result;
+  double steps_to_success = 0;
+  int successes = 0;
+
+  // Starts the next episode in env i, if any remain.
+  auto start = [&](int i) {
+    if (started >= episodes) {
+      episode_of[i] = -1;
+      return;
+    }
+    const int episode = started++;
+    worlds[i]->mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
+    worlds[i]->Reset(kEvalSeedBase + episode, observations.data() + i * obs_size);
+    std::mt19937_64 rng(kEvalSeedBase + episode);
+    lengths[i] = tokenizer.EncodePadded(RealizeRandom(worlds[i]->goal(), phrasings, rng),
+                                        tokens.data() + i * token_length);
+    episode_of[i] = episode;
+  };
+  for (int i = 0; i < num_envs; ++i) start(i);
+  while (finished < episodes) {
+    learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), num_envs, token_length, actions.data());
+    for (int i = 0; i < num_envs; ++i) {
+      if (episode_of[i] < 0) continue;
+      StepResult step;
+      worlds[i]->Step(actions[i], observations.data() + i * obs_size, &step);
+      if (!step.terminated && !step.truncated) continue;
+      // Tally the finished episode.
+      const Goal& goal = worlds[i]->goal();
+      const int kind = static_cast<int>(goal.kind);
+      result.episodes_by_kind[kind] += 1;
+      result.success_by_kind[kind] += step.terminated;
+      if (goal.kind == GoalKind::kRelation) {
+        result.episodes_by_relation[static_cast<int>(goal.relation)] += 1;
+        result.success_by_relation[static_cast<int>(goal.relation)] += step.terminated;
+      }
+      if (step.terminated) {
+        ++successes;
+        steps_to_success += worlds[i]->steps();
+      }
+      ++finished;
+      start(i);
+    }
+  }
+  result.episodes = episodes;
+  result.success = static_cast<double>(successes) / episodes;
+  result.mean_steps_to_success = successes > 0 ? steps_to_success / successes : 0;
+  for (int k = 0; k < kNumGoalKinds; ++k) {
+    if (result.episodes_by_kind[k] > 0) result.success_by_kind[k] /= result.episodes_by_kind[k];
+  }
+  for (int r = 0; r < kNumRelations; ++r) {
+    if (result.episodes_by_relation[r] > 0) result.success_by_relation[r] /= result.episodes_by_relation[r];
+  }
+  return result;
+}
+
+std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::runtime_error(path + ": cannot open instruction file");
+  std::vector<std::pair<std::string, Goal>> instructions;
+  int line_number = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++line_number;
+    if (NormalizeText(line).empty() || line.find_first_not_of(" \t") == line.find('#')) continue;
+    const ParseResult parsed = Parse(line);
+    if (!parsed.ok) throw std::runtime_error(path + ":" + std::to_string(line_number) + ": " + parsed.error.message);
+    instructions.emplace_back(line, parsed.goal);
+  }
+  if (instructions.empty()) throw std::runtime_error(path + ": no instructions");
+  return instructions;
+}
+
+nlohmann::json Train(const TrainOptions& options) {
+  const auto start_time = Clock::now();
+  UseOneComputeThread();
+  const AgentConfig& c = options.agent;
+  std::filesystem::create_directories(options.out);
+  const std::string checkpoint_path = options.out + "/checkpoint.bin";
+  const std::string metrics_path = options.out + "/metrics.jsonl";
+  const bool resuming = options.resume && std::filesystem::exists(checkpoint_path);
+  if (!options.resume && std::filesystem::exists(checkpoint_path)) {
+    throw std::runtime_error(options.out + " already holds a run; pass --resume to continue it or pick another --out");
+  }
+
+  // The world, the tokenizer (trained from the grammar, or the checkpoint's), the learner.
+  auto model = std::make_shared<const WorldModel>(options.env);
+  std::map<std::string, std::string> sections;
+  if (resuming) sections = UnpackSections(checkpoint_path);
+  const Tokenizer tokenizer = resuming ? Tokenizer::FromBytes(sections.at("tokenizer"), options.tokenizer.max_length)
+                                       : Tokenizer::Train(GrammarCorpus(), options.tokenizer);
+  const int token_length = tokenizer.max_length();
+  VecEnv envs(model, c.num_envs, GoalSplit::kTrain, c.env_threads);
+  const int obs_size = envs.observation_size();
+  Learner learner(c, obs_size, envs.num_actions(), tokenizer.vocab_size(), token_length, options.seed);
+  ReplayBuffer replay(c.replay_capacity, obs_size, token_length);
+  const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
+  OracleRelabel oracle_relabel(options.env, table);
+  RelabelSource* source = nullptr;
+  if (options.relabel == RelabelKind::kOracle) source = &oracle_relabel;
+  if (options.relabel == RelabelKind::kHigher) {
+    throw std::runtime_error("--relabel higher needs the instruction generator, which is not built yet");
+  }
+  SampleOptions sample;
+  sample.batch_size = c.batch_size;
+  sample.strategy = c.strategy;
+  sample.relabel_k = c.relabel_k;
+  sample.n_step = c.n_step;
+  sample.gamma = c.gamma;
+  sample.success_reward = static_cast<float>(c.success_reward);
+  sample.step_reward = static_cast<float>(c.step_reward);
+
+  // Counters and random state, fresh or restored.
+  std::mt19937_64 rng(options.seed * 0x9E3779B97F4A7C15ULL + 17);
+  int64_t env_steps = 0, episodes = 0, nonfinite = 0;
+  double owed_updates = 0, wall_before = 0;
+  std::vector<std::string> metric_lines;
+  if (resuming) {
+    const nlohmann::json meta = nlohmann::json::parse(sections.at("meta"));
+    learner.Deserialize(sections.at("learner"));
+    replay.Deserialize(sections.at("replay"));
+    SetRngState(meta.at("rng"), &rng);
+    env_steps = meta.at("env_steps");
+    episodes = meta.at("episodes");
+    nonfinite = meta.at("nonfinite_updates");
+    owed_updates = meta.at("owed_updates");
+    wall_before = meta.at("wall_s");
+    std::ifstream metrics(metrics_path);
+    for (std::string line; std::getline(metrics, line);) {
+      if (!line.empty() && nlohmann::json::parse(line).at("env_steps").get<int64_t>() <= env_steps) {
+        metric_lines.push_back(line);
+      }
+    }
+  } else {
+    // Datasets go into the replay buffer before the first step.
+    for (const std::string& path : options.datasets) {
+      RecordReader reader(path, false);
+      Record record;
+      std::vector<int32_t> tokens(token_length);
+      while (reader.Next(&record)) {
+        if (record.kind != Record::Kind::kEpisode || record.episode.steps() == 0) continue;
+        const EpisodeRecord& e = record.episode;
+        if (e.num_blocks != options.env.num_blocks) {
+          throw std::runtime_error(path + ":" + std::to_string(reader.line()) + ": episode has " +
+                                   std::to_string(e.num_blocks) + " blocks, the config " +
+                                   std::to_string(options.env.num_blocks));
+        }
+        const int count = tokenizer.EncodePadded(e.instruction, tokens.data());
+        std::vector<float> rewards(e.steps(), 0.0f);
+        if (e.success) rewards.back() = 1.0f;
+        const int64_t id = replay.Add(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success,
+                                      tokens.data(), count);
+        if (source != nullptr) source->OnEpisodeStored(replay.Episode(id));
+      }
+    }
+    nlohmann::json config = {{"env", EnvConfigToJson(options.env)},
+                             {"agent", AgentConfigToJson(c)},
+                             {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
+    WriteFileAtomically(options.out + "/config.json", config.dump(2) + "\n");
+    tokenizer.Save(options.out + "/tokenizer.model");
+  }
+  if (options.offline && replay.transitions() == 0) {
+    throw std::runtime_error("--offline needs --dataset with at least one episode");
+  }
+
+  // Per-env episode under way: states, actions, rewards, instruction.
+  const int n = c.num_envs;
+  std::vector<float> observations(n * obs_size), next_observations(n * obs_size);
+  std::vector<std::vector<float>> states(n), rewards(n);
+  std::vector<std::vector<int>> actions(n);
+  std::vector<Instruction> instructions(n);
+  std::vector<int32_t> tokens(n * token_length), lengths(n);
+  std::vector<int> chosen(n);
+  std::vector<StepResult> results(n);
+  auto begin_episode = [&](int i) {
+    // New scene and task (or a given instruction) from a seed derived from the episode count.
+    BlockWorld& world = envs.env(i);
+    std::string text;
+    for (int attempt = 0;; ++attempt) {
+      world.Reset(options.seed * 1000003ULL + static_cast<uint64_t>(episodes++) * 7919ULL + attempt,
+                  observations.data() + i * obs_size);
+      if (options.instructions.empty()) {
+        text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, rng);
+        break;
+      }
+      if (PickGivenGoal(options.instructions, &world, rng, &text)) break;
+      if (attempt > 1000) throw std::runtime_error("no scene leaves any of the given instructions open");
+    }
+    lengths[i] = tokenizer.EncodePadded(text, tokens.data() + i * token_length);
+    states[i].assign(observations.begin() + i * obs_size, observations.begin() + (i + 1) * obs_size);
+    actions[i].clear();
+    rewards[i].clear();
+  };
+  if (!options.offline) {
+    for (int i = 0; i < n; ++i) begin_episode(i);
+  }
+
+  // Metrics accumulated between evaluations.
+  double loss_sum = 0, q_sum = 0;
+  int64_t update_count = 0, relabelled = 0, sampled = 0;
+  std::deque<int> recent;
+  Batch batch;
+  auto learn = [&](double updates) {
+    owed_updates += updates;
+    if (replay.transitions() < c.learning_starts) return;
+    while (owed_updates >= 1) {
+      owed_updates -= 1;
+      replay.Sample(sample, source, rng, &batch);
+      const UpdateStats stats = learner.Update(batch);
+      if (!stats.finite) {
+        ++nonfinite;
+        continue;
+      }
+      loss_sum += stats.loss;
+      q_sum += stats.mean_q;
+      ++update_count;
+      relabelled += batch.relabelled;
+      sampled += batch.size;
+    }
+  };
+
+  auto evaluate_and_save = [&]() {
+    // Greedy evaluation on the three splits.
+    const EvalResult train = Evaluate(learner, model, tokenizer, GoalSplit::kTrain, PhrasingSplit::kTrain, c.eval_episodes);
+    const EvalResult heldout = Evaluate(learner, model, tokenizer, GoalSplit::kHeldout, PhrasingSplit::kTrain, c.eval_episodes);
+    const EvalResult phrasings = Evaluate(learner, model, tokenizer, GoalSplit::kTrain, PhrasingSplit::kHeldout, c.eval_episodes);
+    const double wall = wall_before + std::chrono::duration<double>(Clock::now() - start_time).count();
+    double recent_success = 0;
+    for (int s : recent) recent_success += s;
+    nlohmann::json line = {
+        {"env_steps", env_steps},
+        {"updates", learner.updates()},
+        {"episodes", episodes},
+        {"wall_s", wall},
+        {"success_train", train.success},
+        {"success_train_by_kind", train.ToJson()["by_kind"]},
+        {"success_heldout", heldout.success},
+        {"success_heldout_by_kind", heldout.ToJson()["by_kind"]},
+        {"success_heldout_by_relation", heldout.ToJson()["by_relation"]},
+        {"success_heldout_phrasings", phrasings.success},
+        {"success_heldout_phrasings_by_kind", phrasings.ToJson()["by_kind"]},
+        {"training_success_recent", recent.empty() ? 0.0 : recent_success / recent.size()},
+        {"loss", update_count > 0 ? loss_sum / update_count : 0.0},
+        {"mean_q", update_count > 0 ? q_sum / update_count : 0.0},
+        {"epsilon", Epsilon(c, env_steps)},
+        {"relabel", options.relabel == RelabelKind::kNone ? "none" : "oracle"},
+        {"relabel_share", sampled > 0 ? static_cast<double>(relabelled) / sampled : 0.0},
+        {"nonfinite_updates", nonfinite},
+        {"replay_transitions", replay.transitions()},
+    };
+    loss_sum = q_sum = 0;
+    update_count = relabelled = sampled = 0;
+    metric_lines.push_back(line.dump());
+    std::string metrics;
+    for (const std::string& l : metric_lines) metrics += l + "\n";
+    WriteFileAtomically(metrics_path, metrics);
+
+    // Checkpoint: everything needed to resume or to act, in one file with a checksum.
+    const nlohmann::json meta = {{"format", "higher.checkpoint/1"},
+                                 {"env_steps", env_steps},
+                                 {"episodes", episodes},
+                                 {"nonfinite_updates", nonfinite},
+                                 {"owed_updates", owed_updates},
+                                 {"wall_s", wall},
+                                 {"seed", options.seed},
+                                 {"relabel", line["relabel"]},
+                                 {"rng", RngState(rng)},
+                                 {"config", {{"env", EnvConfigToJson(options.env)},
+                                             {"agent", AgentConfigToJson(c)},
+                                             {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}}};
+    WriteFileAtomically(checkpoint_path, PackSections({{"meta", meta.dump()},
+                                                       {"tokenizer", tokenizer.bytes()},
+                                                       {"learner", learner.Serialize()},
+                                                       {"replay", replay.Serialize()}}));
+    return line;
+  };
+
+  // The loop: choose actions, let the envs step on their thread while the learner updates.
+  nlohmann::json last;
+  int64_t next_eval = (env_steps / c.eval_every + 1) * c.eval_every;
+  std::uniform_real_distribution<double> unit(0, 1);
+  std::uniform_int_distribution<int> random_action(0, envs.num_actions() - 1);
+  while (env_steps < options.steps) {
+    if (options.offline) {
+      learn(static_cast<double>(n) * c.updates_per_step);
+      env_steps += n;
+    } else {
+      const double epsilon = Epsilon(c, env_steps);
+      learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), n, token_length, chosen.data());
+      for (int i = 0; i < n; ++i) {
+        if (unit(rng) < epsilon) chosen[i] = random_action(rng);
+      }
+      envs.StepAsync(chosen.data(), next_observations.data(), results.data());
+      learn(static_cast<double>(n) * c.updates_per_step);
+      envs.Wait();
+      env_steps += n;
+
+      // Record the step; store and restart finished episodes.
+      for (int i = 0; i < n; ++i) {
+        const float* next = next_observations.data() + i * obs_size;
+        states[i].insert(states[i].end(), next, next + obs_size);
+        actions[i].push_back(chosen[i]);
+        rewards[i].push_back(results[i].reward);
+        std::copy(next, next + obs_size, observations.data() + i * obs_size);
+        if (!results[i].terminated && !results[i].truncated) continue;
+        const int64_t id = replay.Add(states[i].data(), static_cast<int>(actions[i].size()), actions[i].data(),
+                                      rewards[i].data(), results[i].terminated, tokens.data() + i * token_length,
+                                      lengths[i]);
+        if (source != nullptr) source->OnEpisodeStored(replay.Episode(id));
+        recent.push_back(results[i].terminated ? 1 : 0);
+        if (recent.size() > kRecentEpisodes) recent.pop_front();
+        begin_episode(i);
+      }
+    }
+    if (env_steps >= next_eval || env_steps >= options.steps) {
+      last = evaluate_and_save();
+      next_eval += c.eval_every;
+      if (options.on_eval) options.on_eval(last);
+    }
+    if (options.on_step) {
+      double recent_success = 0;
+      for (int s : recent) recent_success += s;
+      options.on_step(env_steps, recent.empty() ? 0.0 : recent_success / recent.size());
+    }
+  }
+  return last;
+}
+
+}  // namespace higher

@@ -1,0 +1,61 @@
+// `higher train`: collection on a VecEnv overlapped with learning, periodic greedy evaluation,
+// metrics.jsonl, atomic checkpoints, resume.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "agent/config.h"
+#include "envs/config.h"
+#include "envs/goal.h"
+#include "tokenizer/tokenizer.h"
+
+namespace higher {
+
+enum class RelabelKind { kNone, kOracle, kHigher };
+
+struct TrainOptions {
+  EnvConfig env;
+  AgentConfig agent;
+  TokenizerConfig tokenizer;
+  RelabelKind relabel = RelabelKind::kOracle;
+  int64_t steps = 300000;  // env steps (with offline: steps of the update schedule, no env)
+  uint64_t seed = 0;
+  std::string out;         // the run directory
+  bool resume = false;
+  // Training goals given as instruction lines (text, parsed goal); empty: the task sampler.
+  std::vector<std::pair<std::string, Goal>> instructions;
+  std::vector<std::string> datasets;  // episode JSONL files loaded into the replay buffer
+  bool offline = false;
+  // Called after every collection step: (env_steps, recent training success); may be empty.
+  std::function<void(int64_t, double)> on_step;
+  // Called after every evaluation with its metrics line; may be empty.
+  std::function<void(const nlohmann::json&)> on_eval;
+};
+
+// One evaluation split's result.
+struct EvalResult {
+  int episodes = 0;
+  double success = 0;
+  std::array<double, kNumGoalKinds> success_by_kind{};
+  std::array<int, kNumGoalKinds> episodes_by_kind{};
+  std::array<double, kNumRelations> success_by_relation{};
+  std::array<int, kNumRelations> episodes_by_relation{};
+  double mean_steps_to_success = 0;
+  nlohmann::json ToJson() const;
+};
+
+// Runs (or resumes) training; returns the last metrics line. Throws std::runtime_error with a
+// one-line message on bad inputs (datasets, checkpoints).
+nlohmann::json Train(const TrainOptions& options);
+
+// Reads the goals of an instruction file, one a line (blank lines and # comments skipped);
+// throws std::runtime_error naming FILE:LINE and the parser's error.
+std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path);
+
+}  // namespace higher
