@@ -47,6 +47,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
                : strategy == "episode" ? GoalStrategy::kEpisode
                                        : GoalStrategy::kFuture;
   f.Read("relabel_k", &c.relabel_k);
+  f.Read("balance_relabel_kinds", &c.balance_relabel_kinds);
   f.Read("learning_starts", &c.learning_starts);
   f.Read("updates_per_step", &c.updates_per_step);
   f.Read("num_envs", &c.num_envs);
@@ -116,6 +117,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
                    : c.strategy == GoalStrategy::kEpisode ? "episode"
                                                           : "future"},
       {"relabel_k", c.relabel_k},
+      {"balance_relabel_kinds", c.balance_relabel_kinds},
       {"learning_starts", c.learning_starts},
       {"updates_per_step", c.updates_per_step},
       {"num_envs", c.num_envs},

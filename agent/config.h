@@ -44,6 +44,7 @@ struct AgentConfig {
   int replay_capacity = 300000;     // stored states (an episode of T steps uses T + 1)
   GoalStrategy strategy = GoalStrategy::kFuture;
   int relabel_k = 4;                // relabels per real transition: a share k/(k+1) of each batch
+  bool balance_relabel_kinds = true; // oracle relabels draw a goal kind first, then a goal of it
   int learning_starts = 2000;       // transitions stored before the first update
   double updates_per_step = 0.5;    // gradient updates per environment step
   // Collection and evaluation

@@ -1,5 +1,7 @@
 #include "agent/relabel.h"
 
+#include <algorithm>
+
 #include "envs/language.h"
 
 namespace higher {
@@ -35,16 +37,26 @@ const int32_t* InstructionTable::Tokens(const Goal& goal, int p, int* count) con
   return ids_.data() + row * token_length_;
 }
 
-OracleRelabel::OracleRelabel(const EnvConfig& config, const InstructionTable& table)
-    : oracle_(config), num_blocks_(config.num_blocks), table_(table) {}
+OracleRelabel::OracleRelabel(const EnvConfig& config, const InstructionTable& table, bool balance_kinds)
+    : oracle_(config), num_blocks_(config.num_blocks), balance_kinds_(balance_kinds), table_(table) {}
 
 bool OracleRelabel::Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
                            HindsightGoal* goal) {
   WorldState from, to;
   DecodeObservation(episode.state(from_state), num_blocks_, &from);
   DecodeObservation(episode.state(goal_state), num_blocks_, &to);
-  const std::vector<Goal> achieved = oracle_.Achieved(from, to);
+  std::vector<Goal> achieved = oracle_.Achieved(from, to);
   if (achieved.empty()) return false;
+  if (balance_kinds_) {
+    // Keep only the goals of one kind, drawn uniformly among the kinds present.
+    std::vector<GoalKind> kinds;
+    for (const Goal& goal : achieved) {
+      if (std::find(kinds.begin(), kinds.end(), goal.kind) == kinds.end()) kinds.push_back(goal.kind);
+    }
+    const GoalKind kind = kinds[std::uniform_int_distribution<size_t>(0, kinds.size() - 1)(rng)];
+    achieved.erase(std::remove_if(achieved.begin(), achieved.end(), [&](const Goal& g) { return g.kind != kind; }),
+                   achieved.end());
+  }
   const Goal& chosen = achieved[std::uniform_int_distribution<size_t>(0, achieved.size() - 1)(rng)];
   const int phrasing = std::uniform_int_distribution<int>(0, table_.phrasings(chosen) - 1)(rng);
   goal->tokens = table_.Tokens(chosen, phrasing, &goal->token_count);

@@ -32,9 +32,11 @@ class InstructionTable {
 // Oracle hindsight: the new goal is drawn from the goals the oracle says hold at the goal
 // state and not at the transition's start, realized with a random training phrasing; the
 // reward of every relabelled transition is the oracle's verdict on the state it reaches.
+// balance_kinds: draw a goal kind first (uniformly among those achieved), then a goal of it;
+// else uniformly among all achieved goals (mostly regions and near: relations are rare).
 class OracleRelabel : public RelabelSource {
  public:
-  OracleRelabel(const EnvConfig& config, const InstructionTable& table);
+  OracleRelabel(const EnvConfig& config, const InstructionTable& table, bool balance_kinds);
   bool Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
               HindsightGoal* goal) override;
   bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) override;
@@ -42,6 +44,7 @@ class OracleRelabel : public RelabelSource {
  private:
   Oracle oracle_;
   int num_blocks_;
+  bool balance_kinds_;
   const InstructionTable& table_;
 };
 

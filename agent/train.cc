@@ -255,7 +255,7 @@ nlohmann::json Train(const TrainOptions& options) {
   Learner learner(c, obs_size, envs.num_actions(), tokenizer.vocab_size(), token_length, options.seed);
   ReplayBuffer replay(c.replay_capacity, obs_size, token_length);
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
-  OracleRelabel oracle_relabel(options.env, table);
+  OracleRelabel oracle_relabel(options.env, table, c.balance_relabel_kinds);
   RelabelSource* source = nullptr;
   if (options.relabel == RelabelKind::kOracle) source = &oracle_relabel;
   if (options.relabel == RelabelKind::kHigher) {

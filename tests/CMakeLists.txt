@@ -25,8 +25,10 @@ higher_test(envs_test LIBRARIES envs SOURCES
 higher_test(tokenizer_test LIBRARIES tokenizer SOURCES tokenizer/tokenizer_test.cc)
 higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_tools_test.cc)
 # torch and SentencePiece in one process: the test binary itself checks they coexist.
-higher_test(agent_test LIBRARIES agent_relabel agent_torch
-            SOURCES agent/replay_test.cc agent/relabel_test.cc agent/learner_test.cc)
+higher_test(agent_test LIBRARIES agent_train
+            SOURCES agent/config_test.cc agent/replay_test.cc agent/relabel_test.cc agent/learner_test.cc
+                    agent/train_test.cc)
+target_compile_definitions(agent_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The executable, driven as a user would.
 higher_test(cli_test SOURCES cli/cli_test.cc)

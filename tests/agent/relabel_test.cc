@@ -38,7 +38,7 @@ TEST(OracleRelabel, RewardsAreTheOraclesVerdictOnTheNextState) {
   BlockWorld world(model);
   const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
-  OracleRelabel source(config, table);
+  OracleRelabel source(config, table, true);
   ReplayBuffer replay(2000, world.observation_size(), tokenizer.max_length());
   std::mt19937_64 rng(8);
   for (int episode = 0; episode < 20; ++episode) {
@@ -76,6 +76,54 @@ TEST(OracleRelabel, RewardsAreTheOraclesVerdictOnTheNextState) {
   }
   EXPECT_GT(relabelled, 100);
   EXPECT_GT(rewarded, 10);
+}
+
+}  // namespace
+}  // namespace higher
+
+namespace higher {
+namespace {
+
+TEST(OracleRelabel, BalancingDrawsAKindFirst) {
+  // One random episode's last transition, relabelled many times with and without balancing.
+  const EnvConfig config;
+  auto model = std::make_shared<const WorldModel>(config);
+  BlockWorld world(model);
+  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
+  // A start with the red block far from blue, an end with it just left of blue.
+  WorldState start;
+  start.num_blocks = 3;
+  start.colors = {Color::kRed, Color::kBlue, Color::kGreen};
+  start.positions[0] = {-0.3, -0.3};
+  start.positions[1] = {0.0, 0.0};
+  start.positions[2] = {0.3, 0.3};
+  WorldState end = start;
+  end.positions[0] = {-0.08, 0.0};
+  std::vector<float> states(2 * world.observation_size());
+  EncodeObservation(start, states.data());
+  EncodeObservation(end, states.data() + world.observation_size());
+  EpisodeView episode;
+  episode.length = 1;
+  episode.observation_size = world.observation_size();
+  episode.states = states.data();
+  auto share = [&](bool balance, GoalKind kind) {
+    OracleRelabel source(config, table, balance);
+    std::mt19937_64 rng(1);
+    int count = 0;
+    for (int i = 0; i < 3000; ++i) {
+      HindsightGoal goal;
+      EXPECT_TRUE(source.Choose(episode, 0, 1, rng, &goal));
+      count += GoalFromIndex(static_cast<int>(goal.label)).kind == kind;
+    }
+    return count / 3000.0;
+  };
+  // Achieved: red left of blue, blue right of red (relations), red in the centre (region), red
+  // near blue, blue near red: by goal 2/5 relations and 1/5 regions; by kind 1/3 each.
+  EXPECT_NEAR(share(false, GoalKind::kRelation), 0.4, 0.03);
+  EXPECT_NEAR(share(false, GoalKind::kRegion), 0.2, 0.03);
+  EXPECT_NEAR(share(true, GoalKind::kRelation), 1.0 / 3, 0.03);
+  EXPECT_NEAR(share(true, GoalKind::kRegion), 1.0 / 3, 0.03);
 }
 
 }  // namespace

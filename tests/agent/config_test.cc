@@ -1,0 +1,37 @@
+#include "agent/config.h"
+
+#include <gtest/gtest.h>
+
+#include "envs/config.h"
+#include "envs/json_fields.h"
+#include "tokenizer/tokenizer.h"
+
+namespace higher {
+namespace {
+
+TEST(AgentConfig, DefaultConfigFileRepeatsTheBuiltInDefaults) {
+  const nlohmann::json file = ReadJsonFile(std::string(HIGHER_SOURCE_DIR) + "/configs/default.json");
+  EXPECT_EQ(AgentConfigToJson(AgentConfigFromJson(file.at("agent"))), AgentConfigToJson(AgentConfig{}));
+  EXPECT_EQ(EnvConfigToJson(EnvConfigFromJson(file.at("env"))), EnvConfigToJson(EnvConfig{}));
+  EXPECT_EQ(TokenizerConfigToJson(TokenizerConfigFromJson(file.at("tokenizer"))), TokenizerConfigToJson(TokenizerConfig{}));
+}
+
+TEST(AgentConfig, BadValuesNameTheKey) {
+  auto error = [](const char* text) -> std::string {
+    try {
+      AgentConfigFromJson(nlohmann::json::parse(text));
+    } catch (const ConfigError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(error(R"({"gamma": 1.5})").find("agent.gamma"), std::string::npos);
+  EXPECT_NE(error(R"({"strategy": "past"})").find("agent.strategy"), std::string::npos);
+  EXPECT_NE(error(R"({"batch_size": 0})").find("agent.batch_size: expected at least 1"), std::string::npos);
+  EXPECT_NE(error(R"({"learning_rat": 0.1})").find("did you mean \"learning_rate\""), std::string::npos);
+  EXPECT_NE(error(R"({"encoder": "lstm"})").find("agent.encoder"), std::string::npos);
+  EXPECT_EQ(error(R"({"gamma": 0.8, "strategy": "final"})"), "");
+}
+
+}  // namespace
+}  // namespace higher

@@ -1,0 +1,118 @@
+#include "agent/train.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace higher {
+namespace {
+
+std::string TempRun(const std::string& name) {
+  const std::string path = testing::TempDir() + "/train_test_" + name;
+  std::filesystem::remove_all(path);
+  return path;
+}
+
+std::vector<nlohmann::json> Metrics(const std::string& run) {
+  std::ifstream in(run + "/metrics.jsonl");
+  std::vector<nlohmann::json> lines;
+  for (std::string line; std::getline(in, line);) lines.push_back(nlohmann::json::parse(line));
+  return lines;
+}
+
+// Two blocks, region goals only, small and quick.
+TrainOptions QuickOptions(const std::string& out) {
+  TrainOptions options;
+  options.env.num_blocks = 2;
+  options.env.task_weights = {0, 1, 0};
+  options.agent.batch_size = 64;
+  options.agent.learning_starts = 500;
+  options.agent.epsilon_steps = 3000;
+  options.agent.eval_every = 3000;
+  options.agent.eval_episodes = 60;
+  options.agent.replay_capacity = 20000;
+  options.agent.num_envs = 4;
+  options.steps = 6000;
+  options.out = out;
+  return options;
+}
+
+TEST(Train, AShortRunOnTwoBlocksBeatsTheRandomPolicy) {
+  const std::string run = TempRun("short");
+  const nlohmann::json last = Train(QuickOptions(run));
+  // A random policy solves 0.16 of region goals with three blocks (higher bench random);
+  // greedy after 6,000 steps of oracle hindsight does far better.
+  EXPECT_GT(last["success_train"].get<double>(), 0.5) << last.dump();
+  EXPECT_LT(std::abs(last["mean_q"].get<double>()), 2.0);  // bounded: rewards are 0 or 1, gamma 0.5
+  const std::vector<nlohmann::json> metrics = Metrics(run);
+  ASSERT_EQ(metrics.size(), 2u);
+  for (const char* key : {"env_steps", "updates", "wall_s", "success_train", "success_heldout", "success_heldout_by_kind",
+                          "success_train_by_kind", "loss", "mean_q", "epsilon", "relabel_share"}) {
+    EXPECT_TRUE(metrics[1].contains(key)) << key;
+  }
+  EXPECT_GT(metrics[1]["relabel_share"].get<double>(), 0.3);
+  EXPECT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
+  EXPECT_TRUE(std::filesystem::exists(run + "/tokenizer.model"));
+}
+
+TEST(Train, ResumeContinuesFromTheCheckpoint) {
+  const std::string run = TempRun("resume");
+  TrainOptions options = QuickOptions(run);
+  options.agent.eval_every = 1000;
+  options.agent.eval_episodes = 10;
+  options.steps = 2000;
+  Train(options);
+  EXPECT_THROW(Train(options), std::runtime_error);  // the run exists: --resume or another --out
+  options.resume = true;
+  options.steps = 3000;
+  const nlohmann::json last = Train(options);
+  const std::vector<nlohmann::json> metrics = Metrics(run);
+  ASSERT_EQ(metrics.size(), 3u);
+  EXPECT_EQ(metrics[0]["env_steps"], 1000);
+  EXPECT_EQ(metrics[1]["env_steps"], 2000);
+  EXPECT_EQ(metrics[2]["env_steps"], 3000);
+  EXPECT_GT(metrics[2]["updates"].get<int64_t>(), metrics[1]["updates"].get<int64_t>());
+}
+
+TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
+  const std::string run = TempRun("corrupt");
+  TrainOptions options = QuickOptions(run);
+  options.agent.eval_every = 1000;
+  options.agent.eval_episodes = 10;
+  options.steps = 1000;
+  Train(options);
+  // Flip one byte in the middle.
+  {
+    std::fstream file(run + "/checkpoint.bin", std::ios::in | std::ios::out | std::ios::binary);
+    file.seekp(5000);
+    file.put('\x7f');
+  }
+  options.resume = true;
+  options.steps = 2000;
+  try {
+    Train(options);
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("checksum mismatch"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ReadInstructionFile, BadLinesAreNamedByNumber) {
+  const std::string path = testing::TempDir() + "/instructions.txt";
+  std::ofstream(path) << "# training goals\npush the red block left of the blue block\n\npush the red blok near the blue block\n";
+  try {
+    ReadInstructionFile(path);
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ":4: word 4 \"blok\""), std::string::npos) << e.what();
+  }
+  std::ofstream(path) << "push the red block left of the blue block\nmove the green cube to the centre\n";
+  const auto instructions = ReadInstructionFile(path);
+  ASSERT_EQ(instructions.size(), 2u);
+  EXPECT_EQ(instructions[1].second, Goal::MakeRegion(Color::kGreen, Region::kCentre));
+}
+
+}  // namespace
+}  // namespace higher
