@@ -76,6 +76,13 @@ std::vector<Goal> Oracle::Achieved(const WorldState& start, const WorldState& en
   return achieved;
 }
 
+std::vector<Goal> AllGoals() {
+  WorldState palette;
+  palette.num_blocks = kNumColors;
+  for (int c = 0; c < kNumColors; ++c) palette.colors[c] = static_cast<Color>(c);
+  return Oracle(EnvConfig{}).Candidates(palette);
+}
+
 TaskSampler::TaskSampler(const EnvConfig& config, GoalSplit split)
     : oracle_(config), split_(split), weights_(config.task_weights) {}
 

@@ -34,6 +34,9 @@ class Oracle {
   double near_distance_;
 };
 
+// Every goal the palette allows (145: 80 relation, 45 region, 20 near), in Candidates' order.
+std::vector<Goal> AllGoals();
+
 // Draws tasks: a goal kind by the config's weights, then a goal of that kind from the split
 // that is false in the given state.
 class TaskSampler {

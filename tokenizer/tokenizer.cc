@@ -280,11 +280,8 @@ std::string Tokenizer::IdToPiece(int id) const {
 }
 
 std::vector<std::string> GrammarCorpus() {
-  WorldState all;
-  all.num_blocks = kNumColors;
-  for (int c = 0; c < kNumColors; ++c) all.colors[c] = static_cast<Color>(c);
   std::vector<std::string> corpus;
-  for (const Goal& goal : Oracle(EnvConfig{}).Candidates(all)) {
+  for (const Goal& goal : AllGoals()) {
     for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
       if (SplitOf(phrasing) == PhrasingSplit::kTrain) corpus.push_back(NormalizeText(Realize(goal, phrasing)));
     }

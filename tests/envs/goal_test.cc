@@ -12,13 +12,6 @@
 namespace higher {
 namespace {
 
-std::vector<Goal> AllGoals() {
-  WorldState all;
-  all.num_blocks = kNumColors;
-  for (int c = 0; c < kNumColors; ++c) all.colors[c] = static_cast<Color>(c);
-  return Oracle(EnvConfig{}).Candidates(all);
-}
-
 TEST(GoalSplit, HoldsOutAFifthOfEachKind) {
   int total[kNumGoalKinds] = {}, heldout[kNumGoalKinds] = {};
   for (const Goal& goal : AllGoals()) {

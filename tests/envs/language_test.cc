@@ -9,14 +9,6 @@
 namespace higher {
 namespace {
 
-// Every goal the palette allows, of every kind.
-std::vector<Goal> AllGoals() {
-  WorldState all;
-  all.num_blocks = kNumColors;
-  for (int c = 0; c < kNumColors; ++c) all.colors[c] = static_cast<Color>(c);
-  return Oracle(EnvConfig{}).Candidates(all);
-}
-
 TEST(Language, EveryPhrasingOfEveryGoalParsesBack) {
   const std::vector<Goal> goals = AllGoals();
   ASSERT_EQ(goals.size(), 80u + 45u + 20u);

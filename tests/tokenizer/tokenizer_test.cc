@@ -15,12 +15,9 @@ const Tokenizer& GrammarTokenizer() {
 
 TEST(Tokenizer, DecodeOfEncodeIsTheNormalisedTextForEveryPhrasing) {
   const Tokenizer& tokenizer = GrammarTokenizer();
-  WorldState all;
-  all.num_blocks = kNumColors;
-  for (int c = 0; c < kNumColors; ++c) all.colors[c] = static_cast<Color>(c);
   std::vector<int32_t> ids(tokenizer.max_length());
   int checked = 0;
-  for (const Goal& goal : Oracle(EnvConfig{}).Candidates(all)) {
+  for (const Goal& goal : AllGoals()) {
     for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {  // held-out phrasings too
       const std::string text = Realize(goal, phrasing);
       const int length = tokenizer.EncodePadded(text, ids.data());
