@@ -16,6 +16,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
           "expected \"flat\" or \"gru\", got \"" + c.encoder + "\"");
   f.Read("hidden", &c.hidden);
   f.Read("dueling", &c.dueling);
+  f.Read("film", &c.film);
   f.Read("learning_rate", &c.learning_rate);
   f.Read("gamma", &c.gamma);
   f.Read("batch_size", &c.batch_size);
@@ -96,6 +97,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"encoder", c.encoder},
       {"hidden", c.hidden},
       {"dueling", c.dueling},
+      {"film", c.film},
       {"learning_rate", c.learning_rate},
       {"gamma", c.gamma},
       {"batch_size", c.batch_size},

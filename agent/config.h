@@ -22,6 +22,7 @@ struct AgentConfig {
   std::string encoder = "flat";
   int hidden = 128;                 // width of the two state layers
   bool dueling = true;              // Q = V + A − mean(A)
+  bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)
   // Learner: double DQN, Huber loss, Adam
   double learning_rate = 5e-4;
   double gamma = 0.5;               // discount; see ../shared/calibration.md (0.5 learnt fastest)

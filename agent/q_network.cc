@@ -3,7 +3,7 @@
 namespace higher {
 
 QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape)
-    : dueling_(config.dueling), flat_(config.encoder == "flat"), token_length_(shape.token_length) {
+    : dueling_(config.dueling), film_(config.film), flat_(config.encoder == "flat"), token_length_(shape.token_length) {
   embedding_ = register_module(
       "embedding", torch::nn::Embedding(torch::nn::EmbeddingOptions(shape.vocab_size, config.embedding_dim)
                                             .padding_idx(0)));
@@ -36,7 +36,8 @@ torch::Tensor QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const
 
 torch::Tensor QNetworkImpl::Head(const torch::Tensor& observations, const torch::Tensor& codes) {
   // FiLM: each state layer is scaled (1 + gamma) and shifted (beta) by the instruction.
-  auto film = [](const torch::Tensor& features, const torch::Tensor& parameters) {
+  auto film = [&](const torch::Tensor& features, const torch::Tensor& parameters) {
+    if (!film_) return torch::relu(features);
     const auto halves = parameters.chunk(2, 1);
     return torch::relu(features * (1 + halves[0]) + halves[1]);
   };

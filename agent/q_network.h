@@ -32,6 +32,7 @@ class QNetworkImpl : public torch::nn::Module {
 
  private:
   bool dueling_;
+  bool film_;
   bool flat_;
   int token_length_;
   torch::nn::Linear flat_layer_{nullptr};

@@ -1,9 +1,11 @@
-// The HER acceptance benchmark stable-baselines3 uses for its own HER: DQN on 10-bit bit
-// flipping, goal strategy future with k = 5, two environments, two gradient steps per vector
-// step, batch 32, epsilon 1 -> 0.02 over the first 10% of steps. Prints JSON: the training
-// success of the last 50 episodes and the greedy success on 100 fresh episodes, with and
-// without relabelling.
-//   ./build/bench_her_bit_flip --steps 1500 --lr 2e-3 --target-every 100
+// The HER acceptance benchmark stable-baselines3 uses for its own HER (tests/test_her.py,
+// test_performance_her): DQN on 10-bit bit flipping, goal strategy future with k = 5, two
+// environments, two gradient steps per vector step, batch 32, 5,000 env steps, epsilon
+// 1 -> 0.02 over the first 10%, hard target copy every 500 updates; SB3 asserts > 0.90 training
+// success. Prints JSON per seed: the training success of the last 50 episodes and the greedy
+// success on 100 fresh episodes, with and without relabelling. Defaults are the project's
+// network (flat encoder, FiLM, dueling, double DQN) at lr 1e-3, gamma 0.98.
+//   ./build/bench_her_bit_flip --seeds 3
 #include <CLI/CLI.hpp>
 
 #include <deque>
@@ -19,11 +21,15 @@ namespace {
 
 struct Options {
   int bits = 10;
-  int steps = 1500;
-  double learning_rate = 2e-3;
-  int target_every = 100;
+  int steps = 5000;
+  double learning_rate = 1e-3;
+  int target_every = 500;
   double gamma = 0.98;
-  bool flat_encoder = false;
+  bool gru_encoder = false;
+  bool no_film = false;
+  bool no_dueling = false;
+  bool no_double = false;
+  int hidden = 64;
   uint64_t seed = 0;
 };
 
@@ -55,8 +61,11 @@ struct Result {
 Result Train(const Options& o, bool relabel) {
   AgentConfig config;
   config.embedding_dim = 16;
-  config.hidden = 64;
-  config.encoder = o.flat_encoder ? "flat" : "gru";
+  config.hidden = o.hidden;
+  config.film = !o.no_film;
+  config.dueling = !o.no_dueling;
+  config.double_dqn = !o.no_double;
+  config.encoder = o.gru_encoder ? "gru" : "flat";
   config.learning_rate = o.learning_rate;
   config.gamma = o.gamma;
   config.batch_size = 32;
@@ -164,15 +173,27 @@ int main(int argc, char** argv) {
   app.add_option("--lr", options.learning_rate, "Adam learning rate");
   app.add_option("--target-every", options.target_every, "Hard target copy period (updates)");
   app.add_option("--gamma", options.gamma, "Discount");
-  app.add_flag("--flat-encoder", options.flat_encoder, "Flat goal encoder instead of the GRU");
-  app.add_option("--seed", options.seed, "Seed");
+  app.add_flag("--gru-encoder", options.gru_encoder, "GRU goal encoder instead of the flat one");
+  app.add_flag("--no-film", options.no_film, "No FiLM: the goal code only beside the state");
+  app.add_flag("--no-dueling", options.no_dueling, "Plain Q head");
+  app.add_flag("--no-double", options.no_double, "Plain DQN targets");
+  app.add_option("--hidden", options.hidden, "State layer width");
+  int seeds = 1;
+  app.add_option("--seed", options.seed, "First seed");
+  app.add_option("--seeds", seeds, "Seeds to run (seed, seed + 1, ...)")->check(CLI::Range(1, 100));
   CLI11_PARSE(app, argc, argv);
   higher::UseOneComputeThread();
-  const higher::Result with = higher::Train(options, true);
-  const higher::Result without = higher::Train(options, false);
-  std::cout << "{\"bits\": " << options.bits << ", \"steps\": " << options.steps
-            << ", \"her\": {\"training_success_last50\": " << with.training_success
-            << ", \"greedy_success\": " << with.greedy_success << "}, \"no_relabel\": {\"training_success_last50\": "
-            << without.training_success << ", \"greedy_success\": " << without.greedy_success << "}}\n";
+  std::cout << "{\"bits\": " << options.bits << ", \"steps\": " << options.steps << ", \"runs\": [";
+  for (int s = 0; s < seeds; ++s) {
+    higher::Options run = options;
+    run.seed = options.seed + s;
+    const higher::Result with = higher::Train(run, true);
+    const higher::Result without = higher::Train(run, false);
+    std::cout << (s > 0 ? ", " : "") << "{\"seed\": " << run.seed << ", \"her\": {\"training_success_last50\": "
+              << with.training_success << ", \"greedy_success\": " << with.greedy_success
+              << "}, \"no_relabel\": {\"training_success_last50\": " << without.training_success
+              << ", \"greedy_success\": " << without.greedy_success << "}}";
+  }
+  std::cout << "]}\n";
   return 0;
 }
