@@ -358,7 +358,12 @@ nlohmann::json Train(const TrainOptions& options) {
   // Metrics accumulated between evaluations.
   double loss_sum = 0, q_sum = 0;
   int64_t update_count = 0, relabelled = 0, sampled = 0;
-  std::deque<int> recent;
+  std::deque<int> recent;  // outcomes of the last collected episodes
+  auto recent_success = [&]() {
+    double sum = 0;
+    for (int success : recent) sum += success;
+    return recent.empty() ? 0.0 : sum / recent.size();
+  };
   Batch batch;
   auto learn = [&](double updates) {
     owed_updates += updates;
@@ -385,8 +390,7 @@ nlohmann::json Train(const TrainOptions& options) {
     const EvalResult heldout = Evaluate(learner, model, tokenizer, GoalSplit::kHeldout, PhrasingSplit::kTrain, c.eval_episodes);
     const EvalResult phrasings = Evaluate(learner, model, tokenizer, GoalSplit::kTrain, PhrasingSplit::kHeldout, c.eval_episodes);
     const double wall = wall_before + std::chrono::duration<double>(Clock::now() - start_time).count();
-    double recent_success = 0;
-    for (int s : recent) recent_success += s;
+    const nlohmann::json heldout_json = heldout.ToJson();
     nlohmann::json line = {
         {"env_steps", env_steps},
         {"updates", learner.updates()},
@@ -395,11 +399,11 @@ nlohmann::json Train(const TrainOptions& options) {
         {"success_train", train.success},
         {"success_train_by_kind", train.ToJson()["by_kind"]},
         {"success_heldout", heldout.success},
-        {"success_heldout_by_kind", heldout.ToJson()["by_kind"]},
-        {"success_heldout_by_relation", heldout.ToJson()["by_relation"]},
+        {"success_heldout_by_kind", heldout_json["by_kind"]},
+        {"success_heldout_by_relation", heldout_json["by_relation"]},
         {"success_heldout_phrasings", phrasings.success},
         {"success_heldout_phrasings_by_kind", phrasings.ToJson()["by_kind"]},
-        {"training_success_recent", recent.empty() ? 0.0 : recent_success / recent.size()},
+        {"training_success_recent", recent_success()},
         {"loss", update_count > 0 ? loss_sum / update_count : 0.0},
         {"mean_q", update_count > 0 ? q_sum / update_count : 0.0},
         {"epsilon", Epsilon(c, env_steps)},
@@ -477,11 +481,7 @@ nlohmann::json Train(const TrainOptions& options) {
       next_eval += c.eval_every;
       if (options.on_eval) options.on_eval(last);
     }
-    if (options.on_step) {
-      double recent_success = 0;
-      for (int s : recent) recent_success += s;
-      options.on_step(env_steps, recent.empty() ? 0.0 : recent_success / recent.size());
-    }
+    if (options.on_step) options.on_step(env_steps, recent_success());
   }
   return last;
 }

@@ -60,11 +60,8 @@ int RunDataGenerate(const DataOptions& options) {
 
   AtomicFile out(options.out);
   Progress progress("generate", options.episodes);
-  int64_t successes = 0;
-  const GenerateSummary summary = GenerateDataset(config, generate, &out, [&](int64_t done) {
-    progress.Update(done);
-  });
-  successes = summary.successes;
+  const GenerateSummary summary =
+      GenerateDataset(config, generate, &out, [&](int64_t done) { progress.Update(done); });
   progress.Finish();
   out.Commit();
 
@@ -73,7 +70,7 @@ int RunDataGenerate(const DataOptions& options) {
       {"policy", options.policy},
       {"episodes", summary.episodes},
       {"records", summary.records},
-      {"success_rate", summary.episodes > 0 ? static_cast<double>(successes) / summary.episodes : 0.0},
+      {"success_rate", summary.episodes > 0 ? static_cast<double>(summary.successes) / summary.episodes : 0.0},
       {"episodes_per_s", summary.seconds > 0 ? summary.episodes / summary.seconds : 0.0},
       {"wall_s", summary.seconds},
   };
