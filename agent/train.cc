@@ -53,11 +53,8 @@ std::string PackSections(const std::vector<std::pair<std::string, std::string>>&
 }
 
 std::map<std::string, std::string> UnpackSections(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw std::runtime_error(path + ": cannot open checkpoint");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string bytes = buffer.str();
+  std::string bytes;
+  if (!ReadFile(path, &bytes)) throw std::runtime_error(path + ": cannot open checkpoint");
   const size_t magic = std::strlen(kCheckpointMagic);
   if (bytes.size() < magic + 8 || bytes.compare(0, magic, kCheckpointMagic) != 0) {
     throw std::runtime_error(path + ": not a higher checkpoint (or another format version)");

@@ -43,14 +43,19 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   return last;
 }
 
-}  // namespace
-
-int RunTrain(const TrainCommandOptions& command) {
-  const ProjectConfig config = LoadProjectConfig(command.config);
+// The config's sections in fresh TrainOptions.
+TrainOptions OptionsFromConfig(const ProjectConfig& config) {
   TrainOptions options;
   options.env = config.env;
   options.agent = config.agent;
   options.tokenizer = config.tokenizer;
+  return options;
+}
+
+}  // namespace
+
+int RunTrain(const TrainCommandOptions& command) {
+  TrainOptions options = OptionsFromConfig(LoadProjectConfig(command.config));
   options.relabel = ParseRelabel(command.relabel);
   options.steps = command.steps;
   options.seed = command.seed;
@@ -69,10 +74,7 @@ int RunBenchLearn(const BenchLearnOptions& command) {
   const ProjectConfig config = LoadProjectConfig(command.config);
   nlohmann::json out = {{"env_steps", command.steps}, {"seed", command.seed}};
   for (const char* relabel : {"oracle", "none"}) {
-    TrainOptions options;
-    options.env = config.env;
-    options.agent = config.agent;
-    options.tokenizer = config.tokenizer;
+    TrainOptions options = OptionsFromConfig(config);
     options.relabel = ParseRelabel(relabel);
     options.steps = command.steps;
     options.seed = command.seed;

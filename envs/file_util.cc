@@ -7,6 +7,8 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <fstream>
+#include <sstream>
 
 namespace higher {
 
@@ -65,6 +67,15 @@ void AtomicFile::Commit() {
     std::remove(temporary_.c_str());
     throw FileError(path_ + ": cannot write: " + std::strerror(error));
   }
+}
+
+bool ReadFile(const std::string& path, std::string* content) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return false;
+  std::ostringstream bytes;
+  bytes << in.rdbuf();
+  *content = bytes.str();
+  return !in.bad();
 }
 
 void WriteFileAtomically(const std::string& path, const std::string& content) {

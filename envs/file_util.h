@@ -14,6 +14,10 @@ struct FileError : std::runtime_error {
 // Throws FileError naming the path; on failure the target is untouched and no temporary remains.
 void WriteFileAtomically(const std::string& path, const std::string& content);
 
+// The whole file, bytes as they are; false when it cannot be opened or read (callers name the
+// file in their own error).
+bool ReadFile(const std::string& path, std::string* content);
+
 }  // namespace higher
 
 namespace higher {

@@ -1,9 +1,8 @@
 #include "envs/json_fields.h"
 
-#include <fstream>
-#include <sstream>
 #include <vector>
 
+#include "envs/file_util.h"
 #include "envs/text_util.h"
 
 namespace higher {
@@ -70,11 +69,8 @@ void Require(bool ok, const std::string& name, const std::string& what) {
 }
 
 nlohmann::json ReadJsonFile(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw ConfigError(path + ": cannot open file");
-  std::stringstream text;
-  text << in.rdbuf();
-  const std::string content = text.str();
+  std::string content;
+  if (!ReadFile(path, &content)) throw ConfigError(path + ": cannot open file");
   try {
     return nlohmann::json::parse(content);
   } catch (const nlohmann::json::parse_error& e) {

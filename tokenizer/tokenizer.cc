@@ -3,10 +3,8 @@
 #include <dlfcn.h>
 #include <unistd.h>
 
-#include <fstream>
 #include <mutex>
 #include <set>
-#include <sstream>
 #include <type_traits>
 #include <unordered_map>
 #include <utility>
@@ -203,12 +201,10 @@ Tokenizer Tokenizer::FromBytes(const std::string& bytes, int max_length) {
 }
 
 Tokenizer Tokenizer::Load(const std::string& path, int max_length) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw TokenizerError(path + ": cannot open tokenizer model");
-  std::stringstream bytes;
-  bytes << in.rdbuf();
+  std::string bytes;
+  if (!ReadFile(path, &bytes)) throw TokenizerError(path + ": cannot open tokenizer model");
   try {
-    return Tokenizer(bytes.str(), max_length);
+    return Tokenizer(std::move(bytes), max_length);
   } catch (const TokenizerError& e) {
     throw TokenizerError(path + ": " + e.what());
   }
