@@ -28,6 +28,7 @@ add_subdirectory(envs)
 add_subdirectory(tokenizer)
 add_subdirectory(data)
 add_subdirectory(agent)
+add_subdirectory(instruction_gen)
 add_subdirectory(cli)
 add_subdirectory(bench)
 

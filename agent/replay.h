@@ -12,6 +12,8 @@
 #include <string>
 #include <vector>
 
+#include <nlohmann/json.hpp>
+
 #include "agent/batch.h"
 #include "agent/config.h"
 
@@ -39,6 +41,13 @@ struct HindsightGoal {
   int64_t label = 0;                // the source's own handle (e.g. a goal index)
 };
 
+// A description a learned source wrote for state `state` of an episode.
+struct IssuedLabel {
+  int64_t episode = -1;
+  int state = 0;
+  std::vector<int32_t> tokens;  // BOS ... EOS, unpadded
+};
+
 // Where relabelled goals come from: none, the oracle, or (later) the learned generator.
 // The replay buffer knows only this interface: a source that has no oracle cannot reach one.
 class RelabelSource {
@@ -52,6 +61,15 @@ class RelabelSource {
   virtual bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) = 0;
   // Called once when an episode is stored (a generator labels it here, in one batch).
   virtual void OnEpisodeStored(const EpisodeView& /*episode*/) {}
+
+  // Telemetry and checkpoints, for sources that learn (the defaults suit fixed ones).
+  // Descriptions issued since the last call, so the training loop can measure them.
+  virtual void TakeIssued(std::vector<IssuedLabel>* /*labels*/) {}
+  virtual nlohmann::json Stats() const { return nlohmann::json::object(); }
+  virtual std::string Serialize() const { return ""; }
+  virtual void Deserialize(const std::string& /*bytes*/) {}
+  // Writes what the source learnt beside a checkpoint, into the run directory.
+  virtual void Export(const std::string& /*run_dir*/) const {}
 };
 
 struct SampleOptions {

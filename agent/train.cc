@@ -2,8 +2,9 @@
 
 #include <chrono>
 #include <deque>
-#include <map>
+#include <array>
 #include <cmath>
+#include <map>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
@@ -254,10 +255,16 @@ nlohmann::json Train(const TrainOptions& options) {
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
   OracleRelabel oracle_relabel(options.env, table, c.balance_relabel_kinds);
   RelabelSource* source = nullptr;
+  std::unique_ptr<RelabelSource> learned_source;
   if (options.relabel == RelabelKind::kOracle) source = &oracle_relabel;
   if (options.relabel == RelabelKind::kHigher) {
-    throw std::runtime_error("--relabel higher needs the instruction generator, which is not built yet");
+    if (!options.make_learned_source) throw std::logic_error("--relabel higher: no learned relabel source was given");
+    learned_source = options.make_learned_source(tokenizer, replay, options.seed);
+    source = learned_source.get();
   }
+  const char* relabel_name = options.relabel == RelabelKind::kNone     ? "none"
+                             : options.relabel == RelabelKind::kOracle ? "oracle"
+                                                                       : "higher";
   SampleOptions sample;
   sample.batch_size = c.batch_size;
   sample.strategy = c.strategy;
@@ -267,10 +274,37 @@ nlohmann::json Train(const TrainOptions& options) {
   sample.success_reward = static_cast<float>(c.success_reward);
   sample.step_reward = static_cast<float>(c.step_reward);
 
+  // Telemetry of a learned source: the oracle judges each description it issued (achieved at
+  // the described state and not at the episode's start). Only measured, never fed back.
+  const Oracle judge(options.env);
+  std::array<int64_t, kNumGoalKinds + 1> judged{}, correct{};  // by kind of the text; last: unparsed
+  std::vector<IssuedLabel> issued;
+  auto store = [&](const float* states_data, int length, const int* actions_data, const float* rewards_data,
+                   bool terminated, const int32_t* tokens_data, int count) {
+    const int64_t id = replay.Add(states_data, length, actions_data, rewards_data, terminated, tokens_data, count);
+    if (source == nullptr) return;
+    source->OnEpisodeStored(replay.Episode(id));
+    issued.clear();
+    source->TakeIssued(&issued);
+    for (const IssuedLabel& label : issued) {
+      if (!replay.Valid(label.episode)) continue;
+      const EpisodeView episode = replay.Episode(label.episode);
+      const ParseResult parsed = Parse(tokenizer.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())));
+      const int kind = parsed.ok ? static_cast<int>(parsed.goal.kind) : kNumGoalKinds;
+      judged[kind] += 1;
+      if (!parsed.ok) continue;
+      WorldState start, state;
+      DecodeObservation(episode.state(0), options.env.num_blocks, &start);
+      DecodeObservation(episode.state(label.state), options.env.num_blocks, &state);
+      correct[kind] += judge.Satisfied(parsed.goal, state) && !judge.Satisfied(parsed.goal, start);
+    }
+  };
+
   // Counters and random state, fresh or restored.
   std::mt19937_64 rng(options.seed * 0x9E3779B97F4A7C15ULL + 17);
   int64_t env_steps = 0, episodes = 0, nonfinite = 0;
   double owed_updates = 0, wall_before = 0;
+  int64_t first_relabel_step = -1;  // env steps at the first batch with a relabelled row
   std::vector<std::string> metric_lines;
   if (resuming) {
     const nlohmann::json meta = nlohmann::json::parse(sections.at("meta"));
@@ -282,6 +316,8 @@ nlohmann::json Train(const TrainOptions& options) {
     nonfinite = meta.at("nonfinite_updates");
     owed_updates = meta.at("owed_updates");
     wall_before = meta.at("wall_s");
+    first_relabel_step = meta.value("first_relabel_env_steps", int64_t{-1});
+    if (source != nullptr && sections.count("relabel") > 0) source->Deserialize(sections.at("relabel"));
     std::ifstream metrics(metrics_path);
     for (std::string line; std::getline(metrics, line);) {
       if (!line.empty() && nlohmann::json::parse(line).at("env_steps").get<int64_t>() <= env_steps) {
@@ -305,14 +341,13 @@ nlohmann::json Train(const TrainOptions& options) {
         const int count = tokenizer.EncodePadded(e.instruction, tokens.data());
         std::vector<float> rewards(e.steps(), 0.0f);
         if (e.success) rewards.back() = 1.0f;
-        const int64_t id = replay.Add(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success,
-                                      tokens.data(), count);
-        if (source != nullptr) source->OnEpisodeStored(replay.Episode(id));
+        store(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success, tokens.data(), count);
       }
     }
     nlohmann::json config = {{"env", EnvConfigToJson(options.env)},
                              {"agent", AgentConfigToJson(c)},
                              {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
+    config.update(options.extra_config);
     WriteFileAtomically(options.out + "/config.json", config.dump(2) + "\n");
     tokenizer.Save(options.out + "/tokenizer.model");
   }
@@ -377,6 +412,7 @@ nlohmann::json Train(const TrainOptions& options) {
       q_sum += stats.mean_q;
       ++update_count;
       relabelled += batch.relabelled;
+      if (batch.relabelled > 0 && first_relabel_step < 0) first_relabel_step = env_steps;
       sampled += batch.size;
     }
   };
@@ -404,11 +440,34 @@ nlohmann::json Train(const TrainOptions& options) {
         {"loss", update_count > 0 ? loss_sum / update_count : 0.0},
         {"mean_q", update_count > 0 ? q_sum / update_count : 0.0},
         {"epsilon", Epsilon(c, env_steps)},
-        {"relabel", options.relabel == RelabelKind::kNone ? "none" : "oracle"},
+        {"relabel", relabel_name},
         {"relabel_share", sampled > 0 ? static_cast<double>(relabelled) / sampled : 0.0},
+        {"first_relabel_env_steps", first_relabel_step},
         {"nonfinite_updates", nonfinite},
         {"replay_transitions", replay.transitions()},
     };
+    if (learned_source != nullptr) {
+      // The source's own figures, and the oracle's judgement of what it issued since the last line.
+      line.update(learned_source->Stats());
+      int64_t all_judged = 0, all_correct = 0;
+      nlohmann::json by_kind = nlohmann::json::object();
+      for (int k = 0; k <= kNumGoalKinds; ++k) {
+        all_judged += judged[k];
+        all_correct += correct[k];
+        const std::string name = k < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(k)) : "unparsed";
+        if (judged[k] > 0) by_kind[name] = static_cast<double>(correct[k]) / judged[k];
+      }
+      line["generator_labels"] = all_judged;
+      line["generator_precision"] = all_judged > 0 ? static_cast<double>(all_correct) / all_judged : 0.0;
+      line["generator_precision_by_kind"] = by_kind;
+      line["generator_labels_by_kind"] = nlohmann::json::object();
+      for (int k = 0; k <= kNumGoalKinds; ++k) {
+        const std::string name = k < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(k)) : "unparsed";
+        if (judged[k] > 0) line["generator_labels_by_kind"][name] = judged[k];
+      }
+      judged.fill(0);
+      correct.fill(0);
+    }
     loss_sum = q_sum = 0;
     update_count = relabelled = sampled = 0;
     metric_lines.push_back(line.dump());
@@ -425,14 +484,21 @@ nlohmann::json Train(const TrainOptions& options) {
                                  {"wall_s", wall},
                                  {"seed", options.seed},
                                  {"relabel", line["relabel"]},
+                                 {"first_relabel_env_steps", first_relabel_step},
                                  {"rng", RngState(rng)},
                                  {"config", {{"env", EnvConfigToJson(options.env)},
                                              {"agent", AgentConfigToJson(c)},
                                              {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}}};
-    WriteFileAtomically(checkpoint_path, PackSections({{"meta", meta.dump()},
-                                                       {"tokenizer", tokenizer.bytes()},
-                                                       {"learner", learner.Serialize()},
-                                                       {"replay", replay.Serialize()}}));
+    std::vector<std::pair<std::string, std::string>> checkpoint = {{"meta", meta.dump()},
+                                                                  {"tokenizer", tokenizer.bytes()},
+                                                                  {"learner", learner.Serialize()},
+                                                                  {"replay", replay.Serialize()}};
+    if (source != nullptr) {
+      std::string relabel_state = source->Serialize();
+      if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
+    }
+    WriteFileAtomically(checkpoint_path, PackSections(checkpoint));
+    if (source != nullptr) source->Export(options.out);
     return line;
   };
 
@@ -464,10 +530,8 @@ nlohmann::json Train(const TrainOptions& options) {
         rewards[i].push_back(results[i].reward);
         std::copy(next, next + obs_size, observations.data() + i * obs_size);
         if (!results[i].terminated && !results[i].truncated) continue;
-        const int64_t id = replay.Add(states[i].data(), static_cast<int>(actions[i].size()), actions[i].data(),
-                                      rewards[i].data(), results[i].terminated, tokens.data() + i * token_length,
-                                      lengths[i]);
-        if (source != nullptr) source->OnEpisodeStored(replay.Episode(id));
+        store(states[i].data(), static_cast<int>(actions[i].size()), actions[i].data(), rewards[i].data(),
+              results[i].terminated, tokens.data() + i * token_length, lengths[i]);
         recent.push_back(results[i].terminated ? 1 : 0);
         if (recent.size() > kRecentEpisodes) recent.pop_front();
         begin_episode(i);

@@ -7,5 +7,6 @@ add_executable(higher
   data_commands.cc
   progress.cc
   train_commands.cc
+  generator_commands.cc
 )
-target_link_libraries(higher PRIVATE envs tokenizer data agent_train CLI11::CLI11)
+target_link_libraries(higher PRIVATE envs tokenizer data agent_train instruction_gen CLI11::CLI11)

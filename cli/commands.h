@@ -92,6 +92,8 @@ struct TrainCommandOptions {
   std::string instructions;
   std::vector<std::string> datasets;
   bool offline = false;
+  std::vector<std::string> overrides;  // --set section.key=value
+  std::string generator;               // a pretrained generator directory
 };
 int RunTrain(const TrainCommandOptions& options);
 
@@ -103,5 +105,39 @@ struct BenchLearnOptions {
   bool json = false;
 };
 int RunBenchLearn(const BenchLearnOptions& options);
+
+struct GeneratorCommandOptions {
+  std::string config;
+  std::vector<std::string> overrides;
+  std::vector<std::string> data;        // pair or episode JSONL files
+  std::vector<std::string> validation;  // held-out records (default: every tenth pair of data)
+  int max_pairs = 0;                    // train on the first N pairs only (0: all)
+  int epochs = 30;
+  uint64_t seed = 0;
+  std::string out;
+  bool json = false;
+};
+int RunTrainGenerator(const GeneratorCommandOptions& options);
+
+struct DescribeOptions {
+  std::string config;
+  std::string run;  // a run directory (its generator/) or a generator directory
+  uint64_t seed = 0;
+  int top = 3;
+  bool json = false;
+};
+int RunDescribe(const DescribeOptions& options);
+
+struct BenchCompareOptions {
+  std::string config;
+  std::vector<std::string> overrides;
+  int64_t steps = 100000;
+  std::vector<uint64_t> seeds = {0, 1, 2};
+  std::vector<std::string> variants = {"none", "oracle", "higher"};
+  std::string generator;  // the pretrained generator of the "higher-pretrained" variant
+  std::string out = "runs/compare";
+  bool json = false;
+};
+int RunBenchCompare(const BenchCompareOptions& options);
 
 }  // namespace higher

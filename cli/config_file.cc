@@ -2,22 +2,46 @@
 
 namespace higher {
 
-ProjectConfig LoadProjectConfig(const std::string& path) {
-  ProjectConfig config;
-  if (path.empty()) return config;
-  const nlohmann::json root = ReadJsonFile(path);
-  JsonFields sections(root, path);
-  if (const nlohmann::json* env = sections.Object("env")) {
-    config.env = EnvConfigFromJson(*env, path + ": env");
+ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::string>& overrides) {
+  nlohmann::json root = path.empty() ? nlohmann::json::object() : ReadJsonFile(path);
+  const std::string where = path.empty() ? "config" : path;
+  if (!root.is_object()) throw ConfigError(where + ": expected a JSON object of sections");
+
+  // --set section.key=value, on top of the file.
+  for (const std::string& item : overrides) {
+    const size_t dot = item.find('.'), equals = item.find('=');
+    if (dot == std::string::npos || equals == std::string::npos || dot > equals || dot == 0 || equals == dot + 1) {
+      throw ConfigError("--set " + item + ": expected section.key=value, e.g. agent.gamma=0.8");
+    }
+    const std::string section = item.substr(0, dot), key = item.substr(dot + 1, equals - dot - 1);
+    const std::string text = item.substr(equals + 1);
+    nlohmann::json value = nlohmann::json::parse(text, nullptr, false);
+    if (value.is_discarded()) value = text;
+    if (root.contains(section) && !root[section].is_object()) throw ConfigError(where + ": " + section + ": expected an object");
+    root[section][key] = value;
   }
+
+  ProjectConfig config;
+  JsonFields sections(root, where);
+  if (const nlohmann::json* env = sections.Object("env")) config.env = EnvConfigFromJson(*env, where + ": env");
   if (const nlohmann::json* agent = sections.Object("agent")) {
-    config.agent = AgentConfigFromJson(*agent, path + ": agent");
+    config.agent = AgentConfigFromJson(*agent, where + ": agent");
   }
   if (const nlohmann::json* tokenizer = sections.Object("tokenizer")) {
-    config.tokenizer = TokenizerConfigFromJson(*tokenizer, path + ": tokenizer");
+    config.tokenizer = TokenizerConfigFromJson(*tokenizer, where + ": tokenizer");
+  }
+  if (const nlohmann::json* generator = sections.Object("generator")) {
+    config.generator = GeneratorConfigFromJson(*generator, where + ": generator");
   }
   sections.RejectUnknownKeys();
   return config;
+}
+
+nlohmann::json ProjectConfigToJson(const ProjectConfig& config) {
+  return {{"env", EnvConfigToJson(config.env)},
+          {"agent", AgentConfigToJson(config.agent)},
+          {"tokenizer", TokenizerConfigToJson(config.tokenizer)},
+          {"generator", GeneratorConfigToJson(config.generator)}};
 }
 
 }  // namespace higher

@@ -1,10 +1,13 @@
-// The project's config file: one JSON object with a section per module.
+// The project's config file: one section per module, each read by that module's reader.
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "agent/config.h"
 #include "envs/config.h"
+#include "envs/json_fields.h"
+#include "instruction_gen/config.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -13,9 +16,13 @@ struct ProjectConfig {
   EnvConfig env;              // section "env"
   AgentConfig agent;          // section "agent"
   TokenizerConfig tokenizer;  // section "tokenizer"
+  GeneratorConfig generator;  // section "generator"
 };
 
 // Defaults when path is empty; otherwise the file, whose unknown sections and keys are errors.
-ProjectConfig LoadProjectConfig(const std::string& path);
+// Each override "section.key=value" (value as JSON, else as a string) is applied on top and
+// checked like the file's own keys.
+ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::string>& overrides = {});
+nlohmann::json ProjectConfigToJson(const ProjectConfig& config);
 
 }  // namespace higher

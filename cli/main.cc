@@ -17,6 +17,11 @@ void AddConfig(CLI::App* command, std::string* path) {
       ->check(CLI::ExistingFile);
 }
 
+// --set section.key=value, repeatable: config values on top of --config.
+void AddOverrides(CLI::App* command, std::vector<std::string>* overrides) {
+  command->add_option("--set", *overrides, "Override a config value: section.key=value (repeatable)");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -140,6 +145,10 @@ int main(int argc, char** argv) {
       ->delimiter(',')
       ->check(CLI::ExistingFile);
   train_command->add_flag("--offline", train.offline, "Learn from the datasets alone (the env only evaluates)");
+  AddOverrides(train_command, &train.overrides);
+  train_command->add_option("--generator", train.generator,
+                            "With --relabel higher: start from this generator directory (higher train-generator)")
+      ->check(CLI::ExistingDirectory);
   train_command->callback([&] { exit_code = RunTrain(train); });
 
   BenchLearnOptions learn;
@@ -151,6 +160,57 @@ int main(int argc, char** argv) {
   learn_command->add_option("--out", learn.out, "Folder for the two runs");
   learn_command->add_flag("--json", learn.json, "One-line JSON");
   learn_command->callback([&] { exit_code = RunBenchLearn(learn); });
+
+  GeneratorCommandOptions generator;
+  CLI::App* generator_command =
+      app.add_subcommand("train-generator", "Train the instruction generator from pair or episode datasets");
+  AddConfig(generator_command, &generator.config);
+  AddOverrides(generator_command, &generator.overrides);
+  generator_command->add_option("--data", generator.data, "Pair or episode JSONL files (comma-separated)")
+      ->required()
+      ->delimiter(',')
+      ->check(CLI::ExistingFile);
+  generator_command->add_option("--validation", generator.validation,
+                                "Held-out JSONL files for the report (default: every tenth pair of --data)")
+      ->delimiter(',')
+      ->check(CLI::ExistingFile);
+  generator_command->add_option("--max-pairs", generator.max_pairs, "Train on the first N pairs only")
+      ->check(CLI::Range(0, 100000000));
+  generator_command->add_option("--epochs", generator.epochs, "Passes over the pairs")->check(CLI::Range(1, 100000));
+  generator_command->add_option("--seed", generator.seed, "Seed");
+  generator_command->add_option("--out", generator.out, "Generator directory to write")->required();
+  generator_command->add_flag("--json", generator.json, "Print the report as one-line JSON");
+  generator_command->callback([&] { exit_code = RunTrainGenerator(generator); });
+
+  DescribeOptions describe_options;
+  CLI::App* describe_command = app.add_subcommand(
+      "describe", "A random episode, the generator's best descriptions of it and the oracle's achieved goals");
+  AddConfig(describe_command, &describe_options.config);
+  describe_command->add_option("--run", describe_options.run, "A run directory (with generator/) or a generator directory")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  describe_command->add_option("--seed", describe_options.seed, "Scene and policy seed");
+  describe_command->add_option("--top", describe_options.top, "Descriptions shown (beam width)")->check(CLI::Range(1, 16));
+  describe_command->add_flag("--json", describe_options.json, "Print JSON");
+  describe_command->callback([&] { exit_code = RunDescribe(describe_options); });
+
+  BenchCompareOptions compare;
+  CLI::App* compare_command = bench_command->add_subcommand(
+      "compare", "Relabel sources and HIGhER variants over seeds at one budget (long); writes OUT/compare.json");
+  AddConfig(compare_command, &compare.config);
+  AddOverrides(compare_command, &compare.overrides);
+  compare_command->add_option("--steps", compare.steps, "Environment steps per run")
+      ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
+  compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->delimiter(',');
+  compare_command->add_option("--variants", compare.variants,
+                              "none, oracle, higher, higher-plain, higher-abstain, higher-reward, higher-abstain-reward, "
+                              "higher-sample, higher-beam, higher-balance, higher-pretrained (comma-separated)")
+      ->delimiter(',');
+  compare_command->add_option("--generator", compare.generator, "Pretrained generator for higher-pretrained")
+      ->check(CLI::ExistingDirectory);
+  compare_command->add_option("--out", compare.out, "Folder of the runs and compare.json");
+  compare_command->add_flag("--json", compare.json, "One-line JSON");
+  compare_command->callback([&] { exit_code = RunBenchCompare(compare); });
 
   // Usage errors: one line and exit 2. Errors of the commands themselves: one line, exit 1
   // (oracle check's "false" is also 1, but prints its verdict on stdout instead).

@@ -1,11 +1,17 @@
 // higher train | bench learn
+#include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <map>
 
 #include "agent/train.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
 #include "cli/progress.h"
+#include "instruction_gen/higher_relabel.h"
+#include "envs/file_util.h"
+#include "instruction_gen/offline.h"
 
 namespace higher {
 namespace {
@@ -43,19 +49,44 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   return last;
 }
 
-// The config's sections in fresh TrainOptions.
-TrainOptions OptionsFromConfig(const ProjectConfig& config) {
+// The config's sections in fresh TrainOptions; with --relabel higher, the generator's source
+// (started from a pretrained generator directory when one is given).
+TrainOptions OptionsFromConfig(const ProjectConfig& config, const std::string& pretrained = "") {
   TrainOptions options;
   options.env = config.env;
   options.agent = config.agent;
   options.tokenizer = config.tokenizer;
+  options.extra_config = {{"generator", GeneratorConfigToJson(config.generator)}};
+  std::string network_bytes, tokenizer_bytes;
+  if (!pretrained.empty()) {
+    const GeneratorDir dir = LoadGeneratorDir(pretrained);
+    if (dir.num_blocks != config.env.num_blocks) {
+      throw std::runtime_error(pretrained + ": the generator was trained for " + std::to_string(dir.num_blocks) +
+                               " blocks, the config has " + std::to_string(config.env.num_blocks));
+    }
+    network_bytes = dir.network_bytes;
+    tokenizer_bytes = dir.tokenizer_bytes;
+    options.extra_config["generator_dir"] = pretrained;
+  }
+  const GeneratorConfig generator = config.generator;
+  options.make_learned_source = [generator, network_bytes, tokenizer_bytes, pretrained](
+                                    const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed) {
+    auto source = std::make_unique<HigherRelabel>(generator, tokenizer, replay, seed);
+    if (!network_bytes.empty()) {
+      if (tokenizer_bytes != tokenizer.bytes()) {
+        throw std::runtime_error(pretrained + ": its tokenizer differs from the run's (train both with this config)");
+      }
+      source->LoadGenerator(network_bytes);
+    }
+    return std::unique_ptr<RelabelSource>(std::move(source));
+  };
   return options;
 }
 
 }  // namespace
 
 int RunTrain(const TrainCommandOptions& command) {
-  TrainOptions options = OptionsFromConfig(LoadProjectConfig(command.config));
+  TrainOptions options = OptionsFromConfig(LoadProjectConfig(command.config, command.overrides), command.generator);
   options.relabel = ParseRelabel(command.relabel);
   options.steps = command.steps;
   options.seed = command.seed;
@@ -91,6 +122,153 @@ int RunBenchLearn(const BenchLearnOptions& command) {
                     {"mean_q", last["mean_q"]},
                     {"run", options.out}};
   }
+  std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
+  return 0;
+}
+
+namespace {
+
+// The variants bench compare knows: a relabel source and config overrides on top of --config.
+struct Variant {
+  RelabelKind relabel;
+  std::vector<std::string> overrides;
+  bool pretrained = false;  // starts from --generator
+};
+
+const std::map<std::string, Variant>& Variants() {
+  static const std::map<std::string, Variant> variants = {
+      {"none", {RelabelKind::kNone, {}}},
+      {"oracle", {RelabelKind::kOracle, {}}},
+      {"higher", {RelabelKind::kHigher, {}}},
+      // The HIGhER paper's own recipe: the final state, the argmax description, nothing else.
+      {"higher-plain",
+       {RelabelKind::kHigher,
+        {"generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.checker_abstain=false",
+         "generator.checker_reward=false", "generator.balance_kinds=false"}}},
+      {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
+      {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},
+      {"higher-abstain-reward",
+       {RelabelKind::kHigher, {"generator.checker_abstain=true", "generator.checker_reward=true"}}},
+      {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
+      {"higher-beam", {RelabelKind::kHigher, {"generator.candidates=\"beam\""}}},
+      {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
+      {"higher-pretrained", {RelabelKind::kHigher, {"generator.min_pairs=0"}, true}},
+  };
+  return variants;
+}
+
+// The metrics lines of a run, or none when it has no metrics yet.
+std::vector<nlohmann::json> ReadMetrics(const std::string& run) {
+  std::vector<nlohmann::json> lines;
+  std::ifstream in(run + "/metrics.jsonl");
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty()) lines.push_back(nlohmann::json::parse(line));
+  }
+  return lines;
+}
+
+// Mean and the half-width of its 95% interval (Student's t) over the values.
+std::pair<double, double> MeanInterval(const std::vector<double>& values) {
+  const double n = static_cast<double>(values.size());
+  if (values.empty()) return {0, 0};
+  double mean = 0;
+  for (double v : values) mean += v / n;
+  if (values.size() < 2) return {mean, 0};
+  double variance = 0;
+  for (double v : values) variance += (v - mean) * (v - mean) / (n - 1);
+  // t quantiles 0.975 for 1..9 degrees of freedom; the normal's beyond.
+  static const double kT[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262};
+  const double t = values.size() - 1 <= 9 ? kT[values.size() - 2] : 1.96;
+  return {mean, t * std::sqrt(variance / n)};
+}
+
+}  // namespace
+
+int RunBenchCompare(const BenchCompareOptions& command) {
+  for (const std::string& name : command.variants) {
+    if (Variants().count(name) == 0) {
+      std::string known;
+      for (const auto& [key, variant] : Variants()) known += (known.empty() ? "" : ", ") + key;
+      throw std::runtime_error("bench compare: unknown variant \"" + name + "\" (known: " + known + ")");
+    }
+    if (Variants().at(name).pretrained && command.generator.empty()) {
+      throw std::runtime_error("bench compare: variant " + name + " needs --generator DIR");
+    }
+  }
+  nlohmann::json out = {{"env_steps", command.steps}, {"seeds", command.seeds}, {"variants", nlohmann::json::object()}};
+  for (const std::string& name : command.variants) {
+    const Variant& variant = Variants().at(name);
+    std::vector<std::string> overrides = command.overrides;
+    overrides.insert(overrides.end(), variant.overrides.begin(), variant.overrides.end());
+    const ProjectConfig config = LoadProjectConfig(command.config, overrides);
+    std::vector<double> relation, heldout, wall, first_relabel;
+    nlohmann::json runs = nlohmann::json::array();
+    std::map<std::string, std::pair<double, double>> precision_by_kind;  // kind -> (correct, labels)
+    double correct_all = 0, labels_all = 0;
+    for (uint64_t seed : command.seeds) {
+      // Each (variant, seed) runs once: a finished run in --out is reused, so two processes
+      // may share the work and a later call only gathers.
+      const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
+      std::vector<nlohmann::json> lines = ReadMetrics(run);
+      if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
+        std::filesystem::remove_all(run);
+        TrainOptions options = OptionsFromConfig(config, variant.pretrained ? command.generator : "");
+        options.relabel = variant.relabel;
+        options.steps = command.steps;
+        options.seed = seed;
+        options.out = run;
+        TrainWithProgress(options, name + " seed " + std::to_string(seed));
+        lines = ReadMetrics(run);
+      }
+      const nlohmann::json& last = lines.back();
+      relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
+      heldout.push_back(last["success_heldout"].get<double>());
+      wall.push_back(last["wall_s"].get<double>());
+      first_relabel.push_back(last.value("first_relabel_env_steps", -1.0));
+      // Precision pooled over the whole run (every evaluation window's labels).
+      for (const nlohmann::json& line : lines) {
+        if (!line.contains("generator_precision_by_kind")) continue;
+        for (const auto& [kind, value] : line["generator_precision_by_kind"].items()) {
+          const double labels = line["generator_labels_by_kind"].value(kind, 0.0);
+          precision_by_kind[kind].first += value.get<double>() * labels;
+          precision_by_kind[kind].second += labels;
+          correct_all += value.get<double>() * labels;
+          labels_all += labels;
+        }
+      }
+      runs.push_back({{"seed", seed},
+                      {"run", run},
+                      {"success_heldout_relation", relation.back()},
+                      {"success_heldout", heldout.back()},
+                      {"wall_s", wall.back()},
+                      {"first_relabel_env_steps", first_relabel.back()}});
+    }
+    const auto [relation_mean, relation_half] = MeanInterval(relation);
+    const auto [heldout_mean, heldout_half] = MeanInterval(heldout);
+    nlohmann::json entry = {
+        {"success_heldout_relation", {{"mean", relation_mean}, {"ci95", {relation_mean - relation_half, relation_mean + relation_half}}}},
+        {"success_heldout", {{"mean", heldout_mean}, {"ci95", {heldout_mean - heldout_half, heldout_mean + heldout_half}}}},
+        {"wall_s", MeanInterval(wall).first},
+        {"first_relabel_env_steps", MeanInterval(first_relabel).first},
+        {"runs", runs}};
+    if (labels_all > 0) {
+      entry["relabel_precision"] = correct_all / labels_all;
+      for (const auto& [kind, figures] : precision_by_kind) {
+        entry["relabel_precision_by_kind"][kind] = {{"precision", figures.first / std::max(1.0, figures.second)},
+                                                    {"labels", figures.second}};
+      }
+    }
+    out["variants"][name] = entry;
+  }
+  // The headline: each variant's held-out relation success against oracle's.
+  if (out["variants"].contains("oracle")) {
+    const double oracle = out["variants"]["oracle"]["success_heldout_relation"]["mean"];
+    for (auto& [name, entry] : out["variants"].items()) {
+      entry["ratio_to_oracle"] = oracle > 0 ? entry["success_heldout_relation"]["mean"].get<double>() / oracle : 0.0;
+    }
+  }
+  std::filesystem::create_directories(command.out);
+  WriteFileAtomically(command.out + "/compare.json", out.dump(2) + "\n");
   std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
   return 0;
 }

@@ -35,3 +35,6 @@ higher_test(cli_test SOURCES cli/cli_test.cc)
 target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>"
                                             HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test higher)
+
+higher_test(instruction_gen_test LIBRARIES instruction_gen agent_train
+            SOURCES instruction_gen/models_test.cc instruction_gen/higher_relabel_test.cc)

@@ -1,0 +1,139 @@
+// higher train-generator | describe | bench compare
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <random>
+
+#include "agent/learner.h"
+#include "agent/train.h"
+#include "cli/commands.h"
+#include "cli/config_file.h"
+#include "cli/progress.h"
+#include "envs/block_world.h"
+#include "envs/language.h"
+#include "instruction_gen/offline.h"
+
+namespace higher {
+namespace {
+
+constexpr double kHeldOutShare = 0.1;  // of the data's pairs, when no --validation is given
+
+// The tokenizer every run of this config trains from the grammar (runs and generators share it).
+Tokenizer GrammarTokenizer(const ProjectConfig& config) { return Tokenizer::Train(GrammarCorpus(), config.tokenizer); }
+
+// The generator directory of a run (RUN/generator), or the directory itself.
+std::string GeneratorDirOf(const std::string& path) {
+  return std::filesystem::exists(path + "/generator/generator.json") ? path + "/generator" : path;
+}
+
+}  // namespace
+
+int RunTrainGenerator(const GeneratorCommandOptions& command) {
+  UseOneComputeThread();
+  const ProjectConfig config = LoadProjectConfig(command.config, command.overrides);
+  const Tokenizer tokenizer = GrammarTokenizer(config);
+  PairSet train = ReadPairs(command.data, tokenizer, config.env.num_blocks);
+  PairSet validation(train.observation_size, train.token_length);
+  if (!command.validation.empty()) {
+    validation = ReadPairs(command.validation, tokenizer, config.env.num_blocks);
+  } else {
+    // Every tenth pair is held out.
+    PairSet kept(train.observation_size, train.token_length);
+    const int every = static_cast<int>(std::lround(1 / kHeldOutShare));
+    for (int i = 0; i < train.size(); ++i) {
+      (i % every == every - 1 ? validation : kept).Add(train.start(i), train.end(i), train.ids(i), train.counts[i], train.kinds[i]);
+    }
+    train = std::move(kept);
+  }
+  if (command.max_pairs > 0 && train.size() > command.max_pairs) {
+    PairSet first(train.observation_size, train.token_length);
+    for (int i = 0; i < command.max_pairs; ++i) first.Add(train.start(i), train.end(i), train.ids(i), train.counts[i], train.kinds[i]);
+    train = std::move(first);
+  }
+  if (train.size() == 0) throw std::runtime_error("no training pairs in --data");
+
+  InstructionGenerator generator(config.generator, train.observation_size, tokenizer.vocab_size(), train.token_length,
+                                 command.seed);
+  Progress progress("train-generator", command.epochs);
+  const auto start = std::chrono::steady_clock::now();
+  TrainGeneratorOffline(&generator, train, command.epochs, config.generator.batch_size, command.seed,
+                        [&](int epoch, double loss) {
+                          char status[48];
+                          std::snprintf(status, sizeof(status), "loss %.3f", loss);
+                          progress.Update(epoch, status);
+                        });
+  progress.Finish();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const GeneratorReport report = EvaluateGenerator(generator, validation, tokenizer, config.env);
+  nlohmann::json out = report.ToJson();
+  out["training_pairs"] = train.size();
+  out["epochs"] = command.epochs;
+  out["train_s"] = seconds;
+  SaveGeneratorDir(command.out, config.generator, config.env, tokenizer, generator, out);
+  if (command.json) {
+    std::cout << out.dump() << "\n";
+  } else {
+    std::cout << "generator in " << command.out << " (generator.bin, tokenizer.model, generator.json)\n"
+              << out.dump(2) << "\n";
+  }
+  return 0;
+}
+
+int RunDescribe(const DescribeOptions& command) {
+  const ProjectConfig config = LoadProjectConfig(command.config);
+  const std::string dir_path = GeneratorDirOf(command.run);
+  const GeneratorDir dir = LoadGeneratorDir(dir_path);
+  if (dir.num_blocks != config.env.num_blocks) {
+    throw std::runtime_error(dir_path + ": the generator is for " + std::to_string(dir.num_blocks) +
+                             " blocks, the config has " + std::to_string(config.env.num_blocks));
+  }
+  const Tokenizer tokenizer = Tokenizer::FromBytes(dir.tokenizer_bytes, config.tokenizer.max_length);
+  auto model = std::make_shared<const WorldModel>(config.env);
+  BlockWorld world(model, GoalSplit::kTrain);
+  InstructionGenerator generator(dir.config, world.observation_size(), tokenizer.vocab_size(), tokenizer.max_length(), 0);
+  generator.Deserialize(dir.network_bytes);
+
+  // A random-policy episode from the scene of the seed.
+  std::vector<float> start(world.observation_size()), end(world.observation_size());
+  world.Reset(command.seed, start.data());
+  std::mt19937_64 rng(command.seed);
+  StepResult step;
+  for (int t = 0; t < config.env.max_steps; ++t) {
+    world.Step(std::uniform_int_distribution<int>(0, world.num_actions() - 1)(rng), end.data(), &step);
+  }
+  const Descriptions d = generator.Beam(start.data(), end.data(), 1, command.top, command.top);
+  WorldState from, to;
+  DecodeObservation(start.data(), config.env.num_blocks, &from);
+  DecodeObservation(end.data(), config.env.num_blocks, &to);
+  const std::vector<Goal> achieved = world.oracle().Achieved(from, to);
+
+  nlohmann::json out = {{"seed", command.seed}, {"generator", dir_path}, {"descriptions", nlohmann::json::array()},
+                        {"oracle_achieved", nlohmann::json::array()}};
+  for (int k = 0; k < d.per_row; ++k) {
+    const std::string text = tokenizer.Decode(d.ids(0, k), d.count(0, k));
+    const ParseResult parsed = Parse(text);
+    const bool correct = parsed.ok && world.oracle().Satisfied(parsed.goal, to) && !world.oracle().Satisfied(parsed.goal, from);
+    out["descriptions"].push_back({{"text", text}, {"probability", std::exp(d.log_prob(0, k))}, {"oracle_achieved", correct}});
+  }
+  for (const Goal& goal : achieved) out["oracle_achieved"].push_back(Describe(goal));
+  if (command.json) {
+    std::cout << out.dump() << "\n";
+    return 0;
+  }
+  std::printf("scene %llu, %d random pushes\ngenerator's descriptions:\n", static_cast<unsigned long long>(command.seed),
+              config.env.max_steps);
+  for (const auto& description : out["descriptions"]) {
+    std::printf("  %.3f  %-55s %s\n", description["probability"].get<double>(),
+                description["text"].get<std::string>().c_str(),
+                description["oracle_achieved"].get<bool>() ? "(achieved)" : "(not achieved)");
+  }
+  std::printf("oracle, achieved (true at the end, false at the start): %s\n",
+              achieved.empty() ? "nothing" : "");
+  for (const Goal& goal : achieved) std::printf("  %s\n", Describe(goal).c_str());
+  return 0;
+}
+
+}  // namespace higher

@@ -1,0 +1,75 @@
+#include "instruction_gen/config.h"
+
+#include "envs/json_fields.h"
+
+namespace higher {
+
+GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::string& where) {
+  GeneratorConfig c;
+  JsonFields f(json, where);
+  f.Read("embedding_dim", &c.embedding_dim);
+  f.Read("hidden", &c.hidden);
+  f.Read("learning_rate", &c.learning_rate);
+  f.Read("batch_size", &c.batch_size);
+  f.Read("min_pairs", &c.min_pairs);
+  f.Read("retrain_every", &c.retrain_every);
+  f.Read("target_accuracy", &c.target_accuracy);
+  f.Read("max_round_steps", &c.max_round_steps);
+  f.Read("validation_share", &c.validation_share);
+  f.Read("max_pairs", &c.max_pairs);
+  f.Read("label_states", &c.label_states);
+  f.Read("candidates", &c.candidates);
+  f.Read("num_candidates", &c.num_candidates);
+  f.Read("min_probability", &c.min_probability);
+  f.Read("balance_kinds", &c.balance_kinds);
+  f.Read("checker_abstain", &c.checker_abstain);
+  f.Read("checker_reward", &c.checker_reward);
+  f.Read("checker_threshold", &c.checker_threshold);
+  f.Read("checker_steps", &c.checker_steps);
+  f.RejectUnknownKeys();
+
+  // Ranges.
+  Require(c.embedding_dim > 0, f.Name("embedding_dim"), "must be positive");
+  Require(c.hidden > 0, f.Name("hidden"), "must be positive");
+  Require(c.learning_rate > 0, f.Name("learning_rate"), "must be positive");
+  Require(c.batch_size > 0, f.Name("batch_size"), "must be positive");
+  Require(c.min_pairs >= 0, f.Name("min_pairs"), "must be 0 or more");
+  Require(c.retrain_every > 0, f.Name("retrain_every"), "must be positive");
+  Require(c.target_accuracy > 0 && c.target_accuracy <= 1, f.Name("target_accuracy"), "must be in (0, 1]");
+  Require(c.max_round_steps >= 0, f.Name("max_round_steps"), "must be 0 or more");
+  Require(c.validation_share >= 0 && c.validation_share < 1, f.Name("validation_share"), "must be in [0, 1)");
+  Require(c.max_pairs > 0, f.Name("max_pairs"), "must be positive");
+  Require(c.label_states == "final" || c.label_states == "all", f.Name("label_states"),
+          "expected \"final\" or \"all\", got \"" + c.label_states + "\"");
+  Require(c.candidates == "argmax" || c.candidates == "sample" || c.candidates == "beam", f.Name("candidates"),
+          "expected \"argmax\", \"sample\" or \"beam\", got \"" + c.candidates + "\"");
+  Require(c.num_candidates >= 1 && c.num_candidates <= 16, f.Name("num_candidates"), "must be in 1..16");
+  Require(c.min_probability >= 0 && c.min_probability <= 1, f.Name("min_probability"), "must be in [0, 1]");
+  Require(c.checker_threshold > 0 && c.checker_threshold < 1, f.Name("checker_threshold"), "must be in (0, 1)");
+  Require(c.checker_steps >= 0, f.Name("checker_steps"), "must be 0 or more");
+  return c;
+}
+
+nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
+  return {{"embedding_dim", c.embedding_dim},
+          {"hidden", c.hidden},
+          {"learning_rate", c.learning_rate},
+          {"batch_size", c.batch_size},
+          {"min_pairs", c.min_pairs},
+          {"retrain_every", c.retrain_every},
+          {"target_accuracy", c.target_accuracy},
+          {"max_round_steps", c.max_round_steps},
+          {"validation_share", c.validation_share},
+          {"max_pairs", c.max_pairs},
+          {"label_states", c.label_states},
+          {"candidates", c.candidates},
+          {"num_candidates", c.num_candidates},
+          {"min_probability", c.min_probability},
+          {"balance_kinds", c.balance_kinds},
+          {"checker_abstain", c.checker_abstain},
+          {"checker_reward", c.checker_reward},
+          {"checker_threshold", c.checker_threshold},
+          {"checker_steps", c.checker_steps}};
+}
+
+}  // namespace higher

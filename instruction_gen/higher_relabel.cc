@@ -1,0 +1,426 @@
+#include "instruction_gen/higher_relabel.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "envs/language.h"
+#include "instruction_gen/offline.h"
+
+namespace higher {
+namespace {
+
+constexpr int kRoundChunk = 50;           // training steps between accuracy checks in a round
+constexpr int kMaxValidationRows = 512;   // pairs the token accuracy is measured on
+constexpr int kMaxCheckerExamples = 50000;
+constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
+constexpr char kMagic[] = "HIGHER-RELABEL/1";
+
+// The goal kind an instruction's text names, from the grammar alone; -1 when it does not parse.
+int KindOf(const Tokenizer& tokenizer, const int32_t* ids, int count) {
+  const ParseResult parsed = Parse(tokenizer.Decode(ids, count));
+  return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
+}
+
+template <typename T>
+void Put(std::string* out, const T& value) {
+  out->append(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+template <typename T>
+void PutVector(std::string* out, const std::vector<T>& values) {
+  Put(out, static_cast<uint64_t>(values.size()));
+  out->append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
+}
+void PutString(std::string* out, const std::string& bytes) {
+  Put(out, static_cast<uint64_t>(bytes.size()));
+  out->append(bytes);
+}
+
+struct Reader {
+  const std::string& bytes;
+  size_t offset;
+  void Take(void* out, size_t size) {
+    if (size > bytes.size() - offset) throw std::runtime_error("relabel state is truncated");
+    std::memcpy(out, bytes.data() + offset, size);
+    offset += size;
+  }
+  template <typename T>
+  T Get() {
+    T value;
+    Take(&value, sizeof(T));
+    return value;
+  }
+  template <typename T>
+  void GetVector(std::vector<T>* values) {
+    const uint64_t n = Get<uint64_t>();
+    if (n > (bytes.size() - offset) / sizeof(T)) throw std::runtime_error("relabel state is truncated");
+    values->resize(n);
+    Take(values->data(), n * sizeof(T));
+  }
+  std::string GetString() {
+    const uint64_t n = Get<uint64_t>();
+    if (n > bytes.size() - offset) throw std::runtime_error("relabel state is truncated");
+    std::string out = bytes.substr(offset, n);
+    offset += n;
+    return out;
+  }
+};
+
+void PutPairs(std::string* out, const PairSet& pairs) {
+  PutVector(out, pairs.starts);
+  PutVector(out, pairs.ends);
+  PutVector(out, pairs.tokens);
+  PutVector(out, pairs.counts);
+  PutVector(out, pairs.kinds);
+}
+
+void GetPairs(Reader* in, PairSet* pairs) {
+  in->GetVector(&pairs->starts);
+  in->GetVector(&pairs->ends);
+  in->GetVector(&pairs->tokens);
+  in->GetVector(&pairs->counts);
+  in->GetVector(&pairs->kinds);
+  const size_t n = pairs->counts.size();
+  if (pairs->kinds.size() != n || pairs->starts.size() != n * pairs->observation_size ||
+      pairs->ends.size() != n * pairs->observation_size || pairs->tokens.size() != n * pairs->token_length) {
+    throw std::runtime_error("relabel state has pairs of another shape than this config makes");
+  }
+}
+
+}  // namespace
+
+HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay,
+                             uint64_t seed)
+    : config_(config),
+      tokenizer_(tokenizer),
+      replay_(replay),
+      observation_size_(replay.observation_size()),
+      token_length_(replay.token_length()),
+      generator_(config, replay.observation_size(), tokenizer.vocab_size(), replay.token_length(), seed),
+      checker_(config, replay.observation_size(), tokenizer.vocab_size(), replay.token_length(), seed),
+      rng_(seed * 0x2545F4914F6CDD1DULL + 3),
+      pairs_(replay.observation_size(), replay.token_length()),
+      checker_examples_(replay.observation_size(), replay.token_length()),
+      labels_(replay.capacity() / 2 + 1) {}
+
+HigherRelabel::~HigherRelabel() = default;
+
+void HigherRelabel::LoadGenerator(const std::string& network_bytes) {
+  generator_.Deserialize(network_bytes);
+  if (config_.min_pairs == 0) active_ = true;
+}
+
+std::vector<int> HigherRelabel::TrainingRows(bool validation) const {
+  // Every k-th pair ever collected is held out, so a pair keeps its side as old ones drop.
+  const int every = config_.validation_share > 0 ? std::max(2, static_cast<int>(std::lround(1 / config_.validation_share))) : 0;
+  std::vector<int> rows;
+  for (int i = 0; i < pairs_.size(); ++i) {
+    const bool held_out = every > 0 && pair_serials_[i] % every == 0;
+    if (held_out == validation) rows.push_back(i);
+  }
+  if (validation && rows.size() > kMaxValidationRows) rows.erase(rows.begin(), rows.end() - kMaxValidationRows);
+  return rows;
+}
+
+void HigherRelabel::Retrain() {
+  // The generator: rounds of steps until the held-out token accuracy reaches the target.
+  const std::vector<int> train = TrainingRows(false);
+  const std::vector<int> validation = TrainingRows(true);
+  const std::vector<int>& measured = validation.empty() ? train : validation;
+  if (!train.empty()) {
+    // Rows by kind, for balanced draws (kind -1: text that does not parse, its own group).
+    std::vector<std::vector<int>> by_kind(kNumGoalKinds + 1);
+    for (int row : train) by_kind[pairs_.kinds[row] + 1].push_back(row);
+    std::vector<int> present;
+    for (int k = 0; k <= kNumGoalKinds; ++k) {
+      if (!by_kind[k].empty()) present.push_back(k);
+    }
+    std::vector<int> batch(config_.batch_size);
+    token_accuracy_ = generator_.TokenAccuracy(pairs_, measured);
+    for (int step = 0; step < config_.max_round_steps && token_accuracy_ < config_.target_accuracy;) {
+      for (int i = 0; i < kRoundChunk; ++i, ++step) {
+        for (int& row : batch) {
+          if (config_.balance_kinds) {
+            const std::vector<int>& group = by_kind[present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng_)]];
+            row = group[std::uniform_int_distribution<size_t>(0, group.size() - 1)(rng_)];
+          } else {
+            row = train[std::uniform_int_distribution<size_t>(0, train.size() - 1)(rng_)];
+          }
+        }
+        generator_.TrainStep(pairs_, batch);
+      }
+      token_accuracy_ = generator_.TokenAccuracy(pairs_, measured);
+    }
+  }
+
+  // The checker: balanced batches of the agent's own positives and negatives.
+  if (config_.checker_abstain || config_.checker_reward) {
+    std::vector<int> positives, negatives;
+    for (int i = 0; i < checker_examples_.size(); ++i) (checker_examples_.kinds[i] ? positives : negatives).push_back(i);
+    if (!positives.empty() && !negatives.empty()) {
+      const int n = config_.batch_size;
+      std::vector<float> starts(static_cast<size_t>(n) * observation_size_), states(starts.size()), labels(n);
+      std::vector<int32_t> tokens(static_cast<size_t>(n) * token_length_);
+      double correct = 0;
+      int measured_rows = 0;
+      for (int step = 0; step < config_.checker_steps; ++step) {
+        for (int i = 0; i < n; ++i) {
+          const std::vector<int>& side = i % 2 == 0 ? positives : negatives;
+          const int row = side[std::uniform_int_distribution<size_t>(0, side.size() - 1)(rng_)];
+          std::copy_n(checker_examples_.start(row), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
+          std::copy_n(checker_examples_.end(row), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
+          std::copy_n(checker_examples_.ids(row), token_length_, tokens.data() + static_cast<size_t>(i) * token_length_);
+          labels[i] = static_cast<float>(checker_examples_.kinds[row]);
+        }
+        // Accuracy on each batch before it trains on it: a held-out estimate for free.
+        if (step + 10 >= config_.checker_steps) {
+          std::vector<float> p(n);
+          checker_.Probabilities(starts.data(), states.data(), tokens.data(), n, p.data());
+          for (int i = 0; i < n; ++i) correct += (p[i] >= config_.checker_threshold) == (labels[i] > 0.5f);
+          measured_rows += n;
+        }
+        checker_.TrainStep(starts.data(), states.data(), tokens.data(), labels.data(), n);
+      }
+      if (measured_rows > 0) checker_accuracy_ = correct / measured_rows;
+    }
+  }
+  ++retrains_;
+  new_pairs_ = 0;
+}
+
+HigherRelabel::EpisodeLabels* HigherRelabel::Find(int64_t id) {
+  EpisodeLabels& entry = labels_[static_cast<size_t>(id % static_cast<int64_t>(labels_.size()))];
+  return entry.id == id ? &entry : nullptr;
+}
+
+void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
+  // What the agent's own reward says: a success is a pair and a positive, a failure a negative;
+  // any state before the last one did not satisfy the instruction either.
+  const float* start = episode.state(0);
+  const float* end = episode.state(episode.length);
+  if (episode.terminated) {
+    pairs_.Add(start, end, episode.tokens, episode.token_count, KindOf(tokenizer_, episode.tokens, episode.token_count));
+    pair_serials_.push_back(next_serial_++);
+    ++new_pairs_;
+    if (pairs_.size() > config_.max_pairs) {
+      const int drop = pairs_.size() - config_.max_pairs;
+      pairs_.EraseFront(drop);
+      pair_serials_.erase(pair_serials_.begin(), pair_serials_.begin() + drop);
+    }
+  }
+  if (config_.checker_abstain || config_.checker_reward) {
+    checker_examples_.Add(start, end, episode.tokens, episode.token_count, episode.terminated ? 1 : 0);
+    if (episode.length > 1) {
+      const int t = std::uniform_int_distribution<int>(1, episode.length - 1)(rng_);
+      checker_examples_.Add(start, episode.state(t), episode.tokens, episode.token_count, 0);
+    }
+    if (checker_examples_.size() > kMaxCheckerExamples + kEraseChunk) checker_examples_.EraseFront(kEraseChunk);
+  }
+
+  // The schedule: first training at min_pairs, then every retrain_every new pairs.
+  const bool due = active_ ? new_pairs_ >= config_.retrain_every : pairs_.size() >= config_.min_pairs && pairs_.size() > 0;
+  if (due) {
+    Retrain();
+    if (!active_) {
+      active_ = true;
+      LabelBacklog();
+      return;  // the backlog included this episode
+    }
+  }
+  if (active_) Label(episode);
+}
+
+void HigherRelabel::LabelBacklog() {
+  const int64_t stored = replay_.episodes_stored();
+  for (int64_t id = std::max<int64_t>(0, stored - static_cast<int64_t>(labels_.size())); id < stored; ++id) {
+    if (replay_.Valid(id)) Label(replay_.Episode(id));
+  }
+}
+
+void HigherRelabel::Label(const EpisodeView& episode) {
+  EpisodeLabels& entry = labels_[static_cast<size_t>(episode.id % static_cast<int64_t>(labels_.size()))];
+  entry = EpisodeLabels();
+  // HIGhER relabels failures only: a success already carries a true instruction.
+  if (episode.terminated || episode.length == 0) return;
+  const int T = episode.length, L = token_length_;
+  entry.id = episode.id;
+  entry.length = T;
+
+  // The states to describe, each paired with the episode's start.
+  std::vector<int> described;
+  if (config_.label_states == "final") {
+    described.push_back(T);
+  } else {
+    for (int s = 1; s <= T; ++s) described.push_back(s);
+  }
+  const int n = static_cast<int>(described.size());
+  std::vector<float> starts(static_cast<size_t>(n) * observation_size_), states(starts.size());
+  for (int i = 0; i < n; ++i) {
+    std::copy_n(episode.state(0), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
+    std::copy_n(episode.state(described[i]), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
+  }
+  const Descriptions d = config_.candidates == "beam"
+                             ? generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates)
+                         : config_.candidates == "sample"
+                             ? generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_())
+                             : generator_.Greedy(starts.data(), states.data(), n);
+
+  // Candidates that pass: probable enough, not the episode's own (failed) instruction, not
+  // repeated, and, with abstention, accepted by the checker.
+  struct Candidate {
+    int row, k;
+  };
+  std::vector<Candidate> kept;
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < d.per_row; ++k) {
+      ++issued_;
+      const int32_t* ids = d.ids(i, k);
+      const bool own = d.count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens);
+      bool repeated = false;
+      for (int j = 0; j < k; ++j) repeated = repeated || std::equal(ids, ids + L, d.ids(i, j));
+      if (own || repeated || std::exp(d.log_prob(i, k)) < config_.min_probability) {
+        ++abstained_;
+        continue;
+      }
+      kept.push_back({i, k});
+    }
+  }
+  if (config_.checker_abstain && !kept.empty()) {
+    const int m = static_cast<int>(kept.size());
+    std::vector<float> s0(static_cast<size_t>(m) * observation_size_), s1(s0.size()), p(m);
+    std::vector<int32_t> ids(static_cast<size_t>(m) * L);
+    for (int j = 0; j < m; ++j) {
+      std::copy_n(episode.state(0), observation_size_, s0.data() + static_cast<size_t>(j) * observation_size_);
+      std::copy_n(episode.state(described[kept[j].row]), observation_size_, s1.data() + static_cast<size_t>(j) * observation_size_);
+      std::copy_n(d.ids(kept[j].row, kept[j].k), L, ids.data() + static_cast<size_t>(j) * L);
+    }
+    checker_.Probabilities(s0.data(), s1.data(), ids.data(), m, p.data());
+    std::vector<Candidate> accepted;
+    for (int j = 0; j < m; ++j) {
+      if (p[j] >= config_.checker_threshold) accepted.push_back(kept[j]);
+    }
+    abstained_ += m - static_cast<int>(accepted.size());
+    kept = accepted;
+  }
+
+  // Store them grouped by state (rows are in state order), and issue them for telemetry.
+  entry.first.assign(T + 2, 0);
+  for (const Candidate& c : kept) {
+    entry.tokens.insert(entry.tokens.end(), d.ids(c.row, c.k), d.ids(c.row, c.k) + L);
+    entry.counts.push_back(d.count(c.row, c.k));
+    entry.first[described[c.row] + 1] += 1;
+    issued_since_.push_back({episode.id, described[c.row],
+                             std::vector<int32_t>(d.ids(c.row, c.k), d.ids(c.row, c.k) + d.count(c.row, c.k))});
+  }
+  for (int s = 1; s <= T + 1; ++s) entry.first[s] += entry.first[s - 1];
+
+  // The learned reward: where along the episode the checker accepts each description.
+  if (config_.checker_reward && !kept.empty()) {
+    const int m = static_cast<int>(kept.size()), cells = m * (T + 1);
+    std::vector<float> s0(static_cast<size_t>(cells) * observation_size_), s1(s0.size()), p(cells);
+    std::vector<int32_t> ids(static_cast<size_t>(cells) * L);
+    for (int j = 0; j < m; ++j) {
+      for (int s = 0; s <= T; ++s) {
+        const size_t cell = static_cast<size_t>(j) * (T + 1) + s;
+        std::copy_n(episode.state(0), observation_size_, s0.data() + cell * observation_size_);
+        std::copy_n(episode.state(s), observation_size_, s1.data() + cell * observation_size_);
+        std::copy_n(entry.tokens.data() + static_cast<size_t>(j) * L, L, ids.data() + cell * L);
+      }
+    }
+    checker_.Probabilities(s0.data(), s1.data(), ids.data(), cells, p.data());
+    entry.reached.resize(cells);
+    for (int c = 0; c < cells; ++c) entry.reached[c] = p[c] >= config_.checker_threshold;
+  }
+}
+
+bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
+                           HindsightGoal* goal) {
+  EpisodeLabels* entry = Find(episode.id);
+  if (entry == nullptr) return false;
+  // With final-state labels every relabel describes the last state.
+  const int s = config_.label_states == "final" ? entry->length : goal_state;
+  if (s <= from_state || s > entry->length) return false;
+  const int first = entry->first[s], count = entry->first[s + 1] - first;
+  if (count == 0) return false;
+  const int label = first + std::uniform_int_distribution<int>(0, count - 1)(rng);
+  goal->tokens = entry->tokens.data() + static_cast<size_t>(label) * token_length_;
+  goal->token_count = entry->counts[label];
+  goal->goal_state = s;
+  goal->label = label;
+  return true;
+}
+
+bool HigherRelabel::Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) {
+  if (state == goal.goal_state) return true;
+  if (!config_.checker_reward) return false;
+  const EpisodeLabels* entry = Find(episode.id);
+  return entry != nullptr && !entry->reached.empty() &&
+         entry->reached[static_cast<size_t>(goal.label) * (entry->length + 1) + state] != 0;
+}
+
+void HigherRelabel::TakeIssued(std::vector<IssuedLabel>* labels) {
+  labels->insert(labels->end(), issued_since_.begin(), issued_since_.end());
+  issued_since_.clear();
+}
+
+nlohmann::json HigherRelabel::Stats() const {
+  nlohmann::json stats = {{"generator_pairs", pairs_.size()},
+                          {"generator_active", active_},
+                          {"generator_retrains", retrains_},
+                          {"generator_steps", generator_.steps()},
+                          {"generator_token_accuracy", token_accuracy_},
+                          {"generator_abstained_share", issued_ > 0 ? static_cast<double>(abstained_) / issued_ : 0.0}};
+  if (config_.checker_abstain || config_.checker_reward) {
+    stats["checker_examples"] = checker_examples_.size();
+    stats["checker_accuracy"] = checker_accuracy_;
+  }
+  return stats;
+}
+
+std::string HigherRelabel::Serialize() const {
+  std::string out(kMagic);
+  PutPairs(&out, pairs_);
+  PutVector(&out, pair_serials_);
+  PutPairs(&out, checker_examples_);
+  Put(&out, next_serial_);
+  Put(&out, static_cast<int32_t>(new_pairs_));
+  Put(&out, static_cast<uint8_t>(active_));
+  Put(&out, static_cast<int32_t>(retrains_));
+  Put(&out, token_accuracy_);
+  Put(&out, issued_);
+  Put(&out, abstained_);
+  Put(&out, checker_accuracy_);
+  PutString(&out, generator_.Serialize());
+  PutString(&out, checker_.Serialize());
+  return out;
+}
+
+void HigherRelabel::Deserialize(const std::string& bytes) {
+  if (bytes.compare(0, std::strlen(kMagic), kMagic) != 0) throw std::runtime_error("not relabel state (bad magic)");
+  Reader in{bytes, std::strlen(kMagic)};
+  GetPairs(&in, &pairs_);
+  in.GetVector(&pair_serials_);
+  GetPairs(&in, &checker_examples_);
+  if (pair_serials_.size() != static_cast<size_t>(pairs_.size())) throw std::runtime_error("relabel state is inconsistent");
+  next_serial_ = in.Get<int64_t>();
+  new_pairs_ = in.Get<int32_t>();
+  active_ = in.Get<uint8_t>() != 0;
+  retrains_ = in.Get<int32_t>();
+  token_accuracy_ = in.Get<double>();
+  issued_ = in.Get<int64_t>();
+  abstained_ = in.Get<int64_t>();
+  checker_accuracy_ = in.Get<double>();
+  generator_.Deserialize(in.GetString());
+  checker_.Deserialize(in.GetString());
+  // Labels are not stored: describe the buffer's episodes again with the restored generator.
+  if (active_) LabelBacklog();
+  issued_since_.clear();
+}
+
+void HigherRelabel::Export(const std::string& run_dir) const {
+  EnvConfig env;
+  env.num_blocks = (observation_size_ - 2) / kFloatsPerBlock;
+  SaveGeneratorDir(run_dir + "/generator", config_, env, tokenizer_, generator_, Stats());
+}
+
+}  // namespace higher

@@ -1,0 +1,86 @@
+// HIGhER's relabel source: a learned generator describes what failed episodes achieved, and
+// those descriptions replace their goals. It is built from a tokenizer and the replay buffer
+// only: there is no oracle in its type, so this path cannot consult one. What it learns from
+// is the agent's own reward signal (which episodes reached their instruction).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "agent/replay.h"
+#include "instruction_gen/config.h"
+#include "instruction_gen/models.h"
+#include "tokenizer/tokenizer.h"
+
+namespace higher {
+
+class HigherRelabel : public RelabelSource {
+ public:
+  HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed);
+  ~HigherRelabel() override;
+
+  // Starts from a pretrained generator's network bytes (then min_pairs may be 0).
+  void LoadGenerator(const std::string& network_bytes);
+
+  // A stored episode: a success becomes a training pair (and a checker positive), a failure a
+  // checker negative; retrains on schedule; then, once active, describes the failure's states.
+  void OnEpisodeStored(const EpisodeView& episode) override;
+  bool Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
+              HindsightGoal* goal) override;
+  // Without checker_reward: only at the described state; with it: where the checker accepts.
+  bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) override;
+
+  void TakeIssued(std::vector<IssuedLabel>* labels) override;
+  nlohmann::json Stats() const override;
+  // Pairs, checker examples, both networks and the counters; labels are re-made on load.
+  std::string Serialize() const override;
+  void Deserialize(const std::string& bytes) override;  // throws std::runtime_error
+  // RUN/generator/: the generator as a generator directory (for describe, or --generator).
+  void Export(const std::string& run_dir) const override;
+
+  bool active() const { return active_; }
+  int pairs() const { return pairs_.size(); }
+  int retrains() const { return retrains_; }
+  const InstructionGenerator& generator() const { return generator_; }
+
+ private:
+  // The descriptions of one failed episode, grouped by state.
+  struct EpisodeLabels {
+    int64_t id = -1;
+    int length = 0;
+    std::vector<int32_t> tokens;   // labels x token_length
+    std::vector<int32_t> counts;   // per label
+    std::vector<int> first;        // labels of state s are first[s] .. first[s+1]-1 (length + 2 entries)
+    std::vector<uint8_t> reached;  // labels x (length + 1): the checker accepts at that state
+  };
+  void Retrain();
+  void Label(const EpisodeView& episode);
+  void LabelBacklog();  // every stored episode, when the generator becomes active or is reloaded
+  EpisodeLabels* Find(int64_t id);
+  std::vector<int> TrainingRows(bool validation) const;
+
+  GeneratorConfig config_;
+  const Tokenizer& tokenizer_;
+  const ReplayBuffer& replay_;
+  int observation_size_, token_length_;
+  InstructionGenerator generator_;
+  AchievementChecker checker_;
+  std::mt19937_64 rng_;
+  PairSet pairs_;
+  std::vector<int64_t> pair_serials_;  // per pair: its number among all pairs ever (fixes its split)
+  int64_t next_serial_ = 0;
+  PairSet checker_examples_;          // (start, state, instruction); kinds hold the label 0/1
+  int new_pairs_ = 0;                 // since the last retrain
+  bool active_ = false;
+  int retrains_ = 0;
+  double token_accuracy_ = 0;
+  int64_t issued_ = 0, abstained_ = 0;
+  double checker_accuracy_ = 0;       // on its recent training batches
+  std::vector<EpisodeLabels> labels_;  // ring, by episode id
+  std::vector<IssuedLabel> issued_since_;
+};
+
+}  // namespace higher

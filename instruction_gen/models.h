@@ -1,0 +1,97 @@
+// The two learned models of hindsight generation, behind torch-free headers (torch stays in
+// models.cc): the instruction generator, (start, state) -> instruction tokens, and the
+// achievement checker, (start, state, instruction) -> probability that it was achieved.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "instruction_gen/config.h"
+
+namespace higher {
+
+// Training pairs as plain arrays: the instruction achieved between a start and an end state.
+struct PairSet {
+  int observation_size = 0;
+  int token_length = 0;
+  std::vector<float> starts, ends;  // size x observation_size
+  std::vector<int32_t> tokens;      // size x token_length, BOS ... EOS then padding
+  std::vector<int32_t> counts;      // ids before padding
+  std::vector<int8_t> kinds;        // the instruction's goal kind (from the grammar), -1 unknown
+
+  PairSet(int obs_size, int tokens_per_row) : observation_size(obs_size), token_length(tokens_per_row) {}
+  int size() const { return static_cast<int>(counts.size()); }
+  void Add(const float* start, const float* end, const int32_t* ids, int count, int kind);
+  void EraseFront(int n);  // drops the n oldest pairs
+  const float* start(int i) const { return starts.data() + static_cast<size_t>(i) * observation_size; }
+  const float* end(int i) const { return ends.data() + static_cast<size_t>(i) * observation_size; }
+  const int32_t* ids(int i) const { return tokens.data() + static_cast<size_t>(i) * token_length; }
+};
+
+// Decoded descriptions for n rows, `per_row` each: padded ids, their counts, log-probabilities.
+struct Descriptions {
+  int rows = 0, per_row = 0, token_length = 0;
+  std::vector<int32_t> tokens;   // rows x per_row x token_length
+  std::vector<int32_t> counts;   // rows x per_row
+  std::vector<float> log_probs;  // rows x per_row
+  const int32_t* ids(int row, int k) const {
+    return tokens.data() + (static_cast<size_t>(row) * per_row + k) * token_length;
+  }
+  int count(int row, int k) const { return counts[static_cast<size_t>(row) * per_row + k]; }
+  float log_prob(int row, int k) const { return log_probs[static_cast<size_t>(row) * per_row + k]; }
+};
+
+class InstructionGenerator {
+ public:
+  InstructionGenerator(const GeneratorConfig& config, int observation_size, int vocab_size, int token_length,
+                       uint64_t seed);
+  ~InstructionGenerator();
+  InstructionGenerator(const InstructionGenerator&) = delete;
+  InstructionGenerator& operator=(const InstructionGenerator&) = delete;
+
+  // One teacher-forced cross-entropy Adam step on the given pair rows; returns the loss.
+  float TrainStep(const PairSet& pairs, const std::vector<int>& rows);
+  // Share of next tokens (EOS included, padding not) predicted right under teacher forcing.
+  double TokenAccuracy(const PairSet& pairs, const std::vector<int>& rows) const;
+
+  // Decoding of n (start, state) rows; every description ends with EOS within token_length ids.
+  Descriptions Greedy(const float* starts, const float* states, int n) const;
+  // The `keep` best of `width` beams per row, best first.
+  Descriptions Beam(const float* starts, const float* states, int n, int width, int keep) const;
+  // `samples` independent draws per row from the decoder's distribution.
+  Descriptions Sample(const float* starts, const float* states, int n, int samples, uint64_t seed) const;
+
+  // Network and optimizer as bytes (a torch archive), and back; Deserialize checks shapes.
+  std::string Serialize() const;
+  void Deserialize(const std::string& bytes);  // throws std::runtime_error
+  int64_t steps() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+class AchievementChecker {
+ public:
+  AchievementChecker(const GeneratorConfig& config, int observation_size, int vocab_size, int token_length,
+                     uint64_t seed);
+  ~AchievementChecker();
+  AchievementChecker(const AchievementChecker&) = delete;
+  AchievementChecker& operator=(const AchievementChecker&) = delete;
+
+  // One binary cross-entropy Adam step on n examples (labels 0 or 1); returns the loss.
+  float TrainStep(const float* starts, const float* states, const int32_t* tokens, const float* labels, int n);
+  // Probabilities that each row's instruction was achieved at its state.
+  void Probabilities(const float* starts, const float* states, const int32_t* tokens, int n, float* out) const;
+
+  std::string Serialize() const;
+  void Deserialize(const std::string& bytes);  // throws std::runtime_error
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace higher

@@ -1,0 +1,181 @@
+#include "instruction_gen/higher_relabel.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <type_traits>
+
+#include "agent/train.h"
+#include "envs/goal.h"
+#include "envs/language.h"
+
+namespace higher {
+namespace {
+
+// The relabel path's type is built from a generator config, a tokenizer and a replay buffer:
+// nothing in its constructor (or anywhere in its type) can hold an oracle.
+static_assert(std::is_constructible_v<HigherRelabel, const GeneratorConfig&, const Tokenizer&, const ReplayBuffer&,
+                                      uint64_t>);
+
+constexpr int kBlocks = 3;
+
+const Tokenizer& GrammarTokenizer() {
+  static const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  return tokenizer;
+}
+
+GeneratorConfig SmallSchedule() {
+  GeneratorConfig c;
+  c.min_pairs = 3;
+  c.retrain_every = 2;
+  c.max_round_steps = 50;
+  c.label_states = "final";
+  return c;
+}
+
+// Stores an episode of 3 steps whose blocks drift by `tag`; instruction given as text.
+// Successes were told "push the red block left of the blue block", failures something else.
+int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float tag) {
+  const std::string text = success ? "push the red block left of the blue block" : "push the green block to the front";
+  const int obs = ObservationSize(kBlocks);
+  std::vector<float> states;
+  for (int t = 0; t <= 3; ++t) {
+    for (int b = 0; b < kBlocks; ++b) {
+      states.push_back(0.1f * b + tag * t);
+      states.push_back(-0.1f * b);
+      for (int c = 0; c < kNumColors; ++c) states.push_back(c == b ? 1.0f : 0.0f);
+    }
+    states.push_back(0.0f);
+    states.push_back(0.0f);
+  }
+  EXPECT_EQ(static_cast<int>(states.size()), 4 * obs);
+  std::vector<int> actions(3, 0);
+  std::vector<float> rewards(3, 0.0f);
+  if (success) rewards.back() = 1;
+  std::vector<int32_t> tokens(GrammarTokenizer().max_length());
+  const int count = GrammarTokenizer().EncodePadded(text, tokens.data());
+  const int64_t id = replay->Add(states.data(), 3, actions.data(), rewards.data(), success, tokens.data(), count);
+  source->OnEpisodeStored(replay->Episode(id));
+  return id;
+}
+
+TEST(HigherRelabel, RelabelsOnlyFromMinPairsSuccessesOn) {
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  HigherRelabel source(SmallSchedule(), GrammarTokenizer(), replay, 0);
+  std::mt19937_64 rng(0);
+  HindsightGoal goal;
+  const int64_t early_failure = Store(&replay, &source, false, 0.01f);
+  for (int i = 0; i < 2; ++i) {
+    Store(&replay, &source, true, 0.02f * (i + 1));
+    EXPECT_FALSE(source.active()) << "after " << i + 1 << " pairs";
+    EXPECT_FALSE(source.Choose(replay.Episode(early_failure), 0, 3, rng, &goal));
+  }
+  const int64_t success = Store(&replay, &source, true, 0.05f);
+  EXPECT_TRUE(source.active());
+  EXPECT_EQ(source.pairs(), 3);
+  EXPECT_EQ(source.retrains(), 1);
+  // The failures stored before are described too (the backlog), and the new ones as stored.
+  ASSERT_TRUE(source.Choose(replay.Episode(early_failure), 0, 2, rng, &goal));
+  EXPECT_EQ(goal.goal_state, 3);  // final-state labels
+  EXPECT_EQ(goal.tokens[0], kBosId);
+  EXPECT_EQ(goal.tokens[goal.token_count - 1], kEosId);
+  const int64_t late_failure = Store(&replay, &source, false, -0.03f);
+  EXPECT_TRUE(source.Choose(replay.Episode(late_failure), 1, 3, rng, &goal));
+  // Successes keep their own instruction.
+  EXPECT_FALSE(source.Choose(replay.Episode(success), 0, 3, rng, &goal));
+  // Retrains every retrain_every new pairs.
+  Store(&replay, &source, true, 0.06f);
+  EXPECT_EQ(source.retrains(), 1);
+  Store(&replay, &source, true, 0.07f);
+  EXPECT_EQ(source.retrains(), 2);
+}
+
+TEST(HigherRelabel, WithoutTheCheckerTheGoalIsReachedOnlyAtTheDescribedState) {
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  GeneratorConfig config = SmallSchedule();
+  config.label_states = "all";
+  HigherRelabel source(config, GrammarTokenizer(), replay, 1);
+  for (int i = 0; i < 3; ++i) Store(&replay, &source, true, 0.02f * (i + 1));
+  const int64_t failure = Store(&replay, &source, false, 0.01f);
+  std::mt19937_64 rng(0);
+  HindsightGoal goal;
+  ASSERT_TRUE(source.Choose(replay.Episode(failure), 0, 2, rng, &goal));
+  EXPECT_EQ(goal.goal_state, 2);
+  EXPECT_FALSE(source.Reached(replay.Episode(failure), goal, 1));
+  EXPECT_TRUE(source.Reached(replay.Episode(failure), goal, 2));
+  EXPECT_FALSE(source.Reached(replay.Episode(failure), goal, 3));
+  // Every description it wrote was issued for telemetry, with the state it describes.
+  std::vector<IssuedLabel> issued;
+  source.TakeIssued(&issued);
+  EXPECT_FALSE(issued.empty());
+  for (const IssuedLabel& label : issued) EXPECT_EQ(label.tokens.back(), kEosId);
+  issued.clear();
+  source.TakeIssued(&issued);
+  EXPECT_TRUE(issued.empty());
+}
+
+TEST(HigherRelabel, SerializedStateRestoresPairsNetworksAndLabels) {
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  HigherRelabel source(SmallSchedule(), GrammarTokenizer(), replay, 2);
+  for (int i = 0; i < 3; ++i) Store(&replay, &source, true, 0.02f * (i + 1));
+  const int64_t failure = Store(&replay, &source, false, 0.01f);
+  HigherRelabel restored(SmallSchedule(), GrammarTokenizer(), replay, 77);
+  restored.Deserialize(source.Serialize());
+  EXPECT_TRUE(restored.active());
+  EXPECT_EQ(restored.pairs(), 3);
+  EXPECT_EQ(restored.Stats(), source.Stats());
+  std::mt19937_64 rng_a(5), rng_b(5);
+  HindsightGoal a, b;
+  ASSERT_TRUE(source.Choose(replay.Episode(failure), 0, 3, rng_a, &a));
+  ASSERT_TRUE(restored.Choose(replay.Episode(failure), 0, 3, rng_b, &b));
+  EXPECT_TRUE(std::equal(a.tokens, a.tokens + a.token_count, b.tokens));
+  EXPECT_THROW(restored.Deserialize("HIGHER-RELABEL/1 truncated"), std::runtime_error);
+  EXPECT_THROW(restored.Deserialize("something else"), std::runtime_error);
+}
+
+// A short `higher train --relabel higher` run: the generator learns from the run's own
+// successes, relabels, and the oracle only shows up in the telemetry.
+TEST(HigherRelabel, ShortTrainingRunRelabelsWithTheGeneratorAndReportsItsPrecision) {
+  const std::string run = ::testing::TempDir() + "/higher_train_run";
+  std::filesystem::remove_all(run);
+  TrainOptions options;
+  options.env.num_blocks = 2;
+  options.env.task_weights = {0, 1, 0};
+  options.agent.batch_size = 64;
+  options.agent.learning_starts = 500;
+  options.agent.epsilon_steps = 2000;
+  options.agent.eval_every = 2000;
+  options.agent.eval_episodes = 20;
+  options.agent.replay_capacity = 20000;
+  options.agent.num_envs = 4;
+  options.steps = 4000;
+  options.out = run;
+  options.relabel = RelabelKind::kHigher;
+  GeneratorConfig generator;
+  generator.min_pairs = 20;
+  generator.retrain_every = 20;
+  generator.max_round_steps = 50;
+  options.make_learned_source = [generator](const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed) {
+    return std::unique_ptr<RelabelSource>(new HigherRelabel(generator, tokenizer, replay, seed));
+  };
+  const nlohmann::json last = Train(options);
+  EXPECT_EQ(last["relabel"], "higher");
+  EXPECT_GE(last["generator_pairs"].get<int>(), 20);
+  EXPECT_TRUE(last["generator_active"].get<bool>());
+  EXPECT_GT(last["generator_labels"].get<int>(), 0);
+  EXPECT_GE(last["generator_precision"].get<double>(), 0.0);
+  EXPECT_LE(last["generator_precision"].get<double>(), 1.0);
+  EXPECT_GT(last["relabel_share"].get<double>(), 0.0);
+  EXPECT_GE(last["first_relabel_env_steps"].get<int>(), 500);
+  EXPECT_TRUE(std::filesystem::exists(run + "/generator/generator.json"));
+  // It resumes with the generator's state from the checkpoint.
+  options.resume = true;
+  options.steps = 6000;
+  const nlohmann::json resumed = Train(options);
+  EXPECT_EQ(resumed["env_steps"], 6000);
+  EXPECT_GE(resumed["generator_pairs"].get<int>(), last["generator_pairs"].get<int>());
+}
+
+}  // namespace
+}  // namespace higher
