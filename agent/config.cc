@@ -17,6 +17,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   f.Read("hidden", &c.hidden);
   f.Read("dueling", &c.dueling);
   f.Read("film", &c.film);
+  f.Read("position_scale", &c.position_scale);
   f.Read("learning_rate", &c.learning_rate);
   f.Read("gamma", &c.gamma);
   f.Read("batch_size", &c.batch_size);
@@ -79,6 +80,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
     Require(std::isfinite(value) && value >= low && value <= high, f.Name(key),
             "expected a number from " + std::to_string(low) + " to " + std::to_string(high));
   };
+  in_range(c.position_scale, 1e-3, 1e3, "position_scale");
   in_range(c.learning_rate, 1e-8, 1.0, "learning_rate");
   in_range(c.gamma, 0.0, 0.999, "gamma");
   in_range(c.grad_clip, 1e-6, 1e6, "grad_clip");
@@ -97,7 +99,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"encoder", c.encoder},
       {"hidden", c.hidden},
       {"dueling", c.dueling},
-      {"film", c.film},
+      {"film", c.film}, {"position_scale", c.position_scale},
       {"learning_rate", c.learning_rate},
       {"gamma", c.gamma},
       {"batch_size", c.batch_size},

@@ -23,6 +23,9 @@ struct AgentConfig {
   int hidden = 128;                 // width of the two state layers
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)
+  // Factor on block and pusher positions (metres within +-0.4) before the first layer: 4 gave
+  // held-out success 0.81 against 0.63-0.67 at 80k env steps (docs/agent.md)
+  double position_scale = 4.0;
   // Learner: double DQN, Huber loss, Adam
   double learning_rate = 5e-4;
   double gamma = 0.5;               // discount; see ../shared/calibration.md (0.5 learnt fastest)

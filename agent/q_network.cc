@@ -1,5 +1,7 @@
 #include "agent/q_network.h"
 
+#include "envs/goal.h"
+
 namespace higher {
 
 QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape)
@@ -14,6 +16,9 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
     gru_ = register_module(
         "gru", torch::nn::GRU(torch::nn::GRUOptions(config.embedding_dim, config.gru_hidden).batch_first(true)));
   }
+  observation_scale_ = register_buffer(
+      "observation_scale",
+      torch::tensor(ObservationScale(shape.observation_size, static_cast<float>(config.position_scale))));
   layer1_ = register_module("layer1", torch::nn::Linear(shape.observation_size + config.gru_hidden, config.hidden));
   layer2_ = register_module("layer2", torch::nn::Linear(config.hidden, config.hidden));
   film1_ = register_module("film1", torch::nn::Linear(config.gru_hidden, 2 * config.hidden));
@@ -41,7 +46,7 @@ torch::Tensor QNetworkImpl::Head(const torch::Tensor& observations, const torch:
     const auto halves = parameters.chunk(2, 1);
     return torch::relu(features * (1 + halves[0]) + halves[1]);
   };
-  torch::Tensor x = film(layer1_->forward(torch::cat({observations, codes}, 1)), film1_->forward(codes));
+  torch::Tensor x = film(layer1_->forward(torch::cat({observations * observation_scale_, codes}, 1)), film1_->forward(codes));
   x = film(layer2_->forward(x), film2_->forward(codes));
   const torch::Tensor advantage = advantage_->forward(x);
   if (!dueling_) return advantage;

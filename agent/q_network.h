@@ -35,6 +35,7 @@ class QNetworkImpl : public torch::nn::Module {
   bool film_;
   bool flat_;
   int token_length_;
+  torch::Tensor observation_scale_;  // [D], see AgentConfig::position_scale
   torch::nn::Linear flat_layer_{nullptr};
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};

@@ -45,7 +45,11 @@ bool OracleRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   WorldState from, to;
   DecodeObservation(episode.state(from_state), num_blocks_, &from);
   DecodeObservation(episode.state(goal_state), num_blocks_, &to);
+  // Held-out goals are never trained on, relabels included: they measure generalisation.
   std::vector<Goal> achieved = oracle_.Achieved(from, to);
+  achieved.erase(std::remove_if(achieved.begin(), achieved.end(),
+                                [](const Goal& g) { return SplitOf(g) != GoalSplit::kTrain; }),
+                 achieved.end());
   if (achieved.empty()) return false;
   if (balance_kinds_) {
     // Keep only the goals of one kind, drawn uniformly among the kinds present.

@@ -29,8 +29,8 @@ class InstructionTable {
   std::array<int32_t, kNumGoalIndices> count_{};
 };
 
-// Oracle hindsight: the new goal is drawn from the goals the oracle says hold at the goal
-// state and not at the transition's start, realized with a random training phrasing; the
+// Oracle hindsight: the new goal is drawn from the training-split goals the oracle says hold at
+// the goal state and not at the transition's start, realized with a random training phrasing; the
 // reward of every relabelled transition is the oracle's verdict on the state it reaches.
 // balance_kinds: draw a goal kind first (uniformly among those achieved), then a goal of it;
 // else uniformly among all achieved goals (mostly regions and near: relations are rare).

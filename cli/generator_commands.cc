@@ -57,6 +57,7 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
 
   InstructionGenerator generator(config.generator, train.observation_size, tokenizer.vocab_size(), train.token_length,
                                  command.seed);
+  if (config.generator.augment_colours) generator.SetColourTokens(ColourTokenIds(tokenizer));
   Progress progress("train-generator", command.epochs);
   const auto start = std::chrono::steady_clock::now();
   TrainGeneratorOffline(&generator, train, command.epochs, config.generator.batch_size, command.seed,

@@ -183,4 +183,12 @@ GoalSplit SplitOf(const Goal& goal) {
   return sum % 5 == 0 ? GoalSplit::kHeldout : GoalSplit::kTrain;
 }
 
+std::vector<float> ObservationScale(int observation_size, float position_scale) {
+  std::vector<float> scale(observation_size, 1.0f);
+  const int num_blocks = (observation_size - 2) / kFloatsPerBlock;
+  for (int i = 0; i < num_blocks; ++i) scale[i * kFloatsPerBlock] = scale[i * kFloatsPerBlock + 1] = position_scale;
+  scale[observation_size - 2] = scale[observation_size - 1] = position_scale;
+  return scale;
+}
+
 }  // namespace higher

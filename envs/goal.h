@@ -33,6 +33,9 @@ struct WorldState {
 // [x, y, one-hot colour (5)] at offset 7 i; then pusher [x, y] at offset 7 num_blocks.
 constexpr int kFloatsPerBlock = 2 + kNumColors;
 inline int ObservationSize(int num_blocks) { return num_blocks * kFloatsPerBlock + 2; }
+// Per observation float, a factor for networks that read observations: `position_scale` for
+// block and pusher positions (metres within +-0.4), 1 for the one-hot colours.
+std::vector<float> ObservationScale(int observation_size, float position_scale);
 void EncodeObservation(const WorldState& state, float* observation);
 // Decodes an observation; returns "" or what is wrong (bad one-hot, repeated colour, non-finite).
 std::string DecodeObservation(const float* observation, int num_blocks, WorldState* state);

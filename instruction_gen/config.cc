@@ -11,6 +11,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("hidden", &c.hidden);
   f.Read("learning_rate", &c.learning_rate);
   f.Read("batch_size", &c.batch_size);
+  f.Read("augment_colours", &c.augment_colours);
   f.Read("min_pairs", &c.min_pairs);
   f.Read("retrain_every", &c.retrain_every);
   f.Read("target_accuracy", &c.target_accuracy);
@@ -55,6 +56,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"hidden", c.hidden},
           {"learning_rate", c.learning_rate},
           {"batch_size", c.batch_size},
+          {"augment_colours", c.augment_colours},
           {"min_pairs", c.min_pairs},
           {"retrain_every", c.retrain_every},
           {"target_accuracy", c.target_accuracy},

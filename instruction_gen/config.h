@@ -15,6 +15,9 @@ struct GeneratorConfig {
   int hidden = 128;                // encoder layers and GRU hidden width
   double learning_rate = 1e-3;     // Adam
   int batch_size = 64;             // pairs per training step
+  // Permute the colours of each training pair (in its states and its words) at random: colours
+  // are symmetric in this world, and the permutations multiply the data
+  bool augment_colours = true;
   // Online schedule: relabel only from min_pairs successful episodes on; retrain every
   // retrain_every new pairs, each round until held-out token accuracy >= target_accuracy or
   // max_round_steps training steps.

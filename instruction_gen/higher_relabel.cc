@@ -101,7 +101,9 @@ HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tok
       rng_(seed * 0x2545F4914F6CDD1DULL + 3),
       pairs_(replay.observation_size(), replay.token_length()),
       checker_examples_(replay.observation_size(), replay.token_length()),
-      labels_(replay.capacity() / 2 + 1) {}
+      labels_(replay.capacity() / 2 + 1) {
+  if (config.augment_colours) generator_.SetColourTokens(ColourTokenIds(tokenizer));
+}
 
 HigherRelabel::~HigherRelabel() = default;
 
@@ -266,7 +268,7 @@ void HigherRelabel::Label(const EpisodeView& episode) {
                              : generator_.Greedy(starts.data(), states.data(), n);
 
   // Candidates that pass: probable enough, not the episode's own (failed) instruction, not
-  // repeated, and, with abstention, accepted by the checker.
+  // repeated, not a held-out goal, and, with abstention, accepted by the checker.
   struct Candidate {
     int row, k;
   };
@@ -278,7 +280,10 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       const bool own = d.count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens);
       bool repeated = false;
       for (int j = 0; j < k; ++j) repeated = repeated || std::equal(ids, ids + L, d.ids(i, j));
-      if (own || repeated || std::exp(d.log_prob(i, k)) < config_.min_probability) {
+      // Held-out goals stay out of training (the grammar, not the oracle, tells which they are).
+      const ParseResult parsed = Parse(tokenizer_.Decode(ids, d.count(i, k)));
+      const bool held_out = parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain;
+      if (own || repeated || held_out || std::exp(d.log_prob(i, k)) < config_.min_probability) {
         ++abstained_;
         continue;
       }

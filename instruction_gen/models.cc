@@ -3,6 +3,9 @@
 #include <torch/torch.h>
 
 #include <algorithm>
+#include <array>
+#include <numeric>
+#include <random>
 #include <sstream>
 
 #include "envs/goal.h"
@@ -38,22 +41,12 @@ torch::Tensor TokenRows(const int32_t* data, int n, int width) {
   return torch::from_blob(const_cast<int32_t*>(data), {n, width}, torch::kInt32).to(torch::kInt64);
 }
 
-// Positions are metres within +-0.4 while colours are one-hot: scaling positions to about
-// +-1.6 let the encoders learn several times faster than raw metres.
+// Positions are metres within +-0.4 while colours are one-hot: positions scaled to about +-1.6.
 constexpr float kPositionScale = 4.0f;
-
-// Per observation float: kPositionScale for block and pusher positions, 1 for colours.
-torch::Tensor FeatureScale(int observation_size) {
-  std::vector<float> scale(observation_size, 1.0f);
-  const int num_blocks = (observation_size - 2) / kFloatsPerBlock;
-  for (int i = 0; i < num_blocks; ++i) scale[i * kFloatsPerBlock] = scale[i * kFloatsPerBlock + 1] = kPositionScale;
-  scale[observation_size - 2] = scale[observation_size - 1] = kPositionScale;
-  return torch::tensor(scale);
-}
 
 // What the encoders read: both states and what changed between them.
 torch::Tensor StatePair(const torch::Tensor& starts, const torch::Tensor& states) {
-  const torch::Tensor scale = FeatureScale(static_cast<int>(starts.size(1)));
+  const torch::Tensor scale = torch::tensor(ObservationScale(static_cast<int>(starts.size(1)), kPositionScale));
   const torch::Tensor a = starts * scale, b = states * scale;
   return torch::cat({a, b, b - a}, 1);
 }
@@ -108,7 +101,6 @@ class GeneratorNetImpl : public torch::nn::Module {
  public:
   GeneratorNetImpl(const GeneratorConfig& c, int observation_size, int vocab_size)
       : num_blocks_((observation_size - 2) / kFloatsPerBlock) {
-    encoder1_ = register_module("encoder1", torch::nn::Linear(3 * observation_size, c.hidden));
     encoder2_ = register_module("encoder2", torch::nn::Linear(c.hidden, c.hidden));
     block1_ = register_module("block1", torch::nn::Linear(3 * kFloatsPerBlock, c.hidden));
     block2_ = register_module("block2", torch::nn::Linear(c.hidden, c.hidden));
@@ -125,13 +117,14 @@ class GeneratorNetImpl : public torch::nn::Module {
   // [B, 3D] (start, state, change) -> codes.
   Code Encode(const torch::Tensor& pair) {
     const int64_t batch = pair.size(0), D = pair.size(1) / 3;
-    const torch::Tensor pair_code = torch::tanh(encoder2_->forward(torch::relu(encoder1_->forward(pair))));
     // Each block's floats in the three parts, side by side: [B, n, 3 * kFloatsPerBlock].
     std::vector<torch::Tensor> parts;
     for (int part = 0; part < 3; ++part) {
       parts.push_back(pair.narrow(1, part * D, num_blocks_ * kFloatsPerBlock).view({batch, num_blocks_, kFloatsPerBlock}));
     }
     const torch::Tensor blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
+    // The pair code pools the block codes: the same for any order of the block slots.
+    const torch::Tensor pair_code = torch::tanh(encoder2_->forward(std::get<0>(blocks.max(1))));
     return {pair_code, blocks};
   }
   // Tokens [B, T] with codes and hidden [1, B, H] -> logits [B, T, V], new hidden.
@@ -147,7 +140,7 @@ class GeneratorNetImpl : public torch::nn::Module {
 
  private:
   int num_blocks_;
-  torch::nn::Linear encoder1_{nullptr}, encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
+  torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};
 };
@@ -213,15 +206,44 @@ struct InstructionGenerator::Impl {
   std::unique_ptr<torch::optim::Adam> optimizer;
   int64_t steps = 0;
 
-  // Pair rows as tensors: state pairs [n, 3D] and tokens [n, L].
-  void Gather(const PairSet& pairs, const std::vector<int>& rows, torch::Tensor* pair, torch::Tensor* tokens) const {
+  std::vector<int32_t> colour_tokens;  // empty: no colour augmentation
+  std::mt19937_64 augment_rng;
+
+  // Pair rows as tensors: state pairs [n, 3D] and tokens [n, L]; `augment` permutes colours.
+  void Gather(const PairSet& pairs, const std::vector<int>& rows, bool augment, torch::Tensor* pair,
+              torch::Tensor* tokens) {
     const int n = static_cast<int>(rows.size());
     std::vector<float> starts(static_cast<size_t>(n) * observation_size), ends(starts.size());
     std::vector<int32_t> ids(static_cast<size_t>(n) * token_length);
+    const int num_blocks = (observation_size - 2) / kFloatsPerBlock;
+    std::array<int, kNumColors> permutation;
     for (int i = 0; i < n; ++i) {
-      std::copy_n(pairs.start(rows[i]), observation_size, starts.data() + static_cast<size_t>(i) * observation_size);
-      std::copy_n(pairs.end(rows[i]), observation_size, ends.data() + static_cast<size_t>(i) * observation_size);
-      std::copy_n(pairs.ids(rows[i]), token_length, ids.data() + static_cast<size_t>(i) * token_length);
+      float* start = starts.data() + static_cast<size_t>(i) * observation_size;
+      float* end = ends.data() + static_cast<size_t>(i) * observation_size;
+      int32_t* row_ids = ids.data() + static_cast<size_t>(i) * token_length;
+      std::copy_n(pairs.start(rows[i]), observation_size, start);
+      std::copy_n(pairs.end(rows[i]), observation_size, end);
+      std::copy_n(pairs.ids(rows[i]), token_length, row_ids);
+      if (!augment || colour_tokens.empty()) continue;
+      // Colour c becomes permutation[c], in both states and in the words.
+      std::iota(permutation.begin(), permutation.end(), 0);
+      std::shuffle(permutation.begin(), permutation.end(), augment_rng);
+      for (float* state : {start, end}) {
+        for (int b = 0; b < num_blocks; ++b) {
+          float* one_hot = state + b * kFloatsPerBlock + 2;
+          std::array<float, kNumColors> old;
+          std::copy_n(one_hot, kNumColors, old.begin());
+          for (int c = 0; c < kNumColors; ++c) one_hot[permutation[c]] = old[c];
+        }
+      }
+      for (int p = 0; p < token_length; ++p) {
+        for (int c = 0; c < kNumColors; ++c) {
+          if (row_ids[p] == colour_tokens[c]) {
+            row_ids[p] = colour_tokens[permutation[c]];
+            break;
+          }
+        }
+      }
     }
     *pair = StatePair(Rows(starts.data(), n, observation_size), Rows(ends.data(), n, observation_size));
     *tokens = TokenRows(ids.data(), n, token_length);
@@ -244,17 +266,30 @@ InstructionGenerator::InstructionGenerator(const GeneratorConfig& config, int ob
   m.vocab_size = vocab_size;
   m.token_length = token_length;
   m.net = GeneratorNet(config, observation_size, vocab_size);
+  m.augment_rng.seed(seed + 7);
   m.optimizer = std::make_unique<torch::optim::Adam>(m.net->parameters(),
                                                      torch::optim::AdamOptions(config.learning_rate));
 }
 
 InstructionGenerator::~InstructionGenerator() = default;
+
+void InstructionGenerator::SetColourTokens(const std::vector<int32_t>& ids) { impl_->colour_tokens = ids; }
+
+std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer) {
+  std::vector<int32_t> ids;
+  for (int c = 0; c < kNumColors; ++c) {
+    const std::vector<int> pieces = tokenizer.Ids(ColorName(static_cast<Color>(c)));
+    if (pieces.size() != 1 || pieces[0] == kUnkId) return {};
+    ids.push_back(pieces[0]);
+  }
+  return ids;
+}
 int64_t InstructionGenerator::steps() const { return impl_->steps; }
 
 float InstructionGenerator::TrainStep(const PairSet& pairs, const std::vector<int>& rows) {
   Impl& m = *impl_;
   torch::Tensor pair, tokens;
-  m.Gather(pairs, rows, &pair, &tokens);
+  m.Gather(pairs, rows, true, &pair, &tokens);
   const torch::Tensor logits = m.Logits(pair, tokens);
   const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
   const torch::Tensor loss = torch::nn::functional::cross_entropy(
@@ -272,7 +307,7 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
   Impl& m = *impl_;
   torch::NoGradGuard no_grad;
   torch::Tensor pair, tokens;
-  m.Gather(pairs, rows, &pair, &tokens);
+  m.Gather(pairs, rows, false, &pair, &tokens);
   const torch::Tensor predicted = m.Logits(pair, tokens).argmax(2);
   const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
   const torch::Tensor real = targets != kPadId;

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "instruction_gen/config.h"
+#include "tokenizer/tokenizer.h"
 
 namespace higher {
 
@@ -51,6 +52,10 @@ class InstructionGenerator {
   InstructionGenerator(const InstructionGenerator&) = delete;
   InstructionGenerator& operator=(const InstructionGenerator&) = delete;
 
+  // Colour augmentation: with the token id of each colour word (in Color order), every training
+  // row gets a random permutation of the colours, applied alike to the one-hot colours of its
+  // states and to the colour words of its instruction. Empty: no augmentation.
+  void SetColourTokens(const std::vector<int32_t>& ids);
   // One teacher-forced cross-entropy Adam step on the given pair rows; returns the loss.
   float TrainStep(const PairSet& pairs, const std::vector<int>& rows);
   // Share of next tokens (EOS included, padding not) predicted right under teacher forcing.
@@ -72,6 +77,10 @@ class InstructionGenerator {
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// The token id of each colour word (one piece each in the grammar's tokenizer), in Color order;
+// empty when some colour word is not a single piece.
+std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer);
 
 class AchievementChecker {
  public:

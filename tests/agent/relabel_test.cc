@@ -66,6 +66,7 @@ TEST(OracleRelabel, RewardsAreTheOraclesVerdictOnTheNextState) {
     const std::string text = tokenizer.Decode(batch.tokens.data() + row * batch.token_length, batch.lengths[row]);
     const ParseResult parsed = Parse(text);
     ASSERT_TRUE(parsed.ok) << text;
+    EXPECT_EQ(SplitOf(parsed.goal), GoalSplit::kTrain) << "a held-out goal was trained on: " << text;
     WorldState before, after;
     DecodeObservation(batch.observations.data() + row * batch.observation_size, 3, &before);
     DecodeObservation(batch.next_observations.data() + row * batch.observation_size, 3, &after);
@@ -119,9 +120,26 @@ TEST(OracleRelabel, BalancingDrawsAKindFirst) {
     return count / 3000.0;
   };
   // Achieved: red left of blue, blue right of red (relations), red in the centre (region), red
-  // near blue, blue near red: by goal 2/5 relations and 1/5 regions; by kind 1/3 each.
-  EXPECT_NEAR(share(false, GoalKind::kRelation), 0.4, 0.03);
-  EXPECT_NEAR(share(false, GoalKind::kRegion), 0.2, 0.03);
+  // near blue, blue near red; the held-out ones among them are never drawn. By kind 1/3 each.
+  Goal left, right;
+  left.kind = right.kind = GoalKind::kRelation;
+  left.subject = right.reference = Color::kRed;
+  left.reference = right.subject = Color::kBlue;
+  left.relation = Relation::kLeftOf;
+  right.relation = Relation::kRightOf;
+  ASSERT_EQ(Parse("push the red block left of the blue block").goal, left);
+  Goal near_blue = left, near_red = right;
+  near_blue.kind = near_red.kind = GoalKind::kNear;
+  auto training = [](const Goal& goal) { return SplitOf(goal) == GoalSplit::kTrain ? 1 : 0; };
+  const int relations = training(left) + training(right);
+  const double goals = relations + 1 + training(near_blue) + training(near_red);
+  Goal region;
+  region.kind = GoalKind::kRegion;
+  region.subject = Color::kRed;
+  region.region = Region::kCentre;
+  ASSERT_EQ(SplitOf(region), GoalSplit::kTrain);
+  EXPECT_NEAR(share(false, GoalKind::kRelation), relations / goals, 0.03);
+  EXPECT_NEAR(share(false, GoalKind::kRegion), 1 / goals, 0.03);
   EXPECT_NEAR(share(true, GoalKind::kRelation), 1.0 / 3, 0.03);
   EXPECT_NEAR(share(true, GoalKind::kRegion), 1.0 / 3, 0.03);
 }

@@ -150,3 +150,51 @@ TEST(Cli, DataGenerateThenCheck) {
 }
 
 }  // namespace
+
+namespace {
+
+TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
+  const std::string dir = testing::TempDir() + "/cli_generator";
+  std::filesystem::remove_all(dir);
+  const std::string data = std::string(HIGHER_SOURCE_DIR) + "/data/datasets/random_pairs_validation.jsonl";
+  const Output trained = RunHigher("train-generator --data " + data + " --max-pairs 100 --epochs 2 --json --out " + dir);
+  ASSERT_EQ(trained.exit_code, 0) << trained.text;
+  for (const char* field : {"\"token_accuracy\"", "\"exact_match\"", "\"oracle_precision\"", "\"by_kind\""}) {
+    EXPECT_NE(trained.text.find(field), std::string::npos) << field;
+  }
+  EXPECT_TRUE(std::filesystem::exists(dir + "/generator.bin"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/tokenizer.model"));
+  const Output described = RunHigher("describe --run " + dir + " --seed 3 --top 2");
+  EXPECT_EQ(described.exit_code, 0) << described.text;
+  EXPECT_NE(described.text.find("generator's descriptions"), std::string::npos);
+  EXPECT_NE(described.text.find("oracle, achieved"), std::string::npos);
+  // Not a generator directory: one line, exit 1.
+  const Output missing = RunHigher("describe --run " + testing::TempDir());
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.text.find("not a generator directory"), std::string::npos);
+}
+
+TEST(Cli, BadDatasetLinesAndOverridesAreNamed) {
+  const std::string bad = testing::TempDir() + "/cli_bad_pairs.jsonl";
+  {
+    std::ifstream in(std::string(HIGHER_SOURCE_DIR) + "/data/datasets/random_pairs_validation.jsonl");
+    std::string first;
+    std::getline(in, first);
+    std::ofstream out(bad);
+    out << first << "\n{\"format\": \"higher.pair/1\"}\n";
+  }
+  const Output data = RunHigher("train-generator --data " + bad + " --epochs 1 --out " + testing::TempDir() + "/g");
+  EXPECT_EQ(data.exit_code, 1);
+  EXPECT_NE(data.text.find("cli_bad_pairs.jsonl:2:"), std::string::npos) << data.text;
+  const Output override_key = RunHigher("train --steps 10 --out /tmp/never --set generator.min_pair=3");
+  EXPECT_EQ(override_key.exit_code, 2);
+  EXPECT_NE(override_key.text.find("did you mean \"min_pairs\""), std::string::npos) << override_key.text;
+  const Output override_form = RunHigher("train --steps 10 --out /tmp/never --set gamma");
+  EXPECT_EQ(override_form.exit_code, 2);
+  EXPECT_NE(override_form.text.find("expected section.key=value"), std::string::npos) << override_form.text;
+  const Output variant = RunHigher("bench compare --variants oracel --out /tmp/never");
+  EXPECT_EQ(variant.exit_code, 1);
+  EXPECT_NE(variant.text.find("unknown variant \"oracel\""), std::string::npos) << variant.text;
+}
+
+}  // namespace

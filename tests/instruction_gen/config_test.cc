@@ -1,0 +1,33 @@
+#include "instruction_gen/config.h"
+
+#include <gtest/gtest.h>
+
+#include "envs/json_fields.h"
+
+namespace higher {
+namespace {
+
+TEST(GeneratorConfig, DefaultConfigFileRepeatsTheBuiltInDefaults) {
+  const nlohmann::json file = ReadJsonFile(std::string(HIGHER_SOURCE_DIR) + "/configs/default.json");
+  EXPECT_EQ(GeneratorConfigToJson(GeneratorConfigFromJson(file.at("generator"))), GeneratorConfigToJson(GeneratorConfig{}));
+}
+
+TEST(GeneratorConfig, BadValuesNameTheKey) {
+  auto error = [](const char* text) -> std::string {
+    try {
+      GeneratorConfigFromJson(nlohmann::json::parse(text));
+    } catch (const ConfigError& e) {
+      return e.what();
+    }
+    return "";
+  };
+  EXPECT_NE(error(R"({"candidates": "best"})").find("generator.candidates: expected \"argmax\""), std::string::npos);
+  EXPECT_NE(error(R"({"label_states": "some"})").find("generator.label_states"), std::string::npos);
+  EXPECT_NE(error(R"({"target_accuracy": 1.5})").find("generator.target_accuracy"), std::string::npos);
+  EXPECT_NE(error(R"({"min_pair": 3})").find("did you mean \"min_pairs\""), std::string::npos);
+  EXPECT_NE(error(R"({"checker_abstain": "yes"})").find("generator.checker_abstain"), std::string::npos);
+  EXPECT_EQ(error(R"({"min_pairs": 0, "candidates": "beam"})"), "");
+}
+
+}  // namespace
+}  // namespace higher
