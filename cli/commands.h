@@ -113,6 +113,7 @@ struct GeneratorCommandOptions {
   std::vector<std::string> validation;  // held-out records (default: every tenth pair of data)
   int max_pairs = 0;                    // train on the first N pairs only (0: all)
   int epochs = 30;
+  int beam = 1;                         // report: greedy (1) or the best of this many beams
   uint64_t seed = 0;
   std::string out;
   bool json = false;

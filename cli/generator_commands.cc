@@ -68,7 +68,7 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
                         });
   progress.Finish();
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  const GeneratorReport report = EvaluateGenerator(generator, validation, tokenizer, config.env);
+  const GeneratorReport report = EvaluateGenerator(generator, validation, tokenizer, config.env, command.beam);
   nlohmann::json out = report.ToJson();
   out["training_pairs"] = train.size();
   out["epochs"] = command.epochs;

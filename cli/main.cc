@@ -177,6 +177,8 @@ int main(int argc, char** argv) {
   generator_command->add_option("--max-pairs", generator.max_pairs, "Train on the first N pairs only")
       ->check(CLI::Range(0, 100000000));
   generator_command->add_option("--epochs", generator.epochs, "Passes over the pairs")->check(CLI::Range(1, 100000));
+  generator_command->add_option("--beam", generator.beam, "Report on the best of this many beams (1: greedy)")
+      ->check(CLI::Range(1, 16));
   generator_command->add_option("--seed", generator.seed, "Seed");
   generator_command->add_option("--out", generator.out, "Generator directory to write")->required();
   generator_command->add_flag("--json", generator.json, "Print the report as one-line JSON");
@@ -203,7 +205,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
   compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->delimiter(',');
   compare_command->add_option("--variants", compare.variants,
-                              "none, oracle, higher, higher-plain, higher-abstain, higher-reward, higher-abstain-reward, "
+                              "none, oracle, higher, higher-plain, higher-any-text, higher-abstain, higher-reward, higher-abstain-reward, "
                               "higher-sample, higher-beam, higher-balance, higher-pretrained (comma-separated)")
       ->delimiter(',');
   compare_command->add_option("--generator", compare.generator, "Pretrained generator for higher-pretrained")

@@ -22,6 +22,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("candidates", &c.candidates);
   f.Read("num_candidates", &c.num_candidates);
   f.Read("min_probability", &c.min_probability);
+  f.Read("require_parse", &c.require_parse);
   f.Read("balance_kinds", &c.balance_kinds);
   f.Read("checker_abstain", &c.checker_abstain);
   f.Read("checker_reward", &c.checker_reward);
@@ -67,6 +68,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"candidates", c.candidates},
           {"num_candidates", c.num_candidates},
           {"min_probability", c.min_probability},
+          {"require_parse", c.require_parse},
           {"balance_kinds", c.balance_kinds},
           {"checker_abstain", c.checker_abstain},
           {"checker_reward", c.checker_reward},

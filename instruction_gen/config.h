@@ -35,6 +35,10 @@ struct GeneratorConfig {
   std::string candidates = "argmax";
   int num_candidates = 3;
   double min_probability = 0.0;    // abstain when a description's sequence probability is lower
+  // Abstain from descriptions the instruction grammar does not parse: they cannot be correct
+  // instructions (the parser knows only the language, not the world). Off, a third of the first
+  // generator's descriptions were such text (docs/higher.md).
+  bool require_parse = true;
   // (d) draw training pairs with equal weight per goal kind of their instruction.
   bool balance_kinds = false;
   // (a) abstain unless a learned achievement checker accepts the description, and (b) reward

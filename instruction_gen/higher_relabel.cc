@@ -268,7 +268,8 @@ void HigherRelabel::Label(const EpisodeView& episode) {
                              : generator_.Greedy(starts.data(), states.data(), n);
 
   // Candidates that pass: probable enough, not the episode's own (failed) instruction, not
-  // repeated, not a held-out goal, and, with abstention, accepted by the checker.
+  // repeated, not a held-out goal, parsed by the grammar (require_parse), and, with abstention,
+  // accepted by the checker.
   struct Candidate {
     int row, k;
   };
@@ -283,7 +284,8 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       // Held-out goals stay out of training (the grammar, not the oracle, tells which they are).
       const ParseResult parsed = Parse(tokenizer_.Decode(ids, d.count(i, k)));
       const bool held_out = parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain;
-      if (own || repeated || held_out || std::exp(d.log_prob(i, k)) < config_.min_probability) {
+      const bool unparsed = config_.require_parse && !parsed.ok;
+      if (own || repeated || held_out || unparsed || std::exp(d.log_prob(i, k)) < config_.min_probability) {
         ++abstained_;
         continue;
       }

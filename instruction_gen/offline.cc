@@ -81,22 +81,24 @@ void TrainGeneratorOffline(InstructionGenerator* generator, const PairSet& pairs
 }
 
 GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const PairSet& pairs,
-                                  const Tokenizer& tokenizer, const EnvConfig& env) {
+                                  const Tokenizer& tokenizer, const EnvConfig& env, int beam_width) {
   GeneratorReport report;
+  report.beam_width = beam_width;
   report.pairs = pairs.size();
   if (pairs.size() == 0) return report;
   std::vector<int> all(pairs.size());
   std::iota(all.begin(), all.end(), 0);
   report.token_accuracy = generator.TokenAccuracy(pairs, all);
 
-  // Greedy descriptions, in batches; the oracle judges each against its pair's two states.
+  // The best description of each pair, in batches; the oracle judges it against the two states.
   const Oracle oracle(env);
   const int num_blocks = env.num_blocks;
   std::vector<int> count_by_kind(kNumGoalKinds + 1, 0), correct_by_kind(kNumGoalKinds + 1, 0);
   int exact = 0, correct = 0;
   for (int begin = 0; begin < pairs.size(); begin += kDecodeBatch) {
     const int n = std::min(kDecodeBatch, pairs.size() - begin);
-    const Descriptions d = generator.Greedy(pairs.start(begin), pairs.end(begin), n);
+    const Descriptions d = beam_width > 1 ? generator.Beam(pairs.start(begin), pairs.end(begin), n, beam_width, 1)
+                                          : generator.Greedy(pairs.start(begin), pairs.end(begin), n);
     for (int i = 0; i < n; ++i) {
       const int row = begin + i;
       const std::string text = tokenizer.Decode(d.ids(i, 0), d.count(i, 0));
@@ -130,6 +132,7 @@ nlohmann::json GeneratorReport::ToJson() const {
           {"token_accuracy", token_accuracy},
           {"exact_match", exact_match},
           {"oracle_precision", oracle_precision},
+          {"beam_width", beam_width},
           {"by_kind", kinds}};
 }
 

@@ -24,8 +24,9 @@ PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokeni
 struct GeneratorReport {
   int pairs = 0;                   // validation pairs
   double token_accuracy = 0;       // teacher-forced next-token accuracy
-  double exact_match = 0;          // greedy text equal to the record's text
-  double oracle_precision = 0;     // greedy text parses, holds at the end and not at the start
+  double exact_match = 0;          // decoded text equal to the record's text
+  double oracle_precision = 0;     // decoded text parses, holds at the end and not at the start
+  int beam_width = 1;
   // By the goal kind the generated text names ("unparsed" when it does not parse).
   std::vector<std::pair<std::string, std::pair<int, double>>> by_kind;  // kind -> (count, precision)
   nlohmann::json ToJson() const;
@@ -35,8 +36,9 @@ struct GeneratorReport {
 void TrainGeneratorOffline(InstructionGenerator* generator, const PairSet& pairs, int epochs, int batch_size,
                            uint64_t seed, const std::function<void(int, double)>& on_epoch);
 
+// Decodes greedily (beam_width 1) or takes the best of beam_width beams.
 GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const PairSet& pairs,
-                                  const Tokenizer& tokenizer, const EnvConfig& env);
+                                  const Tokenizer& tokenizer, const EnvConfig& env, int beam_width = 1);
 
 // A generator directory: generator.bin, tokenizer.model, generator.json (written atomically).
 void SaveGeneratorDir(const std::string& dir, const GeneratorConfig& config, const EnvConfig& env,

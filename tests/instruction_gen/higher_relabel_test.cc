@@ -9,6 +9,7 @@
 #include "agent/train.h"
 #include "envs/goal.h"
 #include "envs/language.h"
+#include "envs/oracle.h"
 
 namespace higher {
 namespace {
@@ -31,13 +32,16 @@ GeneratorConfig SmallSchedule() {
   c.retrain_every = 2;
   c.max_round_steps = 50;
   c.label_states = "final";
+  c.require_parse = false;  // a barely trained generator writes text the grammar may not parse
   return c;
 }
 
 // Stores an episode of 3 steps whose blocks drift by `tag`; instruction given as text.
-// Successes were told "push the red block left of the blue block", failures something else.
-int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float tag) {
-  const std::string text = success ? "push the red block left of the blue block" : "push the green block to the front";
+// Successes were told `text` (by default "push the red block left of the blue block"), failures
+// something else.
+int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float tag,
+              const std::string& success_text = "push the red block left of the blue block") {
+  const std::string text = success ? success_text : "push the green block to the front";
   const int obs = ObservationSize(kBlocks);
   std::vector<float> states;
   for (int t = 0; t <= 3; ++t) {
@@ -132,6 +136,41 @@ TEST(HigherRelabel, SerializedStateRestoresPairsNetworksAndLabels) {
   EXPECT_TRUE(std::equal(a.tokens, a.tokens + a.token_count, b.tokens));
   EXPECT_THROW(restored.Deserialize("HIGHER-RELABEL/1 truncated"), std::runtime_error);
   EXPECT_THROW(restored.Deserialize("something else"), std::runtime_error);
+}
+
+TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
+  // A generator that learnt one sentence writes it for every state; it is used when the goal is a
+  // training goal and dropped when it is a held-out one.
+  std::string train_text, heldout_text;
+  for (const Goal& goal : AllGoals()) {
+    if (goal.kind != GoalKind::kRelation || goal.subject == Color::kGreen || goal.reference == Color::kGreen) continue;
+    (SplitOf(goal) == GoalSplit::kTrain ? train_text : heldout_text) = Describe(goal);
+  }
+  ASSERT_FALSE(train_text.empty());
+  ASSERT_FALSE(heldout_text.empty());
+  GeneratorConfig config = SmallSchedule();
+  config.require_parse = true;
+  config.target_accuracy = 1.0;
+  config.max_round_steps = 400;
+  config.batch_size = 8;            // three pairs: small batches memorise them as well, and faster
+  config.augment_colours = false;   // one sentence to learn, not its colour permutations
+  for (const std::string& text : {train_text, heldout_text}) {
+    ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+    HigherRelabel source(config, GrammarTokenizer(), replay, 3);
+    for (int i = 0; i < 3; ++i) Store(&replay, &source, true, 0.02f * (i + 1), text);
+    ASSERT_GT(source.Stats()["generator_token_accuracy"].get<double>(), 0.99) << text;
+    const int64_t failure = Store(&replay, &source, false, 0.01f);
+    std::mt19937_64 rng(0);
+    HindsightGoal goal;
+    const bool relabelled = source.Choose(replay.Episode(failure), 0, 3, rng, &goal);
+    if (text == train_text) {
+      ASSERT_TRUE(relabelled);
+      EXPECT_EQ(GrammarTokenizer().Decode(goal.tokens, goal.token_count), text);
+    } else {
+      EXPECT_FALSE(relabelled) << "relabelled with the held-out goal \"" << text << "\"";
+      EXPECT_GT(source.Stats()["generator_abstained_share"].get<double>(), 0.0);
+    }
+  }
 }
 
 // A short `higher train --relabel higher` run: the generator learns from the run's own
