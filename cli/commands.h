@@ -137,6 +137,7 @@ struct BenchCompareOptions {
   std::vector<std::string> variants = {"none", "oracle", "higher"};
   std::string generator;  // the pretrained generator of the "higher-pretrained" variant
   std::string out = "runs/compare";
+  std::string report;  // default: OUT/compare.json
   bool json = false;
 };
 int RunBenchCompare(const BenchCompareOptions& options);

@@ -205,12 +205,13 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
   compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->delimiter(',');
   compare_command->add_option("--variants", compare.variants,
-                              "none, oracle, higher, higher-plain, higher-any-text, higher-abstain, higher-reward, higher-abstain-reward, "
+                              "none, oracle, higher, higher-plain, higher-any-text, higher-sparse, higher-abstain, higher-reward, higher-abstain-reward, "
                               "higher-sample, higher-beam, higher-balance, higher-pretrained (comma-separated)")
       ->delimiter(',');
   compare_command->add_option("--generator", compare.generator, "Pretrained generator for higher-pretrained")
       ->check(CLI::ExistingDirectory);
   compare_command->add_option("--out", compare.out, "Folder of the runs and compare.json");
+  compare_command->add_option("--report", compare.report, "Where the JSON report goes (default: OUT/compare.json)");
   compare_command->add_flag("--json", compare.json, "One-line JSON");
   compare_command->callback([&] { exit_code = RunBenchCompare(compare); });
 

@@ -144,7 +144,9 @@ const std::map<std::string, Variant>& Variants() {
       {"higher-plain",
        {RelabelKind::kHigher,
         {"generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.checker_abstain=false",
-         "generator.checker_reward=false", "generator.balance_kinds=false", "generator.require_parse=false"}}},
+         "generator.checker_reward=false", "generator.balance_kinds=false", "generator.require_parse=false",
+         "generator.consistent_reward=false"}}},
+      {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
       {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
       {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
       {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},
@@ -269,7 +271,7 @@ int RunBenchCompare(const BenchCompareOptions& command) {
     }
   }
   std::filesystem::create_directories(command.out);
-  WriteFileAtomically(command.out + "/compare.json", out.dump(2) + "\n");
+  WriteFileAtomically(command.report.empty() ? command.out + "/compare.json" : command.report, out.dump(2) + "\n");
   std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
   return 0;
 }

@@ -26,6 +26,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("balance_kinds", &c.balance_kinds);
   f.Read("checker_abstain", &c.checker_abstain);
   f.Read("checker_reward", &c.checker_reward);
+  f.Read("consistent_reward", &c.consistent_reward);
   f.Read("checker_threshold", &c.checker_threshold);
   f.Read("checker_steps", &c.checker_steps);
   f.RejectUnknownKeys();
@@ -72,6 +73,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"balance_kinds", c.balance_kinds},
           {"checker_abstain", c.checker_abstain},
           {"checker_reward", c.checker_reward},
+          {"consistent_reward", c.consistent_reward},
           {"checker_threshold", c.checker_threshold},
           {"checker_steps", c.checker_steps}};
 }

@@ -46,6 +46,10 @@ struct GeneratorConfig {
   // the described state). The checker learns from the agent's own rewards, never the oracle.
   bool checker_abstain = false;
   bool checker_reward = false;
+  // Without the checker's reward: a relabelled transition is rewarded wherever the generator
+  // wrote the same description for that state (label_states "all"), and a transition whose
+  // start already has it is not relabelled; off: reward only at the described state.
+  bool consistent_reward = true;
   double checker_threshold = 0.5;
   int checker_steps = 100;         // checker training steps per round
 };

@@ -337,6 +337,19 @@ void HigherRelabel::Label(const EpisodeView& episode) {
     checker_.Probabilities(s0.data(), s1.data(), ids.data(), cells, p.data());
     entry.reached.resize(cells);
     for (int c = 0; c < cells; ++c) entry.reached[c] = p[c] >= config_.checker_threshold;
+  } else if (config_.consistent_reward && !kept.empty()) {
+    // The generator's own reward: a description holds wherever the generator wrote the same
+    // text for that state, not only at the state it was written for.
+    const int m = static_cast<int>(kept.size());
+    entry.reached.assign(static_cast<size_t>(m) * (T + 1), 0);
+    for (int j = 0; j < m; ++j) {
+      const int32_t* label = entry.tokens.data() + static_cast<size_t>(j) * L;
+      for (int i = 0; i < n; ++i) {
+        for (int k = 0; k < d.per_row; ++k) {
+          if (std::equal(label, label + L, d.ids(i, k))) entry.reached[static_cast<size_t>(j) * (T + 1) + described[i]] = 1;
+        }
+      }
+    }
   }
 }
 
@@ -350,6 +363,10 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   const int first = entry->first[s], count = entry->first[s + 1] - first;
   if (count == 0) return false;
   const int label = first + std::uniform_int_distribution<int>(0, count - 1)(rng);
+  // A goal that already holds where the transition starts teaches nothing (as with the oracle).
+  if (!entry->reached.empty() && entry->reached[static_cast<size_t>(label) * (entry->length + 1) + from_state]) {
+    return false;
+  }
   goal->tokens = entry->tokens.data() + static_cast<size_t>(label) * token_length_;
   goal->token_count = entry->counts[label];
   goal->goal_state = s;
@@ -359,7 +376,6 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
 
 bool HigherRelabel::Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) {
   if (state == goal.goal_state) return true;
-  if (!config_.checker_reward) return false;
   const EpisodeLabels* entry = Find(episode.id);
   return entry != nullptr && !entry->reached.empty() &&
          entry->reached[static_cast<size_t>(goal.label) * (entry->length + 1) + state] != 0;

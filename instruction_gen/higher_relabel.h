@@ -30,7 +30,8 @@ class HigherRelabel : public RelabelSource {
   void OnEpisodeStored(const EpisodeView& episode) override;
   bool Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
               HindsightGoal* goal) override;
-  // Without checker_reward: only at the described state; with it: where the checker accepts.
+  // At the described state, and where the checker accepts it (checker_reward) or the generator
+  // wrote the same text (consistent_reward).
   bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) override;
 
   void TakeIssued(std::vector<IssuedLabel>* labels) override;
@@ -54,7 +55,7 @@ class HigherRelabel : public RelabelSource {
     std::vector<int32_t> tokens;   // labels x token_length
     std::vector<int32_t> counts;   // per label
     std::vector<int> first;        // labels of state s are first[s] .. first[s+1]-1 (length + 2 entries)
-    std::vector<uint8_t> reached;  // labels x (length + 1): the checker accepts at that state
+    std::vector<uint8_t> reached;  // labels x (length + 1): it holds there (checker or generator); may be empty
   };
   void Retrain();
   void Label(const EpisodeView& episode);

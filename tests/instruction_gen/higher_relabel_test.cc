@@ -95,10 +95,11 @@ TEST(HigherRelabel, RelabelsOnlyFromMinPairsSuccessesOn) {
   EXPECT_EQ(source.retrains(), 2);
 }
 
-TEST(HigherRelabel, WithoutTheCheckerTheGoalIsReachedOnlyAtTheDescribedState) {
+TEST(HigherRelabel, WithSparseRewardTheGoalIsReachedOnlyAtTheDescribedState) {
   ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
   GeneratorConfig config = SmallSchedule();
   config.label_states = "all";
+  config.consistent_reward = false;
   HigherRelabel source(config, GrammarTokenizer(), replay, 1);
   for (int i = 0; i < 3; ++i) Store(&replay, &source, true, 0.02f * (i + 1));
   const int64_t failure = Store(&replay, &source, false, 0.01f);
@@ -166,6 +167,16 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
     if (text == train_text) {
       ASSERT_TRUE(relabelled);
       EXPECT_EQ(GrammarTokenizer().Decode(goal.tokens, goal.token_count), text);
+      // Consistent reward: it wrote this one sentence for every state, so it holds at each of them.
+      HigherRelabel every_state([&] {
+        GeneratorConfig all = config;
+        all.label_states = "all";
+        return all;
+      }(), GrammarTokenizer(), replay, 3);
+      every_state.Deserialize(source.Serialize());
+      ASSERT_TRUE(every_state.Choose(replay.Episode(failure), 0, 3, rng, &goal));
+      for (int state = 1; state <= 3; ++state) EXPECT_TRUE(every_state.Reached(replay.Episode(failure), goal, state));
+      EXPECT_FALSE(every_state.Choose(replay.Episode(failure), 1, 3, rng, &goal)) << "it already held at the start";
     } else {
       EXPECT_FALSE(relabelled) << "relabelled with the held-out goal \"" << text << "\"";
       EXPECT_GT(source.Stats()["generator_abstained_share"].get<double>(), 0.0);
