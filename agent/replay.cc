@@ -3,44 +3,12 @@
 #include <cstring>
 #include <stdexcept>
 
+#include "agent/bytes.h"
+
 namespace higher {
 namespace {
 
 constexpr char kReplayMagic[8] = {'H', 'R', 'E', 'P', 'L', 'A', 'Y', '1'};
-
-template <typename T>
-void Put(std::string* out, const T& value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof(T));
-}
-template <typename T>
-void PutVector(std::string* out, const std::vector<T>& values) {
-  Put(out, static_cast<uint64_t>(values.size()));
-  out->append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
-}
-
-// Reads back what Put wrote, refusing to run past the end.
-struct Reader {
-  const std::string& bytes;
-  size_t offset = 0;
-  template <typename T>
-  T Get() {
-    if (offset + sizeof(T) > bytes.size()) throw std::runtime_error("replay buffer bytes are truncated");
-    T value;
-    std::memcpy(&value, bytes.data() + offset, sizeof(T));
-    offset += sizeof(T);
-    return value;
-  }
-  template <typename T>
-  void GetVector(std::vector<T>* values, size_t expected) {
-    const uint64_t size = Get<uint64_t>();
-    if (size != expected || offset + size * sizeof(T) > bytes.size()) {
-      throw std::runtime_error("replay buffer bytes have the wrong shape");
-    }
-    values->resize(size);
-    std::memcpy(values->data(), bytes.data() + offset, size * sizeof(T));
-    offset += size * sizeof(T);
-  }
-};
 
 }  // namespace
 
@@ -212,13 +180,13 @@ void ReplayBuffer::Sample(const SampleOptions& options, RelabelSource* source, s
 
 std::string ReplayBuffer::Serialize() const {
   std::string out(kReplayMagic, sizeof(kReplayMagic));
-  Put(&out, capacity_);
-  Put(&out, observation_size_);
-  Put(&out, token_length_);
-  Put(&out, write_row_);
-  Put(&out, filled_rows_);
-  Put(&out, next_id_);
-  Put(&out, transitions_);
+  PutValue(&out, capacity_);
+  PutValue(&out, observation_size_);
+  PutValue(&out, token_length_);
+  PutValue(&out, write_row_);
+  PutValue(&out, filled_rows_);
+  PutValue(&out, next_id_);
+  PutValue(&out, transitions_);
   PutVector(&out, states_);
   PutVector(&out, actions_);
   PutVector(&out, rewards_);
@@ -232,7 +200,7 @@ void ReplayBuffer::Deserialize(const std::string& bytes) {
   if (bytes.size() < sizeof(kReplayMagic) || std::memcmp(bytes.data(), kReplayMagic, sizeof(kReplayMagic)) != 0) {
     throw std::runtime_error("not replay buffer bytes (bad magic)");
   }
-  Reader in{bytes, sizeof(kReplayMagic)};
+  ByteReader in(bytes, sizeof(kReplayMagic), "replay buffer bytes");
   const int capacity = in.Get<int>(), observation_size = in.Get<int>(), token_length = in.Get<int>();
   if (capacity != capacity_ || observation_size != observation_size_ || token_length != token_length_) {
     throw std::runtime_error("replay buffer was saved with capacity " + std::to_string(capacity) +
@@ -244,12 +212,12 @@ void ReplayBuffer::Deserialize(const std::string& bytes) {
   filled_rows_ = in.Get<int>();
   next_id_ = in.Get<int64_t>();
   transitions_ = in.Get<int64_t>();
-  in.GetVector(&states_, states_.size());
-  in.GetVector(&actions_, actions_.size());
-  in.GetVector(&rewards_, rewards_.size());
-  in.GetVector(&row_episode_, row_episode_.size());
-  in.GetVector(&slots_, slots_.size());
-  in.GetVector(&tokens_, tokens_.size());
+  in.GetVector(&states_, static_cast<int64_t>(states_.size()));
+  in.GetVector(&actions_, static_cast<int64_t>(actions_.size()));
+  in.GetVector(&rewards_, static_cast<int64_t>(rewards_.size()));
+  in.GetVector(&row_episode_, static_cast<int64_t>(row_episode_.size()));
+  in.GetVector(&slots_, static_cast<int64_t>(slots_.size()));
+  in.GetVector(&tokens_, static_cast<int64_t>(tokens_.size()));
 }
 
 }  // namespace higher

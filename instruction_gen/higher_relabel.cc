@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstring>
 
+#include "agent/bytes.h"
 #include "envs/language.h"
 #include "instruction_gen/offline.h"
 
@@ -22,50 +23,6 @@ int KindOf(const Tokenizer& tokenizer, const int32_t* ids, int count) {
   return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
 }
 
-template <typename T>
-void Put(std::string* out, const T& value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof(T));
-}
-template <typename T>
-void PutVector(std::string* out, const std::vector<T>& values) {
-  Put(out, static_cast<uint64_t>(values.size()));
-  out->append(reinterpret_cast<const char*>(values.data()), values.size() * sizeof(T));
-}
-void PutString(std::string* out, const std::string& bytes) {
-  Put(out, static_cast<uint64_t>(bytes.size()));
-  out->append(bytes);
-}
-
-struct Reader {
-  const std::string& bytes;
-  size_t offset;
-  void Take(void* out, size_t size) {
-    if (size > bytes.size() - offset) throw std::runtime_error("relabel state is truncated");
-    std::memcpy(out, bytes.data() + offset, size);
-    offset += size;
-  }
-  template <typename T>
-  T Get() {
-    T value;
-    Take(&value, sizeof(T));
-    return value;
-  }
-  template <typename T>
-  void GetVector(std::vector<T>* values) {
-    const uint64_t n = Get<uint64_t>();
-    if (n > (bytes.size() - offset) / sizeof(T)) throw std::runtime_error("relabel state is truncated");
-    values->resize(n);
-    Take(values->data(), n * sizeof(T));
-  }
-  std::string GetString() {
-    const uint64_t n = Get<uint64_t>();
-    if (n > bytes.size() - offset) throw std::runtime_error("relabel state is truncated");
-    std::string out = bytes.substr(offset, n);
-    offset += n;
-    return out;
-  }
-};
-
 void PutPairs(std::string* out, const PairSet& pairs) {
   PutVector(out, pairs.starts);
   PutVector(out, pairs.ends);
@@ -74,7 +31,7 @@ void PutPairs(std::string* out, const PairSet& pairs) {
   PutVector(out, pairs.kinds);
 }
 
-void GetPairs(Reader* in, PairSet* pairs) {
+void GetPairs(ByteReader* in, PairSet* pairs) {
   in->GetVector(&pairs->starts);
   in->GetVector(&pairs->ends);
   in->GetVector(&pairs->tokens);
@@ -405,14 +362,14 @@ std::string HigherRelabel::Serialize() const {
   PutPairs(&out, pairs_);
   PutVector(&out, pair_serials_);
   PutPairs(&out, checker_examples_);
-  Put(&out, next_serial_);
-  Put(&out, static_cast<int32_t>(new_pairs_));
-  Put(&out, static_cast<uint8_t>(active_));
-  Put(&out, static_cast<int32_t>(retrains_));
-  Put(&out, token_accuracy_);
-  Put(&out, issued_);
-  Put(&out, abstained_);
-  Put(&out, checker_accuracy_);
+  PutValue(&out, next_serial_);
+  PutValue(&out, static_cast<int32_t>(new_pairs_));
+  PutValue(&out, static_cast<uint8_t>(active_));
+  PutValue(&out, static_cast<int32_t>(retrains_));
+  PutValue(&out, token_accuracy_);
+  PutValue(&out, issued_);
+  PutValue(&out, abstained_);
+  PutValue(&out, checker_accuracy_);
   PutString(&out, generator_.Serialize());
   PutString(&out, checker_.Serialize());
   return out;
@@ -420,7 +377,7 @@ std::string HigherRelabel::Serialize() const {
 
 void HigherRelabel::Deserialize(const std::string& bytes) {
   if (bytes.compare(0, std::strlen(kMagic), kMagic) != 0) throw std::runtime_error("not relabel state (bad magic)");
-  Reader in{bytes, std::strlen(kMagic)};
+  ByteReader in(bytes, std::strlen(kMagic), "relabel state bytes");
   GetPairs(&in, &pairs_);
   in.GetVector(&pair_serials_);
   GetPairs(&in, &checker_examples_);
