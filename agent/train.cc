@@ -289,14 +289,11 @@ nlohmann::json Train(const TrainOptions& options) {
     for (const IssuedLabel& label : issued) {
       if (!replay.Valid(label.episode)) continue;
       const EpisodeView episode = replay.Episode(label.episode);
-      const ParseResult parsed = Parse(tokenizer.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())));
-      const int kind = parsed.ok ? static_cast<int>(parsed.goal.kind) : kNumGoalKinds;
-      judged[kind] += 1;
-      if (!parsed.ok) continue;
-      WorldState start, state;
-      DecodeObservation(episode.state(0), options.env.num_blocks, &start);
-      DecodeObservation(episode.state(label.state), options.env.num_blocks, &state);
-      correct[kind] += judge.Satisfied(parsed.goal, state) && !judge.Satisfied(parsed.goal, start);
+      const DescriptionVerdict verdict =
+          JudgeDescription(judge, tokenizer.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())),
+                           episode.state(0), episode.state(label.state), options.env.num_blocks);
+      judged[verdict.kind] += 1;
+      correct[verdict.kind] += verdict.achieved;
     }
   };
 
@@ -450,21 +447,18 @@ nlohmann::json Train(const TrainOptions& options) {
       // The source's own figures, and the oracle's judgement of what it issued since the last line.
       line.update(learned_source->Stats());
       int64_t all_judged = 0, all_correct = 0;
-      nlohmann::json by_kind = nlohmann::json::object();
+      nlohmann::json precision_by_kind = nlohmann::json::object(), labels_by_kind = nlohmann::json::object();
       for (int k = 0; k <= kNumGoalKinds; ++k) {
         all_judged += judged[k];
         all_correct += correct[k];
-        const std::string name = k < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(k)) : "unparsed";
-        if (judged[k] > 0) by_kind[name] = static_cast<double>(correct[k]) / judged[k];
+        if (judged[k] == 0) continue;
+        precision_by_kind[VerdictKindName(k)] = static_cast<double>(correct[k]) / judged[k];
+        labels_by_kind[VerdictKindName(k)] = judged[k];
       }
       line["generator_labels"] = all_judged;
       line["generator_precision"] = all_judged > 0 ? static_cast<double>(all_correct) / all_judged : 0.0;
-      line["generator_precision_by_kind"] = by_kind;
-      line["generator_labels_by_kind"] = nlohmann::json::object();
-      for (int k = 0; k <= kNumGoalKinds; ++k) {
-        const std::string name = k < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(k)) : "unparsed";
-        if (judged[k] > 0) line["generator_labels_by_kind"][name] = judged[k];
-      }
+      line["generator_precision_by_kind"] = precision_by_kind;
+      line["generator_labels_by_kind"] = labels_by_kind;
       judged.fill(0);
       correct.fill(0);
     }

@@ -115,8 +115,7 @@ int RunDescribe(const DescribeOptions& command) {
                         {"oracle_achieved", nlohmann::json::array()}};
   for (int k = 0; k < d.per_row; ++k) {
     const std::string text = tokenizer.Decode(d.ids(0, k), d.count(0, k));
-    const ParseResult parsed = Parse(text);
-    const bool correct = parsed.ok && world.oracle().Satisfied(parsed.goal, to) && !world.oracle().Satisfied(parsed.goal, from);
+    const bool correct = JudgeDescription(world.oracle(), text, start.data(), end.data(), config.env.num_blocks).achieved;
     out["descriptions"].push_back({{"text", text}, {"probability", std::exp(d.log_prob(0, k))}, {"oracle_achieved", correct}});
   }
   for (const Goal& goal : achieved) out["oracle_achieved"].push_back(Describe(goal));

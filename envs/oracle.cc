@@ -1,5 +1,7 @@
 #include "envs/oracle.h"
 
+#include "envs/language.h"
+
 namespace higher {
 
 Oracle::Oracle(const EnvConfig& config)
@@ -111,6 +113,23 @@ std::optional<Goal> TaskSampler::Sample(const WorldState& state, std::mt19937_64
   const std::vector<Goal>& goals = open[pick_kind(rng)];
   std::uniform_int_distribution<size_t> pick_goal(0, goals.size() - 1);
   return goals[pick_goal(rng)];
+}
+
+DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const float* start,
+                                    const float* end, int num_blocks) {
+  DescriptionVerdict verdict;
+  const ParseResult parsed = Parse(text);
+  if (!parsed.ok) return verdict;
+  verdict.kind = static_cast<int>(parsed.goal.kind);
+  WorldState from, to;
+  DecodeObservation(start, num_blocks, &from);
+  DecodeObservation(end, num_blocks, &to);
+  verdict.achieved = oracle.Satisfied(parsed.goal, to) && !oracle.Satisfied(parsed.goal, from);
+  return verdict;
+}
+
+const char* VerdictKindName(int kind) {
+  return kind < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(kind)) : "unparsed";
 }
 
 }  // namespace higher

@@ -4,6 +4,7 @@
 
 #include <optional>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "envs/config.h"
@@ -33,6 +34,18 @@ class Oracle {
   double relation_distance_;
   double near_distance_;
 };
+
+// The oracle's verdict on a text that says what was achieved between two observations: the
+// goal kind it names (kNumGoalKinds when the grammar does not parse it) and whether that goal
+// holds at the end and not at the start. It measures learned descriptions; it never makes them.
+struct DescriptionVerdict {
+  int kind = kNumGoalKinds;
+  bool achieved = false;
+};
+DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const float* start,
+                                    const float* end, int num_blocks);
+// A verdict kind's name: the goal kind's, or "unparsed".
+const char* VerdictKindName(int kind);
 
 // Every goal the palette allows (145: 80 relation, 45 region, 20 near), in Candidates' order.
 std::vector<Goal> AllGoals();

@@ -17,12 +17,6 @@ constexpr int kMaxCheckerExamples = 50000;
 constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
 constexpr char kMagic[] = "HIGHER-RELABEL/1";
 
-// The goal kind an instruction's text names, from the grammar alone; -1 when it does not parse.
-int KindOf(const Tokenizer& tokenizer, const int32_t* ids, int count) {
-  const ParseResult parsed = Parse(tokenizer.Decode(ids, count));
-  return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
-}
-
 void PutPairs(std::string* out, const PairSet& pairs) {
   PutVector(out, pairs.starts);
   PutVector(out, pairs.ends);
@@ -158,7 +152,7 @@ void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
   const float* start = episode.state(0);
   const float* end = episode.state(episode.length);
   if (episode.terminated) {
-    pairs_.Add(start, end, episode.tokens, episode.token_count, KindOf(tokenizer_, episode.tokens, episode.token_count));
+    pairs_.Add(start, end, episode.tokens, episode.token_count, KindOfText(tokenizer_.Decode(episode.tokens, episode.token_count)));
     pair_serials_.push_back(next_serial_++);
     ++new_pairs_;
     if (pairs_.size() > config_.max_pairs) {

@@ -17,12 +17,12 @@ namespace {
 constexpr const char* kGeneratorFormat = "higher.generator/1";
 constexpr int kDecodeBatch = 256;  // rows decoded together in evaluation
 
+}  // namespace
+
 int KindOfText(const std::string& text) {
   const ParseResult parsed = Parse(text);
   return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
 }
-
-}  // namespace
 
 PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs) {
   const int obs_size = ObservationSize(num_blocks);
@@ -92,7 +92,6 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
 
   // The best description of each pair, in batches; the oracle judges it against the two states.
   const Oracle oracle(env);
-  const int num_blocks = env.num_blocks;
   std::vector<int> count_by_kind(kNumGoalKinds + 1, 0), correct_by_kind(kNumGoalKinds + 1, 0);
   int exact = 0, correct = 0;
   for (int begin = 0; begin < pairs.size(); begin += kDecodeBatch) {
@@ -103,24 +102,18 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
       const int row = begin + i;
       const std::string text = tokenizer.Decode(d.ids(i, 0), d.count(i, 0));
       exact += text == tokenizer.Decode(pairs.ids(row), pairs.counts[row]);
-      const ParseResult parsed = Parse(text);
-      const int kind = parsed.ok ? static_cast<int>(parsed.goal.kind) : kNumGoalKinds;
-      count_by_kind[kind] += 1;
-      if (!parsed.ok) continue;
-      WorldState start, end;
-      DecodeObservation(pairs.start(row), num_blocks, &start);
-      DecodeObservation(pairs.end(row), num_blocks, &end);
-      const bool achieved = oracle.Satisfied(parsed.goal, end) && !oracle.Satisfied(parsed.goal, start);
-      correct += achieved;
-      correct_by_kind[kind] += achieved;
+      const DescriptionVerdict verdict = JudgeDescription(oracle, text, pairs.start(row), pairs.end(row), env.num_blocks);
+      count_by_kind[verdict.kind] += 1;
+      correct += verdict.achieved;
+      correct_by_kind[verdict.kind] += verdict.achieved;
     }
   }
   report.exact_match = static_cast<double>(exact) / pairs.size();
   report.oracle_precision = static_cast<double>(correct) / pairs.size();
   for (int k = 0; k <= kNumGoalKinds; ++k) {
     if (count_by_kind[k] == 0) continue;
-    const std::string name = k < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(k)) : "unparsed";
-    report.by_kind.push_back({name, {count_by_kind[k], static_cast<double>(correct_by_kind[k]) / count_by_kind[k]}});
+    report.by_kind.push_back(
+        {VerdictKindName(k), {count_by_kind[k], static_cast<double>(correct_by_kind[k]) / count_by_kind[k]}});
   }
   return report;
 }

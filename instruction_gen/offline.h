@@ -16,6 +16,9 @@
 
 namespace higher {
 
+// The goal kind a text names, from the grammar alone (the pairs' `kinds`); -1 when it does not parse.
+int KindOfText(const std::string& text);
+
 // Pairs from pair records and from successful episode records (start, end, instruction), and
 // from episode records' "achieved" lists. Throws DataError (FILE:LINE) on a bad line or one
 // made for another number of blocks; stops after max_pairs (0: no limit).
