@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <array>
+#include <functional>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -249,6 +250,50 @@ struct InstructionGenerator::Impl {
     *tokens = TokenRows(ids.data(), n, token_length);
   }
 
+  // The codes of n (start, state) rows, each repeated `copies` times in a row.
+  GeneratorNetImpl::Code Encode(const float* starts, const float* states, int n, int copies) {
+    GeneratorNetImpl::Code code = net->Encode(StatePair(Rows(starts, n, observation_size), Rows(states, n, observation_size)));
+    if (copies == 1) return code;
+    return {code.pair.repeat_interleave(copies, 0), code.blocks.repeat_interleave(copies, 0)};
+  }
+
+  // Decodes `copies` descriptions of each row, one position at a time, taking the token that
+  // `choose` picks from each row's next-token log-probabilities [rows, V]. The last position can
+  // only be EOS, so every description ends.
+  Descriptions Unroll(const float* starts, const float* states, int n, int copies,
+                      const std::function<torch::Tensor(const torch::Tensor&)>& choose) {
+    torch::NoGradGuard no_grad;
+    const int L = token_length, rows = n * copies;
+    Descriptions out{n, copies, L, std::vector<int32_t>(static_cast<size_t>(rows) * L, kPadId),
+                     std::vector<int32_t>(rows, 1), std::vector<float>(rows, 0)};
+    const GeneratorNetImpl::Code code = Encode(starts, states, n, copies);
+    torch::Tensor hidden = code.pair.unsqueeze(0);
+    torch::Tensor previous = torch::full({rows, 1}, kBosId, torch::kInt64);
+    std::vector<bool> done(rows, false);
+    for (int r = 0; r < rows; ++r) out.tokens[static_cast<size_t>(r) * L] = kBosId;
+    for (int position = 1; position < L; ++position) {
+      auto [logits, next_hidden] = net->Decode(previous, code, hidden);
+      hidden = next_hidden;
+      const torch::Tensor log_probs = NextTokenLogProbs(logits, position, L);
+      const torch::Tensor chosen = choose(log_probs);
+      const auto chosen_a = chosen.accessor<int64_t, 1>();
+      const auto log_a = log_probs.accessor<float, 2>();
+      bool all_done = true;
+      for (int r = 0; r < rows; ++r) {
+        if (done[r]) continue;
+        const int token = static_cast<int>(chosen_a[r]);
+        out.tokens[static_cast<size_t>(r) * L + position] = token;
+        out.counts[r] = position + 1;
+        out.log_probs[r] += log_a[r][token];
+        done[r] = token == kEosId;
+        all_done = all_done && done[r];
+      }
+      if (all_done) break;
+      previous = chosen.unsqueeze(1);
+    }
+    return out;
+  }
+
   // Teacher forcing: logits for positions 1..L-1 from the tokens before them.
   torch::Tensor Logits(const torch::Tensor& pair, const torch::Tensor& tokens) {
     const GeneratorNetImpl::Code code = net->Encode(pair);
@@ -315,42 +360,7 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
 }
 
 Descriptions InstructionGenerator::Greedy(const float* starts, const float* states, int n) const {
-  Impl& m = *impl_;
-  torch::NoGradGuard no_grad;
-  const int L = m.token_length;
-  Descriptions out{n, 1, L, std::vector<int32_t>(static_cast<size_t>(n) * L, kPadId), std::vector<int32_t>(n, 0),
-                   std::vector<float>(n, 0)};
-  const GeneratorNetImpl::Code code =
-      m.net->Encode(StatePair(Rows(starts, n, m.observation_size), Rows(states, n, m.observation_size)));
-  torch::Tensor hidden = code.pair.unsqueeze(0);
-  torch::Tensor previous = torch::full({n, 1}, kBosId, torch::kInt64);
-  std::vector<bool> done(n, false);
-  for (int i = 0; i < n; ++i) {
-    out.tokens[static_cast<size_t>(i) * L] = kBosId;
-    out.counts[i] = 1;
-  }
-  // One position at a time; the last position can only be EOS, so every description ends.
-  for (int position = 1; position < L; ++position) {
-    auto [logits, next_hidden] = m.net->Decode(previous, code, hidden);
-    hidden = next_hidden;
-    const torch::Tensor log_probs = NextTokenLogProbs(logits, position, L);
-    const torch::Tensor best = log_probs.argmax(1);
-    const auto best_a = best.accessor<int64_t, 1>();
-    const auto log_a = log_probs.accessor<float, 2>();
-    bool all_done = true;
-    for (int i = 0; i < n; ++i) {
-      if (done[i]) continue;
-      const int token = static_cast<int>(best_a[i]);
-      out.tokens[static_cast<size_t>(i) * L + position] = token;
-      out.counts[i] = position + 1;
-      out.log_probs[i] += log_a[i][token];
-      done[i] = token == kEosId;
-      all_done = all_done && done[i];
-    }
-    if (all_done) break;
-    previous = best.unsqueeze(1);
-  }
-  return out;
+  return impl_->Unroll(starts, states, n, 1, [](const torch::Tensor& log_probs) { return log_probs.argmax(1); });
 }
 
 Descriptions InstructionGenerator::Beam(const float* starts, const float* states, int n, int width, int keep) const {
@@ -359,9 +369,7 @@ Descriptions InstructionGenerator::Beam(const float* starts, const float* states
   const int L = m.token_length, V = m.vocab_size, W = width;
   keep = std::min(keep, width);
   // Beams of row i are rows i*W .. i*W+W-1; at first only beam 0 is live.
-  GeneratorNetImpl::Code code =
-      m.net->Encode(StatePair(Rows(starts, n, m.observation_size), Rows(states, n, m.observation_size)));
-  code = {code.pair.repeat_interleave(W, 0), code.blocks.repeat_interleave(W, 0)};
+  const GeneratorNetImpl::Code code = m.Encode(starts, states, n, W);
   torch::Tensor hidden = code.pair.unsqueeze(0);
   torch::Tensor scores = torch::full({n, W}, -INFINITY);
   scores.select(1, 0).fill_(0);
@@ -412,40 +420,10 @@ Descriptions InstructionGenerator::Beam(const float* starts, const float* states
 
 Descriptions InstructionGenerator::Sample(const float* starts, const float* states, int n, int samples,
                                           uint64_t seed) const {
-  Impl& m = *impl_;
-  torch::NoGradGuard no_grad;
-  const int L = m.token_length, rows = n * samples;
   torch::Generator generator = at::make_generator<at::CPUGeneratorImpl>(seed);
-  Descriptions out{n, samples, L, std::vector<int32_t>(static_cast<size_t>(rows) * L, kPadId),
-                   std::vector<int32_t>(rows, 1), std::vector<float>(rows, 0)};
-  GeneratorNetImpl::Code code =
-      m.net->Encode(StatePair(Rows(starts, n, m.observation_size), Rows(states, n, m.observation_size)));
-  code = {code.pair.repeat_interleave(samples, 0), code.blocks.repeat_interleave(samples, 0)};
-  torch::Tensor hidden = code.pair.unsqueeze(0);
-  torch::Tensor previous = torch::full({rows, 1}, kBosId, torch::kInt64);
-  std::vector<bool> done(rows, false);
-  for (int r = 0; r < rows; ++r) out.tokens[static_cast<size_t>(r) * L] = kBosId;
-  for (int position = 1; position < L; ++position) {
-    auto [logits, next_hidden] = m.net->Decode(previous, code, hidden);
-    hidden = next_hidden;
-    const torch::Tensor log_probs = NextTokenLogProbs(logits, position, L);
-    const torch::Tensor drawn = torch::multinomial(log_probs.exp(), 1, false, generator).squeeze(1);
-    const auto drawn_a = drawn.accessor<int64_t, 1>();
-    const auto log_a = log_probs.accessor<float, 2>();
-    bool all_done = true;
-    for (int r = 0; r < rows; ++r) {
-      if (done[r]) continue;
-      const int token = static_cast<int>(drawn_a[r]);
-      out.tokens[static_cast<size_t>(r) * L + position] = token;
-      out.counts[r] = position + 1;
-      out.log_probs[r] += log_a[r][token];
-      done[r] = token == kEosId;
-      all_done = all_done && done[r];
-    }
-    if (all_done) break;
-    previous = drawn.unsqueeze(1);
-  }
-  return out;
+  return impl_->Unroll(starts, states, n, samples, [&](const torch::Tensor& log_probs) {
+    return torch::multinomial(log_probs.exp(), 1, false, generator).squeeze(1);
+  });
 }
 
 std::string InstructionGenerator::Serialize() const {
