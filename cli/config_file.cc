@@ -37,11 +37,4 @@ ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::
   return config;
 }
 
-nlohmann::json ProjectConfigToJson(const ProjectConfig& config) {
-  return {{"env", EnvConfigToJson(config.env)},
-          {"agent", AgentConfigToJson(config.agent)},
-          {"tokenizer", TokenizerConfigToJson(config.tokenizer)},
-          {"generator", GeneratorConfigToJson(config.generator)}};
-}
-
 }  // namespace higher

@@ -23,6 +23,5 @@ struct ProjectConfig {
 // Each override "section.key=value" (value as JSON, else as a string) is applied on top and
 // checked like the file's own keys.
 ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::string>& overrides = {});
-nlohmann::json ProjectConfigToJson(const ProjectConfig& config);
 
 }  // namespace higher

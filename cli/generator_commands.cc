@@ -44,13 +44,13 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
     PairSet kept(train.observation_size, train.token_length);
     const int every = static_cast<int>(std::lround(1 / kHeldOutShare));
     for (int i = 0; i < train.size(); ++i) {
-      (i % every == every - 1 ? validation : kept).Add(train.start(i), train.end(i), train.ids(i), train.counts[i], train.kinds[i]);
+      (i % every == every - 1 ? validation : kept).AddRow(train, i);
     }
     train = std::move(kept);
   }
   if (command.max_pairs > 0 && train.size() > command.max_pairs) {
     PairSet first(train.observation_size, train.token_length);
-    for (int i = 0; i < command.max_pairs; ++i) first.Add(train.start(i), train.end(i), train.ids(i), train.counts[i], train.kinds[i]);
+    for (int i = 0; i < command.max_pairs; ++i) first.AddRow(train, i);
     train = std::move(first);
   }
   if (train.size() == 0) throw std::runtime_error("no training pairs in --data");

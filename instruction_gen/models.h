@@ -25,6 +25,7 @@ struct PairSet {
   PairSet(int obs_size, int tokens_per_row) : observation_size(obs_size), token_length(tokens_per_row) {}
   int size() const { return static_cast<int>(counts.size()); }
   void Add(const float* start, const float* end, const int32_t* ids, int count, int kind);
+  void AddRow(const PairSet& other, int i) { Add(other.start(i), other.end(i), other.ids(i), other.counts[i], other.kinds[i]); }
   void EraseFront(int n);  // drops the n oldest pairs
   const float* start(int i) const { return starts.data() + static_cast<size_t>(i) * observation_size; }
   const float* end(int i) const { return ends.data() + static_cast<size_t>(i) * observation_size; }
