@@ -244,20 +244,14 @@ void HigherRelabel::Label(const EpisodeView& episode) {
     }
   }
   if (config_.checker_abstain && !kept.empty()) {
-    const int m = static_cast<int>(kept.size());
-    std::vector<float> s0(static_cast<size_t>(m) * observation_size_), s1(s0.size()), p(m);
-    std::vector<int32_t> ids(static_cast<size_t>(m) * L);
-    for (int j = 0; j < m; ++j) {
-      std::copy_n(episode.state(0), observation_size_, s0.data() + static_cast<size_t>(j) * observation_size_);
-      std::copy_n(episode.state(described[kept[j].row]), observation_size_, s1.data() + static_cast<size_t>(j) * observation_size_);
-      std::copy_n(d.ids(kept[j].row, kept[j].k), L, ids.data() + static_cast<size_t>(j) * L);
-    }
-    checker_.Probabilities(s0.data(), s1.data(), ids.data(), m, p.data());
+    std::vector<std::pair<int, const int32_t*>> rows;
+    for (const Candidate& c : kept) rows.push_back({described[c.row], d.ids(c.row, c.k)});
+    const std::vector<uint8_t> accepts = CheckerAccepts(episode, rows);
     std::vector<Candidate> accepted;
-    for (int j = 0; j < m; ++j) {
-      if (p[j] >= config_.checker_threshold) accepted.push_back(kept[j]);
+    for (size_t j = 0; j < kept.size(); ++j) {
+      if (accepts[j]) accepted.push_back(kept[j]);
     }
-    abstained_ += m - static_cast<int>(accepted.size());
+    abstained_ += static_cast<int64_t>(kept.size() - accepted.size());
     kept = accepted;
   }
 
@@ -274,20 +268,11 @@ void HigherRelabel::Label(const EpisodeView& episode) {
 
   // The learned reward: where along the episode the checker accepts each description.
   if (config_.checker_reward && !kept.empty()) {
-    const int m = static_cast<int>(kept.size()), cells = m * (T + 1);
-    std::vector<float> s0(static_cast<size_t>(cells) * observation_size_), s1(s0.size()), p(cells);
-    std::vector<int32_t> ids(static_cast<size_t>(cells) * L);
-    for (int j = 0; j < m; ++j) {
-      for (int s = 0; s <= T; ++s) {
-        const size_t cell = static_cast<size_t>(j) * (T + 1) + s;
-        std::copy_n(episode.state(0), observation_size_, s0.data() + cell * observation_size_);
-        std::copy_n(episode.state(s), observation_size_, s1.data() + cell * observation_size_);
-        std::copy_n(entry.tokens.data() + static_cast<size_t>(j) * L, L, ids.data() + cell * L);
-      }
+    std::vector<std::pair<int, const int32_t*>> cells;  // label-major: (label j, state s) at j * (T + 1) + s
+    for (size_t j = 0; j < kept.size(); ++j) {
+      for (int s = 0; s <= T; ++s) cells.push_back({s, entry.tokens.data() + j * L});
     }
-    checker_.Probabilities(s0.data(), s1.data(), ids.data(), cells, p.data());
-    entry.reached.resize(cells);
-    for (int c = 0; c < cells; ++c) entry.reached[c] = p[c] >= config_.checker_threshold;
+    entry.reached = CheckerAccepts(episode, cells);
   } else if (config_.consistent_reward && !kept.empty()) {
     // The generator's own reward: a description holds wherever the generator wrote the same
     // text for that state, not only at the state it was written for.
@@ -302,6 +287,23 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       }
     }
   }
+}
+
+std::vector<uint8_t> HigherRelabel::CheckerAccepts(const EpisodeView& episode,
+                                                   const std::vector<std::pair<int, const int32_t*>>& rows) {
+  // One batch of (the episode's start, state, instruction) rows.
+  const size_t n = rows.size();
+  std::vector<float> starts(n * observation_size_), states(starts.size()), p(n);
+  std::vector<int32_t> ids(n * token_length_);
+  for (size_t j = 0; j < n; ++j) {
+    std::copy_n(episode.state(0), observation_size_, starts.data() + j * observation_size_);
+    std::copy_n(episode.state(rows[j].first), observation_size_, states.data() + j * observation_size_);
+    std::copy_n(rows[j].second, token_length_, ids.data() + j * token_length_);
+  }
+  checker_.Probabilities(starts.data(), states.data(), ids.data(), static_cast<int>(n), p.data());
+  std::vector<uint8_t> accepts(n);
+  for (size_t j = 0; j < n; ++j) accepts[j] = p[j] >= config_.checker_threshold;
+  return accepts;
 }
 
 bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,

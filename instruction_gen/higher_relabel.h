@@ -8,6 +8,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "agent/replay.h"
@@ -59,7 +60,9 @@ class HigherRelabel : public RelabelSource {
   };
   void Retrain();
   void Label(const EpisodeView& episode);
-  void LabelBacklog();  // every stored episode, when the generator becomes active or is reloaded
+  void LabelBacklog();
+  // Whether the checker accepts each (state index, instruction ids) row of the episode.
+  std::vector<uint8_t> CheckerAccepts(const EpisodeView& episode, const std::vector<std::pair<int, const int32_t*>>& rows);  // every stored episode, when the generator becomes active or is reloaded
   EpisodeLabels* Find(int64_t id);
   std::vector<int> TrainingRows(bool validation) const;
 
