@@ -6,6 +6,8 @@
 #include <fstream>
 #include <sstream>
 
+#include "tests/agent/quick_train.h"
+
 namespace higher {
 namespace {
 
@@ -20,23 +22,6 @@ std::vector<nlohmann::json> Metrics(const std::string& run) {
   std::vector<nlohmann::json> lines;
   for (std::string line; std::getline(in, line);) lines.push_back(nlohmann::json::parse(line));
   return lines;
-}
-
-// Two blocks, region goals only, small and quick.
-TrainOptions QuickOptions(const std::string& out) {
-  TrainOptions options;
-  options.env.num_blocks = 2;
-  options.env.task_weights = {0, 1, 0};
-  options.agent.batch_size = 64;
-  options.agent.learning_starts = 500;
-  options.agent.epsilon_steps = 3000;
-  options.agent.eval_every = 3000;
-  options.agent.eval_episodes = 60;
-  options.agent.replay_capacity = 20000;
-  options.agent.num_envs = 4;
-  options.steps = 6000;
-  options.out = out;
-  return options;
 }
 
 TEST(Train, AShortRunOnTwoBlocksBeatsTheRandomPolicy) {

@@ -10,6 +10,7 @@
 #include "envs/goal.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
+#include "tests/agent/quick_train.h"
 
 namespace higher {
 namespace {
@@ -189,18 +190,11 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
 TEST(HigherRelabel, ShortTrainingRunRelabelsWithTheGeneratorAndReportsItsPrecision) {
   const std::string run = ::testing::TempDir() + "/higher_train_run";
   std::filesystem::remove_all(run);
-  TrainOptions options;
-  options.env.num_blocks = 2;
-  options.env.task_weights = {0, 1, 0};
-  options.agent.batch_size = 64;
-  options.agent.learning_starts = 500;
+  TrainOptions options = QuickOptions(run);
   options.agent.epsilon_steps = 2000;
   options.agent.eval_every = 2000;
   options.agent.eval_episodes = 20;
-  options.agent.replay_capacity = 20000;
-  options.agent.num_envs = 4;
   options.steps = 4000;
-  options.out = run;
   options.relabel = RelabelKind::kHigher;
   GeneratorConfig generator;
   generator.min_pairs = 20;
