@@ -14,6 +14,9 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   f.Read("encoder", &c.encoder);
   Require(c.encoder == "flat" || c.encoder == "gru", f.Name("encoder"),
           "expected \"flat\" or \"gru\", got \"" + c.encoder + "\"");
+  f.Read("state_net", &c.state_net);
+  Require(c.state_net == "mlp" || c.state_net == "blocks", f.Name("state_net"),
+          "expected \"mlp\" or \"blocks\", got \"" + c.state_net + "\"");
   f.Read("hidden", &c.hidden);
   f.Read("dueling", &c.dueling);
   f.Read("film", &c.film);
@@ -97,6 +100,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"embedding_dim", c.embedding_dim},
       {"gru_hidden", c.gru_hidden},
       {"encoder", c.encoder},
+      {"state_net", c.state_net},
       {"hidden", c.hidden},
       {"dueling", c.dueling},
       {"film", c.film}, {"position_scale", c.position_scale},

@@ -20,7 +20,12 @@ struct AgentConfig {
   // "gru". Flat is the default because it is 3.3x cheaper per update here (4.7 against 15.7 ms at
   // batch 128, docs/agent.md), which the 15-minute training budget needs.
   std::string encoder = "flat";
-  int hidden = 128;                 // width of the two state layers
+  // State network: "mlp" (the whole observation through two layers) or "blocks" (one shared
+  // network per block slot, reading the block, the pusher and messages from the other blocks,
+  // with each slot's pushes scored from its own code: the same weights whatever slot a colour
+  // lands in). Needs the push world's observation layout (envs/goal.h).
+  std::string state_net = "mlp";
+  int hidden = 128;                 // width of the state layers
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)
   // Factor on block and pusher positions (metres within +-0.4) before the first layer: 4 gave

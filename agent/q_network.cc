@@ -1,11 +1,30 @@
 #include "agent/q_network.h"
 
+#include <stdexcept>
+#include <string>
+
 #include "envs/goal.h"
 
 namespace higher {
 
+namespace {
+
+// Per-block inputs of the blocks network: position and colour (kFloatsPerBlock), and the
+// pusher relative to the block.
+constexpr int kOwnFeatures = kFloatsPerBlock + 2;
+// A message from block j to block i also reads j's position relative to i and j's colour.
+constexpr int kPairFeatures = kOwnFeatures + 2 + kNumColors;
+
+}  // namespace
+
 QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape)
-    : dueling_(config.dueling), film_(config.film), flat_(config.encoder == "flat"), token_length_(shape.token_length) {
+    : dueling_(config.dueling),
+      film_(config.film),
+      flat_(config.encoder == "flat"),
+      blocks_(config.state_net == "blocks"),
+      token_length_(shape.token_length),
+      num_blocks_((shape.observation_size - 2) / kFloatsPerBlock) {
+  // Instruction encoder
   embedding_ = register_module(
       "embedding", torch::nn::Embedding(torch::nn::EmbeddingOptions(shape.vocab_size, config.embedding_dim)
                                             .padding_idx(0)));
@@ -19,12 +38,30 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
   observation_scale_ = register_buffer(
       "observation_scale",
       torch::tensor(ObservationScale(shape.observation_size, static_cast<float>(config.position_scale))));
-  layer1_ = register_module("layer1", torch::nn::Linear(shape.observation_size + config.gru_hidden, config.hidden));
-  layer2_ = register_module("layer2", torch::nn::Linear(config.hidden, config.hidden));
-  film1_ = register_module("film1", torch::nn::Linear(config.gru_hidden, 2 * config.hidden));
-  film2_ = register_module("film2", torch::nn::Linear(config.gru_hidden, 2 * config.hidden));
-  value_ = register_module("value", torch::nn::Linear(config.hidden, 1));
-  advantage_ = register_module("advantage", torch::nn::Linear(config.hidden, shape.num_actions));
+
+  // State network and head
+  const int h = config.hidden;
+  int head_outputs = shape.num_actions;
+  int layer1_inputs = shape.observation_size + config.gru_hidden;
+  if (blocks_) {
+    if (num_blocks_ < 1 || ObservationSize(num_blocks_) != shape.observation_size ||
+        shape.num_actions % num_blocks_ != 0) {
+      throw std::invalid_argument("agent.state_net \"blocks\": needs the push world's observations (" +
+                                  std::to_string(kFloatsPerBlock) + " floats per block, then the pusher), got " +
+                                  std::to_string(shape.observation_size) + " floats and " +
+                                  std::to_string(shape.num_actions) + " actions");
+    }
+    head_outputs = shape.num_actions / num_blocks_;
+    layer1_inputs = kOwnFeatures + h + config.gru_hidden;
+    pair_layer_ = register_module("pair", torch::nn::Linear(kPairFeatures, h));
+    film_pair_ = register_module("film_pair", torch::nn::Linear(config.gru_hidden, 2 * h));
+  }
+  layer1_ = register_module("layer1", torch::nn::Linear(layer1_inputs, h));
+  layer2_ = register_module("layer2", torch::nn::Linear(h, h));
+  film1_ = register_module("film1", torch::nn::Linear(config.gru_hidden, 2 * h));
+  film2_ = register_module("film2", torch::nn::Linear(config.gru_hidden, 2 * h));
+  value_ = register_module("value", torch::nn::Linear(h, 1));
+  advantage_ = register_module("advantage", torch::nn::Linear(h, head_outputs));
 }
 
 torch::Tensor QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths) {
@@ -39,18 +76,66 @@ torch::Tensor QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const
   return outputs.gather(1, last).squeeze(1);
 }
 
+namespace {
+
+// FiLM: features scaled by (1 + gamma) and shifted by beta, both from the instruction; the
+// parameters broadcast over any middle dimensions of the features.
+torch::Tensor Film(bool enabled, const torch::Tensor& features, const torch::Tensor& parameters) {
+  if (!enabled) return torch::relu(features);
+  const auto halves = parameters.chunk(2, -1);
+  return torch::relu(features * (1 + halves[0]) + halves[1]);
+}
+
+// Dueling combination over the last dimension: Q = V + A − mean(A).
+torch::Tensor Duel(bool dueling, const torch::Tensor& value, const torch::Tensor& advantage) {
+  if (!dueling) return advantage;
+  return value + advantage - advantage.mean(-1, true);
+}
+
+}  // namespace
+
 torch::Tensor QNetworkImpl::Head(const torch::Tensor& observations, const torch::Tensor& codes) {
-  // FiLM: each state layer is scaled (1 + gamma) and shifted (beta) by the instruction.
-  auto film = [&](const torch::Tensor& features, const torch::Tensor& parameters) {
-    if (!film_) return torch::relu(features);
-    const auto halves = parameters.chunk(2, 1);
-    return torch::relu(features * (1 + halves[0]) + halves[1]);
-  };
-  torch::Tensor x = film(layer1_->forward(torch::cat({observations * observation_scale_, codes}, 1)), film1_->forward(codes));
-  x = film(layer2_->forward(x), film2_->forward(codes));
-  const torch::Tensor advantage = advantage_->forward(x);
-  if (!dueling_) return advantage;
-  return value_->forward(x) + advantage - advantage.mean(1, true);
+  return blocks_ ? BlocksHead(observations, codes) : MlpHead(observations, codes);
+}
+
+torch::Tensor QNetworkImpl::MlpHead(const torch::Tensor& observations, const torch::Tensor& codes) {
+  torch::Tensor x = Film(film_, layer1_->forward(torch::cat({observations * observation_scale_, codes}, 1)),
+                         film1_->forward(codes));
+  x = Film(film_, layer2_->forward(x), film2_->forward(codes));
+  return Duel(dueling_, value_->forward(x), advantage_->forward(x));
+}
+
+torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const torch::Tensor& codes) {
+  const int64_t batch = observations.size(0);
+  const int64_t n = num_blocks_;
+  const torch::Tensor x = observations * observation_scale_;
+
+  // Each slot's own features: position, colour, and the pusher relative to it.
+  const torch::Tensor slots = x.narrow(1, 0, n * kFloatsPerBlock).view({batch, n, kFloatsPerBlock});
+  const torch::Tensor positions = slots.narrow(2, 0, 2);
+  const torch::Tensor colours = slots.narrow(2, 2, kNumColors);
+  const torch::Tensor pusher = x.narrow(1, n * kFloatsPerBlock, 2).unsqueeze(1);
+  const torch::Tensor own = torch::cat({slots, pusher - positions}, 2);  // [B, n, kOwnFeatures]
+
+  // Messages: receiver i (dim 1) reads each other block j (dim 2) relative to itself; the mean
+  // over j != i, so slot order never matters.
+  const torch::Tensor relative = positions.unsqueeze(1) - positions.unsqueeze(2);  // [B, i, j, 2] = p_j - p_i
+  const torch::Tensor pairs = torch::cat(
+      {own.unsqueeze(2).expand({batch, n, n, kOwnFeatures}), relative,
+       colours.unsqueeze(1).expand({batch, n, n, kNumColors})},
+      3);
+  const torch::Tensor film_codes = codes.unsqueeze(1);
+  torch::Tensor messages = Film(film_, pair_layer_->forward(pairs), film_pair_->forward(film_codes).unsqueeze(1));
+  const torch::Tensor others = (1 - torch::eye(n, observations.options())).view({1, n, n, 1});
+  messages = (messages * others).sum(2) / static_cast<double>(std::max<int64_t>(n - 1, 1));
+
+  // Block codes, then each slot's pushes from its own code; the value from all of them.
+  torch::Tensor h = torch::cat({own, messages, film_codes.expand({batch, n, codes.size(1)})}, 2);
+  h = Film(film_, layer1_->forward(h), film1_->forward(film_codes));
+  h = Film(film_, layer2_->forward(h), film2_->forward(film_codes));
+  const torch::Tensor advantage = advantage_->forward(h).flatten(1);  // [B, n * directions], slot-major
+  const torch::Tensor value = value_->forward(std::get<0>(h.max(1)));  // [B, 1]
+  return Duel(dueling_, value, advantage);
 }
 
 }  // namespace higher

@@ -1,7 +1,9 @@
 // The language-conditioned Q-network (torch): token embeddings and an encoder (flat or GRU)
-// encode the instruction, an MLP encodes the state (with the instruction code beside it), FiLM
-// (as in BabyAI) lets the instruction scale and shift each state layer, and a dueling head
-// gives one Q-value per discrete push.
+// encode the instruction, a state network encodes the observation (with the instruction code
+// beside it), FiLM (as in BabyAI) lets the instruction scale and shift each state layer, and a
+// dueling head gives one Q-value per discrete push. The state network is an MLP over the whole
+// observation, or ("blocks") one network shared by the block slots, each slot's code scoring
+// that slot's pushes.
 #pragma once
 
 #include <torch/torch.h>
@@ -31,14 +33,21 @@ class QNetworkImpl : public torch::nn::Module {
   }
 
  private:
+  // The state network's two variants; both give Q [B, A].
+  torch::Tensor MlpHead(const torch::Tensor& observations, const torch::Tensor& codes);
+  torch::Tensor BlocksHead(const torch::Tensor& observations, const torch::Tensor& codes);
+
   bool dueling_;
   bool film_;
   bool flat_;
+  bool blocks_;
   int token_length_;
+  int num_blocks_;  // with blocks_: slots in the observation (envs/goal.h layout)
   torch::Tensor observation_scale_;  // [D], see AgentConfig::position_scale
   torch::nn::Linear flat_layer_{nullptr};
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};
+  torch::nn::Linear pair_layer_{nullptr}, film_pair_{nullptr};  // blocks_: messages between slots
   torch::nn::Linear layer1_{nullptr}, layer2_{nullptr};
   torch::nn::Linear film1_{nullptr}, film2_{nullptr};  // each gives (gamma, beta) for a layer
   torch::nn::Linear value_{nullptr}, advantage_{nullptr};

@@ -30,6 +30,7 @@ TEST(AgentConfig, BadValuesNameTheKey) {
   EXPECT_NE(error(R"({"batch_size": 0})").find("agent.batch_size: expected at least 1"), std::string::npos);
   EXPECT_NE(error(R"({"learning_rat": 0.1})").find("did you mean \"learning_rate\""), std::string::npos);
   EXPECT_NE(error(R"({"encoder": "lstm"})").find("agent.encoder"), std::string::npos);
+  EXPECT_NE(error(R"({"state_net": "cnn"})").find("agent.state_net"), std::string::npos);
   EXPECT_EQ(error(R"({"gamma": 0.8, "strategy": "final"})"), "");
 }
 
