@@ -12,6 +12,8 @@
 #include <random>
 #include <sstream>
 
+#include "agent/checkpoint.h"
+#include "agent/evaluate.h"
 #include "agent/learner.h"
 #include "agent/relabel.h"
 #include "agent/replay.h"
@@ -25,67 +27,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-constexpr char kCheckpointMagic[] = "HIGHER-CHECKPOINT/1\n";
-constexpr uint64_t kEvalSeedBase = 1000000007ULL;  // evaluation scenes never met in training
-constexpr int kEvalEnvs = 16;
 constexpr int kRecentEpisodes = 200;               // window of the training success shown
-
-// FNV-1a, 64 bit: a checksum for checkpoint files.
-uint64_t Checksum(const char* data, size_t size) {
-  uint64_t hash = 1469598103934665603ULL;
-  for (size_t i = 0; i < size; ++i) {
-    hash ^= static_cast<unsigned char>(data[i]);
-    hash *= 1099511628211ULL;
-  }
-  return hash;
-}
-
-// A checkpoint: named sections, then the checksum of everything before it.
-std::string PackSections(const std::vector<std::pair<std::string, std::string>>& sections) {
-  std::string out(kCheckpointMagic);
-  for (const auto& [name, bytes] : sections) {
-    const uint64_t name_size = name.size(), size = bytes.size();
-    out.append(reinterpret_cast<const char*>(&name_size), 8).append(name);
-    out.append(reinterpret_cast<const char*>(&size), 8).append(bytes);
-  }
-  const uint64_t checksum = Checksum(out.data(), out.size());
-  out.append(reinterpret_cast<const char*>(&checksum), 8);
-  return out;
-}
-
-std::map<std::string, std::string> UnpackSections(const std::string& path) {
-  std::string bytes;
-  if (!ReadFile(path, &bytes)) throw std::runtime_error(path + ": cannot open checkpoint");
-  const size_t magic = std::strlen(kCheckpointMagic);
-  if (bytes.size() < magic + 8 || bytes.compare(0, magic, kCheckpointMagic) != 0) {
-    throw std::runtime_error(path + ": not a higher checkpoint (or another format version)");
-  }
-  uint64_t stored;
-  std::memcpy(&stored, bytes.data() + bytes.size() - 8, 8);
-  if (stored != Checksum(bytes.data(), bytes.size() - 8)) {
-    throw std::runtime_error(path + ": checksum mismatch (the file is truncated or corrupted)");
-  }
-  std::map<std::string, std::string> sections;
-  size_t offset = magic;
-  const size_t end = bytes.size() - 8;
-  auto read_size = [&]() {
-    if (offset + 8 > end) throw std::runtime_error(path + ": truncated section header");
-    uint64_t size;
-    std::memcpy(&size, bytes.data() + offset, 8);
-    offset += 8;
-    if (size > end - offset) throw std::runtime_error(path + ": section runs past the end");
-    return size;
-  };
-  while (offset < end) {
-    const uint64_t name_size = read_size();
-    const std::string name = bytes.substr(offset, name_size);
-    offset += name_size;
-    const uint64_t size = read_size();
-    sections[name] = bytes.substr(offset, size);
-    offset += size;
-  }
-  return sections;
-}
 
 std::string RngState(const std::mt19937_64& rng) {
   std::ostringstream out;
@@ -115,10 +57,7 @@ bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions
   const WorldState state = world->State();
   std::vector<size_t> open;
   for (size_t i = 0; i < instructions.size(); ++i) {
-    const Goal& goal = instructions[i].second;
-    const bool present = state.SlotOf(goal.subject) >= 0 &&
-                         (goal.kind == GoalKind::kRegion || state.SlotOf(goal.reference) >= 0);
-    if (present && !world->oracle().Satisfied(goal, state)) open.push_back(i);
+    if (GoalOpen(world->oracle(), instructions[i].second, state)) open.push_back(i);
   }
   if (open.empty()) return false;
   const size_t chosen = open[std::uniform_int_distribution<size_t>(0, open.size() - 1)(rng)];
@@ -128,90 +67,6 @@ bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions
 }
 
 }  // namespace
-
-nlohmann::json EvalResult::ToJson() const {
-  nlohmann::json kinds, relations;
-  for (int k = 0; k < kNumGoalKinds; ++k) {
-    if (episodes_by_kind[k] > 0) kinds[GoalKindName(static_cast<GoalKind>(k))] = success_by_kind[k];
-  }
-  for (int r = 0; r < kNumRelations; ++r) {
-    if (episodes_by_relation[r] > 0) relations[RelationName(static_cast<Relation>(r))] = success_by_relation[r];
-  }
-  return {{"success", success}, {"by_kind", kinds}, {"by_relation", relations}, {"episodes", episodes},
-          {"mean_steps_to_success", mean_steps_to_success}};
-}
-
-// Greedy episodes on one split: the same scenes every time (fixed seeds), kinds in equal shares
-// among the kinds the config weights.
-EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
-                    GoalSplit goals, PhrasingSplit phrasings, int episodes) {
-  std::vector<GoalKind> kinds;
-  for (int k = 0; k < kNumGoalKinds; ++k) {
-    if (model->config().task_weights[k] > 0) kinds.push_back(static_cast<GoalKind>(k));
-  }
-  const int num_envs = std::min(kEvalEnvs, episodes);
-  std::vector<std::unique_ptr<BlockWorld>> worlds;
-  for (int i = 0; i < num_envs; ++i) worlds.push_back(std::make_unique<BlockWorld>(model, goals));
-  const int obs_size = worlds[0]->observation_size();
-  const int token_length = tokenizer.max_length();
-  std::vector<float> observations(num_envs * obs_size);
-  std::vector<int32_t> tokens(num_envs * token_length), lengths(num_envs);
-  std::vector<int> actions(num_envs), episode_of(num_envs, -1);
-  int started = 0, finished = 0;
-  EvalResult result;
-  double steps_to_success = 0;
-  int successes = 0;
-
-  // Starts the next episode in env i, if any remain.
-  auto start = [&](int i) {
-    if (started >= episodes) {
-      episode_of[i] = -1;
-      return;
-    }
-    const int episode = started++;
-    worlds[i]->mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
-    worlds[i]->Reset(kEvalSeedBase + episode, observations.data() + i * obs_size);
-    std::mt19937_64 rng(kEvalSeedBase + episode);
-    lengths[i] = tokenizer.EncodePadded(RealizeRandom(worlds[i]->goal(), phrasings, rng),
-                                        tokens.data() + i * token_length);
-    episode_of[i] = episode;
-  };
-  for (int i = 0; i < num_envs; ++i) start(i);
-  while (finished < episodes) {
-    learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), num_envs, token_length, actions.data());
-    for (int i = 0; i < num_envs; ++i) {
-      if (episode_of[i] < 0) continue;
-      StepResult step;
-      worlds[i]->Step(actions[i], observations.data() + i * obs_size, &step);
-      if (!step.terminated && !step.truncated) continue;
-      // Tally the finished episode.
-      const Goal& goal = worlds[i]->goal();
-      const int kind = static_cast<int>(goal.kind);
-      result.episodes_by_kind[kind] += 1;
-      result.success_by_kind[kind] += step.terminated;
-      if (goal.kind == GoalKind::kRelation) {
-        result.episodes_by_relation[static_cast<int>(goal.relation)] += 1;
-        result.success_by_relation[static_cast<int>(goal.relation)] += step.terminated;
-      }
-      if (step.terminated) {
-        ++successes;
-        steps_to_success += worlds[i]->steps();
-      }
-      ++finished;
-      start(i);
-    }
-  }
-  result.episodes = episodes;
-  result.success = static_cast<double>(successes) / episodes;
-  result.mean_steps_to_success = successes > 0 ? steps_to_success / successes : 0;
-  for (int k = 0; k < kNumGoalKinds; ++k) {
-    if (result.episodes_by_kind[k] > 0) result.success_by_kind[k] /= result.episodes_by_kind[k];
-  }
-  for (int r = 0; r < kNumRelations; ++r) {
-    if (result.episodes_by_relation[r] > 0) result.success_by_relation[r] /= result.episodes_by_relation[r];
-  }
-  return result;
-}
 
 std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path) {
   std::ifstream in(path);
@@ -244,8 +99,8 @@ nlohmann::json Train(const TrainOptions& options) {
   // The world, the tokenizer (trained from the grammar, or the checkpoint's), the learner.
   auto model = std::make_shared<const WorldModel>(options.env);
   std::map<std::string, std::string> sections;
-  if (resuming) sections = UnpackSections(checkpoint_path);
-  const Tokenizer tokenizer = resuming ? Tokenizer::FromBytes(sections.at("tokenizer"), options.tokenizer.max_length)
+  if (resuming) sections = ReadCheckpoint(checkpoint_path);
+  const Tokenizer tokenizer = resuming ? Tokenizer::FromBytes(RequireSection(sections, "tokenizer", checkpoint_path), options.tokenizer.max_length)
                                        : Tokenizer::Train(GrammarCorpus(), options.tokenizer);
   const int token_length = tokenizer.max_length();
   VecEnv envs(model, c.num_envs, GoalSplit::kTrain, c.env_threads);
@@ -304,9 +159,9 @@ nlohmann::json Train(const TrainOptions& options) {
   int64_t first_relabel_step = -1;  // env steps at the first batch with a relabelled row
   std::vector<std::string> metric_lines;
   if (resuming) {
-    const nlohmann::json meta = nlohmann::json::parse(sections.at("meta"));
-    learner.Deserialize(sections.at("learner"));
-    replay.Deserialize(sections.at("replay"));
+    const nlohmann::json meta = nlohmann::json::parse(RequireSection(sections, "meta", checkpoint_path));
+    learner.Deserialize(RequireSection(sections, "learner", checkpoint_path));
+    replay.Deserialize(RequireSection(sections, "replay", checkpoint_path));
     SetRngState(meta.at("rng"), &rng);
     env_steps = meta.at("env_steps");
     episodes = meta.at("episodes");
@@ -416,9 +271,16 @@ nlohmann::json Train(const TrainOptions& options) {
 
   auto evaluate_and_save = [&]() {
     // Greedy evaluation on the three splits.
-    const EvalResult train = Evaluate(learner, model, tokenizer, GoalSplit::kTrain, PhrasingSplit::kTrain, c.eval_episodes);
-    const EvalResult heldout = Evaluate(learner, model, tokenizer, GoalSplit::kHeldout, PhrasingSplit::kTrain, c.eval_episodes);
-    const EvalResult phrasings = Evaluate(learner, model, tokenizer, GoalSplit::kTrain, PhrasingSplit::kHeldout, c.eval_episodes);
+    auto evaluate = [&](GoalSplit goals, PhrasingSplit phrasings) {
+      EvalSpec spec;
+      spec.goals = goals;
+      spec.phrasings = phrasings;
+      spec.episodes = c.eval_episodes;
+      return Evaluate(learner, model, tokenizer, spec);
+    };
+    const EvalResult train = evaluate(GoalSplit::kTrain, PhrasingSplit::kTrain);
+    const EvalResult heldout = evaluate(GoalSplit::kHeldout, PhrasingSplit::kTrain);
+    const EvalResult phrasings = evaluate(GoalSplit::kTrain, PhrasingSplit::kHeldout);
     const double wall = wall_before + std::chrono::duration<double>(Clock::now() - start_time).count();
     const nlohmann::json heldout_json = heldout.ToJson();
     nlohmann::json line = {
@@ -426,12 +288,12 @@ nlohmann::json Train(const TrainOptions& options) {
         {"updates", learner.updates()},
         {"episodes", episodes},
         {"wall_s", wall},
-        {"success_train", train.success},
+        {"success_train", train.success()},
         {"success_train_by_kind", train.ToJson()["by_kind"]},
-        {"success_heldout", heldout.success},
+        {"success_heldout", heldout.success()},
         {"success_heldout_by_kind", heldout_json["by_kind"]},
         {"success_heldout_by_relation", heldout_json["by_relation"]},
-        {"success_heldout_phrasings", phrasings.success},
+        {"success_heldout_phrasings", phrasings.success()},
         {"success_heldout_phrasings_by_kind", phrasings.ToJson()["by_kind"]},
         {"training_success_recent", recent_success()},
         {"loss", update_count > 0 ? loss_sum / update_count : 0.0},
@@ -483,7 +345,7 @@ nlohmann::json Train(const TrainOptions& options) {
                                  {"config", {{"env", EnvConfigToJson(options.env)},
                                              {"agent", AgentConfigToJson(c)},
                                              {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}}};
-    std::vector<std::pair<std::string, std::string>> checkpoint = {{"meta", meta.dump()},
+    CheckpointSections checkpoint = {{"meta", meta.dump()},
                                                                   {"tokenizer", tokenizer.bytes()},
                                                                   {"learner", learner.Serialize()},
                                                                   {"replay", replay.Serialize()}};
@@ -491,7 +353,7 @@ nlohmann::json Train(const TrainOptions& options) {
       std::string relabel_state = source->Serialize();
       if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
     }
-    WriteFileAtomically(checkpoint_path, PackSections(checkpoint));
+    WriteFileAtomically(checkpoint_path, PackCheckpoint(checkpoint));
     if (source != nullptr) source->Export(options.out);
     return line;
   };

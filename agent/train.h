@@ -45,18 +45,6 @@ struct TrainOptions {
   std::function<void(const nlohmann::json&)> on_eval;
 };
 
-// One evaluation split's result.
-struct EvalResult {
-  int episodes = 0;
-  double success = 0;
-  std::array<double, kNumGoalKinds> success_by_kind{};
-  std::array<int, kNumGoalKinds> episodes_by_kind{};
-  std::array<double, kNumRelations> success_by_relation{};
-  std::array<int, kNumRelations> episodes_by_relation{};
-  double mean_steps_to_success = 0;
-  nlohmann::json ToJson() const;
-};
-
 // Runs (or resumes) training; returns the last metrics line. Throws std::runtime_error with a
 // one-line message on bad inputs (datasets, checkpoints).
 nlohmann::json Train(const TrainOptions& options);

@@ -8,5 +8,7 @@ add_executable(higher
   progress.cc
   train_commands.cc
   generator_commands.cc
+  agent_commands.cc
+  report_commands.cc
 )
 target_link_libraries(higher PRIVATE envs tokenizer data agent_train instruction_gen CLI11::CLI11)

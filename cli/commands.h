@@ -142,4 +142,54 @@ struct BenchCompareOptions {
 };
 int RunBenchCompare(const BenchCompareOptions& options);
 
+struct AgentRunOptions {
+  std::string run;          // a run directory, an exported model directory or a checkpoint file
+  std::string instruction;
+  uint64_t seed = 0;        // the first scene tried
+  int max_steps = 0;        // pushes allowed (0: the run's env.max_steps)
+  std::string render;       // a GIF path, or ""
+  bool json = false;
+};
+// Exit 0: the instruction was achieved; 1: it was not; 2: it does not parse.
+int RunAgentCommand(const AgentRunOptions& options);
+
+struct ShellOptions {
+  std::string run;
+  uint64_t seed = 0;
+};
+int RunShell(const ShellOptions& options);
+
+struct EvalOptions {
+  std::string run;
+  int episodes = 300;           // per split
+  std::string split = "all";    // train, heldout-goals, heldout-phrasings or all
+  std::string instructions;     // a file of instruction lines instead of the splits
+  std::string out;              // where eval.json and eval.md go (default: beside the checkpoint)
+  std::string render_failures;  // a folder for GIFs of failed episodes, or ""
+  int max_failures = 10;
+  bool json = false;
+};
+int RunEval(const EvalOptions& options);
+
+struct ExportOptions {
+  std::string run;
+  std::string out;
+};
+int RunExport(const ExportOptions& options);
+
+struct CompareRunsOptions {
+  std::vector<std::string> runs;
+  std::string metric = "success_heldout_by_kind.relation";  // a dotted path into metrics.jsonl lines
+  bool json = false;
+};
+int RunCompareRuns(const CompareRunsOptions& options);
+
+struct PlotOptions {
+  std::vector<std::string> runs;
+  std::string out = "curves.png";
+  std::string metric = "success_heldout_by_kind.relation";
+  std::string title;  // default: the metric
+};
+int RunPlot(const PlotOptions& options);
+
 }  // namespace higher

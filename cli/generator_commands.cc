@@ -24,11 +24,6 @@ constexpr double kHeldOutShare = 0.1;  // of the data's pairs, when no --validat
 // The tokenizer every run of this config trains from the grammar (runs and generators share it).
 Tokenizer GrammarTokenizer(const ProjectConfig& config) { return Tokenizer::Train(GrammarCorpus(), config.tokenizer); }
 
-// The generator directory of a run (RUN/generator), or the directory itself.
-std::string GeneratorDirOf(const std::string& path) {
-  return std::filesystem::exists(path + "/generator/generator.json") ? path + "/generator" : path;
-}
-
 }  // namespace
 
 int RunTrainGenerator(const GeneratorCommandOptions& command) {
@@ -85,17 +80,12 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
 
 int RunDescribe(const DescribeOptions& command) {
   const ProjectConfig config = LoadProjectConfig(command.config);
-  const std::string dir_path = GeneratorDirOf(command.run);
-  const GeneratorDir dir = LoadGeneratorDir(dir_path);
-  if (dir.num_blocks != config.env.num_blocks) {
-    throw std::runtime_error(dir_path + ": the generator is for " + std::to_string(dir.num_blocks) +
-                             " blocks, the config has " + std::to_string(config.env.num_blocks));
-  }
-  const Tokenizer tokenizer = Tokenizer::FromBytes(dir.tokenizer_bytes, config.tokenizer.max_length);
+  const OpenedGenerator opened = OpenGenerator(command.run, config.env.num_blocks, config.tokenizer.max_length);
+  const Tokenizer& tokenizer = *opened.tokenizer;
+  const InstructionGenerator& generator = *opened.network;
+  const std::string& dir_path = opened.dir;
   auto model = std::make_shared<const WorldModel>(config.env);
   BlockWorld world(model, GoalSplit::kTrain);
-  InstructionGenerator generator(dir.config, world.observation_size(), tokenizer.vocab_size(), tokenizer.max_length(), 0);
-  generator.Deserialize(dir.network_bytes);
 
   // A random-policy episode from the scene of the seed.
   std::vector<float> start(world.observation_size()), end(world.observation_size());

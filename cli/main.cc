@@ -215,6 +215,67 @@ int main(int argc, char** argv) {
   compare_command->add_flag("--json", compare.json, "One-line JSON");
   compare_command->callback([&] { exit_code = RunBenchCompare(compare); });
 
+  AgentRunOptions run_options;
+  CLI::App* run_command = app.add_subcommand("run", "Give a trained agent a text instruction and watch it act");
+  run_command->add_option("--run", run_options.run, "A run directory, a model directory (models/default) or a checkpoint")
+      ->required()
+      ->check(CLI::ExistingPath);
+  run_command->add_option("instruction", run_options.instruction, "The instruction, in quotes")->required();
+  run_command->add_option("--seed", run_options.seed, "First scene tried (scenes where the instruction holds are skipped)");
+  run_command->add_option("--max-steps", run_options.max_steps, "Pushes allowed (default: the run's env.max_steps)")
+      ->check(CLI::Range(1, 1000));
+  run_command->add_option("--render", run_options.render, "Write the episode as a GIF");
+  run_command->add_flag("--json", run_options.json, "Print the steps and verdict as JSON");
+  run_command->callback([&] { exit_code = RunAgentCommand(run_options); });
+
+  ShellOptions shell_options;
+  CLI::App* shell_command = app.add_subcommand("shell", "An interactive session with a trained agent in one scene (reads stdin)");
+  shell_command->add_option("--run", shell_options.run, "A run or model directory, or a checkpoint")
+      ->required()
+      ->check(CLI::ExistingPath);
+  shell_command->add_option("--seed", shell_options.seed, "The first scene");
+  shell_command->callback([&] { exit_code = RunShell(shell_options); });
+
+  EvalOptions eval_options;
+  CLI::App* eval_command = app.add_subcommand("eval", "Greedy success of a trained agent with Wilson 95% intervals; writes eval.json and eval.md");
+  eval_command->add_option("--run", eval_options.run, "A run or model directory, or a checkpoint")
+      ->required()
+      ->check(CLI::ExistingPath);
+  eval_command->add_option("--episodes", eval_options.episodes, "Episodes per split")->check(CLI::Range(1, 1000000));
+  eval_command->add_option("--split", eval_options.split, "train, heldout-goals, heldout-phrasings or all")
+      ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "all"}));
+  eval_command->add_option("--instructions", eval_options.instructions, "Evaluate these instruction lines instead")
+      ->check(CLI::ExistingFile);
+  eval_command->add_option("--out", eval_options.out, "Folder for eval.json and eval.md (default: the run's)");
+  eval_command->add_option("--render-failures", eval_options.render_failures, "Folder for GIFs of failed episodes");
+  eval_command->add_option("--max-failures", eval_options.max_failures, "At most this many failure GIFs")
+      ->check(CLI::Range(0, 10000));
+  eval_command->add_flag("--json", eval_options.json, "Print the report as one line of JSON");
+  eval_command->callback([&] { exit_code = RunEval(eval_options); });
+
+  ExportOptions export_options;
+  CLI::App* export_command = app.add_subcommand("export", "Write a run's agent without its replay buffer (a model to ship)");
+  export_command->add_option("--run", export_options.run, "A run directory")->required()->check(CLI::ExistingDirectory);
+  export_command->add_option("--out", export_options.out, "The model directory (agent.bin, config, metrics, generator/)")
+      ->required();
+  export_command->callback([&] { exit_code = RunExport(export_options); });
+
+  CompareRunsOptions compare_runs;
+  CLI::App* compare_runs_command = app.add_subcommand("compare", "Runs side by side: final and best success, env steps, wall time");
+  compare_runs_command->add_option("runs", compare_runs.runs, "Run directories")->required()->check(CLI::ExistingDirectory);
+  compare_runs_command->add_option("--metric", compare_runs.metric, "The figure compared, a dotted path into metrics.jsonl");
+  compare_runs_command->add_flag("--json", compare_runs.json, "Print JSON");
+  compare_runs_command->callback([&] { exit_code = RunCompareRuns(compare_runs); });
+
+  PlotOptions plot_options;
+  CLI::App* plot_command = app.add_subcommand(
+      "plot", "Success against env steps as a PNG (gnuplot): one curve per config, mean and min-max band over seeds");
+  plot_command->add_option("runs", plot_options.runs, "Run directories")->required()->check(CLI::ExistingDirectory);
+  plot_command->add_option("--out", plot_options.out, "The PNG written");
+  plot_command->add_option("--metric", plot_options.metric, "The figure plotted, a dotted path into metrics.jsonl");
+  plot_command->add_option("--title", plot_options.title, "Plot title (default: the metric)");
+  plot_command->callback([&] { exit_code = RunPlot(plot_options); });
+
   // Usage errors: one line and exit 2. Errors of the commands themselves: one line, exit 1
   // (oracle check's "false" is also 1, but prints its verdict on stdout instead).
   try {

@@ -16,4 +16,4 @@ add_library(envs
 target_include_directories(envs PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(envs
   PUBLIC mujoco::mujoco Eigen3::Eigen nlohmann_json::nlohmann_json Threads::Threads
-  PRIVATE PkgConfig::OSMESA PNG::PNG)
+  PRIVATE PkgConfig::OSMESA PNG::PNG GIF::GIF)

@@ -30,6 +30,18 @@ Eigen::Vector2d PushDirection(int direction) {
   return {std::cos(angle), std::sin(angle)};
 }
 
+const char* DirectionName(int direction) {
+  static const char* const kNames[kNumDirections] = {"right", "back-right", "back", "back-left",
+                                                     "left",  "front-left", "front", "front-right"};
+  return direction >= 0 && direction < kNumDirections ? kNames[direction] : "?";
+}
+
+std::string DescribePush(int action, const WorldState& state) {
+  const int slot = action / kNumDirections;
+  const std::string block = slot < state.num_blocks ? ColorName(state.colors[slot]) : "?";
+  return "push the " + block + " block " + DirectionName(action % kNumDirections);
+}
+
 std::string GenerateMjcf(const EnvConfig& c) {
   const double half_table = c.table_size / 2;
   const double half_block = c.block_size / 2;
@@ -272,6 +284,7 @@ void BlockWorld::Step(int action, float* observation, StepResult* result) {
       data_->ctrl[model_->pusher_actuator(axis)] = speed * direction[axis];
     }
     mj_step(m, data_);
+    if (physics_observer_) physics_observer_();
   }
   for (int axis = 0; axis < 2; ++axis) data_->ctrl[model_->pusher_actuator(axis)] = 0;
   result->physics_steps = c.push_steps + c.settle_steps;

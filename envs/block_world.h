@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <random>
 #include <string>
@@ -20,6 +21,10 @@ namespace higher {
 // pushes along angle d * 45° counter-clockwise from +x (0 right, 2 behind, 4 left, 6 front).
 constexpr int kNumDirections = 8;
 Eigen::Vector2d PushDirection(int direction);
+// "right", "back-right", "back", ..., "front-right": where a direction pushes (back is +y).
+const char* DirectionName(int direction);
+// A push in words, with the block's colour: "push the red block left".
+std::string DescribePush(int action, const WorldState& state);
 
 // The block world's MJCF, generated from the config (`higher scene --xml` prints it).
 std::string GenerateMjcf(const EnvConfig& config);
@@ -92,6 +97,9 @@ class BlockWorld {
   void SetState(const WorldState& state);
   void Observe(float* observation) const;
 
+  // Called after every physics step of Step (e.g. to film a push); empty: nothing is called.
+  void SetPhysicsObserver(std::function<void()> observer) { physics_observer_ = std::move(observer); }
+
   const Oracle& oracle() const { return oracle_; }
   const TaskSampler& sampler() const { return sampler_; }
   TaskSampler& mutable_sampler() { return sampler_; }
@@ -109,6 +117,7 @@ class BlockWorld {
   std::array<Color, kMaxBlocks> colors_{};
   Goal goal_;
   int steps_ = 0;
+  std::function<void()> physics_observer_;
 };
 
 }  // namespace higher

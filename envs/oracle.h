@@ -35,6 +35,9 @@ class Oracle {
   double near_distance_;
 };
 
+// Whether a goal can be asked of the scene: the blocks it names are in it and it does not hold yet.
+bool GoalOpen(const Oracle& oracle, const Goal& goal, const WorldState& state);
+
 // The oracle's verdict on a text that says what was achieved between two observations: the
 // goal kind it names (kNumGoalKinds when the grammar does not parse it) and whether that goal
 // holds at the end and not at the start. It measures learned descriptions; it never makes them.

@@ -1,8 +1,8 @@
 #include "envs/render.h"
 
 #include <GL/osmesa.h>
+#include <gif_lib.h>
 #include <png.h>
-
 
 #include "envs/file_util.h"
 
@@ -76,7 +76,7 @@ Renderer::~Renderer() {
   OSMesaDestroyContext(c.gl);
 }
 
-Image Renderer::Render(BlockWorld& world, const std::string& overlay) {
+Image Renderer::Render(BlockWorld& world, const std::string& overlay, const std::string& status) {
   Context& c = *context_;
   const WorldModel& model = world.world_model();
   OSMesaMakeCurrent(c.gl, c.gl_buffer.data(), GL_UNSIGNED_BYTE, c.viewport.width,
@@ -100,6 +100,9 @@ Image Renderer::Render(BlockWorld& world, const std::string& overlay) {
   mjr_render(c.viewport, &c.scene, &c.render);
   if (!overlay.empty()) {
     mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, overlay.c_str(), nullptr, &c.render);
+  }
+  if (!status.empty()) {
+    mjr_overlay(mjFONT_BIG, mjGRID_BOTTOMLEFT, c.viewport, status.c_str(), nullptr, &c.render);
   }
   Image image;
   image.width = c.viewport.width;
@@ -146,6 +149,72 @@ std::string EncodePng(const Image& image) {
 
 void WritePng(const std::string& path, const Image& image) {
   WriteFileAtomically(path, EncodePng(image));
+}
+
+std::string EncodeGif(const std::vector<Image>& frames, int delay_cs, int last_delay_cs) {
+  if (frames.empty()) throw RenderError("GIF: no frames");
+  const int width = frames[0].width, height = frames[0].height;
+  std::string bytes;
+  int error = 0;
+  GifFileType* gif = EGifOpen(
+      &bytes,
+      [](GifFileType* file, const GifByteType* data, int size) {
+        static_cast<std::string*>(file->UserData)->append(reinterpret_cast<const char*>(data), size);
+        return size;
+      },
+      &error);
+  if (gif == nullptr) throw RenderError(std::string("giflib: ") + GifErrorString(error));
+  auto fail = [&](const char* what) {
+    EGifCloseFile(gif, &error);
+    throw RenderError(std::string("giflib: ") + what);
+  };
+
+  // Header and the Netscape extension that makes the animation loop.
+  EGifSetGifVersion(gif, true);
+  if (EGifPutScreenDesc(gif, width, height, 8, 0, nullptr) == GIF_ERROR) fail("screen descriptor");
+  const unsigned char loop_forever[3] = {1, 0, 0};
+  if (EGifPutExtensionLeader(gif, APPLICATION_EXT_FUNC_CODE) == GIF_ERROR ||
+      EGifPutExtensionBlock(gif, 11, "NETSCAPE2.0") == GIF_ERROR ||
+      EGifPutExtensionBlock(gif, 3, loop_forever) == GIF_ERROR || EGifPutExtensionTrailer(gif) == GIF_ERROR) {
+    fail("loop extension");
+  }
+
+  // Each frame: quantized to its own palette, its delay, its rows.
+  const size_t pixels = static_cast<size_t>(width) * height;
+  std::vector<GifByteType> red(pixels), green(pixels), blue(pixels), indices(pixels);
+  for (size_t f = 0; f < frames.size(); ++f) {
+    const Image& frame = frames[f];
+    if (frame.width != width || frame.height != height) fail("frames differ in size");
+    for (size_t p = 0; p < pixels; ++p) {
+      red[p] = frame.rgb[3 * p];
+      green[p] = frame.rgb[3 * p + 1];
+      blue[p] = frame.rgb[3 * p + 2];
+    }
+    int colours = 256;
+    GifColorType palette[256];
+    if (GifQuantizeBuffer(width, height, &colours, red.data(), green.data(), blue.data(), indices.data(), palette) ==
+        GIF_ERROR) {
+      fail("colour quantization");
+    }
+    GraphicsControlBlock control{DISPOSAL_UNSPECIFIED, false, f + 1 == frames.size() ? last_delay_cs : delay_cs,
+                                 NO_TRANSPARENT_COLOR};
+    GifByteType extension[4];
+    EGifGCBToExtension(&control, extension);
+    ColorMapObject* map = GifMakeMapObject(256, palette);
+    const bool ok = map != nullptr && EGifPutExtension(gif, GRAPHICS_EXT_FUNC_CODE, 4, extension) != GIF_ERROR &&
+                    EGifPutImageDesc(gif, 0, 0, width, height, false, map) != GIF_ERROR;
+    GifFreeMapObject(map);
+    if (!ok) fail("frame header");
+    for (int y = 0; y < height; ++y) {
+      if (EGifPutLine(gif, indices.data() + static_cast<size_t>(y) * width, width) == GIF_ERROR) fail("frame rows");
+    }
+  }
+  if (EGifCloseFile(gif, &error) == GIF_ERROR) throw RenderError(std::string("giflib: ") + GifErrorString(error));
+  return bytes;
+}
+
+void WriteGif(const std::string& path, const std::vector<Image>& frames, int delay_cs, int last_delay_cs) {
+  WriteFileAtomically(path, EncodeGif(frames, delay_cs, last_delay_cs));
 }
 
 }  // namespace higher

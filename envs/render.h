@@ -31,9 +31,9 @@ class Renderer {
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;
 
-  // Renders the world from the front camera, with its block colours, and `overlay` (if not
-  // empty) in the top-left corner.
-  Image Render(BlockWorld& world, const std::string& overlay);
+  // Renders the world from the front camera, with its block colours, `overlay` (if not empty)
+  // in the top-left corner and `status` (if not empty) in the bottom-left, in MuJoCo's font.
+  Image Render(BlockWorld& world, const std::string& overlay, const std::string& status = "");
 
  private:
   struct Context;
@@ -44,5 +44,10 @@ class Renderer {
 std::string EncodePng(const Image& image);
 // Writes the PNG through a temporary file and a rename; throws FileError or RenderError.
 void WritePng(const std::string& path, const Image& image);
+// An animated, looping GIF (giflib) of frames of one size, each shown `delay_cs` hundredths of a
+// second (the last `last_delay_cs`), each with its own 256-colour palette.
+std::string EncodeGif(const std::vector<Image>& frames, int delay_cs, int last_delay_cs);
+// Writes the GIF through a temporary file and a rename; throws FileError or RenderError.
+void WriteGif(const std::string& path, const std::vector<Image>& frames, int delay_cs, int last_delay_cs);
 
 }  // namespace higher

@@ -163,4 +163,19 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
   return out;
 }
 
+OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_length) {
+  OpenedGenerator out;
+  out.dir = std::filesystem::exists(path + "/generator/generator.json") ? path + "/generator" : path;
+  const GeneratorDir dir = LoadGeneratorDir(out.dir);
+  if (dir.num_blocks != num_blocks) {
+    throw std::runtime_error(out.dir + ": the generator is for " + std::to_string(dir.num_blocks) + " blocks, not " +
+                             std::to_string(num_blocks));
+  }
+  out.tokenizer = std::make_unique<Tokenizer>(Tokenizer::FromBytes(dir.tokenizer_bytes, max_length));
+  out.network = std::make_unique<InstructionGenerator>(dir.config, ObservationSize(num_blocks),
+                                                       out.tokenizer->vocab_size(), max_length, 0);
+  out.network->Deserialize(dir.network_bytes);
+  return out;
+}
+
 }  // namespace higher

@@ -57,4 +57,14 @@ struct GeneratorDir {
 // Reads and checks one; throws std::runtime_error naming the file and what is wrong.
 GeneratorDir LoadGeneratorDir(const std::string& dir);
 
+// A generator directory ready to decode: its tokenizer and network.
+struct OpenedGenerator {
+  std::string dir;
+  std::unique_ptr<Tokenizer> tokenizer;
+  std::unique_ptr<InstructionGenerator> network;
+};
+// `path`: a generator directory or a run directory holding generator/. Throws
+// std::runtime_error when it is made for another number of blocks, or is unreadable.
+OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_length);
+
 }  // namespace higher

@@ -17,6 +17,8 @@ packages=(
   libbenchmark-dev      # benchmarks
   libosmesa6-dev        # headless OpenGL context for rendering
   libpng-dev            # PNG output
+  libgif-dev            # episode GIFs
+  gnuplot-nox           # higher plot draws its curves with gnuplot
 )
 
 missing=()

@@ -1,0 +1,82 @@
+#include "agent/checkpoint.h"
+
+#include <cstdint>
+#include <cstring>
+#include <stdexcept>
+
+#include "envs/file_util.h"
+
+namespace higher {
+namespace {
+
+constexpr char kCheckpointMagic[] = "HIGHER-CHECKPOINT/1\n";
+
+// FNV-1a, 64 bit.
+uint64_t Checksum(const char* data, size_t size) {
+  uint64_t hash = 1469598103934665603ULL;
+  for (size_t i = 0; i < size; ++i) {
+    hash ^= static_cast<unsigned char>(data[i]);
+    hash *= 1099511628211ULL;
+  }
+  return hash;
+}
+
+}  // namespace
+
+std::string PackCheckpoint(const CheckpointSections& sections) {
+  std::string out(kCheckpointMagic);
+  for (const auto& [name, bytes] : sections) {
+    const uint64_t name_size = name.size(), size = bytes.size();
+    out.append(reinterpret_cast<const char*>(&name_size), 8).append(name);
+    out.append(reinterpret_cast<const char*>(&size), 8).append(bytes);
+  }
+  const uint64_t checksum = Checksum(out.data(), out.size());
+  out.append(reinterpret_cast<const char*>(&checksum), 8);
+  return out;
+}
+
+std::map<std::string, std::string> ReadCheckpoint(const std::string& path) {
+  // Magic and checksum first: a truncated or foreign file stops here.
+  std::string bytes;
+  if (!ReadFile(path, &bytes)) throw std::runtime_error(path + ": cannot open checkpoint");
+  const size_t magic = std::strlen(kCheckpointMagic);
+  if (bytes.size() < magic + 8 || bytes.compare(0, magic, kCheckpointMagic) != 0) {
+    throw std::runtime_error(path + ": not a higher checkpoint (or another format version)");
+  }
+  uint64_t stored;
+  std::memcpy(&stored, bytes.data() + bytes.size() - 8, 8);
+  if (stored != Checksum(bytes.data(), bytes.size() - 8)) {
+    throw std::runtime_error(path + ": checksum mismatch (the file is truncated or corrupted)");
+  }
+
+  // Then the sections, each size checked against what is left.
+  std::map<std::string, std::string> sections;
+  size_t offset = magic;
+  const size_t end = bytes.size() - 8;
+  auto read_size = [&]() {
+    if (offset + 8 > end) throw std::runtime_error(path + ": truncated section header");
+    uint64_t size;
+    std::memcpy(&size, bytes.data() + offset, 8);
+    offset += 8;
+    if (size > end - offset) throw std::runtime_error(path + ": section runs past the end");
+    return size;
+  };
+  while (offset < end) {
+    const uint64_t name_size = read_size();
+    const std::string name = bytes.substr(offset, name_size);
+    offset += name_size;
+    const uint64_t size = read_size();
+    sections[name] = bytes.substr(offset, size);
+    offset += size;
+  }
+  return sections;
+}
+
+const std::string& RequireSection(const std::map<std::string, std::string>& sections, const std::string& name,
+                                  const std::string& path) {
+  const auto found = sections.find(name);
+  if (found == sections.end()) throw std::runtime_error(path + ": checkpoint has no \"" + name + "\" section");
+  return found->second;
+}
+
+}  // namespace higher

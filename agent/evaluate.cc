@@ -1,0 +1,142 @@
+#include "agent/evaluate.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace higher {
+namespace {
+
+constexpr int kEvalEnvs = 16;          // environments stepped together
+constexpr int kSceneAttempts = 1000;   // scenes tried per instruction before giving up
+
+// A rate and its interval under `name` and `name`_ci95 for each index with episodes.
+template <size_t N>
+void AddBreakdown(const std::array<int, N>& episodes, const std::array<int, N>& successes,
+                  const char* (*name_of)(int), const std::string& name, nlohmann::json* out) {
+  nlohmann::json rates = nlohmann::json::object(), intervals = nlohmann::json::object(),
+                 counts = nlohmann::json::object();
+  for (size_t i = 0; i < N; ++i) {
+    if (episodes[i] == 0) continue;
+    const char* key = name_of(static_cast<int>(i));
+    const Interval interval = Wilson95(successes[i], episodes[i]);
+    rates[key] = static_cast<double>(successes[i]) / episodes[i];
+    intervals[key] = {interval.low, interval.high};
+    counts[key] = episodes[i];
+  }
+  (*out)[name] = rates;
+  (*out)[name + "_ci95"] = intervals;
+  (*out)["episodes_" + name] = counts;
+}
+
+const char* KindName(int kind) { return GoalKindName(static_cast<GoalKind>(kind)); }
+const char* RelationKey(int relation) { return RelationName(static_cast<Relation>(relation)); }
+
+}  // namespace
+
+Interval Wilson95(int successes, int trials) {
+  if (trials <= 0) return {};
+  constexpr double z = 1.959963984540054;
+  const double n = trials, p = successes / n;
+  const double centre = (p + z * z / (2 * n)) / (1 + z * z / n);
+  const double half = z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n);
+  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
+}
+
+nlohmann::json EvalResult::ToJson() const {
+  const Interval interval = Wilson95(successes, episodes);
+  nlohmann::json out = {{"success", success()},
+                        {"success_ci95", {interval.low, interval.high}},
+                        {"episodes", episodes},
+                        {"mean_steps_to_success", mean_steps_to_success()}};
+  AddBreakdown(episodes_by_kind, successes_by_kind, KindName, "by_kind", &out);
+  AddBreakdown(episodes_by_relation, successes_by_relation, RelationKey, "by_relation", &out);
+  return out;
+}
+
+EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
+                    const EvalSpec& spec, std::vector<EvalEpisode>* records) {
+  // Sampled tasks come in equal shares of the kinds the config weights.
+  std::vector<GoalKind> kinds;
+  for (int k = 0; k < kNumGoalKinds; ++k) {
+    if (model->config().task_weights[k] > 0) kinds.push_back(static_cast<GoalKind>(k));
+  }
+  const int num_envs = std::max(1, std::min(kEvalEnvs, spec.episodes));
+  std::vector<std::unique_ptr<BlockWorld>> worlds;
+  for (int i = 0; i < num_envs; ++i) worlds.push_back(std::make_unique<BlockWorld>(model, spec.goals));
+  const int obs_size = worlds[0]->observation_size();
+  const int token_length = tokenizer.max_length();
+  std::vector<float> observations(num_envs * obs_size);
+  std::vector<int32_t> tokens(num_envs * token_length), lengths(num_envs);
+  std::vector<int> actions(num_envs), episode_of(num_envs, -1);
+  std::vector<EvalEpisode> episodes(spec.episodes);
+  int started = 0, finished = 0;
+
+  // Starts the next episode in env i, if any remain: a sampled task in a fixed scene, or the
+  // next given instruction in the first scene where it is open.
+  auto start = [&](int i) {
+    if (started >= spec.episodes) {
+      episode_of[i] = -1;
+      return;
+    }
+    const int episode = started++;
+    EvalEpisode& record = episodes[episode];
+    BlockWorld& world = *worlds[i];
+    float* observation = observations.data() + i * obs_size;
+    if (spec.instructions.empty()) {
+      record.seed = spec.seed_base + episode;
+      world.mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
+      world.Reset(record.seed, observation);
+      std::mt19937_64 rng(record.seed);
+      record.text = RealizeRandom(world.goal(), spec.phrasings, rng);
+    } else {
+      const auto& [text, goal] = spec.instructions[episode % spec.instructions.size()];
+      for (int attempt = 0;; ++attempt) {
+        if (attempt == kSceneAttempts) {
+          throw std::runtime_error("\"" + text + "\": no scene among " + std::to_string(kSceneAttempts) +
+                                   " leaves it open (its blocks present and the goal not yet true)");
+        }
+        record.seed = spec.seed_base + static_cast<uint64_t>(episode) * kSceneAttempts + attempt;
+        world.Reset(record.seed, observation);
+        if (GoalOpen(world.oracle(), goal, world.State())) break;
+      }
+      world.SetGoal(goal);
+      record.text = text;
+    }
+    record.goal = world.goal();
+    lengths[i] = tokenizer.EncodePadded(record.text, tokens.data() + i * token_length);
+    episode_of[i] = episode;
+  };
+
+  // Step every env greedily until each episode ends.
+  EvalResult result;
+  for (int i = 0; i < num_envs; ++i) start(i);
+  while (finished < spec.episodes) {
+    learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), num_envs, token_length, actions.data());
+    for (int i = 0; i < num_envs; ++i) {
+      if (episode_of[i] < 0) continue;
+      EvalEpisode& record = episodes[episode_of[i]];
+      StepResult step;
+      worlds[i]->Step(actions[i], observations.data() + i * obs_size, &step);
+      record.actions.push_back(actions[i]);
+      if (!step.terminated && !step.truncated) continue;
+      // Tally the finished episode.
+      record.success = step.terminated;
+      const Goal& goal = record.goal;
+      result.episodes_by_kind[static_cast<int>(goal.kind)] += 1;
+      result.successes_by_kind[static_cast<int>(goal.kind)] += step.terminated;
+      if (goal.kind == GoalKind::kRelation) {
+        result.episodes_by_relation[static_cast<int>(goal.relation)] += 1;
+        result.successes_by_relation[static_cast<int>(goal.relation)] += step.terminated;
+      }
+      result.episodes += 1;
+      result.successes += step.terminated;
+      if (step.terminated) result.steps_of_successes += worlds[i]->steps();
+      ++finished;
+      start(i);
+    }
+  }
+  if (records != nullptr) *records = std::move(episodes);
+  return result;
+}
+
+}  // namespace higher

@@ -1,0 +1,38 @@
+// A trained agent, ready to act: a run's configs, tokenizer and Q-network, read from its
+// checkpoint (a run's replay buffer, if the file has one, is not loaded). `ExportAgent` writes
+// the small file a model ships as: the same format without the replay buffer.
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "agent/config.h"
+#include "agent/learner.h"
+#include "envs/config.h"
+#include "tokenizer/tokenizer.h"
+
+namespace higher {
+
+struct TrainedAgent {
+  std::string path;  // the checkpoint file read
+  EnvConfig env;
+  AgentConfig agent;
+  TokenizerConfig tokenizer_config;
+  nlohmann::json meta;  // env_steps, episodes, seed, relabel, wall_s, ...
+  std::unique_ptr<Tokenizer> tokenizer;
+  std::unique_ptr<Learner> learner;
+
+  // The greedy push for one observation and instruction.
+  int Act(const float* observation, const std::string& instruction) const;
+};
+
+// `path`: a run directory (its checkpoint.bin), an exported model directory (its agent.bin) or a
+// checkpoint file. Throws std::runtime_error with a one-line message naming the file.
+TrainedAgent LoadTrainedAgent(const std::string& path);
+
+// Writes OUT (atomically) with the meta, tokenizer and learner sections of `run`'s checkpoint.
+void ExportAgent(const std::string& run, const std::string& out);
+
+}  // namespace higher

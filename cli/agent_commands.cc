@@ -1,0 +1,442 @@
+// higher run | shell | eval | export: a trained agent given text commands, and measured.
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include "agent/evaluate.h"
+#include "agent/trained_agent.h"
+#include "agent/train.h"
+#include "cli/commands.h"
+#include "envs/file_util.h"
+#include "envs/language.h"
+#include "envs/render.h"
+#include "instruction_gen/offline.h"
+
+namespace higher {
+namespace {
+
+constexpr int kFilmWidth = 320, kFilmHeight = 240;  // GIF frame size (MuJoCo renders ~39 fps here)
+constexpr int kPhysicsPerFrame = 8;                  // physics steps between GIF frames within a push
+constexpr int kFrameDelayCs = 8;                     // 8 cs for 8 physics steps of 10 ms: real time
+constexpr int kLastFrameDelayCs = 150;               // hold the verdict
+constexpr int kSceneAttempts = 1000;                 // scenes tried for an open instruction
+
+// A trained agent in one world of its own config.
+struct Session {
+  TrainedAgent agent;
+  std::shared_ptr<const WorldModel> model;
+  std::unique_ptr<BlockWorld> world;
+  std::vector<float> observation;
+};
+
+Session OpenSession(const std::string& run, int max_steps) {
+  Session s;
+  s.agent = LoadTrainedAgent(run);
+  EnvConfig env = s.agent.env;
+  if (max_steps > 0) env.max_steps = max_steps;
+  s.model = std::make_shared<const WorldModel>(env);
+  s.world = std::make_unique<BlockWorld>(s.model);
+  s.observation.resize(s.world->observation_size());
+  return s;
+}
+
+// Frames of an episode: one at each push's start, every kPhysicsPerFrame physics steps during
+// it, and the last one with the verdict.
+class Film {
+ public:
+  explicit Film(Session* session) : session_(session), renderer_(*session->model, kFilmWidth, kFilmHeight) {}
+  ~Film() { session_->world->SetPhysicsObserver(nullptr); }
+
+  // Films the world from now on with this overlay and status.
+  void Roll(const std::string& overlay, const std::string& status) {
+    overlay_ = overlay;
+    status_ = status;
+    physics_steps_ = 0;
+    session_->world->SetPhysicsObserver([this] {
+      if (++physics_steps_ % kPhysicsPerFrame == 0) Capture();
+    });
+  }
+  void Capture() { frames_.push_back(renderer_.Render(*session_->world, overlay_, status_)); }
+  void Write(const std::string& path) const { WriteGif(path, frames_, kFrameDelayCs, kLastFrameDelayCs); }
+  size_t size() const { return frames_.size(); }
+
+ private:
+  Session* session_;
+  Renderer renderer_;
+  std::vector<Image> frames_;
+  std::string overlay_, status_;
+  int physics_steps_ = 0;
+};
+
+// Draws the first scene from `seed` on where the goal is open; says why earlier ones were skipped.
+uint64_t DrawOpenScene(Session* s, const Goal& goal, uint64_t seed, std::vector<std::string>* notes) {
+  for (int attempt = 0; attempt < kSceneAttempts; ++attempt) {
+    s->world->Reset(seed + attempt, s->observation.data());
+    const WorldState state = s->world->State();
+    if (GoalOpen(s->world->oracle(), goal, state)) {
+      s->world->SetGoal(goal);
+      return seed + attempt;
+    }
+    if (notes != nullptr && notes->size() < 3) {
+      const bool present = state.SlotOf(goal.subject) >= 0 &&
+                           (goal.kind == GoalKind::kRegion || state.SlotOf(goal.reference) >= 0);
+      notes->push_back("scene " + std::to_string(seed + attempt) +
+                       (present ? ": the instruction already holds" : ": a block it names is not in it") +
+                       "; drawing another");
+    }
+  }
+  throw std::runtime_error("no scene among " + std::to_string(kSceneAttempts) + " from seed " + std::to_string(seed) +
+                           " leaves the instruction open");
+}
+
+struct ActedStep {
+  int action = 0;
+  std::string text;  // the push in words
+  bool done = false;
+};
+
+// The agent acts on `instruction` until the goal holds or after max_steps pushes; each push is
+// reported to on_step, and filmed when a film is given.
+std::vector<ActedStep> ActOut(Session* s, const std::string& instruction, int max_steps, Film* film,
+                              const std::function<void(int, const ActedStep&)>& on_step) {
+  std::vector<ActedStep> steps;
+  for (int t = 0; t < max_steps; ++t) {
+    ActedStep step;
+    step.action = s->agent.Act(s->observation.data(), instruction);
+    step.text = DescribePush(step.action, s->world->State());
+    const std::string status = "step " + std::to_string(t + 1) + ": " + step.text;
+    if (film != nullptr) {
+      film->Roll(instruction, status);
+      film->Capture();
+    }
+    StepResult result;
+    s->world->Step(step.action, s->observation.data(), &result);
+    step.done = s->world->oracle().Satisfied(s->world->goal(), s->world->State());
+    steps.push_back(step);
+    if (on_step) on_step(t + 1, step);
+    if (step.done) break;
+  }
+  if (film != nullptr) {
+    const bool done = !steps.empty() && steps.back().done;
+    film->Roll(instruction, done ? "DONE in " + std::to_string(steps.size()) + " steps"
+                                 : "NOT DONE after " + std::to_string(steps.size()) + " steps");
+    film->Capture();
+  }
+  return steps;
+}
+
+// Parses, or reports the parser's error (word, position, suggestion); false when it does not parse.
+bool ParseOrReport(const std::string& text, Goal* goal, std::ostream& report) {
+  const ParseResult parsed = Parse(text);
+  if (!parsed.ok) {
+    report << "higher: cannot parse \"" << text << "\": " << parsed.error.message << "\n";
+    return false;
+  }
+  *goal = parsed.goal;
+  return true;
+}
+
+}  // namespace
+
+int RunAgentCommand(const AgentRunOptions& options) {
+  Goal goal;
+  if (!ParseOrReport(options.instruction, &goal, std::cerr)) return 2;
+  Session s = OpenSession(options.run, options.max_steps);
+  const int max_steps = s.model->config().max_steps;
+
+  // The scene: the first from --seed on where the instruction is still open.
+  std::vector<std::string> notes;
+  const uint64_t seed = DrawOpenScene(&s, goal, options.seed, &notes);
+  std::unique_ptr<Film> film;
+  if (!options.render.empty()) film = std::make_unique<Film>(&s);
+  if (!options.json) {
+    for (const std::string& note : notes) std::cout << note << "\n";
+    std::cout << "scene " << seed << ": \"" << options.instruction << "\" (" << Statement(goal) << ")\n";
+  }
+  const std::vector<ActedStep> steps =
+      ActOut(&s, options.instruction, max_steps, film.get(), [&](int t, const ActedStep& step) {
+        if (!options.json) std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
+      });
+  const bool success = !steps.empty() && steps.back().done;
+  if (film != nullptr) film->Write(options.render);
+
+  if (options.json) {
+    nlohmann::json out = {{"instruction", options.instruction}, {"goal", GoalKey(goal)},
+                          {"statement", Statement(goal)},       {"seed", seed},
+                          {"redrawn", seed - options.seed},     {"success", success},
+                          {"steps", nlohmann::json::array()},   {"max_steps", max_steps}};
+    for (const ActedStep& step : steps) {
+      out["steps"].push_back({{"action", step.action}, {"push", step.text}, {"done", step.done}});
+    }
+    if (film != nullptr) out["render"] = options.render;
+    std::cout << out.dump(2) << "\n";
+  } else {
+    std::cout << (success ? "success" : "failure") << ": " << Statement(goal)
+              << (success ? " after " : " not reached in ") << steps.size() << " pushes\n";
+    if (film != nullptr) std::cout << "wrote " << options.render << " (" << film->size() << " frames)\n";
+  }
+  return success ? 0 : 1;
+}
+
+namespace {
+
+constexpr char kShellHelp[] =
+    "  <instruction>    the agent acts on it in this scene (e.g. push the red block left of the blue block)\n"
+    "  describe         what holds now (the oracle) and what the run's generator says was achieved since reset\n"
+    "  render FILE      write the scene as a PNG\n"
+    "  reset [SEED]     a new scene (the next seed, or SEED)\n"
+    "  help             this list\n"
+    "  quit             leave (also end of input)\n";
+
+// Splits off the first word.
+std::pair<std::string, std::string> FirstWord(const std::string& line) {
+  const std::string trimmed = NormalizeText(line);
+  const size_t space = trimmed.find(' ');
+  if (space == std::string::npos) return {trimmed, ""};
+  return {trimmed.substr(0, space), trimmed.substr(space + 1)};
+}
+
+}  // namespace
+
+int RunShell(const ShellOptions& options) {
+  Session s = OpenSession(options.run, 0);
+  OpenedGenerator generator;
+  try {
+    generator = OpenGenerator(options.run, s.agent.env.num_blocks, s.agent.tokenizer->max_length());
+  } catch (const std::runtime_error&) {
+    // A run without a generator (--relabel none or oracle): describe gives the oracle's truths only.
+  }
+  uint64_t seed = options.seed;
+  std::vector<float> start;
+  auto reset = [&](uint64_t new_seed) {
+    seed = new_seed;
+    s.world->Reset(seed, s.observation.data());
+    start = s.observation;
+    std::cout << "scene " << seed << ": ";
+    const WorldState state = s.world->State();
+    for (int slot = 0; slot < state.num_blocks; ++slot) {
+      std::printf("%s%s at (%+.2f, %+.2f)", slot > 0 ? ", " : "", ColorName(state.colors[slot]),
+                  state.positions[slot].x(), state.positions[slot].y());
+    }
+    std::cout << "\n";
+  };
+  const bool interactive = isatty(STDIN_FILENO) != 0;
+  if (interactive) std::cout << "higher shell: type an instruction, or help\n";
+  reset(seed);
+
+  // One command a line until quit or the end of input; a bad line is reported, never fatal.
+  std::string line;
+  while (true) {
+    if (interactive) std::cout << "> " << std::flush;
+    if (!std::getline(std::cin, line)) break;
+    const auto [command, rest] = FirstWord(line);
+    if (command.empty()) continue;
+    if (command == "quit" || command == "exit") break;
+    if (command == "help") {
+      std::cout << kShellHelp;
+    } else if (command == "reset") {
+      if (rest.empty()) {
+        reset(seed + 1);
+      } else if (rest.find_first_not_of("0123456789") == std::string::npos && rest.size() < 19) {
+        reset(std::stoull(rest));
+      } else {
+        std::cout << "reset: expected a seed (digits), got \"" << rest << "\"\n";
+      }
+    } else if (command == "render") {
+      // The file name keeps its case: take it from the raw line.
+      const size_t at = line.find_first_not_of(" \t", line.find("render") + 6);
+      if (at == std::string::npos) {
+        std::cout << "render: expected a file name\n";
+        continue;
+      }
+      try {
+        Renderer renderer(*s.model, 640, 480);
+        WritePng(line.substr(at), renderer.Render(*s.world, ""));
+        std::cout << "wrote " << line.substr(at) << "\n";
+      } catch (const std::runtime_error& e) {
+        std::cout << "render: " << e.what() << "\n";
+      }
+    } else if (command == "describe") {
+      const WorldState state = s.world->State();
+      std::cout << "true now:\n";
+      for (const Goal& goal : s.world->oracle().Enumerate(state)) std::cout << "  " << Statement(goal) << "\n";
+      if (generator.network != nullptr) {
+        const Descriptions d = generator.network->Greedy(start.data(), s.observation.data(), 1);
+        std::cout << "the generator says, since the reset: \""
+                  << generator.tokenizer->Decode(d.ids(0, 0), d.count(0, 0)) << "\" (p = " << std::exp(d.log_prob(0, 0))
+                  << ")\n";
+      }
+    } else {
+      Goal goal;
+      if (!ParseOrReport(line, &goal, std::cout)) continue;
+      if (!GoalOpen(s.world->oracle(), goal, s.world->State())) {
+        std::cout << (s.world->oracle().Satisfied(goal, s.world->State()) ? "already true: " : "not in this scene: ")
+                  << Statement(goal) << " (try another instruction, or reset)\n";
+        continue;
+      }
+      s.world->SetGoal(goal);
+      const std::vector<ActedStep> steps =
+          ActOut(&s, line, s.model->config().max_steps, nullptr, [](int t, const ActedStep& step) {
+            std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
+          });
+      std::cout << (steps.back().done ? "success" : "failure") << ": " << Statement(goal) << "\n";
+    }
+  }
+  return 0;
+}
+
+namespace {
+
+// The splits `eval --split` names, in report order.
+struct NamedSplit {
+  const char* name;
+  GoalSplit goals;
+  PhrasingSplit phrasings;
+};
+constexpr NamedSplit kSplits[] = {{"train", GoalSplit::kTrain, PhrasingSplit::kTrain},
+                                  {"heldout-goals", GoalSplit::kHeldout, PhrasingSplit::kTrain},
+                                  {"heldout-phrasings", GoalSplit::kTrain, PhrasingSplit::kHeldout}};
+
+std::string Percent(double rate) {
+  char text[16];
+  std::snprintf(text, sizeof(text), "%.1f%%", 100 * rate);
+  return text;
+}
+
+// One split's section of eval.md: the rate, then a table by goal kind and one by relation.
+std::string SplitMarkdown(const std::string& name, const nlohmann::json& r) {
+  char steps[32];
+  std::snprintf(steps, sizeof(steps), "%.2f", r["mean_steps_to_success"].get<double>());
+  std::ostringstream md;
+  md << "## " << name << "\n\n"
+     << "success " << Percent(r["success"]) << " (95% CI " << Percent(r["success_ci95"][0]) << " – "
+     << Percent(r["success_ci95"][1]) << ") over " << r["episodes"] << " episodes; mean pushes to success " << steps
+     << "\n";
+  for (const auto& [part, header] : {std::pair<std::string, std::string>{"by_kind", "goal kind"},
+                                     {"by_relation", "relation goals by relation"}}) {
+    if (r[part].empty()) continue;
+    md << "\n| " << header << " | episodes | success | 95% CI |\n|---|---|---|---|\n";
+    for (const auto& [key, rate] : r[part].items()) {
+      md << "| " << key << " | " << r["episodes_" + part][key] << " | " << Percent(rate) << " | "
+         << Percent(r[part + "_ci95"][key][0]) << " – " << Percent(r[part + "_ci95"][key][1]) << " |\n";
+    }
+  }
+  return md.str() + "\n";
+}
+
+// Replays a finished evaluation episode in the session's world, filmed, into a GIF.
+void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path) {
+  Film film(s);
+  s->world->Reset(episode.seed, s->observation.data());
+  s->world->SetGoal(episode.goal);
+  for (size_t t = 0; t < episode.actions.size(); ++t) {
+    film.Roll(episode.text, "step " + std::to_string(t + 1) + ": " + DescribePush(episode.actions[t], s->world->State()));
+    film.Capture();
+    StepResult result;
+    s->world->Step(episode.actions[t], s->observation.data(), &result);
+  }
+  film.Roll(episode.text, episode.success ? "DONE" : "NOT DONE after " + std::to_string(episode.actions.size()) + " steps");
+  film.Capture();
+  film.Write(path);
+}
+
+}  // namespace
+
+int RunEval(const EvalOptions& options) {
+  Session s = OpenSession(options.run, 0);
+  const std::string out_dir = options.out.empty() ? std::filesystem::path(s.agent.path).parent_path().string() : options.out;
+
+  // The splits asked for (or the user's instructions), each evaluated on its own scenes.
+  std::vector<std::pair<std::string, EvalSpec>> specs;
+  if (!options.instructions.empty()) {
+    EvalSpec spec;
+    spec.episodes = options.episodes;
+    spec.instructions = ReadInstructionFile(options.instructions);
+    specs.emplace_back("instructions", spec);
+  } else {
+    for (const NamedSplit& split : kSplits) {
+      if (options.split != "all" && options.split != split.name) continue;
+      EvalSpec spec;
+      spec.goals = split.goals;
+      spec.phrasings = split.phrasings;
+      spec.episodes = options.episodes;
+      specs.emplace_back(split.name, spec);
+    }
+  }
+
+  nlohmann::json report = {{"format", "higher.eval/1"},
+                           {"run", options.run},
+                           {"checkpoint", s.agent.path},
+                           {"env_steps", s.agent.meta.value("env_steps", 0)},
+                           {"relabel", s.agent.meta.value("relabel", "")},
+                           {"episodes_per_split", options.episodes},
+                           {"splits", nlohmann::json::object()}};
+  if (!options.instructions.empty()) report["instructions"] = options.instructions;
+  std::string markdown = "# Evaluation of " + options.run + "\n\n" + std::to_string(options.episodes) +
+                         " greedy episodes per split, at " + std::to_string(report["env_steps"].get<int64_t>()) +
+                         " env steps of training (relabel " + report["relabel"].get<std::string>() + ").\n\n";
+  int filmed = 0;
+  for (const auto& [name, spec] : specs) {
+    std::vector<EvalEpisode> episodes;
+    const nlohmann::json result = Evaluate(*s.agent.learner, s.model, *s.agent.tokenizer, spec, &episodes).ToJson();
+    report["splits"][name] = result;
+    markdown += SplitMarkdown(name, result);
+    if (!options.json) {
+      const nlohmann::json& ci = result["success_ci95"];
+      std::printf("%-18s success %6s  [%s, %s]  relation %s\n", name.c_str(), Percent(result["success"]).c_str(),
+                  Percent(ci[0]).c_str(), Percent(ci[1]).c_str(),
+                  result["by_kind"].contains("relation") ? Percent(result["by_kind"]["relation"]).c_str() : "-");
+    }
+    // Failures filmed, up to the limit across splits.
+    if (options.render_failures.empty()) continue;
+    std::filesystem::create_directories(options.render_failures);
+    for (size_t e = 0; e < episodes.size() && filmed < options.max_failures; ++e) {
+      if (episodes[e].success) continue;
+      FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif");
+      ++filmed;
+    }
+  }
+
+  // Reports next to the checkpoint (or in --out), atomically.
+  std::filesystem::create_directories(out_dir);
+  WriteFileAtomically(out_dir + "/eval.json", report.dump(2) + "\n");
+  WriteFileAtomically(out_dir + "/eval.md", markdown);
+  if (options.json) {
+    std::cout << report.dump() << "\n";
+  } else {
+    std::cout << "wrote " << out_dir << "/eval.json and eval.md";
+    if (filmed > 0) std::cout << ", " << filmed << " failure GIFs in " << options.render_failures;
+    std::cout << "\n";
+  }
+  return 0;
+}
+
+int RunExport(const ExportOptions& options) {
+  // The agent without its replay buffer, and what documents it.
+  std::filesystem::create_directories(options.out);
+  ExportAgent(options.run, options.out + "/agent.bin");
+  const TrainedAgent check = LoadTrainedAgent(options.out + "/agent.bin");
+  for (const char* name : {"config.json", "metrics.jsonl"}) {
+    std::string bytes;
+    if (ReadFile(options.run + "/" + name, &bytes)) WriteFileAtomically(options.out + "/" + name, bytes);
+  }
+  if (std::filesystem::exists(options.run + "/generator/generator.json")) {
+    std::filesystem::create_directories(options.out + "/generator");
+    for (const auto& entry : std::filesystem::directory_iterator(options.run + "/generator")) {
+      std::string bytes;
+      if (entry.is_regular_file() && ReadFile(entry.path().string(), &bytes)) {
+        WriteFileAtomically(options.out + "/generator/" + entry.path().filename().string(), bytes);
+      }
+    }
+  }
+  std::cout << "wrote " << options.out << "/agent.bin (" << std::filesystem::file_size(options.out + "/agent.bin")
+            << " bytes, " << check.meta.value("env_steps", 0) << " env steps)\n";
+  return 0;
+}
+
+}  // namespace higher
