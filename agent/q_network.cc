@@ -12,8 +12,6 @@ namespace {
 // Per-block inputs of the blocks network: position and colour (kFloatsPerBlock), and the
 // pusher relative to the block.
 constexpr int kOwnFeatures = kFloatsPerBlock + 2;
-// A message from block j to block i also reads j's position relative to i and j's colour.
-constexpr int kPairFeatures = kOwnFeatures + 2 + kNumColors;
 
 }  // namespace
 
@@ -53,7 +51,8 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
     }
     head_outputs = shape.num_actions / num_blocks_;
     layer1_inputs = kOwnFeatures + h + config.gru_hidden;
-    pair_layer_ = register_module("pair", torch::nn::Linear(kPairFeatures, h));
+    pair_receiver_ = register_module("pair_receiver", torch::nn::Linear(kOwnFeatures, h));
+    pair_sender_ = register_module("pair_sender", torch::nn::Linear(torch::nn::LinearOptions(kFloatsPerBlock, h).bias(false)));
     film_pair_ = register_module("film_pair", torch::nn::Linear(config.gru_hidden, 2 * h));
   }
   layer1_ = register_module("layer1", torch::nn::Linear(layer1_inputs, h));
@@ -117,15 +116,14 @@ torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const 
   const torch::Tensor pusher = x.narrow(1, n * kFloatsPerBlock, 2).unsqueeze(1);
   const torch::Tensor own = torch::cat({slots, pusher - positions}, 2);  // [B, n, kOwnFeatures]
 
-  // Messages: receiver i (dim 1) reads each other block j (dim 2) relative to itself; the mean
-  // over j != i, so slot order never matters.
-  const torch::Tensor relative = positions.unsqueeze(1) - positions.unsqueeze(2);  // [B, i, j, 2] = p_j - p_i
-  const torch::Tensor pairs = torch::cat(
-      {own.unsqueeze(2).expand({batch, n, n, kOwnFeatures}), relative,
-       colours.unsqueeze(1).expand({batch, n, n, kNumColors})},
-      3);
+  // Messages: receiver i (dim 1) reads each other block j (dim 2) through one layer over
+  // (own_i, p_j - p_i, colour_j). That layer is linear in own_i plus linear in (p_j, colour_j),
+  // the slot's own first 7 floats, so it is computed per block and summed over pairs, which
+  // costs n instead of n^2 rows. The mean over j != i keeps slot order irrelevant.
+  const torch::Tensor receiver = pair_receiver_->forward(own).unsqueeze(2);  // [B, i, 1, h]
+  const torch::Tensor sender = pair_sender_->forward(slots).unsqueeze(1);    // [B, 1, j, h]
   const torch::Tensor film_codes = codes.unsqueeze(1);
-  torch::Tensor messages = Film(film_, pair_layer_->forward(pairs), film_pair_->forward(film_codes).unsqueeze(1));
+  torch::Tensor messages = Film(film_, receiver + sender, film_pair_->forward(film_codes).unsqueeze(1));
   const torch::Tensor others = (1 - torch::eye(n, observations.options())).view({1, n, n, 1});
   messages = (messages * others).sum(2) / static_cast<double>(std::max<int64_t>(n - 1, 1));
 

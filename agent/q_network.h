@@ -47,7 +47,8 @@ class QNetworkImpl : public torch::nn::Module {
   torch::nn::Linear flat_layer_{nullptr};
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};
-  torch::nn::Linear pair_layer_{nullptr}, film_pair_{nullptr};  // blocks_: messages between slots
+  // blocks_: messages between slots, a receiver and a sender part (see BlocksHead)
+  torch::nn::Linear pair_receiver_{nullptr}, pair_sender_{nullptr}, film_pair_{nullptr};
   torch::nn::Linear layer1_{nullptr}, layer2_{nullptr};
   torch::nn::Linear film1_{nullptr}, film2_{nullptr};  // each gives (gamma, beta) for a layer
   torch::nn::Linear value_{nullptr}, advantage_{nullptr};

@@ -9,7 +9,7 @@ function(higher_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-higher_test(envs_test LIBRARIES envs SOURCES
+higher_test(envs_test LIBRARIES envs GIF::GIF SOURCES
   envs/block_world_test.cc
   envs/config_test.cc
   envs/expert_test.cc
@@ -27,7 +27,7 @@ higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_t
 # torch and SentencePiece in one process: the test binary itself checks they coexist.
 higher_test(agent_test LIBRARIES agent_train
             SOURCES agent/config_test.cc agent/replay_test.cc agent/relabel_test.cc agent/learner_test.cc
-                    agent/train_test.cc)
+                    agent/train_test.cc agent/evaluate_test.cc agent/trained_agent_test.cc)
 target_compile_definitions(agent_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The executable, driven as a user would.

@@ -2,6 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <gif_lib.h>
+
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 
@@ -61,6 +64,50 @@ TEST(WritePng, WritesAValidPngAtomically) {
     EXPECT_EQ(entry.path().filename(), "out.png");  // no temporary left behind
   }
   EXPECT_THROW(WritePng(dir + "/no/such/dir/out.png", image), FileError);
+}
+
+// A GIF a viewer can read: decoded by giflib, it has every frame, the size, the delays and
+// colours close to the frames'.
+TEST(Gif, RoundTripsThroughGiflib) {
+  std::vector<Image> frames(3);
+  for (int f = 0; f < 3; ++f) {
+    frames[f].width = 40;
+    frames[f].height = 30;
+    frames[f].rgb.assign(40 * 30 * 3, 0);
+    for (int p = 0; p < 40 * 30; ++p) frames[f].rgb[3 * p + f] = 200;  // frame f: pure red, green or blue
+  }
+  const std::string bytes = EncodeGif(frames, 8, 150);
+  struct Reader {
+    const std::string* bytes;
+    size_t offset;
+  } reader{&bytes, 0};
+  int error = 0;
+  GifFileType* gif = DGifOpen(
+      &reader,
+      [](GifFileType* file, GifByteType* out, int size) {
+        auto* r = static_cast<Reader*>(file->UserData);
+        const int n = static_cast<int>(std::min<size_t>(size, r->bytes->size() - r->offset));
+        std::memcpy(out, r->bytes->data() + r->offset, n);
+        r->offset += n;
+        return n;
+      },
+      &error);
+  ASSERT_NE(gif, nullptr);
+  ASSERT_EQ(DGifSlurp(gif), GIF_OK);
+  EXPECT_EQ(gif->SWidth, 40);
+  EXPECT_EQ(gif->SHeight, 30);
+  ASSERT_EQ(gif->ImageCount, 3);
+  for (int f = 0; f < 3; ++f) {
+    const SavedImage& image = gif->SavedImages[f];
+    GraphicsControlBlock control;
+    ASSERT_EQ(DGifSavedExtensionToGCB(gif, f, &control), GIF_OK);
+    EXPECT_EQ(control.DelayTime, f == 2 ? 150 : 8);
+    const GifColorType colour = image.ImageDesc.ColorMap->Colors[image.RasterBits[0]];
+    const int channels[3] = {colour.Red, colour.Green, colour.Blue};
+    for (int c = 0; c < 3; ++c) EXPECT_NEAR(channels[c], c == f ? 200 : 0, 8) << "frame " << f << " channel " << c;
+  }
+  DGifCloseFile(gif, &error);
+  EXPECT_THROW(EncodeGif({}, 8, 8), RenderError);
 }
 
 }  // namespace
