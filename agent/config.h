@@ -23,9 +23,11 @@ struct AgentConfig {
   // State network: "mlp" (the whole observation through two layers) or "blocks" (one shared
   // network per block slot, reading the block, the pusher and messages from the other blocks,
   // with each slot's pushes scored from its own code: the same weights whatever slot a colour
-  // lands in). Needs the push world's observation layout (envs/goal.h).
-  std::string state_net = "mlp";
-  int hidden = 128;                 // width of the state layers
+  // lands in). Needs the push world's observation layout (envs/goal.h). Blocks is the default:
+  // held-out relation success 0.61 against 0.53 at 80k env steps, 0.30 against 0.10 at 20k
+  // (docs/agent.md).
+  std::string state_net = "blocks";
+  int hidden = 64;                  // width of the state layers (blocks 64 ran as well as 128, 1.8x faster)
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)
   // Factor on block and pusher positions (metres within +-0.4) before the first layer: 4 gave

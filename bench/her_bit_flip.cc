@@ -60,6 +60,7 @@ struct Result {
 
 Result Train(const Options& o, bool relabel) {
   AgentConfig config;
+  config.state_net = "mlp";  // bit vectors, not block slots
   config.embedding_dim = 16;
   config.hidden = o.hidden;
   config.film = !o.no_film;

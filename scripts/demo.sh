@@ -1,11 +1,34 @@
 #!/usr/bin/env bash
-# The main job: installs what is missing, builds, renders a scene and asks the oracle about it.
+# The main job: installs what is missing, builds, trains a HIGhER agent on the default task
+# (progress on stderr), evaluates it, gives it a text command filmed as a GIF, and says where
+# everything went. STEPS (env steps of training) and RUN (the run directory) can be set.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+steps=${STEPS:-150000}
+run=${RUN:-runs/quickstart}
+instruction=${INSTRUCTION:-"push the red block left of the blue block"}
+
 bash scripts/install-deps.sh
 bash scripts/build.sh
-seed=${SEED:-1}
-mkdir -p runs
-./build/higher render --seed "$seed" --out runs/scene.png
-./build/higher oracle describe --seed "$seed"
-echo "The picture is in runs/scene.png"
+if [ -f "$run/checkpoint.bin" ]; then
+  echo "demo: $run already holds a run; continuing it to $steps steps"
+  ./build/higher train --relabel higher --steps "$steps" --out "$run" --resume
+else
+  ./build/higher train --relabel higher --steps "$steps" --out "$run"
+fi
+./build/higher eval --run "$run" --episodes 200
+./build/higher render --seed 1 --out "$run/scene.png" --instruction "$instruction"
+# `run` exits 1 when the agent does not achieve the instruction: a verdict, not an error.
+./build/higher run --run "$run" "$instruction" --seed 1 --render "$run/command.gif" || true
+./build/higher plot "$run" --out "$run/curves.png"
+cat <<DONE
+
+Everything is in $run/:
+  metrics.jsonl          one line per evaluation during training
+  checkpoint.bin         the agent (higher run / shell / eval --run $run)
+  generator/             the learned instruction generator (higher describe --run $run)
+  eval.json, eval.md     success per split, goal kind and relation, with 95% intervals
+  command.gif            the agent acting on "$instruction"
+  curves.png             held-out relation success against env steps
+Try: ./build/higher shell --run $run
+DONE

@@ -31,7 +31,7 @@ higher_test(agent_test LIBRARIES agent_train
 target_compile_definitions(agent_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 # The executable, driven as a user would.
-higher_test(cli_test SOURCES cli/cli_test.cc)
+higher_test(cli_test LIBRARIES nlohmann_json::nlohmann_json SOURCES cli/cli_test.cc)
 target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>"
                                             HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(cli_test higher)

@@ -31,6 +31,13 @@ Batch FixedBatch(int rows, float reward) {
   return batch;
 }
 
+// These tests feed generic 5-float observations, which only the MLP state network reads.
+AgentConfig MlpConfig() {
+  AgentConfig config;
+  config.state_net = "mlp";
+  return config;
+}
+
 std::vector<float> Q(const Learner& learner, const Batch& batch) {
   std::vector<float> q(batch.size * kActions);
   learner.QValues(batch.observations.data(), batch.tokens.data(), batch.lengths.data(), batch.size, kTokens, q.data());
@@ -39,7 +46,7 @@ std::vector<float> Q(const Learner& learner, const Batch& batch) {
 
 TEST(Learner, CheckpointRoundTripGivesIdenticalQValues) {
   UseOneComputeThread();
-  AgentConfig config;
+  AgentConfig config = MlpConfig();
   config.gamma = 0.5;
   Learner learner(config, kObs, kActions, kVocab, kTokens, 1);
   const Batch batch = FixedBatch(16, 1.0f);
@@ -62,7 +69,7 @@ TEST(Learner, CheckpointRoundTripGivesIdenticalQValues) {
 }
 
 TEST(Learner, UpdatesFitTheTargetsAndClipKeepsQBounded) {
-  AgentConfig config;
+  AgentConfig config = MlpConfig();
   config.gamma = 0.9;
   config.learning_rate = 1e-2;
   Learner learner(config, kObs, kActions, kVocab, kTokens, 2);
@@ -83,7 +90,7 @@ TEST(Learner, UpdatesFitTheTargetsAndClipKeepsQBounded) {
 }
 
 TEST(Learner, NonFiniteBatchesAreSkipped) {
-  AgentConfig config;
+  AgentConfig config = MlpConfig();
   Learner learner(config, kObs, kActions, kVocab, kTokens, 3);
   Batch batch = FixedBatch(8, 1.0f);
   const std::vector<float> before = Q(learner, batch);
@@ -96,7 +103,7 @@ TEST(Learner, NonFiniteBatchesAreSkipped) {
 }
 
 TEST(Learner, GreedyActionsAreTheArgmax) {
-  AgentConfig config;
+  AgentConfig config = MlpConfig();
   Learner learner(config, kObs, kActions, kVocab, kTokens, 4);
   const Batch batch = FixedBatch(10, 0.0f);
   const std::vector<float> q = Q(learner, batch);

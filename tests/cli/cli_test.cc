@@ -8,6 +8,8 @@
 #include <filesystem>
 #include <fstream>
 
+#include <nlohmann/json.hpp>
+
 namespace {
 
 struct Output {
@@ -195,6 +197,117 @@ TEST(Cli, BadDatasetLinesAndOverridesAreNamed) {
   const Output variant = RunHigher("bench compare --variants oracel --out /tmp/never");
   EXPECT_EQ(variant.exit_code, 1);
   EXPECT_NE(variant.text.find("unknown variant \"oracel\""), std::string::npos) << variant.text;
+}
+
+}  // namespace
+
+namespace {
+
+// The model that ships in models/default (trained by `higher train --relabel higher`, see its
+// COMMAND file); these tests drive it as a user would.
+const std::string kModel = std::string(HIGHER_SOURCE_DIR) + "/models/default";
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+TEST(CliAgent, RunOnTheShippedModelAchievesAnInstruction) {
+  const std::string gif = testing::TempDir() + "/cli_run.gif";
+  const Output out = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --seed 3 --json --render " + gif);
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json result = nlohmann::json::parse(out.text);
+  EXPECT_TRUE(result["success"]);
+  EXPECT_TRUE(result["steps"].back()["done"]);
+  EXPECT_LE(result["steps"].size(), result["max_steps"].get<size_t>());
+  EXPECT_EQ(ReadText(gif).substr(0, 6), "GIF89a");
+}
+
+TEST(CliAgent, RunRefusesAMisspelledWordWithTheSuggestion) {
+  const Output out = RunHigher("run --run " + kModel + " \"push the red blok left of the blue block\"");
+  EXPECT_EQ(out.exit_code, 2);
+  EXPECT_NE(out.text.find("did you mean \"block\""), std::string::npos) << out.text;
+  EXPECT_EQ(Lines(out.text), 1) << out.text;
+}
+
+TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
+  const std::string png = testing::TempDir() + "/cli_shell.png";
+  const std::string script = testing::TempDir() + "/cli_shell.txt";
+  {
+    std::ofstream out(script);
+    out << "help\n\ndescribe\nmove the red block into the centre\npush the red blok\nrender " << png
+        << "\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\nquit\nhelp\n";
+  }
+  const Output out = RunHigher("shell --run " + kModel + " --seed 3 < " + script);
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  for (const char* expected : {"scene 3:", "reset [SEED]", "true now:", "step  1", "did you mean \"block\"",
+                               "wrote " , "scene 7:", "reset: expected a seed"}) {
+    EXPECT_NE(out.text.find(expected), std::string::npos) << expected << "\n" << out.text;
+  }
+  EXPECT_EQ(ReadText(png).substr(1, 3), "PNG");
+  // Nothing after quit runs: help is printed once.
+  EXPECT_EQ(out.text.find("reset [SEED]"), out.text.rfind("reset [SEED]"));
+}
+
+TEST(CliAgent, EvalWritesItsReportsAndNamesABadInstructionLine) {
+  const std::string dir = testing::TempDir() + "/cli_eval";
+  std::filesystem::remove_all(dir);
+  const Output out = RunHigher("eval --run " + kModel + " --episodes 30 --split heldout-goals --out " + dir);
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json report = nlohmann::json::parse(ReadText(dir + "/eval.json"));
+  EXPECT_EQ(report["format"], "higher.eval/1");
+  const nlohmann::json& split = report["splits"]["heldout-goals"];
+  for (const char* field : {"success", "success_ci95", "by_kind", "by_kind_ci95", "by_relation", "mean_steps_to_success"}) {
+    EXPECT_TRUE(split.contains(field)) << field;
+  }
+  EXPECT_EQ(split["episodes"], 30);
+  EXPECT_NE(ReadText(dir + "/eval.md").find("## heldout-goals"), std::string::npos);
+
+  const std::string lines = testing::TempDir() + "/cli_eval_instructions.txt";
+  std::ofstream(lines) << "# mine\nmove the red block into the centre\npush the green cube behnd the blue cube\n";
+  const Output bad = RunHigher("eval --run " + kModel + " --instructions " + lines + " --out " + dir);
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.text.find("cli_eval_instructions.txt:3:"), std::string::npos) << bad.text;
+  EXPECT_NE(bad.text.find("behind"), std::string::npos) << bad.text;
+}
+
+// The recorded figure in models/default/eval.json is what a user gets: 200 held-out episodes
+// reproduce it within 0.05 (the scenes are fixed; the tolerance covers libtorch's arithmetic
+// differing across CPUs).
+TEST(CliAgent, ShippedModelReachesItsRecordedHeldOutSuccess) {
+  const nlohmann::json recorded = nlohmann::json::parse(ReadText(kModel + "/eval.json"));
+  ASSERT_EQ(recorded["episodes_per_split"], 200);
+  const std::string dir = testing::TempDir() + "/cli_eval_shipped";
+  const Output out = RunHigher("eval --run " + kModel + " --episodes 200 --split heldout-goals --json --out " + dir);
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json measured = nlohmann::json::parse(out.text);
+  EXPECT_NEAR(measured["splits"]["heldout-goals"]["success"].get<double>(),
+              recorded["splits"]["heldout-goals"]["success"].get<double>(), 0.05);
+}
+
+TEST(CliAgent, CompareAndPlotReadRuns) {
+  const Output table = RunHigher("compare " + kModel + " --json");
+  ASSERT_EQ(table.exit_code, 0) << table.text;
+  const nlohmann::json rows = nlohmann::json::parse(table.text);
+  ASSERT_EQ(rows.size(), 1u);
+  EXPECT_EQ(rows[0]["relabel"], "higher");
+  const std::string png = testing::TempDir() + "/cli_curves.png";
+  const Output plot = RunHigher("plot " + kModel + " " + kModel + " --out " + png);
+  ASSERT_EQ(plot.exit_code, 0) << plot.text;
+  const std::string bytes = ReadText(png);
+  ASSERT_GT(bytes.size(), 24u);
+  EXPECT_EQ(bytes.substr(1, 3), "PNG");
+  // IHDR: width and height, big-endian, after the signature and the chunk header.
+  auto be32 = [&](size_t at) {
+    return (static_cast<unsigned char>(bytes[at]) << 24) | (static_cast<unsigned char>(bytes[at + 1]) << 16) |
+           (static_cast<unsigned char>(bytes[at + 2]) << 8) | static_cast<unsigned char>(bytes[at + 3]);
+  };
+  EXPECT_EQ(be32(16), 960);
+  EXPECT_EQ(be32(20), 600);
+  EXPECT_FALSE(std::filesystem::exists(png + ".tmp.png"));
+  const Output missing = RunHigher("plot " + testing::TempDir() + " --out " + png);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.text.find("no metrics.jsonl"), std::string::npos) << missing.text;
 }
 
 }  // namespace
