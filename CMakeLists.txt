@@ -11,6 +11,21 @@ endif()
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 add_compile_options(-Wall -Wextra)
 
+# HIGHER_SANITIZE: an AddressSanitizer + UndefinedBehaviorSanitizer build of the modules without
+# torch (envs, tokenizer, data) and their tests, for scripts/sanitize.sh. libtorch is not built
+# with the sanitizers, so the torch modules stay out of this build.
+option(HIGHER_SANITIZE "ASan + UBSan build of envs, tokenizer, data and their tests only" OFF)
+# HIGHER_FUZZ (clang): the same modules instrumented for libFuzzer, and the harnesses of tests/fuzz.
+option(HIGHER_FUZZ "libFuzzer harnesses over envs and data (clang; implies HIGHER_SANITIZE)" OFF)
+if(HIGHER_FUZZ)
+  set(HIGHER_SANITIZE ON)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
+if(HIGHER_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
 # Every dependency is a Debian package (scripts/install-deps.sh); nothing is vendored.
 find_package(mujoco REQUIRED)
 find_package(Eigen3 REQUIRED NO_MODULE)
@@ -22,16 +37,25 @@ find_package(Threads REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
-find_package(Torch REQUIRED)  # imported at the top so every directory sees its targets
+if(NOT HIGHER_SANITIZE)
+  find_package(Torch REQUIRED)  # imported at the top so every directory sees its targets
+endif()
 
 # Modules, each using only those before it.
 add_subdirectory(envs)
 add_subdirectory(tokenizer)
 add_subdirectory(data)
-add_subdirectory(agent)
-add_subdirectory(instruction_gen)
-add_subdirectory(cli)
-add_subdirectory(bench)
+if(NOT HIGHER_SANITIZE)
+  add_subdirectory(agent)
+  add_subdirectory(instruction_gen)
+  add_subdirectory(cli)
+  add_subdirectory(bench)
+endif()
+
+if(HIGHER_FUZZ)
+  add_subdirectory(tests/fuzz)
+  return()
+endif()
 
 option(HIGHER_BUILD_TESTS "Build the GoogleTest suite" ON)
 if(HIGHER_BUILD_TESTS)

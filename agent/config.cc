@@ -17,6 +17,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   f.Read("state_net", &c.state_net);
   Require(c.state_net == "mlp" || c.state_net == "blocks", f.Name("state_net"),
           "expected \"mlp\" or \"blocks\", got \"" + c.state_net + "\"");
+  f.Read("slot_attention", &c.slot_attention);
   f.Read("hidden", &c.hidden);
   f.Read("dueling", &c.dueling);
   f.Read("film", &c.film);
@@ -101,6 +102,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"gru_hidden", c.gru_hidden},
       {"encoder", c.encoder},
       {"state_net", c.state_net},
+      {"slot_attention", c.slot_attention},
       {"hidden", c.hidden},
       {"dueling", c.dueling},
       {"film", c.film}, {"position_scale", c.position_scale},

@@ -27,6 +27,10 @@ struct AgentConfig {
   // held-out relation success 0.61 against 0.53 at 80k env steps, 0.30 against 0.10 at 20k
   // (docs/agent.md).
   std::string state_net = "blocks";
+  // Blocks network: each slot's colour also queries the instruction's tokens (dot-product
+  // attention over token embeddings with learned positions), so a slot reads whether and where
+  // its colour is named rather than decoding that from one instruction code.
+  bool slot_attention = false;
   int hidden = 64;                  // width of the state layers (blocks 64 ran as well as 128, 1.8x faster)
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)

@@ -102,13 +102,13 @@ UpdateStats Learner::Update(const Batch& batch) {
   // Target: r + discount * Q_target(s', argmax_a Q_online(s', a)) (double DQN), clipped to the
   // returns the rewards allow, [min(0, r)/(1-gamma), max(0, r)/(1-gamma)], so Q stays bounded.
   torch::Tensor target;
-  const torch::Tensor codes = m.online->EncodeInstruction(tokens, lengths);
+  const InstructionCode codes = m.online->EncodeInstruction(tokens, lengths);
   {
     torch::NoGradGuard no_grad;
     const torch::Tensor next_target = m.target->forward(next_obs, tokens, lengths);
     torch::Tensor next_action;
     if (c.double_dqn) {
-      next_action = m.online->Head(next_obs, codes.detach()).argmax(1, true);
+      next_action = m.online->Head(next_obs, codes.Detached()).argmax(1, true);
     } else {
       next_action = next_target.argmax(1, true);
     }

@@ -12,6 +12,8 @@ namespace {
 // Per-block inputs of the blocks network: position and colour (kFloatsPerBlock), and the
 // pusher relative to the block.
 constexpr int kOwnFeatures = kFloatsPerBlock + 2;
+// Width of a slot's query and of the instruction tokens' keys and values (slot_attention).
+constexpr int kAttentionWidth = 32;
 
 }  // namespace
 
@@ -20,6 +22,7 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
       film_(config.film),
       flat_(config.encoder == "flat"),
       blocks_(config.state_net == "blocks"),
+      slot_attention_(blocks_ && config.slot_attention),
       token_length_(shape.token_length),
       num_blocks_((shape.observation_size - 2) / kFloatsPerBlock) {
   // Instruction encoder
@@ -50,9 +53,18 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
                                   std::to_string(shape.num_actions) + " actions");
     }
     head_outputs = shape.num_actions / num_blocks_;
-    layer1_inputs = kOwnFeatures + h + config.gru_hidden;
-    pair_receiver_ = register_module("pair_receiver", torch::nn::Linear(kOwnFeatures, h));
-    pair_sender_ = register_module("pair_sender", torch::nn::Linear(torch::nn::LinearOptions(kFloatsPerBlock, h).bias(false)));
+    const int context = slot_attention_ ? kAttentionWidth : 0;  // each slot's read of the instruction
+    layer1_inputs = kOwnFeatures + context + h + config.gru_hidden;
+    pair_receiver_ = register_module("pair_receiver", torch::nn::Linear(kOwnFeatures + context, h));
+    pair_sender_ = register_module(
+        "pair_sender", torch::nn::Linear(torch::nn::LinearOptions(kFloatsPerBlock + context, h).bias(false)));
+    if (slot_attention_) {
+      token_positions_ = register_parameter(
+          "token_positions", 0.1 * torch::randn({shape.token_length, config.embedding_dim}));
+      query_ = register_module("query", torch::nn::Linear(kNumColors, kAttentionWidth));
+      key_ = register_module("key", torch::nn::Linear(config.embedding_dim, kAttentionWidth));
+      value_token_ = register_module("value_token", torch::nn::Linear(config.embedding_dim, kAttentionWidth));
+    }
     film_pair_ = register_module("film_pair", torch::nn::Linear(config.gru_hidden, 2 * h));
   }
   layer1_ = register_module("layer1", torch::nn::Linear(layer1_inputs, h));
@@ -63,16 +75,36 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
   advantage_ = register_module("advantage", torch::nn::Linear(h, head_outputs));
 }
 
-torch::Tensor QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths) {
+InstructionCode InstructionCode::Detached() const {
+  InstructionCode out{code.detach(), keys, values, padding};
+  if (keys.defined()) {
+    out.keys = keys.detach();
+    out.values = values.detach();
+  }
+  return out;
+}
+
+InstructionCode QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths) {
+  InstructionCode out;
+  const torch::Tensor embedded = embedding_->forward(tokens);  // [B, L, E]
   if (flat_) {
     // Every position's embedding, padded to the full length, through one layer.
-    const torch::Tensor padded = torch::constant_pad_nd(tokens, {0, token_length_ - tokens.size(1)}, 0);
-    return torch::relu(flat_layer_->forward(embedding_->forward(padded).flatten(1)));
+    const torch::Tensor padded = torch::constant_pad_nd(embedded, {0, 0, 0, token_length_ - tokens.size(1)}, 0);
+    out.code = torch::relu(flat_layer_->forward(padded.flatten(1)));
+  } else {
+    // The GRU output at each instruction's last real token (padding after it is ignored).
+    const torch::Tensor outputs = std::get<0>(gru_->forward(embedded));
+    const torch::Tensor last = (lengths - 1).clamp_min(0).view({-1, 1, 1}).expand({-1, 1, outputs.size(2)});
+    out.code = outputs.gather(1, last).squeeze(1);
   }
-  // The GRU output at each instruction's last real token (padding after it is ignored).
-  const torch::Tensor outputs = std::get<0>(gru_->forward(embedding_->forward(tokens)));
-  const torch::Tensor last = (lengths - 1).clamp_min(0).view({-1, 1, 1}).expand({-1, 1, outputs.size(2)});
-  return outputs.gather(1, last).squeeze(1);
+  if (slot_attention_) {
+    // Keys and values of each token, with its position: a colour word's place says whose it is.
+    const torch::Tensor placed = embedded + token_positions_.narrow(0, 0, tokens.size(1)).unsqueeze(0);
+    out.keys = key_->forward(placed);
+    out.values = value_token_->forward(placed);
+    out.padding = tokens.eq(0);
+  }
+  return out;
 }
 
 namespace {
@@ -93,8 +125,8 @@ torch::Tensor Duel(bool dueling, const torch::Tensor& value, const torch::Tensor
 
 }  // namespace
 
-torch::Tensor QNetworkImpl::Head(const torch::Tensor& observations, const torch::Tensor& codes) {
-  return blocks_ ? BlocksHead(observations, codes) : MlpHead(observations, codes);
+torch::Tensor QNetworkImpl::Head(const torch::Tensor& observations, const InstructionCode& instruction) {
+  return blocks_ ? BlocksHead(observations, instruction) : MlpHead(observations, instruction.code);
 }
 
 torch::Tensor QNetworkImpl::MlpHead(const torch::Tensor& observations, const torch::Tensor& codes) {
@@ -104,7 +136,8 @@ torch::Tensor QNetworkImpl::MlpHead(const torch::Tensor& observations, const tor
   return Duel(dueling_, value_->forward(x), advantage_->forward(x));
 }
 
-torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const torch::Tensor& codes) {
+torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const InstructionCode& instruction) {
+  const torch::Tensor& codes = instruction.code;
   const int64_t batch = observations.size(0);
   const int64_t n = num_blocks_;
   const torch::Tensor x = observations * observation_scale_;
@@ -114,14 +147,26 @@ torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const 
   const torch::Tensor positions = slots.narrow(2, 0, 2);
   const torch::Tensor colours = slots.narrow(2, 2, kNumColors);
   const torch::Tensor pusher = x.narrow(1, n * kFloatsPerBlock, 2).unsqueeze(1);
-  const torch::Tensor own = torch::cat({slots, pusher - positions}, 2);  // [B, n, kOwnFeatures]
+  torch::Tensor own = torch::cat({slots, pusher - positions}, 2);  // [B, n, kOwnFeatures]
+  torch::Tensor sender_input = slots;
+
+  // Slot attention: each slot's colour queries the instruction's tokens; what it reads (is my
+  // colour named, and where) joins the slot's features, its own and those it sends.
+  if (slot_attention_) {
+    const torch::Tensor queries = query_->forward(colours);                                   // [B, n, d]
+    torch::Tensor scores = torch::matmul(queries, instruction.keys.transpose(1, 2)) / std::sqrt(double{kAttentionWidth});
+    scores = scores.masked_fill(instruction.padding.unsqueeze(1), -1e9);                     // [B, n, L]
+    const torch::Tensor context = torch::matmul(torch::softmax(scores, 2), instruction.values);  // [B, n, d]
+    own = torch::cat({own, context}, 2);
+    sender_input = torch::cat({slots, context}, 2);
+  }
 
   // Messages: receiver i (dim 1) reads each other block j (dim 2) through one layer over
   // (own_i, p_j - p_i, colour_j). That layer is linear in own_i plus linear in (p_j, colour_j),
   // the slot's own first 7 floats, so it is computed per block and summed over pairs, which
   // costs n instead of n^2 rows. The mean over j != i keeps slot order irrelevant.
   const torch::Tensor receiver = pair_receiver_->forward(own).unsqueeze(2);  // [B, i, 1, h]
-  const torch::Tensor sender = pair_sender_->forward(slots).unsqueeze(1);    // [B, 1, j, h]
+  const torch::Tensor sender = pair_sender_->forward(sender_input).unsqueeze(1);  // [B, 1, j, h]
   const torch::Tensor film_codes = codes.unsqueeze(1);
   torch::Tensor messages = Film(film_, receiver + sender, film_pair_->forward(film_codes).unsqueeze(1));
   const torch::Tensor others = (1 - torch::eye(n, observations.options())).view({1, n, n, 1});

@@ -19,14 +19,24 @@ struct QNetworkShape {
   int token_length;  // ids per instruction, padded (the flat encoder reads all of them)
 };
 
+// An encoded instruction: the code FiLM reads, and (blocks network with `slot_attention`) the
+// tokens' keys and values that block slots attend over, with the padding mask.
+struct InstructionCode {
+  torch::Tensor code;    // [B, gru_hidden]
+  torch::Tensor keys;    // [B, L, attention width], or undefined
+  torch::Tensor values;  // [B, L, attention width]
+  torch::Tensor padding; // [B, L], true at padding
+  InstructionCode Detached() const;
+};
+
 class QNetworkImpl : public torch::nn::Module {
  public:
   QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape);
 
-  // tokens [B, L] (padded with 0), lengths [B] -> instruction codes [B, gru_hidden].
-  torch::Tensor EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths);
-  // observations [B, D], codes [B, gru_hidden] -> Q [B, A].
-  torch::Tensor Head(const torch::Tensor& observations, const torch::Tensor& codes);
+  // tokens [B, L] (padded with 0), lengths [B] -> the instruction's code.
+  InstructionCode EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths);
+  // observations [B, D], the instruction's code -> Q [B, A].
+  torch::Tensor Head(const torch::Tensor& observations, const InstructionCode& instruction);
   torch::Tensor forward(const torch::Tensor& observations, const torch::Tensor& tokens,
                         const torch::Tensor& lengths) {
     return Head(observations, EncodeInstruction(tokens, lengths));
@@ -35,12 +45,13 @@ class QNetworkImpl : public torch::nn::Module {
  private:
   // The state network's two variants; both give Q [B, A].
   torch::Tensor MlpHead(const torch::Tensor& observations, const torch::Tensor& codes);
-  torch::Tensor BlocksHead(const torch::Tensor& observations, const torch::Tensor& codes);
+  torch::Tensor BlocksHead(const torch::Tensor& observations, const InstructionCode& instruction);
 
   bool dueling_;
   bool film_;
   bool flat_;
   bool blocks_;
+  bool slot_attention_;
   int token_length_;
   int num_blocks_;  // with blocks_: slots in the observation (envs/goal.h layout)
   torch::Tensor observation_scale_;  // [D], see AgentConfig::position_scale
@@ -49,6 +60,9 @@ class QNetworkImpl : public torch::nn::Module {
   torch::nn::GRU gru_{nullptr};
   // blocks_: messages between slots, a receiver and a sender part (see BlocksHead)
   torch::nn::Linear pair_receiver_{nullptr}, pair_sender_{nullptr}, film_pair_{nullptr};
+  // slot_attention_: each slot's colour queries the instruction's tokens (with positions)
+  torch::Tensor token_positions_;  // [L, embedding_dim]
+  torch::nn::Linear query_{nullptr}, key_{nullptr}, value_token_{nullptr};
   torch::nn::Linear layer1_{nullptr}, layer2_{nullptr};
   torch::nn::Linear film1_{nullptr}, film2_{nullptr};  // each gives (gamma, beta) for a layer
   torch::nn::Linear value_{nullptr}, advantage_{nullptr};

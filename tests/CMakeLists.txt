@@ -24,6 +24,10 @@ higher_test(envs_test LIBRARIES envs GIF::GIF SOURCES
 
 higher_test(tokenizer_test LIBRARIES tokenizer SOURCES tokenizer/tokenizer_test.cc)
 higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_tools_test.cc)
+if(HIGHER_SANITIZE)
+  return()  # the torch modules are not in the sanitizer build
+endif()
+
 # torch and SentencePiece in one process: the test binary itself checks they coexist.
 higher_test(agent_test LIBRARIES agent_train
             SOURCES agent/config_test.cc agent/replay_test.cc agent/relabel_test.cc agent/learner_test.cc

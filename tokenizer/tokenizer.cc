@@ -18,6 +18,14 @@
 namespace higher {
 namespace {
 
+// RTLD_DEEPBIND keeps SentencePiece bound to its own protobuf when libtorch's is in the process.
+// AddressSanitizer refuses DEEPBIND; its build (HIGHER_SANITIZE) has no torch, so none is needed.
+#if defined(__SANITIZE_ADDRESS__)
+constexpr int kBridgeOpenFlags = RTLD_NOW | RTLD_LOCAL;
+#else
+constexpr int kBridgeOpenFlags = RTLD_NOW | RTLD_LOCAL | RTLD_DEEPBIND;
+#endif
+
 // The bridge's functions, resolved once from libhigher_spm.so (see spm_bridge.h for why it is
 // loaded apart).
 struct Bridge {
@@ -59,7 +67,7 @@ const Bridge& LoadBridge() {
     void* library = nullptr;
     std::string tried;
     for (const std::string& path : BridgePaths()) {
-      library = dlopen(path.c_str(), RTLD_NOW | RTLD_LOCAL | RTLD_DEEPBIND);
+      library = dlopen(path.c_str(), kBridgeOpenFlags);
       if (library != nullptr) break;
       tried += "\n  " + path + ": " + dlerror();
     }

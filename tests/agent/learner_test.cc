@@ -120,35 +120,39 @@ TEST(Learner, GreedyActionsAreTheArgmax) {
 // not on the slot the colour landed in.
 TEST(Learner, BlocksNetworkFollowsABlockAcrossSlots) {
   UseOneComputeThread();
-  AgentConfig config;
-  config.state_net = "blocks";
-  constexpr int kBlocks = 3, kDirections = 8;
-  const int obs_size = ObservationSize(kBlocks), num_actions = kBlocks * kDirections;
-  Learner learner(config, obs_size, num_actions, kVocab, kTokens, 5);
-  EXPECT_THROW(Learner(config, kObs, kActions, kVocab, kTokens, 5), std::invalid_argument);
+  for (const bool slot_attention : {false, true}) {
+    SCOPED_TRACE(slot_attention ? "with slot attention" : "without slot attention");
+    AgentConfig config;
+    config.state_net = "blocks";
+    config.slot_attention = slot_attention;
+    constexpr int kBlocks = 3, kDirections = 8;
+    const int obs_size = ObservationSize(kBlocks), num_actions = kBlocks * kDirections;
+    Learner learner(config, obs_size, num_actions, kVocab, kTokens, 5);
+    EXPECT_THROW(Learner(config, kObs, kActions, kVocab, kTokens, 5), std::invalid_argument);
 
-  WorldState state;
-  state.num_blocks = kBlocks;
-  state.colors = {Color::kRed, Color::kBlue, Color::kYellow};
-  state.positions = {Eigen::Vector2d(-0.2, 0.1), Eigen::Vector2d(0.15, -0.05), Eigen::Vector2d(0.0, 0.25)};
-  state.pusher = Eigen::Vector2d(0.3, -0.3);
-  WorldState rotated = state;  // slot i of `rotated` holds the block of slot (i + 1) % 3
-  for (int i = 0; i < kBlocks; ++i) {
-    rotated.colors[i] = state.colors[(i + 1) % kBlocks];
-    rotated.positions[i] = state.positions[(i + 1) % kBlocks];
-  }
-  std::vector<float> observations(2 * obs_size);
-  EncodeObservation(state, observations.data());
-  EncodeObservation(rotated, observations.data() + obs_size);
-  const std::vector<int32_t> tokens = {2, 5, 3, 0, 0, 0, 2, 5, 3, 0, 0, 0};
-  const std::vector<int32_t> lengths = {3, 3};
-  std::vector<float> q(2 * num_actions);
-  learner.QValues(observations.data(), tokens.data(), lengths.data(), 2, kTokens, q.data());
-  for (int slot = 0; slot < kBlocks; ++slot) {
-    const int moved_to = (slot + kBlocks - 1) % kBlocks;
-    for (int d = 0; d < kDirections; ++d) {
-      EXPECT_NEAR(q[slot * kDirections + d], q[num_actions + moved_to * kDirections + d], 1e-5)
-          << "slot " << slot << " direction " << d;
+    WorldState state;
+    state.num_blocks = kBlocks;
+    state.colors = {Color::kRed, Color::kBlue, Color::kYellow};
+    state.positions = {Eigen::Vector2d(-0.2, 0.1), Eigen::Vector2d(0.15, -0.05), Eigen::Vector2d(0.0, 0.25)};
+    state.pusher = Eigen::Vector2d(0.3, -0.3);
+    WorldState rotated = state;  // slot i of `rotated` holds the block of slot (i + 1) % 3
+    for (int i = 0; i < kBlocks; ++i) {
+      rotated.colors[i] = state.colors[(i + 1) % kBlocks];
+      rotated.positions[i] = state.positions[(i + 1) % kBlocks];
+    }
+    std::vector<float> observations(2 * obs_size);
+    EncodeObservation(state, observations.data());
+    EncodeObservation(rotated, observations.data() + obs_size);
+    const std::vector<int32_t> tokens = {2, 5, 3, 0, 0, 0, 2, 5, 3, 0, 0, 0};
+    const std::vector<int32_t> lengths = {3, 3};
+    std::vector<float> q(2 * num_actions);
+    learner.QValues(observations.data(), tokens.data(), lengths.data(), 2, kTokens, q.data());
+    for (int slot = 0; slot < kBlocks; ++slot) {
+      const int moved_to = (slot + kBlocks - 1) % kBlocks;
+      for (int d = 0; d < kDirections; ++d) {
+        EXPECT_NEAR(q[slot * kDirections + d], q[num_actions + moved_to * kDirections + d], 1e-5)
+            << "slot " << slot << " direction " << d;
+      }
     }
   }
 }
