@@ -269,6 +269,33 @@ nlohmann::json Train(const TrainOptions& options) {
     }
   };
 
+  // Checkpoint: everything needed to resume or to act, in one file with a checksum.
+  auto save_checkpoint = [&](double wall) {
+    const nlohmann::json meta = {{"format", "higher.checkpoint/1"},
+                                 {"env_steps", env_steps},
+                                 {"episodes", episodes},
+                                 {"nonfinite_updates", nonfinite},
+                                 {"owed_updates", owed_updates},
+                                 {"wall_s", wall},
+                                 {"seed", options.seed},
+                                 {"relabel", relabel_name},
+                                 {"first_relabel_env_steps", first_relabel_step},
+                                 {"rng", RngState(rng)},
+                                 {"config", {{"env", EnvConfigToJson(options.env)},
+                                             {"agent", AgentConfigToJson(c)},
+                                             {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}}};
+    CheckpointSections checkpoint = {{"meta", meta.dump()},
+                                     {"tokenizer", tokenizer.bytes()},
+                                     {"learner", learner.Serialize()},
+                                     {"replay", replay.Serialize()}};
+    if (source != nullptr) {
+      std::string relabel_state = source->Serialize();
+      if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
+    }
+    WriteFileAtomically(checkpoint_path, PackCheckpoint(checkpoint));
+    if (source != nullptr) source->Export(options.out);
+  };
+
   auto evaluate_and_save = [&]() {
     // Greedy evaluation on the three splits.
     auto evaluate = [&](GoalSplit goals, PhrasingSplit phrasings) {
@@ -331,30 +358,7 @@ nlohmann::json Train(const TrainOptions& options) {
     for (const std::string& l : metric_lines) metrics += l + "\n";
     WriteFileAtomically(metrics_path, metrics);
 
-    // Checkpoint: everything needed to resume or to act, in one file with a checksum.
-    const nlohmann::json meta = {{"format", "higher.checkpoint/1"},
-                                 {"env_steps", env_steps},
-                                 {"episodes", episodes},
-                                 {"nonfinite_updates", nonfinite},
-                                 {"owed_updates", owed_updates},
-                                 {"wall_s", wall},
-                                 {"seed", options.seed},
-                                 {"relabel", line["relabel"]},
-                                 {"first_relabel_env_steps", first_relabel_step},
-                                 {"rng", RngState(rng)},
-                                 {"config", {{"env", EnvConfigToJson(options.env)},
-                                             {"agent", AgentConfigToJson(c)},
-                                             {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}}};
-    CheckpointSections checkpoint = {{"meta", meta.dump()},
-                                                                  {"tokenizer", tokenizer.bytes()},
-                                                                  {"learner", learner.Serialize()},
-                                                                  {"replay", replay.Serialize()}};
-    if (source != nullptr) {
-      std::string relabel_state = source->Serialize();
-      if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
-    }
-    WriteFileAtomically(checkpoint_path, PackCheckpoint(checkpoint));
-    if (source != nullptr) source->Export(options.out);
+    save_checkpoint(wall);
     return line;
   };
 
@@ -399,6 +403,10 @@ nlohmann::json Train(const TrainOptions& options) {
       if (options.on_eval) options.on_eval(last);
     }
     if (options.on_step) options.on_step(env_steps, recent_success());
+    if (options.stop != nullptr && options.stop->load()) {
+      save_checkpoint(wall_before + std::chrono::duration<double>(Clock::now() - start_time).count());
+      return {{"interrupted", true}, {"env_steps", env_steps}};
+    }
   }
   return last;
 }

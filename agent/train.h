@@ -2,6 +2,7 @@
 // metrics.jsonl, atomic checkpoints, resume.
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <memory>
@@ -43,6 +44,10 @@ struct TrainOptions {
   std::function<void(int64_t, double)> on_step;
   // Called after every evaluation with its metrics line; may be empty.
   std::function<void(const nlohmann::json&)> on_eval;
+  // Checked after every collection step; when it becomes true (e.g. on SIGINT) training writes
+  // a checkpoint at once (no evaluation) and returns {"interrupted": true, "env_steps": ...}.
+  // --resume continues from there. May be null.
+  const std::atomic<bool>* stop = nullptr;
 };
 
 // Runs (or resumes) training; returns the last metrics line. Throws std::runtime_error with a

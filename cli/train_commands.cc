@@ -1,5 +1,7 @@
 // higher train | bench learn
+#include <atomic>
 #include <cmath>
+#include <csignal>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -15,6 +17,10 @@
 
 namespace higher {
 namespace {
+
+// Set by SIGINT / SIGTERM: training saves a checkpoint and returns at the next step.
+std::atomic<bool> g_stop_requested{false};
+extern "C" void RequestStop(int) { g_stop_requested.store(true); }
 
 RelabelKind ParseRelabel(const std::string& name) {
   if (name == "none") return RelabelKind::kNone;
@@ -95,7 +101,17 @@ int RunTrain(const TrainCommandOptions& command) {
   if (!command.instructions.empty()) options.instructions = ReadInstructionFile(command.instructions);
   options.datasets = command.datasets;
   options.offline = command.offline;
+  options.stop = &g_stop_requested;
+  std::signal(SIGINT, RequestStop);
+  std::signal(SIGTERM, RequestStop);
   const nlohmann::json last = TrainWithProgress(options, "train");
+  std::signal(SIGINT, SIG_DFL);
+  std::signal(SIGTERM, SIG_DFL);
+  if (last.value("interrupted", false)) {
+    std::cerr << "\ntrain: interrupted at " << last["env_steps"] << " env steps; checkpoint saved in " << command.out
+              << "/checkpoint.bin (continue with --resume)\n";
+    return 130;
+  }
   std::cout << "run in " << command.out << " (metrics.jsonl, checkpoint.bin, config.json, tokenizer.model)\n"
             << last.dump() << "\n";
   return 0;

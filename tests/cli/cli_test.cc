@@ -1,6 +1,10 @@
 // The higher executable, driven as a user would drive it.
 #include <gtest/gtest.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -308,6 +312,84 @@ TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output missing = RunHigher("plot " + testing::TempDir() + " --out " + png);
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.text.find("no metrics.jsonl"), std::string::npos) << missing.text;
+}
+
+}  // namespace
+
+namespace {
+
+// A small training run, started as a child process so that the test can signal it.
+pid_t StartTraining(const std::string& dir, int64_t steps, bool resume) {
+  std::vector<std::string> args = {HIGHER_BINARY, "train", "--relabel", "oracle", "--steps", std::to_string(steps),
+                                   "--out", dir, "--set", "env.num_blocks=2",
+                                   "--set", R"(env.task_weights={"relation": 0, "region": 1, "near": 0})",
+                                   "--set", "agent.eval_every=1000", "--set", "agent.eval_episodes=16",
+                                   "--set", "agent.replay_capacity=20000", "--set", "agent.learning_starts=200",
+                                   "--set", "agent.num_envs=4"};
+  if (resume) args.push_back("--resume");
+  std::vector<char*> argv;
+  for (std::string& arg : args) argv.push_back(arg.data());
+  argv.push_back(nullptr);
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+  pid_t pid = -1;
+  EXPECT_EQ(posix_spawn(&pid, HIGHER_BINARY, &actions, nullptr, argv.data(), environ), 0);
+  posix_spawn_file_actions_destroy(&actions);
+  return pid;
+}
+
+int WaitExit(pid_t pid) {
+  int status = 0;
+  waitpid(pid, &status, 0);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+int MetricLines(const std::string& dir) {
+  std::ifstream in(dir + "/metrics.jsonl");
+  int lines = 0;
+  for (std::string line; std::getline(in, line);) lines += !line.empty();
+  return lines;
+}
+
+// Waits (up to a minute) until the run has written `lines` evaluations.
+bool WaitForMetrics(const std::string& dir, int lines) {
+  for (int i = 0; i < 600 && MetricLines(dir) < lines; ++i) usleep(100000);
+  return MetricLines(dir) >= lines;
+}
+
+// SIGINT saves a checkpoint and exits 130; SIGKILL at any moment leaves the last complete
+// checkpoint, from which --resume finishes the run with one metrics line per evaluation.
+TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
+  const std::string dir = testing::TempDir() + "/cli_kill_resume";
+  std::filesystem::remove_all(dir);
+  pid_t pid = StartTraining(dir, 1000000, false);
+  ASSERT_TRUE(WaitForMetrics(dir, 1));
+  kill(pid, SIGINT);
+  EXPECT_EQ(WaitExit(pid), 130);
+  const Output evaluated = RunHigher("eval --run " + dir + " --episodes 4 --split train --out " + dir + "/e");
+  EXPECT_EQ(evaluated.exit_code, 0) << evaluated.text;
+
+  // Killed twice, mid-run (sometimes mid-checkpoint: checkpoints follow each evaluation).
+  for (int round = 0; round < 2; ++round) {
+    const int before = MetricLines(dir);
+    pid = StartTraining(dir, 1000000, true);
+    ASSERT_TRUE(WaitForMetrics(dir, before + 1));
+    usleep(50000 * (round + 1));
+    kill(pid, SIGKILL);
+    EXPECT_EQ(WaitExit(pid), 128 + SIGKILL);
+  }
+  pid = StartTraining(dir, 8000, true);
+  EXPECT_EQ(WaitExit(pid), 0);
+  std::ifstream in(dir + "/metrics.jsonl");
+  int64_t previous = 0;
+  for (std::string line; std::getline(in, line);) {
+    const int64_t steps = nlohmann::json::parse(line)["env_steps"];
+    EXPECT_GT(steps, previous) << line;
+    previous = steps;
+  }
+  EXPECT_EQ(previous, 8000);
 }
 
 }  // namespace
