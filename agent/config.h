@@ -29,8 +29,9 @@ struct AgentConfig {
   std::string state_net = "blocks";
   // Blocks network: each slot's colour also queries the instruction's tokens (dot-product
   // attention over token embeddings with learned positions), so a slot reads whether and where
-  // its colour is named rather than decoding that from one instruction code.
-  bool slot_attention = false;
+  // its colour is named rather than decoding that from one instruction code. At 20k env steps:
+  // held-out relation success 0.66 against 0.30 without (docs/agent.md).
+  bool slot_attention = true;
   int hidden = 64;                  // width of the state layers (blocks 64 ran as well as 128, 1.8x faster)
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)
