@@ -123,8 +123,8 @@ std::vector<ActedStep> ActOut(Session* s, const std::string& instruction, int ma
   }
   if (film != nullptr) {
     const bool done = !steps.empty() && steps.back().done;
-    film->Roll(instruction, done ? "DONE in " + std::to_string(steps.size()) + " steps"
-                                 : "NOT DONE after " + std::to_string(steps.size()) + " steps");
+    const std::string pushes = std::to_string(steps.size()) + (steps.size() == 1 ? " push" : " pushes");
+    film->Roll(instruction, done ? "DONE in " + pushes : "NOT DONE after " + pushes);
     film->Capture();
   }
   return steps;
@@ -177,7 +177,7 @@ int RunAgentCommand(const AgentRunOptions& options) {
     std::cout << out.dump(2) << "\n";
   } else {
     std::cout << (success ? "success" : "failure") << ": " << Statement(goal)
-              << (success ? " after " : " not reached in ") << steps.size() << " pushes\n";
+              << (success ? " after " : " not reached in ") << steps.size() << (steps.size() == 1 ? " push\n" : " pushes\n");
     if (film != nullptr) std::cout << "wrote " << options.render << " (" << film->size() << " frames)\n";
   }
   return success ? 0 : 1;
@@ -340,7 +340,7 @@ void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path
     StepResult result;
     s->world->Step(episode.actions[t], s->observation.data(), &result);
   }
-  film.Roll(episode.text, episode.success ? "DONE" : "NOT DONE after " + std::to_string(episode.actions.size()) + " steps");
+  film.Roll(episode.text, episode.success ? "DONE" : "NOT DONE after " + std::to_string(episode.actions.size()) + " pushes");
   film.Capture();
   film.Write(path);
 }

@@ -84,6 +84,25 @@ TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
   }
 }
 
+// The same config and seed give the same run: every metrics field but the wall time agrees.
+TEST(Train, TheSameSeedGivesTheSameMetrics) {
+  std::vector<std::vector<nlohmann::json>> runs;
+  for (const char* name : {"same_a", "same_b"}) {
+    TrainOptions options = QuickOptions(TempRun(name));
+    options.steps = 3000;
+    options.agent.eval_every = 1500;
+    Train(options);
+    runs.push_back(Metrics(options.out));
+  }
+  ASSERT_EQ(runs[0].size(), 2u);
+  ASSERT_EQ(runs[1].size(), 2u);
+  for (size_t i = 0; i < runs[0].size(); ++i) {
+    runs[0][i].erase("wall_s");
+    runs[1][i].erase("wall_s");
+    EXPECT_EQ(runs[0][i].dump(), runs[1][i].dump()) << "evaluation " << i;
+  }
+}
+
 TEST(ReadInstructionFile, BadLinesAreNamedByNumber) {
   const std::string path = testing::TempDir() + "/instructions.txt";
   std::ofstream(path) << "# training goals\npush the red block left of the blue block\n\npush the red blok near the blue block\n";
