@@ -18,6 +18,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   Require(c.state_net == "mlp" || c.state_net == "blocks", f.Name("state_net"),
           "expected \"mlp\" or \"blocks\", got \"" + c.state_net + "\"");
   f.Read("slot_attention", &c.slot_attention);
+  f.Read("colour_free_code", &c.colour_free_code);
   f.Read("hidden", &c.hidden);
   f.Read("dueling", &c.dueling);
   f.Read("film", &c.film);
@@ -103,6 +104,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"encoder", c.encoder},
       {"state_net", c.state_net},
       {"slot_attention", c.slot_attention},
+      {"colour_free_code", c.colour_free_code},
       {"hidden", c.hidden},
       {"dueling", c.dueling},
       {"film", c.film}, {"position_scale", c.position_scale},

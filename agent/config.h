@@ -32,6 +32,11 @@ struct AgentConfig {
   // its colour is named rather than decoding that from one instruction code. At 20k env steps:
   // held-out relation success 0.66 against 0.30 without (docs/agent.md).
   bool slot_attention = true;
+  // With slot attention: the instruction code (FiLM's input) reads colour words as <unk>, so it
+  // carries what to do (relation, region, near) and the slots' attention alone says which
+  // blocks. Held-out goals are unseen colour-relation combinations; this makes them look like
+  // training ones to the code.
+  bool colour_free_code = false;
   int hidden = 64;                  // width of the state layers (blocks 64 ran as well as 128, 1.8x faster)
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)

@@ -36,12 +36,12 @@ struct Learner::Impl {
 };
 
 Learner::Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
-                 int token_length, uint64_t seed)
+                 int token_length, uint64_t seed, std::vector<int32_t> colour_tokens)
     : impl_(std::make_unique<Impl>()) {
   torch::manual_seed(seed);
   Impl& m = *impl_;
   m.config = config;
-  m.shape = {observation_size, num_actions, vocab_size, token_length};
+  m.shape = {observation_size, num_actions, vocab_size, token_length, std::move(colour_tokens)};
   m.online = QNetwork(config, m.shape);
   m.target = QNetwork(config, m.shape);
   // The target starts as a copy and never trains.

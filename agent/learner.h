@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "agent/batch.h"
 #include "agent/config.h"
@@ -20,8 +21,10 @@ struct UpdateStats {
 
 class Learner {
  public:
+  // colour_tokens: the colour words' token ids in Color order (ColourTokenIds), needed by
+  // agent.colour_free_code; may be empty otherwise.
   Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
-          int token_length, uint64_t seed);
+          int token_length, uint64_t seed, std::vector<int32_t> colour_tokens = {});
   ~Learner();
   Learner(const Learner&) = delete;
   Learner& operator=(const Learner&) = delete;

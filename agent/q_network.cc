@@ -4,6 +4,7 @@
 #include <string>
 
 #include "envs/goal.h"
+#include "tokenizer/tokenizer.h"
 
 namespace higher {
 
@@ -58,6 +59,16 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
     pair_receiver_ = register_module("pair_receiver", torch::nn::Linear(kOwnFeatures + context, h));
     pair_sender_ = register_module(
         "pair_sender", torch::nn::Linear(torch::nn::LinearOptions(kFloatsPerBlock + context, h).bias(false)));
+    if (config.colour_free_code) {
+      if (!slot_attention_ || shape.colour_tokens.size() != kNumColors) {
+        throw std::invalid_argument(
+            "agent.colour_free_code needs slot_attention and a tokenizer with one piece per colour word");
+      }
+      std::vector<int64_t> map(shape.vocab_size);
+      for (int id = 0; id < shape.vocab_size; ++id) map[id] = id;
+      for (int32_t id : shape.colour_tokens) map.at(id) = kUnkId;
+      code_token_map_ = register_buffer("code_token_map", torch::tensor(map));
+    }
     if (slot_attention_) {
       token_positions_ = register_parameter(
           "token_positions", 0.1 * torch::randn({shape.token_length, config.embedding_dim}));
@@ -87,13 +98,19 @@ InstructionCode InstructionCode::Detached() const {
 InstructionCode QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths) {
   InstructionCode out;
   const torch::Tensor embedded = embedding_->forward(tokens);  // [B, L, E]
+  // What the code reads: the tokens, or with colour_free_code the tokens with every colour word
+  // as <unk>, so that which blocks are meant reaches the slots through attention alone.
+  torch::Tensor coded = embedded;
+  if (code_token_map_.defined()) {
+    coded = embedding_->forward(code_token_map_.index_select(0, tokens.flatten()).view_as(tokens));
+  }
   if (flat_) {
     // Every position's embedding, padded to the full length, through one layer.
-    const torch::Tensor padded = torch::constant_pad_nd(embedded, {0, 0, 0, token_length_ - tokens.size(1)}, 0);
+    const torch::Tensor padded = torch::constant_pad_nd(coded, {0, 0, 0, token_length_ - tokens.size(1)}, 0);
     out.code = torch::relu(flat_layer_->forward(padded.flatten(1)));
   } else {
     // The GRU output at each instruction's last real token (padding after it is ignored).
-    const torch::Tensor outputs = std::get<0>(gru_->forward(embedded));
+    const torch::Tensor outputs = std::get<0>(gru_->forward(coded));
     const torch::Tensor last = (lengths - 1).clamp_min(0).view({-1, 1, 1}).expand({-1, 1, outputs.size(2)});
     out.code = outputs.gather(1, last).squeeze(1);
   }

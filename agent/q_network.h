@@ -17,6 +17,7 @@ struct QNetworkShape {
   int num_actions;
   int vocab_size;
   int token_length;  // ids per instruction, padded (the flat encoder reads all of them)
+  std::vector<int32_t> colour_tokens;  // the colour words' ids, in Color order (colour_free_code)
 };
 
 // An encoded instruction: the code FiLM reads, and (blocks network with `slot_attention`) the
@@ -63,6 +64,8 @@ class QNetworkImpl : public torch::nn::Module {
   // slot_attention_: each slot's colour queries the instruction's tokens (with positions)
   torch::Tensor token_positions_;  // [L, embedding_dim]
   torch::nn::Linear query_{nullptr}, key_{nullptr}, value_token_{nullptr};
+  // colour_free_code: token id -> id with every colour word mapped to <unk>, for the code
+  torch::Tensor code_token_map_;
   torch::nn::Linear layer1_{nullptr}, layer2_{nullptr};
   torch::nn::Linear film1_{nullptr}, film2_{nullptr};  // each gives (gamma, beta) for a layer
   torch::nn::Linear value_{nullptr}, advantage_{nullptr};

@@ -105,7 +105,8 @@ nlohmann::json Train(const TrainOptions& options) {
   const int token_length = tokenizer.max_length();
   VecEnv envs(model, c.num_envs, GoalSplit::kTrain, c.env_threads);
   const int obs_size = envs.observation_size();
-  Learner learner(c, obs_size, envs.num_actions(), tokenizer.vocab_size(), token_length, options.seed);
+  Learner learner(c, obs_size, envs.num_actions(), tokenizer.vocab_size(), token_length, options.seed,
+                  ColourTokenIds(tokenizer));
   ReplayBuffer replay(c.replay_capacity, obs_size, token_length);
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
   OracleRelabel oracle_relabel(options.env, table, c.balance_relabel_kinds);

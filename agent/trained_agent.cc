@@ -53,7 +53,7 @@ TrainedAgent LoadTrainedAgent(const std::string& path) {
   const int observation_size = ObservationSize(agent.env.num_blocks);
   const int num_actions = agent.env.num_blocks * kNumDirections;
   agent.learner = std::make_unique<Learner>(agent.agent, observation_size, num_actions, agent.tokenizer->vocab_size(),
-                                            agent.tokenizer->max_length(), 0);
+                                            agent.tokenizer->max_length(), 0, ColourTokenIds(*agent.tokenizer));
   try {
     agent.learner->Deserialize(RequireSection(sections, "learner", agent.path));
   } catch (const std::runtime_error& e) {

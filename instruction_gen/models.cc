@@ -320,15 +320,6 @@ InstructionGenerator::~InstructionGenerator() = default;
 
 void InstructionGenerator::SetColourTokens(const std::vector<int32_t>& ids) { impl_->colour_tokens = ids; }
 
-std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer) {
-  std::vector<int32_t> ids;
-  for (int c = 0; c < kNumColors; ++c) {
-    const std::vector<int> pieces = tokenizer.Ids(ColorName(static_cast<Color>(c)));
-    if (pieces.size() != 1 || pieces[0] == kUnkId) return {};
-    ids.push_back(pieces[0]);
-  }
-  return ids;
-}
 int64_t InstructionGenerator::steps() const { return impl_->steps; }
 
 float InstructionGenerator::TrainStep(const PairSet& pairs, const std::vector<int>& rows) {

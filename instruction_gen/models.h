@@ -79,10 +79,6 @@ class InstructionGenerator {
   std::unique_ptr<Impl> impl_;
 };
 
-// The token id of each colour word (one piece each in the grammar's tokenizer), in Color order;
-// empty when some colour word is not a single piece.
-std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer);
-
 class AchievementChecker {
  public:
   AchievementChecker(const GeneratorConfig& config, int observation_size, int vocab_size, int token_length,

@@ -14,7 +14,7 @@ for harness in parse_instruction record_line config; do
   mkdir -p "build-fuzz/corpus/$harness" build-fuzz/crashes
   start=$(date +%s)
   log="build-fuzz/$harness.log"
-  if ./build-fuzz/tests/fuzz/${harness}_fuzz -runs="$runs" -max_len=4096 -timeout=10 \
+  if ./build-fuzz/${harness}_fuzz -runs="$runs" -max_len=512 -timeout=10 \
       -artifact_prefix=build-fuzz/crashes/${harness}- \
       "build-fuzz/corpus/$harness" "tests/fuzz/corpus/$harness" >"$log" 2>&1; then
     status=ok

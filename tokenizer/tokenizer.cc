@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "envs/file_util.h"
+#include "envs/goal.h"
 #include "envs/json_fields.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
@@ -291,6 +292,16 @@ std::vector<std::string> GrammarCorpus() {
     }
   }
   return corpus;
+}
+
+std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer) {
+  std::vector<int32_t> ids;
+  for (int c = 0; c < kNumColors; ++c) {
+    const std::vector<int> pieces = tokenizer.Ids(ColorName(static_cast<Color>(c)));
+    if (pieces.size() != 1 || pieces[0] == kUnkId) return {};
+    ids.push_back(pieces[0]);
+  }
+  return ids;
 }
 
 }  // namespace higher

@@ -74,4 +74,8 @@ class Tokenizer {
 // Every training-split phrasing of every goal: the corpus of `tokenizer train --from-grammar`.
 std::vector<std::string> GrammarCorpus();
 
+// The token id of each colour word (one piece each in the grammar's tokenizer), in Color order;
+// empty when some colour word is not a single piece.
+std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer);
+
 }  // namespace higher
