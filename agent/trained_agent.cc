@@ -63,10 +63,17 @@ TrainedAgent LoadTrainedAgent(const std::string& path) {
 }
 
 void ExportAgent(const std::string& run, const std::string& out) {
-  const std::string path = CheckpointPath(run);
-  const auto sections = ReadCheckpoint(path);
-  CheckpointSections kept;
-  for (const char* name : {"meta", "tokenizer", "learner"}) kept.emplace_back(name, RequireSection(sections, name, path));
+  // The meta's config is written out in full, every key with its value, so that a later change
+  // of a default cannot change what the exported network is.
+  const TrainedAgent agent = LoadTrainedAgent(run);
+  nlohmann::json meta = agent.meta;
+  meta["config"]["env"] = EnvConfigToJson(agent.env);
+  meta["config"]["agent"] = AgentConfigToJson(agent.agent);
+  meta["config"]["tokenizer"] = TokenizerConfigToJson(agent.tokenizer_config);
+  const auto sections = ReadCheckpoint(agent.path);
+  const CheckpointSections kept = {{"meta", meta.dump()},
+                                   {"tokenizer", RequireSection(sections, "tokenizer", agent.path)},
+                                   {"learner", RequireSection(sections, "learner", agent.path)}};
   WriteFileAtomically(out, PackCheckpoint(kept));
 }
 

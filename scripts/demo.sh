@@ -4,7 +4,7 @@
 # everything went. STEPS (env steps of training) and RUN (the run directory) can be set.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-steps=${STEPS:-150000}
+steps=${STEPS:-80000}
 run=${RUN:-runs/quickstart}
 instruction=${INSTRUCTION:-"push the red block left of the blue block"}
 
