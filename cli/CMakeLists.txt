@@ -11,4 +11,5 @@ add_executable(higher
   agent_commands.cc
   report_commands.cc
 )
-target_link_libraries(higher PRIVATE envs tokenizer data agent_train instruction_gen CLI11::CLI11)
+pkg_check_modules(LIBEDIT REQUIRED IMPORTED_TARGET libedit)  # line editing in higher shell
+target_link_libraries(higher PRIVATE envs tokenizer data agent_train instruction_gen CLI11::CLI11 PkgConfig::LIBEDIT)

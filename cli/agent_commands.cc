@@ -1,4 +1,5 @@
 // higher run | shell | eval | export: a trained agent given text commands, and measured.
+#include <editline/readline.h>
 #include <unistd.h>
 
 #include <cmath>
@@ -230,10 +231,19 @@ int RunShell(const ShellOptions& options) {
   reset(seed);
 
   // One command a line until quit or the end of input; a bad line is reported, never fatal.
+  // A terminal gets line editing and history (libedit); piped input is read line by line.
+  auto next_line = [&](std::string* line) {
+    if (!interactive) return static_cast<bool>(std::getline(std::cin, *line));
+    char* read = readline("> ");
+    if (read == nullptr) return false;
+    *line = read;
+    if (!line->empty()) add_history(read);
+    free(read);
+    return true;
+  };
   std::string line;
   while (true) {
-    if (interactive) std::cout << "> " << std::flush;
-    if (!std::getline(std::cin, line)) break;
+    if (!next_line(&line)) break;
     const auto [command, rest] = FirstWord(line);
     if (command.empty()) continue;
     if (command == "quit" || command == "exit") break;

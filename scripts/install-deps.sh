@@ -19,6 +19,7 @@ packages=(
   libpng-dev            # PNG output
   libgif-dev            # episode GIFs
   gnuplot-nox           # higher plot draws its curves with gnuplot
+  libedit-dev           # line editing and history in higher shell
 )
 
 missing=()
