@@ -24,7 +24,7 @@ struct Fixture {
   std::shared_ptr<const WorldModel> model = std::make_shared<const WorldModel>(EnvConfig{});
   Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
   Learner learner{AgentConfig{}, ObservationSize(3), 3 * kNumDirections, tokenizer.vocab_size(),
-                  tokenizer.max_length(), 3};
+                  tokenizer.max_length(), 3, ColourTokenIds(tokenizer)};
 };
 
 // A user's instructions are each asked in a scene where they are open, under their own text,

@@ -120,15 +120,21 @@ TEST(Learner, GreedyActionsAreTheArgmax) {
 // not on the slot the colour landed in.
 TEST(Learner, BlocksNetworkFollowsABlockAcrossSlots) {
   UseOneComputeThread();
-  for (const bool slot_attention : {false, true}) {
-    SCOPED_TRACE(slot_attention ? "with slot attention" : "without slot attention");
+  // Plain, with slot attention, and with slot attention and the colour-free instruction code.
+  for (const int variant : {0, 1, 2}) {
+    SCOPED_TRACE("variant " + std::to_string(variant));
     AgentConfig config;
     config.state_net = "blocks";
-    config.slot_attention = slot_attention;
+    config.slot_attention = variant >= 1;
+    config.colour_free_code = variant == 2;
     constexpr int kBlocks = 3, kDirections = 8;
     const int obs_size = ObservationSize(kBlocks), num_actions = kBlocks * kDirections;
-    Learner learner(config, obs_size, num_actions, kVocab, kTokens, 5);
-    EXPECT_THROW(Learner(config, kObs, kActions, kVocab, kTokens, 5), std::invalid_argument);
+    const std::vector<int32_t> colour_tokens = {3, 4, 5, 6, 7};  // stand-ins for the colour words' ids
+    Learner learner(config, obs_size, num_actions, kVocab, kTokens, 5, colour_tokens);
+    EXPECT_THROW(Learner(config, kObs, kActions, kVocab, kTokens, 5, colour_tokens), std::invalid_argument);
+    if (config.colour_free_code) {
+      EXPECT_THROW(Learner(config, obs_size, num_actions, kVocab, kTokens, 5), std::invalid_argument);
+    }
 
     WorldState state;
     state.num_blocks = kBlocks;
