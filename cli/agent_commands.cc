@@ -84,10 +84,8 @@ uint64_t DrawOpenScene(Session* s, const Goal& goal, uint64_t seed, std::vector<
       return seed + attempt;
     }
     if (notes != nullptr && notes->size() < 3) {
-      const bool present = state.SlotOf(goal.subject) >= 0 &&
-                           (goal.kind == GoalKind::kRegion || state.SlotOf(goal.reference) >= 0);
       notes->push_back("scene " + std::to_string(seed + attempt) +
-                       (present ? ": the instruction already holds" : ": a block it names is not in it") +
+                       (GoalBlocksPresent(goal, state) ? ": the instruction already holds" : ": a block it names is not in it") +
                        "; drawing another");
     }
   }

@@ -132,10 +132,12 @@ const char* VerdictKindName(int kind) {
   return kind < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(kind)) : "unparsed";
 }
 
+bool GoalBlocksPresent(const Goal& goal, const WorldState& state) {
+  return state.SlotOf(goal.subject) >= 0 && (goal.kind == GoalKind::kRegion || state.SlotOf(goal.reference) >= 0);
+}
+
 bool GoalOpen(const Oracle& oracle, const Goal& goal, const WorldState& state) {
-  const bool present = state.SlotOf(goal.subject) >= 0 &&
-                       (goal.kind == GoalKind::kRegion || state.SlotOf(goal.reference) >= 0);
-  return present && !oracle.Satisfied(goal, state);
+  return GoalBlocksPresent(goal, state) && !oracle.Satisfied(goal, state);
 }
 
 }  // namespace higher

@@ -35,6 +35,8 @@ class Oracle {
   double near_distance_;
 };
 
+// Whether the blocks a goal names are in the scene.
+bool GoalBlocksPresent(const Goal& goal, const WorldState& state);
 // Whether a goal can be asked of the scene: the blocks it names are in it and it does not hold yet.
 bool GoalOpen(const Oracle& oracle, const Goal& goal, const WorldState& state);
 
