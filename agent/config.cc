@@ -40,6 +40,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   f.Read("success_reward", &c.success_reward);
   f.Read("step_reward", &c.step_reward);
   f.Read("n_step", &c.n_step);
+  f.Read("max_nonfinite_in_a_row", &c.max_nonfinite_in_a_row);
   f.Read("epsilon_start", &c.epsilon_start);
   f.Read("epsilon_end", &c.epsilon_end);
   f.Read("epsilon_steps", &c.epsilon_steps);
@@ -87,6 +88,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   };
   in_range(c.position_scale, 1e-3, 1e3, "position_scale");
   in_range(c.learning_rate, 1e-8, 1.0, "learning_rate");
+  in_range(c.max_nonfinite_in_a_row, 1, 1e9, "max_nonfinite_in_a_row");
   in_range(c.gamma, 0.0, 0.999, "gamma");
   in_range(c.grad_clip, 1e-6, 1e6, "grad_clip");
   in_range(c.huber_delta, 1e-6, 1e6, "huber_delta");
@@ -121,6 +123,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"success_reward", c.success_reward},
       {"step_reward", c.step_reward},
       {"n_step", c.n_step},
+      {"max_nonfinite_in_a_row", c.max_nonfinite_in_a_row},
       {"epsilon_start", c.epsilon_start},
       {"epsilon_end", c.epsilon_end},
       {"epsilon_steps", c.epsilon_steps},

@@ -57,6 +57,9 @@ struct AgentConfig {
   double success_reward = 1.0;      // reward on reaching the goal (relabelled transitions) ...
   double step_reward = 0.0;         // ... and on every other step
   int n_step = 1;                   // n-step returns (1: one-step TD)
+  // Training stops with an error after this many updates in a row whose loss or Q was not
+  // finite (each such update is skipped and counted in the metrics).
+  int max_nonfinite_in_a_row = 100;
   // Exploration: epsilon decays linearly per env step
   double epsilon_start = 1.0;
   double epsilon_end = 0.05;

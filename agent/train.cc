@@ -155,7 +155,7 @@ nlohmann::json Train(const TrainOptions& options) {
 
   // Counters and random state, fresh or restored.
   std::mt19937_64 rng(options.seed * 0x9E3779B97F4A7C15ULL + 17);
-  int64_t env_steps = 0, episodes = 0, nonfinite = 0;
+  int64_t env_steps = 0, episodes = 0, nonfinite = 0, nonfinite_in_a_row = 0;
   double owed_updates = 0, wall_before = 0;
   int64_t first_relabel_step = -1;  // env steps at the first batch with a relabelled row
   std::vector<std::string> metric_lines;
@@ -259,8 +259,15 @@ nlohmann::json Train(const TrainOptions& options) {
       const UpdateStats stats = learner.Update(batch);
       if (!stats.finite) {
         ++nonfinite;
+        if (++nonfinite_in_a_row >= c.max_nonfinite_in_a_row) {
+          throw std::runtime_error(std::to_string(nonfinite_in_a_row) + " updates in a row had a non-finite loss or Q (at " +
+                                   std::to_string(env_steps) + " env steps; agent.max_nonfinite_in_a_row is " +
+                                   std::to_string(c.max_nonfinite_in_a_row) +
+                                   "): lower agent.learning_rate or check the rewards; the last checkpoint is intact");
+        }
         continue;
       }
+      nonfinite_in_a_row = 0;
       loss_sum += stats.loss;
       q_sum += stats.mean_q;
       ++update_count;

@@ -103,6 +103,20 @@ TEST(Train, TheSameSeedGivesTheSameMetrics) {
   }
 }
 
+// A learner blown up by an absurd learning rate: its updates are skipped, then training stops
+// with an error that says what to change.
+TEST(Train, NonFiniteUpdatesInARowStopTheRun) {
+  TrainOptions options = QuickOptions(TempRun("nonfinite"));
+  options.agent.learning_rate = 1e30;
+  options.agent.max_nonfinite_in_a_row = 20;
+  try {
+    Train(options);
+    FAIL() << "the run finished";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("20 updates in a row had a non-finite loss or Q"), std::string::npos) << e.what();
+  }
+}
+
 TEST(ReadInstructionFile, BadLinesAreNamedByNumber) {
   const std::string path = testing::TempDir() + "/instructions.txt";
   std::ofstream(path) << "# training goals\npush the red block left of the blue block\n\npush the red blok near the blue block\n";

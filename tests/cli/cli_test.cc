@@ -240,7 +240,7 @@ TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
   {
     std::ofstream out(script);
     out << "help\n\ndescribe\nmove the red block into the centre\npush the red blok\nrender " << png
-        << "\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\nquit\nhelp\n";
+        << "\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\n\x01\xff\xfe binary\x7f\nquit\nhelp\n";
   }
   const Output out = RunHigher("shell --run " + kModel + " --seed 3 < " + script);
   ASSERT_EQ(out.exit_code, 0) << out.text;
