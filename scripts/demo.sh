@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 steps=${STEPS:-80000}
 run=${RUN:-runs/quickstart}
-instruction=${INSTRUCTION:-"push the red block left of the blue block"}
+instruction=${INSTRUCTION:-"move the red block into the centre"}
 
 bash scripts/install-deps.sh
 bash scripts/build.sh
