@@ -208,7 +208,8 @@ int RunPlot(const PlotOptions& options) {
     throw std::runtime_error("gnuplot failed: " + log.substr(0, log.find('\n')));
   }
   std::filesystem::rename(temporary, options.out);
-  std::cout << "wrote " << options.out << " (" << groups.size() << " curves, " << options.metric << ")\n";
+  std::cout << "wrote " << options.out << " (" << groups.size() << (groups.size() == 1 ? " curve, " : " curves, ")
+            << options.metric << ")\n";
   return 0;
 }
 

@@ -20,7 +20,7 @@ fi
 ./build/higher render --seed 1 --out "$run/scene.png" --instruction "$instruction"
 # `run` exits 1 when the agent does not achieve the instruction: a verdict, not an error.
 ./build/higher run --run "$run" "$instruction" --seed 1 --render "$run/command.gif" || true
-./build/higher plot "$run" --out "$run/curves.png"
+./build/higher plot "$run" --out "$run/curves.png" --metric success_heldout
 cat <<DONE
 
 Everything is in $run/:
@@ -29,6 +29,6 @@ Everything is in $run/:
   generator/             the learned instruction generator (higher describe --run $run)
   eval.json, eval.md     success per split, goal kind and relation, with 95% intervals
   command.gif            the agent acting on "$instruction"
-  curves.png             held-out relation success against env steps
+  curves.png             held-out success against env steps
 Try: ./build/higher shell --run $run
 DONE
