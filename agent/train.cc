@@ -68,6 +68,23 @@ bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions
 
 }  // namespace
 
+std::vector<nlohmann::json> ReadMetricsLines(const std::string& run) {
+  const std::string path = run + "/metrics.jsonl";
+  std::ifstream in(path);
+  std::vector<nlohmann::json> lines;
+  int number = 0;
+  for (std::string line; std::getline(in, line);) {
+    ++number;
+    if (line.empty()) continue;
+    try {
+      lines.push_back(nlohmann::json::parse(line));
+    } catch (const nlohmann::json::parse_error& e) {
+      throw std::runtime_error(path + ":" + std::to_string(number) + ": not JSON (" + e.what() + ")");
+    }
+  }
+  return lines;
+}
+
 std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open instruction file");
@@ -153,6 +170,11 @@ nlohmann::json Train(const TrainOptions& options) {
     }
   };
 
+  // The run's config sections, as config.json and every checkpoint carry them.
+  const nlohmann::json run_config = {{"env", EnvConfigToJson(options.env)},
+                                     {"agent", AgentConfigToJson(c)},
+                                     {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
+
   // Counters and random state, fresh or restored.
   std::mt19937_64 rng(options.seed * 0x9E3779B97F4A7C15ULL + 17);
   int64_t env_steps = 0, episodes = 0, nonfinite = 0, nonfinite_in_a_row = 0;
@@ -171,11 +193,8 @@ nlohmann::json Train(const TrainOptions& options) {
     wall_before = meta.at("wall_s");
     first_relabel_step = meta.value("first_relabel_env_steps", int64_t{-1});
     if (source != nullptr && sections.count("relabel") > 0) source->Deserialize(sections.at("relabel"));
-    std::ifstream metrics(metrics_path);
-    for (std::string line; std::getline(metrics, line);) {
-      if (!line.empty() && nlohmann::json::parse(line).at("env_steps").get<int64_t>() <= env_steps) {
-        metric_lines.push_back(line);
-      }
+    for (const nlohmann::json& line : ReadMetricsLines(options.out)) {
+      if (line.at("env_steps").get<int64_t>() <= env_steps) metric_lines.push_back(line.dump());
     }
   } else {
     // Datasets go into the replay buffer before the first step.
@@ -197,9 +216,7 @@ nlohmann::json Train(const TrainOptions& options) {
         store(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success, tokens.data(), count);
       }
     }
-    nlohmann::json config = {{"env", EnvConfigToJson(options.env)},
-                             {"agent", AgentConfigToJson(c)},
-                             {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
+    nlohmann::json config = run_config;
     config.update(options.extra_config);
     WriteFileAtomically(options.out + "/config.json", config.dump(2) + "\n");
     tokenizer.Save(options.out + "/tokenizer.model");
@@ -289,9 +306,7 @@ nlohmann::json Train(const TrainOptions& options) {
                                  {"relabel", relabel_name},
                                  {"first_relabel_env_steps", first_relabel_step},
                                  {"rng", RngState(rng)},
-                                 {"config", {{"env", EnvConfigToJson(options.env)},
-                                             {"agent", AgentConfigToJson(c)},
-                                             {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}}};
+                                 {"config", run_config}};
     CheckpointSections checkpoint = {{"meta", meta.dump()},
                                      {"tokenizer", tokenizer.bytes()},
                                      {"learner", learner.Serialize()},

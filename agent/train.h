@@ -54,6 +54,10 @@ struct TrainOptions {
 // one-line message on bad inputs (datasets, checkpoints).
 nlohmann::json Train(const TrainOptions& options);
 
+// The lines of RUN/metrics.jsonl, one object per evaluation; none when there is no such file.
+// Throws std::runtime_error naming FILE:LINE for a line that is not JSON.
+std::vector<nlohmann::json> ReadMetricsLines(const std::string& run);
+
 // Reads the goals of an instruction file, one a line (blank lines and # comments skipped);
 // throws std::runtime_error naming FILE:LINE and the parser's error.
 std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path);

@@ -1,6 +1,7 @@
 #include "agent/trained_agent.h"
 
 #include <filesystem>
+#include <map>
 #include <stdexcept>
 #include <vector>
 
@@ -21,6 +22,19 @@ std::string CheckpointPath(const std::string& path) {
   throw std::runtime_error(path + ": no checkpoint.bin or agent.bin in this directory (is it a run directory?)");
 }
 
+// The meta section and the configs in it; a bad one names the checkpoint.
+void ReadMeta(const std::map<std::string, std::string>& sections, TrainedAgent* agent) {
+  try {
+    agent->meta = nlohmann::json::parse(RequireSection(sections, "meta", agent->path));
+    const nlohmann::json& config = agent->meta.at("config");
+    agent->env = EnvConfigFromJson(config.at("env"));
+    agent->agent = AgentConfigFromJson(config.at("agent"));
+    agent->tokenizer_config = TokenizerConfigFromJson(config.at("tokenizer"));
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(agent->path + ": bad meta section: " + e.what());
+  }
+}
+
 }  // namespace
 
 int TrainedAgent::Act(const float* observation, const std::string& instruction) const {
@@ -35,19 +49,9 @@ TrainedAgent LoadTrainedAgent(const std::string& path) {
   TrainedAgent agent;
   agent.path = CheckpointPath(path);
   const auto sections = ReadCheckpoint(agent.path);
+  ReadMeta(sections, &agent);
 
-  // Configs from the meta section; a bad one names the checkpoint.
-  try {
-    agent.meta = nlohmann::json::parse(RequireSection(sections, "meta", agent.path));
-    const nlohmann::json& config = agent.meta.at("config");
-    agent.env = EnvConfigFromJson(config.at("env"));
-    agent.agent = AgentConfigFromJson(config.at("agent"));
-    agent.tokenizer_config = TokenizerConfigFromJson(config.at("tokenizer"));
-  } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(agent.path + ": bad meta section: " + e.what());
-  }
-
-  // The tokenizer and the network, shaped by those configs.
+  // The tokenizer and the network, shaped by the configs.
   agent.tokenizer = std::make_unique<Tokenizer>(
       Tokenizer::FromBytes(RequireSection(sections, "tokenizer", agent.path), agent.tokenizer_config.max_length));
   const int observation_size = ObservationSize(agent.env.num_blocks);
@@ -65,12 +69,14 @@ TrainedAgent LoadTrainedAgent(const std::string& path) {
 void ExportAgent(const std::string& run, const std::string& out) {
   // The meta's config is written out in full, every key with its value, so that a later change
   // of a default cannot change what the exported network is.
-  const TrainedAgent agent = LoadTrainedAgent(run);
+  TrainedAgent agent;
+  agent.path = CheckpointPath(run);
+  const auto sections = ReadCheckpoint(agent.path);
+  ReadMeta(sections, &agent);
   nlohmann::json meta = agent.meta;
   meta["config"]["env"] = EnvConfigToJson(agent.env);
   meta["config"]["agent"] = AgentConfigToJson(agent.agent);
   meta["config"]["tokenizer"] = TokenizerConfigToJson(agent.tokenizer_config);
-  const auto sections = ReadCheckpoint(agent.path);
   const CheckpointSections kept = {{"meta", meta.dump()},
                                    {"tokenizer", RequireSection(sections, "tokenizer", agent.path)},
                                    {"learner", RequireSection(sections, "learner", agent.path)}};

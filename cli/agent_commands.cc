@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -99,14 +100,21 @@ struct ActedStep {
   bool done = false;
 };
 
-// The agent acts on `instruction` until the goal holds or after max_steps pushes; each push is
-// reported to on_step, and filmed when a film is given.
-std::vector<ActedStep> ActOut(Session* s, const std::string& instruction, int max_steps, Film* film,
-                              const std::function<void(int, const ActedStep&)>& on_step) {
+// Where each push comes from: the agent, or a recorded episode; t counts from 0.
+using ChoosePush = std::function<int(int t)>;
+
+ChoosePush AgentPushes(Session* s, const std::string& instruction) {
+  return [s, instruction](int) { return s->agent.Act(s->observation.data(), instruction); };
+}
+
+// Pushes on the session's world until the goal holds or after max_steps; each push is reported
+// to on_step (if given), and filmed when a film is given.
+std::vector<ActedStep> ActOut(Session* s, const std::string& instruction, int max_steps, const ChoosePush& choose,
+                              Film* film, const std::function<void(int, const ActedStep&)>& on_step) {
   std::vector<ActedStep> steps;
   for (int t = 0; t < max_steps; ++t) {
     ActedStep step;
-    step.action = s->agent.Act(s->observation.data(), instruction);
+    step.action = choose(t);
     step.text = DescribePush(step.action, s->world->State());
     const std::string status = "step " + std::to_string(t + 1) + ": " + step.text;
     if (film != nullptr) {
@@ -127,6 +135,11 @@ std::vector<ActedStep> ActOut(Session* s, const std::string& instruction, int ma
     film->Capture();
   }
   return steps;
+}
+
+// One line per push, as `run` and `shell` print them.
+void PrintStep(int t, const ActedStep& step) {
+  std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
 }
 
 // Parses, or reports the parser's error (word, position, suggestion); false when it does not parse.
@@ -157,10 +170,8 @@ int RunAgentCommand(const AgentRunOptions& options) {
     for (const std::string& note : notes) std::cout << note << "\n";
     std::cout << "scene " << seed << ": \"" << options.instruction << "\" (" << Statement(goal) << ")\n";
   }
-  const std::vector<ActedStep> steps =
-      ActOut(&s, options.instruction, max_steps, film.get(), [&](int t, const ActedStep& step) {
-        if (!options.json) std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
-      });
+  const std::vector<ActedStep> steps = ActOut(&s, options.instruction, max_steps, AgentPushes(&s, options.instruction),
+                                              film.get(), options.json ? nullptr : PrintStep);
   const bool success = !steps.empty() && steps.back().done;
   if (film != nullptr) film->Write(options.render);
 
@@ -289,9 +300,7 @@ int RunShell(const ShellOptions& options) {
       }
       s.world->SetGoal(goal);
       const std::vector<ActedStep> steps =
-          ActOut(&s, line, s.model->config().max_steps, nullptr, [](int t, const ActedStep& step) {
-            std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
-          });
+          ActOut(&s, line, s.model->config().max_steps, AgentPushes(&s, line), nullptr, PrintStep);
       std::cout << (steps.back().done ? "success" : "failure") << ": " << Statement(goal) << "\n";
     }
   }
@@ -342,14 +351,8 @@ void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path
   Film film(s);
   s->world->Reset(episode.seed, s->observation.data());
   s->world->SetGoal(episode.goal);
-  for (size_t t = 0; t < episode.actions.size(); ++t) {
-    film.Roll(episode.text, "step " + std::to_string(t + 1) + ": " + DescribePush(episode.actions[t], s->world->State()));
-    film.Capture();
-    StepResult result;
-    s->world->Step(episode.actions[t], s->observation.data(), &result);
-  }
-  film.Roll(episode.text, episode.success ? "DONE" : "NOT DONE after " + std::to_string(episode.actions.size()) + " pushes");
-  film.Capture();
+  ActOut(s, episode.text, static_cast<int>(episode.actions.size()), [&](int t) { return episode.actions[t]; }, &film,
+         nullptr);
   film.Write(path);
 }
 

@@ -4,38 +4,26 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <map>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 
+#include "agent/train.h"
 #include "cli/commands.h"
 #include "envs/file_util.h"
 
 namespace higher {
 namespace {
 
-constexpr char kHeadline[] = "success_heldout_by_kind.relation";  // the figure the project is judged by
-
-// A run's metrics.jsonl, one object per evaluation; throws naming the file and line.
-std::vector<nlohmann::json> ReadMetrics(const std::string& run) {
-  const std::string path = run + "/metrics.jsonl";
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(run + ": no metrics.jsonl (is it a run directory?)");
-  std::vector<nlohmann::json> lines;
-  int number = 0;
-  for (std::string line; std::getline(in, line);) {
-    ++number;
-    if (line.empty()) continue;
-    try {
-      lines.push_back(nlohmann::json::parse(line));
-    } catch (const nlohmann::json::parse_error& e) {
-      throw std::runtime_error(path + ":" + std::to_string(number) + ": not JSON (" + e.what() + ")");
-    }
+// A run's evaluations; throws when it has none (not a run directory, or none written yet).
+std::vector<nlohmann::json> RunMetrics(const std::string& run) {
+  if (!std::filesystem::exists(run + "/metrics.jsonl")) {
+    throw std::runtime_error(run + ": no metrics.jsonl (is it a run directory?)");
   }
-  if (lines.empty()) throw std::runtime_error(path + ": no evaluations yet");
+  std::vector<nlohmann::json> lines = ReadMetricsLines(run);
+  if (lines.empty()) throw std::runtime_error(run + "/metrics.jsonl: no evaluations yet");
   return lines;
 }
 
@@ -63,7 +51,7 @@ int RunCompareRuns(const CompareRunsOptions& options) {
   // One row a run: its last evaluation, and its best on the headline figure.
   nlohmann::json rows = nlohmann::json::array();
   for (const std::string& run : options.runs) {
-    const std::vector<nlohmann::json> lines = ReadMetrics(run);
+    const std::vector<nlohmann::json> lines = RunMetrics(run);
     const nlohmann::json& last = lines.back();
     double best = std::nan("");
     int64_t best_steps = 0;
@@ -116,7 +104,7 @@ std::vector<RunGroup> GroupRuns(const std::vector<std::string>& runs) {
   std::vector<RunGroup> groups;
   std::map<std::string, size_t> index;
   for (const std::string& run : runs) {
-    std::vector<nlohmann::json> lines = ReadMetrics(run);
+    std::vector<nlohmann::json> lines = RunMetrics(run);
     std::string config;
     ReadFile(run + "/config.json", &config);
     const std::string relabel = lines.back().value("relabel", "");

@@ -176,16 +176,6 @@ const std::map<std::string, Variant>& Variants() {
   return variants;
 }
 
-// The metrics lines of a run, or none when it has no metrics yet.
-std::vector<nlohmann::json> ReadMetrics(const std::string& run) {
-  std::vector<nlohmann::json> lines;
-  std::ifstream in(run + "/metrics.jsonl");
-  for (std::string line; std::getline(in, line);) {
-    if (!line.empty()) lines.push_back(nlohmann::json::parse(line));
-  }
-  return lines;
-}
-
 // Mean and the half-width of its 95% interval (Student's t) over the values.
 std::pair<double, double> MeanInterval(const std::vector<double>& values) {
   const double n = static_cast<double>(values.size());
@@ -228,7 +218,7 @@ int RunBenchCompare(const BenchCompareOptions& command) {
       // Each (variant, seed) runs once: a finished run in --out is reused, so two processes
       // may share the work and a later call only gathers.
       const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
-      std::vector<nlohmann::json> lines = ReadMetrics(run);
+      std::vector<nlohmann::json> lines = ReadMetricsLines(run);
       if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
         std::filesystem::remove_all(run);
         TrainOptions options = OptionsFromConfig(config, variant.pretrained ? command.generator : "");
@@ -237,7 +227,7 @@ int RunBenchCompare(const BenchCompareOptions& command) {
         options.seed = seed;
         options.out = run;
         TrainWithProgress(options, name + " seed " + std::to_string(seed));
-        lines = ReadMetrics(run);
+        lines = ReadMetricsLines(run);
       }
       const nlohmann::json& last = lines.back();
       relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
