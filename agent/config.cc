@@ -60,6 +60,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   f.Read("updates_per_step", &c.updates_per_step);
   f.Read("num_envs", &c.num_envs);
   f.Read("env_threads", &c.env_threads);
+  f.Read("actor_thread", &c.actor_thread);
   f.Read("eval_every", &c.eval_every);
   f.Read("eval_episodes", &c.eval_episodes);
   f.RejectUnknownKeys();
@@ -137,6 +138,7 @@ nlohmann::json AgentConfigToJson(const AgentConfig& c) {
       {"updates_per_step", c.updates_per_step},
       {"num_envs", c.num_envs},
       {"env_threads", c.env_threads},
+      {"actor_thread", c.actor_thread},
       {"eval_every", c.eval_every},
       {"eval_episodes", c.eval_episodes},
   };

@@ -73,7 +73,11 @@ struct AgentConfig {
   double updates_per_step = 0.5;    // gradient updates per environment step
   // Collection and evaluation
   int num_envs = 8;                 // environments stepped together
-  int env_threads = 1;              // their worker threads (they step while the learner updates)
+  int env_threads = 0;              // their worker threads (0: stepped by the thread that collects)
+  // Collection (acting, env stepping, a generator's labelling) on a thread of its own beside
+  // the learner's updates, with the same results as one thread: both meet after every vector
+  // step, where episodes enter the buffer and the actor's copy of the network is refreshed.
+  bool actor_thread = true;
   int eval_every = 20000;           // env steps between evaluations (and checkpoints)
   int eval_episodes = 300;          // per evaluation split
 };

@@ -42,6 +42,20 @@ Interval Wilson95(int successes, int trials) {
   return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
 }
 
+void EvalResult::Add(const EvalResult& other) {
+  episodes += other.episodes;
+  successes += other.successes;
+  for (int k = 0; k < kNumGoalKinds; ++k) {
+    episodes_by_kind[k] += other.episodes_by_kind[k];
+    successes_by_kind[k] += other.successes_by_kind[k];
+  }
+  for (int r = 0; r < kNumRelations; ++r) {
+    episodes_by_relation[r] += other.episodes_by_relation[r];
+    successes_by_relation[r] += other.successes_by_relation[r];
+  }
+  steps_of_successes += other.steps_of_successes;
+}
+
 nlohmann::json EvalResult::ToJson() const {
   const Interval interval = Wilson95(successes, episodes);
   nlohmann::json out = {{"success", success()},

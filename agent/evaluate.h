@@ -55,6 +55,8 @@ struct EvalResult {
   std::array<int, kNumRelations> episodes_by_relation{}, successes_by_relation{};
   int64_t steps_of_successes = 0;  // summed over successful episodes
 
+  // Adds another evaluation's counts (e.g. the other half of the same episodes).
+  void Add(const EvalResult& other);
   double success() const { return episodes > 0 ? static_cast<double>(successes) / episodes : 0; }
   double mean_steps_to_success() const { return successes > 0 ? static_cast<double>(steps_of_successes) / successes : 0; }
   // {"success", "success_ci95", "episodes", "by_kind", "by_kind_ci95", "episodes_by_kind",

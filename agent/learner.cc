@@ -150,6 +150,14 @@ UpdateStats Learner::Update(const Batch& batch) {
   return stats;
 }
 
+void Learner::CopyOnlineFrom(const Learner& other) {
+  torch::NoGradGuard no_grad;
+  const auto source = other.impl_->online->parameters();
+  auto destination = impl_->online->parameters();
+  if (source.size() != destination.size()) throw std::logic_error("CopyOnlineFrom: networks of another shape");
+  for (size_t i = 0; i < source.size(); ++i) destination[i].copy_(source[i]);
+}
+
 std::string Learner::Serialize() const {
   const Impl& m = *impl_;
   torch::serialize::OutputArchive archive;

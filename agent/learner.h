@@ -38,6 +38,9 @@ class Learner {
 
   UpdateStats Update(const Batch& batch);
   int64_t updates() const;
+  // Makes this learner's online network a copy of other's (same config and shapes): an actor
+  // acting on its own thread keeps such a copy, refreshed between learner updates.
+  void CopyOnlineFrom(const Learner& other);
 
   // Networks, optimizer and update count as bytes (a torch archive), and back.
   std::string Serialize() const;

@@ -59,8 +59,11 @@ class RelabelSource {
                       HindsightGoal* goal) = 0;
   // Whether arriving at state `state` reaches that goal (which ends the relabelled episode).
   virtual bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) = 0;
-  // Called once when an episode is stored (a generator labels it here, in one batch).
+  // Called once when an episode is stored (a generator labels it here, in one batch). It may
+  // run on the actor's thread while the learner samples, so what it makes reaches Choose and
+  // Reached only at Publish(), which the training loop calls while nothing samples.
   virtual void OnEpisodeStored(const EpisodeView& /*episode*/) {}
+  virtual void Publish() {}
 
   // Telemetry and checkpoints, for sources that learn (the defaults suit fixed ones).
   // Descriptions issued since the last call, so the training loop can measure them.

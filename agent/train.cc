@@ -1,6 +1,11 @@
 #include "agent/train.h"
 
 #include <chrono>
+#include <condition_variable>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <utility>
 #include <deque>
 #include <array>
 #include <cmath>
@@ -45,11 +50,96 @@ double Epsilon(const AgentConfig& c, int64_t env_steps) {
   return c.epsilon_start + (c.epsilon_end - c.epsilon_start) * progress;
 }
 
-// The instruction an episode is given, as padded token ids.
-struct Instruction {
-  std::vector<int32_t> tokens;
-  int count = 0;
+// One helper thread that runs a job while the caller does other work; Wait() rethrows what the
+// job threw. It runs with one compute thread, as the caller does.
+class Helper {
+ public:
+  Helper()
+      : thread_([this] {
+          UseOneComputeThread();
+          std::unique_lock<std::mutex> lock(mutex_);
+          for (;;) {
+            wake_.wait(lock, [this] { return job_ != nullptr || stop_; });
+            if (stop_) return;
+            lock.unlock();
+            std::exception_ptr error;
+            try {
+              job_();
+            } catch (...) {
+              error = std::current_exception();
+            }
+            lock.lock();
+            error_ = error;
+            job_ = nullptr;
+            done_.notify_all();
+          }
+        }) {}
+  ~Helper() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  void Start(std::function<void()> job) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    job_ = std::move(job);
+    wake_.notify_all();
+  }
+  // Waits for the job; rethrows its exception unless `quiet` (an unwinding caller).
+  void Wait(bool quiet = false) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, [this] { return job_ == nullptr; });
+    if (error_ && !quiet) std::rethrow_exception(std::exchange(error_, nullptr));
+    error_ = nullptr;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable wake_, done_;
+  std::function<void()> job_;
+  std::exception_ptr error_;
+  bool stop_ = false;
+  std::thread thread_;  // last: starts once the rest exists
 };
+
+// Seconds spent in each part of the loop by this process (the parts overlap with an actor
+// thread): where the time goes, for docs/performance.md.
+struct PartTimes {
+  double collect = 0, learn = 0, meet = 0, evaluate = 0, checkpoint = 0;
+  nlohmann::json ToJson() const {
+    return {{"collect", collect}, {"learn", learn}, {"meet", meet}, {"evaluate", evaluate}, {"checkpoint", checkpoint}};
+  }
+};
+
+// Adds the seconds since construction to a counter when it goes out of scope.
+class AddTime {
+ public:
+  explicit AddTime(double* total) : total_(total), start_(Clock::now()) {}
+  ~AddTime() { *total_ += std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+ private:
+  double* total_;
+  Clock::time_point start_;
+};
+
+// Runs a and b, on two threads when `helper` is given (b on it), else one after the other.
+void RunBoth(Helper* helper, const std::function<void()>& a, const std::function<void()>& b) {
+  if (helper == nullptr) {
+    b();
+    a();
+    return;
+  }
+  helper->Start(b);
+  try {
+    a();
+  } catch (...) {
+    helper->Wait(/*quiet=*/true);
+    throw;
+  }
+  helper->Wait();
+}
 
 // Draws a user-given goal that is open in the world's scene; false when none is.
 bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions, BlockWorld* world,
@@ -124,6 +214,15 @@ nlohmann::json Train(const TrainOptions& options) {
   const int obs_size = envs.observation_size();
   Learner learner(c, obs_size, envs.num_actions(), tokenizer.vocab_size(), token_length, options.seed,
                   ColourTokenIds(tokenizer));
+  // With an actor thread: the helper that runs it, and the actor's copy of the network.
+  std::unique_ptr<Helper> helper;
+  std::unique_ptr<Learner> actor_copy;
+  if (c.actor_thread) {
+    helper = std::make_unique<Helper>();
+    actor_copy = std::make_unique<Learner>(c, obs_size, envs.num_actions(), tokenizer.vocab_size(), token_length,
+                                           options.seed, ColourTokenIds(tokenizer));
+  }
+  Learner* actor = actor_copy ? actor_copy.get() : &learner;
   ReplayBuffer replay(c.replay_capacity, obs_size, token_length);
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
   OracleRelabel oracle_relabel(options.env, table, c.balance_relabel_kinds);
@@ -152,10 +251,9 @@ nlohmann::json Train(const TrainOptions& options) {
   const Oracle judge(options.env);
   std::array<int64_t, kNumGoalKinds + 1> judged{}, correct{};  // by kind of the text; last: unparsed
   std::vector<IssuedLabel> issued;
-  auto store = [&](const float* states_data, int length, const int* actions_data, const float* rewards_data,
-                   bool terminated, const int32_t* tokens_data, int count) {
-    const int64_t id = replay.Add(states_data, length, actions_data, rewards_data, terminated, tokens_data, count);
-    if (source == nullptr) return;
+  // (On the actor's thread: it reads the buffer while the learner samples it; neither writes.)
+  auto describe_stored = [&](int64_t id) {
+    if (source == nullptr || !replay.Valid(id)) return;
     source->OnEpisodeStored(replay.Episode(id));
     issued.clear();
     source->TakeIssued(&issued);
@@ -175,8 +273,11 @@ nlohmann::json Train(const TrainOptions& options) {
                                      {"agent", AgentConfigToJson(c)},
                                      {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
 
-  // Counters and random state, fresh or restored.
-  std::mt19937_64 rng(options.seed * 0x9E3779B97F4A7C15ULL + 17);
+  // Counters and random state, fresh or restored. The actor and the learner draw from streams
+  // of their own, so that running them on two threads changes nothing.
+  std::mt19937_64 learner_rng(options.seed * 0x9E3779B97F4A7C15ULL + 17);
+  std::mt19937_64 actor_rng(options.seed * 0x9E3779B97F4A7C15ULL + 29);
+  std::vector<int64_t> stored_ids;  // episodes added at the last meeting, to be described
   int64_t env_steps = 0, episodes = 0, nonfinite = 0, nonfinite_in_a_row = 0;
   double owed_updates = 0, wall_before = 0;
   int64_t first_relabel_step = -1;  // env steps at the first batch with a relabelled row
@@ -184,8 +285,11 @@ nlohmann::json Train(const TrainOptions& options) {
   if (resuming) {
     const nlohmann::json meta = nlohmann::json::parse(RequireSection(sections, "meta", checkpoint_path));
     learner.Deserialize(RequireSection(sections, "learner", checkpoint_path));
+    if (actor != &learner) actor->CopyOnlineFrom(learner);
     replay.Deserialize(RequireSection(sections, "replay", checkpoint_path));
-    SetRngState(meta.at("rng"), &rng);
+    SetRngState(meta.at("rng"), &learner_rng);
+    SetRngState(meta.at("actor_rng"), &actor_rng);
+    stored_ids = meta.at("stored_ids").get<std::vector<int64_t>>();
     env_steps = meta.at("env_steps");
     episodes = meta.at("episodes");
     nonfinite = meta.at("nonfinite_updates");
@@ -193,6 +297,7 @@ nlohmann::json Train(const TrainOptions& options) {
     wall_before = meta.at("wall_s");
     first_relabel_step = meta.value("first_relabel_env_steps", int64_t{-1});
     if (source != nullptr && sections.count("relabel") > 0) source->Deserialize(sections.at("relabel"));
+    if (source != nullptr) source->Publish();
     for (const nlohmann::json& line : ReadMetricsLines(options.out)) {
       if (line.at("env_steps").get<int64_t>() <= env_steps) metric_lines.push_back(line.dump());
     }
@@ -213,9 +318,11 @@ nlohmann::json Train(const TrainOptions& options) {
         const int count = tokenizer.EncodePadded(e.instruction, tokens.data());
         std::vector<float> rewards(e.steps(), 0.0f);
         if (e.success) rewards.back() = 1.0f;
-        store(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success, tokens.data(), count);
+        describe_stored(replay.Add(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success,
+                                   tokens.data(), count));
       }
     }
+    if (source != nullptr) source->Publish();
     nlohmann::json config = run_config;
     config.update(options.extra_config);
     WriteFileAtomically(options.out + "/config.json", config.dump(2) + "\n");
@@ -230,10 +337,17 @@ nlohmann::json Train(const TrainOptions& options) {
   std::vector<float> observations(n * obs_size), next_observations(n * obs_size);
   std::vector<std::vector<float>> states(n), rewards(n);
   std::vector<std::vector<int>> actions(n);
-  std::vector<Instruction> instructions(n);
   std::vector<int32_t> tokens(n * token_length), lengths(n);
   std::vector<int> chosen(n);
   std::vector<StepResult> results(n);
+  // Episodes the actor finished since the last meeting, added to the buffer there.
+  struct Finished {
+    std::vector<float> states, rewards;
+    std::vector<int> actions;
+    std::vector<int32_t> tokens;
+    bool terminated = false;
+  };
+  std::vector<Finished> finished;
   auto begin_episode = [&](int i) {
     // New scene and task (or a given instruction) from a seed derived from the episode count.
     BlockWorld& world = envs.env(i);
@@ -242,10 +356,10 @@ nlohmann::json Train(const TrainOptions& options) {
       world.Reset(options.seed * 1000003ULL + static_cast<uint64_t>(episodes++) * 7919ULL + attempt,
                   observations.data() + i * obs_size);
       if (options.instructions.empty()) {
-        text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, rng);
+        text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, actor_rng);
         break;
       }
-      if (PickGivenGoal(options.instructions, &world, rng, &text)) break;
+      if (PickGivenGoal(options.instructions, &world, actor_rng, &text)) break;
       if (attempt > 1000) throw std::runtime_error("no scene leaves any of the given instructions open");
     }
     lengths[i] = tokenizer.EncodePadded(text, tokens.data() + i * token_length);
@@ -267,12 +381,14 @@ nlohmann::json Train(const TrainOptions& options) {
     return recent.empty() ? 0.0 : sum / recent.size();
   };
   Batch batch;
+  PartTimes times;
   auto learn = [&](double updates) {
+    AddTime timed(&times.learn);
     owed_updates += updates;
     if (replay.transitions() < c.learning_starts) return;
     while (owed_updates >= 1) {
       owed_updates -= 1;
-      replay.Sample(sample, source, rng, &batch);
+      replay.Sample(sample, source, learner_rng, &batch);
       const UpdateStats stats = learner.Update(batch);
       if (!stats.finite) {
         ++nonfinite;
@@ -305,7 +421,9 @@ nlohmann::json Train(const TrainOptions& options) {
                                  {"seed", options.seed},
                                  {"relabel", relabel_name},
                                  {"first_relabel_env_steps", first_relabel_step},
-                                 {"rng", RngState(rng)},
+                                 {"rng", RngState(learner_rng)},
+                                 {"actor_rng", RngState(actor_rng)},
+                                 {"stored_ids", stored_ids},
                                  {"config", run_config}};
     CheckpointSections checkpoint = {{"meta", meta.dump()},
                                      {"tokenizer", tokenizer.bytes()},
@@ -320,17 +438,27 @@ nlohmann::json Train(const TrainOptions& options) {
   };
 
   auto evaluate_and_save = [&]() {
-    // Greedy evaluation on the three splits.
+    Clock::time_point evaluation_start = Clock::now();
+    // Greedy evaluation on the three splits, each in two halves of its episodes: the second
+    // on the helper with the actor's copy of the network (the same weights by now).
     auto evaluate = [&](GoalSplit goals, PhrasingSplit phrasings) {
-      EvalSpec spec;
-      spec.goals = goals;
-      spec.phrasings = phrasings;
-      spec.episodes = c.eval_episodes;
-      return Evaluate(learner, model, tokenizer, spec);
+      EvalSpec first, second;
+      first.goals = second.goals = goals;
+      first.phrasings = second.phrasings = phrasings;
+      first.episodes = c.eval_episodes / 2;
+      second.episodes = c.eval_episodes - first.episodes;
+      second.seed_base = first.seed_base + first.episodes;
+      EvalResult result, other;
+      RunBoth(
+          helper.get(), [&] { if (first.episodes > 0) result = Evaluate(learner, model, tokenizer, first); },
+          [&] { other = Evaluate(*actor, model, tokenizer, second); });
+      result.Add(other);
+      return result;
     };
     const EvalResult train = evaluate(GoalSplit::kTrain, PhrasingSplit::kTrain);
     const EvalResult heldout = evaluate(GoalSplit::kHeldout, PhrasingSplit::kTrain);
     const EvalResult phrasings = evaluate(GoalSplit::kTrain, PhrasingSplit::kHeldout);
+    times.evaluate += std::chrono::duration<double>(Clock::now() - evaluation_start).count();
     const double wall = wall_before + std::chrono::duration<double>(Clock::now() - start_time).count();
     const nlohmann::json heldout_json = heldout.ToJson();
     nlohmann::json line = {
@@ -354,6 +482,7 @@ nlohmann::json Train(const TrainOptions& options) {
         {"first_relabel_env_steps", first_relabel_step},
         {"nonfinite_updates", nonfinite},
         {"replay_transitions", replay.transitions()},
+        {"time_s", times.ToJson()},
     };
     if (learned_source != nullptr) {
       // The source's own figures, and the oracle's judgement of what it issued since the last line.
@@ -381,45 +510,64 @@ nlohmann::json Train(const TrainOptions& options) {
     for (const std::string& l : metric_lines) metrics += l + "\n";
     WriteFileAtomically(metrics_path, metrics);
 
-    save_checkpoint(wall);
+    {
+      AddTime timed(&times.checkpoint);
+      save_checkpoint(wall);
+    }
     return line;
   };
 
-  // The loop: choose actions, let the envs step on their thread while the learner updates.
-  nlohmann::json last;
-  int64_t next_eval = (env_steps / c.eval_every + 1) * c.eval_every;
+  // The actor's step: describe the episodes stored at the last meeting, act (greedy on the
+  // actor's network, or at random), step the envs, record, stage finished episodes.
   std::uniform_real_distribution<double> unit(0, 1);
   std::uniform_int_distribution<int> random_action(0, envs.num_actions() - 1);
-  while (env_steps < options.steps) {
-    if (options.offline) {
-      learn(static_cast<double>(n) * c.updates_per_step);
-      env_steps += n;
-    } else {
-      const double epsilon = Epsilon(c, env_steps);
-      learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), n, token_length, chosen.data());
-      for (int i = 0; i < n; ++i) {
-        if (unit(rng) < epsilon) chosen[i] = random_action(rng);
-      }
-      envs.StepAsync(chosen.data(), next_observations.data(), results.data());
-      learn(static_cast<double>(n) * c.updates_per_step);
-      envs.Wait();
-      env_steps += n;
-
-      // Record the step; store and restart finished episodes.
-      for (int i = 0; i < n; ++i) {
-        const float* next = next_observations.data() + i * obs_size;
-        states[i].insert(states[i].end(), next, next + obs_size);
-        actions[i].push_back(chosen[i]);
-        rewards[i].push_back(results[i].reward);
-        std::copy(next, next + obs_size, observations.data() + i * obs_size);
-        if (!results[i].terminated && !results[i].truncated) continue;
-        store(states[i].data(), static_cast<int>(actions[i].size()), actions[i].data(), rewards[i].data(),
-              results[i].terminated, tokens.data() + i * token_length, lengths[i]);
-        recent.push_back(results[i].terminated ? 1 : 0);
-        if (recent.size() > kRecentEpisodes) recent.pop_front();
-        begin_episode(i);
-      }
+  auto collect = [&] {
+    AddTime timed(&times.collect);
+    for (const int64_t id : stored_ids) describe_stored(id);
+    stored_ids.clear();
+    const double epsilon = Epsilon(c, env_steps);
+    actor->GreedyActions(observations.data(), tokens.data(), lengths.data(), n, token_length, chosen.data());
+    for (int i = 0; i < n; ++i) {
+      if (unit(actor_rng) < epsilon) chosen[i] = random_action(actor_rng);
     }
+    envs.Step(chosen.data(), next_observations.data(), results.data());
+    for (int i = 0; i < n; ++i) {
+      const float* next = next_observations.data() + i * obs_size;
+      states[i].insert(states[i].end(), next, next + obs_size);
+      actions[i].push_back(chosen[i]);
+      rewards[i].push_back(results[i].reward);
+      std::copy(next, next + obs_size, observations.data() + i * obs_size);
+      if (!results[i].terminated && !results[i].truncated) continue;
+      finished.push_back({std::move(states[i]), std::move(rewards[i]), std::move(actions[i]),
+                          std::vector<int32_t>(tokens.begin() + i * token_length, tokens.begin() + i * token_length + lengths[i]),
+                          results[i].terminated});
+      recent.push_back(results[i].terminated ? 1 : 0);
+      if (recent.size() > kRecentEpisodes) recent.pop_front();
+      begin_episode(i);
+    }
+  };
+
+  // The loop: the actor's step beside the learner's updates, then the two meet: finished
+  // episodes enter the buffer, new labels are published, the actor's network is refreshed.
+  nlohmann::json last;
+  int64_t next_eval = (env_steps / c.eval_every + 1) * c.eval_every;
+  while (env_steps < options.steps) {
+    const double updates = static_cast<double>(n) * c.updates_per_step;
+    if (options.offline) {
+      learn(updates);
+    } else {
+      RunBoth(helper.get(), [&] { learn(updates); }, collect);
+      AddTime timed(&times.meet);
+      for (const Finished& e : finished) {
+        stored_ids.push_back(replay.Add(e.states.data(), static_cast<int>(e.actions.size()), e.actions.data(),
+                                        e.rewards.data(), e.terminated, e.tokens.data(),
+                                        static_cast<int>(e.tokens.size())));
+      }
+      finished.clear();
+      if (source != nullptr) source->Publish();
+      if (actor != &learner) actor->CopyOnlineFrom(learner);
+    }
+    env_steps += n;
     if (env_steps >= next_eval || env_steps >= options.steps) {
       last = evaluate_and_save();
       next_eval += c.eval_every;

@@ -191,8 +191,7 @@ void HigherRelabel::LabelBacklog() {
 }
 
 void HigherRelabel::Label(const EpisodeView& episode) {
-  EpisodeLabels& entry = labels_[static_cast<size_t>(episode.id % static_cast<int64_t>(labels_.size()))];
-  entry = EpisodeLabels();
+  EpisodeLabels entry;
   // HIGhER relabels failures only: a success already carries a true instruction.
   if (episode.terminated || episode.length == 0) return;
   const int T = episode.length, L = token_length_;
@@ -287,6 +286,14 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       }
     }
   }
+  pending_.push_back(std::move(entry));  // visible to sampling at Publish()
+}
+
+void HigherRelabel::Publish() {
+  for (EpisodeLabels& entry : pending_) {
+    labels_[static_cast<size_t>(entry.id % static_cast<int64_t>(labels_.size()))] = std::move(entry);
+  }
+  pending_.clear();
 }
 
 std::vector<uint8_t> HigherRelabel::CheckerAccepts(const EpisodeView& episode,

@@ -29,6 +29,8 @@ class HigherRelabel : public RelabelSource {
   // A stored episode: a success becomes a training pair (and a checker positive), a failure a
   // checker negative; retrains on schedule; then, once active, describes the failure's states.
   void OnEpisodeStored(const EpisodeView& episode) override;
+  // The labels made since the last call become visible to Choose and Reached.
+  void Publish() override;
   bool Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
               HindsightGoal* goal) override;
   // At the described state, and where the checker accepts it (checker_reward) or the generator
@@ -84,6 +86,7 @@ class HigherRelabel : public RelabelSource {
   int64_t issued_ = 0, abstained_ = 0;
   double checker_accuracy_ = 0;       // on its recent training batches
   std::vector<EpisodeLabels> labels_;  // ring, by episode id
+  std::vector<EpisodeLabels> pending_;  // made by OnEpisodeStored, not yet published
   std::vector<IssuedLabel> issued_since_;
 };
 

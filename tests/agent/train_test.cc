@@ -84,22 +84,28 @@ TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
   }
 }
 
-// The same config and seed give the same run: every metrics field but the wall time agrees.
-TEST(Train, TheSameSeedGivesTheSameMetrics) {
+// The same config and seed give the same run, with the actor on its own thread or not: every
+// metrics field but the times agrees.
+TEST(Train, TheSameSeedGivesTheSameMetricsWithOrWithoutTheActorThread) {
   std::vector<std::vector<nlohmann::json>> runs;
-  for (const char* name : {"same_a", "same_b"}) {
-    TrainOptions options = QuickOptions(TempRun(name));
+  for (const bool actor_thread : {true, true, false}) {
+    TrainOptions options = QuickOptions(TempRun("same_" + std::to_string(runs.size())));
     options.steps = 3000;
     options.agent.eval_every = 1500;
+    options.agent.actor_thread = actor_thread;
     Train(options);
     runs.push_back(Metrics(options.out));
   }
-  ASSERT_EQ(runs[0].size(), 2u);
-  ASSERT_EQ(runs[1].size(), 2u);
+  for (std::vector<nlohmann::json>& run : runs) {
+    ASSERT_EQ(run.size(), 2u);
+    for (nlohmann::json& line : run) {
+      line.erase("wall_s");
+      line.erase("time_s");
+    }
+  }
   for (size_t i = 0; i < runs[0].size(); ++i) {
-    runs[0][i].erase("wall_s");
-    runs[1][i].erase("wall_s");
-    EXPECT_EQ(runs[0][i].dump(), runs[1][i].dump()) << "evaluation " << i;
+    EXPECT_EQ(runs[0][i].dump(), runs[1][i].dump()) << "evaluation " << i << ", two runs with the actor thread";
+    EXPECT_EQ(runs[0][i].dump(), runs[2][i].dump()) << "evaluation " << i << ", with and without the actor thread";
   }
 }
 

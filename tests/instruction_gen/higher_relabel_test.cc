@@ -41,7 +41,7 @@ GeneratorConfig SmallSchedule() {
 // Successes were told `text` (by default "push the red block left of the blue block"), failures
 // something else.
 int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float tag,
-              const std::string& success_text = "push the red block left of the blue block") {
+              const std::string& success_text = "push the red block left of the blue block", bool publish = true) {
   const std::string text = success ? success_text : "push the green block to the front";
   const int obs = ObservationSize(kBlocks);
   std::vector<float> states;
@@ -62,6 +62,7 @@ int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float t
   const int count = GrammarTokenizer().EncodePadded(text, tokens.data());
   const int64_t id = replay->Add(states.data(), 3, actions.data(), rewards.data(), success, tokens.data(), count);
   source->OnEpisodeStored(replay->Episode(id));
+  if (publish) source->Publish();
   return id;
 }
 
@@ -85,7 +86,11 @@ TEST(HigherRelabel, RelabelsOnlyFromMinPairsSuccessesOn) {
   EXPECT_EQ(goal.goal_state, 3);  // final-state labels
   EXPECT_EQ(goal.tokens[0], kBosId);
   EXPECT_EQ(goal.tokens[goal.token_count - 1], kEosId);
-  const int64_t late_failure = Store(&replay, &source, false, -0.03f);
+  // A new failure's labels reach sampling at Publish() (the learner may be sampling while the
+  // actor's thread makes them).
+  const int64_t late_failure = Store(&replay, &source, false, -0.03f, "", /*publish=*/false);
+  EXPECT_FALSE(source.Choose(replay.Episode(late_failure), 1, 3, rng, &goal));
+  source.Publish();
   EXPECT_TRUE(source.Choose(replay.Episode(late_failure), 1, 3, rng, &goal));
   // Successes keep their own instruction.
   EXPECT_FALSE(source.Choose(replay.Episode(success), 0, 3, rng, &goal));
@@ -128,6 +133,7 @@ TEST(HigherRelabel, SerializedStateRestoresPairsNetworksAndLabels) {
   const int64_t failure = Store(&replay, &source, false, 0.01f);
   HigherRelabel restored(SmallSchedule(), GrammarTokenizer(), replay, 77);
   restored.Deserialize(source.Serialize());
+  restored.Publish();
   EXPECT_TRUE(restored.active());
   EXPECT_EQ(restored.pairs(), 3);
   EXPECT_EQ(restored.Stats(), source.Stats());
@@ -175,6 +181,7 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
         return all;
       }(), GrammarTokenizer(), replay, 3);
       every_state.Deserialize(source.Serialize());
+      every_state.Publish();
       ASSERT_TRUE(every_state.Choose(replay.Episode(failure), 0, 3, rng, &goal));
       for (int state = 1; state <= 3; ++state) EXPECT_TRUE(every_state.Reached(replay.Episode(failure), goal, state));
       EXPECT_FALSE(every_state.Choose(replay.Episode(failure), 1, 3, rng, &goal)) << "it already held at the start";
