@@ -7,7 +7,7 @@ add_library(agent_core STATIC config.cc replay.cc)
 target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
 
-add_library(agent_torch STATIC q_network.cc learner.cc bit_flip_her.cc)
+add_library(agent_torch STATIC q_network.cc learner.cc bit_flip_her.cc throughput.cc)
 target_link_libraries(agent_torch PUBLIC agent_core ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})
 target_compile_options(agent_torch PRIVATE ${TORCH_CXX_FLAGS})
 target_precompile_headers(agent_torch PRIVATE <torch/torch.h>)

@@ -33,6 +33,11 @@ const ReplayBuffer::EpisodeSlot* ReplayBuffer::Slot(int64_t id) const {
   return slot.id == id ? &slot : nullptr;
 }
 
+size_t ReplayBuffer::bytes() const {
+  return states_.size() * sizeof(float) + actions_.size() * sizeof(int) + rewards_.size() * sizeof(float) +
+         row_episode_.size() * sizeof(int64_t) + slots_.size() * sizeof(EpisodeSlot) + tokens_.size() * sizeof(int32_t);
+}
+
 bool ReplayBuffer::Valid(int64_t id) const { return Slot(id) != nullptr; }
 
 int64_t ReplayBuffer::valid_episodes() const {

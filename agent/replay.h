@@ -106,6 +106,8 @@ class ReplayBuffer {
   int observation_size() const { return observation_size_; }
   int token_length() const { return token_length_; }
   int capacity() const { return capacity_; }
+  // Bytes the buffer holds in memory (allocated at construction, whatever is stored).
+  size_t bytes() const;
 
   // Whole contents as bytes (for checkpoints), and back; Deserialize checks the shape.
   std::string Serialize() const;

@@ -1,5 +1,7 @@
 #include "agent/train.h"
 
+#include <sys/resource.h>
+
 #include <chrono>
 #include <condition_variable>
 #include <functional>
@@ -103,6 +105,13 @@ class Helper {
   bool stop_ = false;
   std::thread thread_;  // last: starts once the rest exists
 };
+
+// The process's peak resident memory so far.
+double PeakResidentMegabytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;  // kilobytes on Linux
+}
 
 // Seconds spent in each part of the loop by this process (the parts overlap with an actor
 // thread): where the time goes, for docs/performance.md.
@@ -483,6 +492,7 @@ nlohmann::json Train(const TrainOptions& options) {
         {"nonfinite_updates", nonfinite},
         {"replay_transitions", replay.transitions()},
         {"time_s", times.ToJson()},
+        {"peak_rss_mb", PeakResidentMegabytes()},
     };
     if (learned_source != nullptr) {
       // The source's own figures, and the oracle's judgement of what it issued since the last line.

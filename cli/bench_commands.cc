@@ -1,13 +1,24 @@
-// higher bench random | env: figures printed as JSON, measured in one run.
+// higher bench random | env | all: figures printed as JSON, measured in one run.
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
+#include <filesystem>
 #include <iostream>
 #include <thread>
 #include <vector>
 
+#include "agent/learner.h"
+#include "agent/relabel.h"
+#include "agent/replay.h"
+#include "agent/throughput.h"
+#include "agent/train.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
 #include "envs/block_world.h"
+#include "envs/vec_env.h"
+#include "instruction_gen/higher_relabel.h"
+#include "instruction_gen/models.h"
 
 namespace higher {
 namespace {
@@ -82,19 +93,14 @@ int RunBenchRandom(const BenchOptions& options) {
   return 0;
 }
 
-int RunBenchEnv(const BenchOptions& options) {
-  const EnvConfig config = LoadProjectConfig(options.config).env;
-  if (config.action_mode != ActionMode::kDiscretePush) {
-    std::cerr << "higher: bench env measures the push mode; set env.action_mode to \"push\"\n";
-    return 2;
-  }
+nlohmann::json MeasureEnv(const EnvConfig& config, double seconds, int rounds, uint64_t seed) {
   auto model = std::make_shared<const WorldModel>(config);
   const mjModel* m = model->model();
   BlockWorld world(model);
   std::vector<float> observation(world.observation_size());
-  std::mt19937_64 rng(options.seed);
+  std::mt19937_64 rng(seed);
   std::uniform_int_distribution<int> action(0, world.num_actions() - 1);
-  uint64_t episode = options.seed;
+  uint64_t episode = seed;
   world.Reset(episode++, observation.data());
 
   // The raw limit replays the same episodes as a bare mj_step loop: restore the episode's
@@ -104,13 +110,13 @@ int RunBenchEnv(const BenchOptions& options) {
 
   // Alternate rounds of the two loops so that machine noise hits both alike.
   std::vector<double> agent_rates, physics_rates, raw_rates;
-  for (int round = 0; round < options.rounds; ++round) {
+  for (int round = 0; round < rounds; ++round) {
     // The environment: random pushes, resets included; record each episode's start and actions.
     std::vector<std::vector<mjtNum>> starts = {{world.data()->qpos, world.data()->qpos + m->nq}};
     std::vector<std::vector<int>> actions(1);
     long pushes = 0, physics_steps = 0;
     auto start = Clock::now();
-    while (Seconds(start) < options.seconds) {
+    while (Seconds(start) < seconds) {
       for (int i = 0; i < 100; ++i) {
         StepResult result;
         const int a = action(rng);
@@ -156,15 +162,253 @@ int RunBenchEnv(const BenchOptions& options) {
   mj_deleteData(raw);
 
   const double physics = Median(physics_rates), bare = Median(raw_rates);
-  const nlohmann::json out = {
+  return {
       {"agent_steps_per_s", Median(agent_rates)},
       {"physics_steps_per_s", physics},
       {"raw_physics_steps_per_s", bare},
       {"overhead_ratio", physics / bare},
-      {"rounds", options.rounds},
-      {"seconds_per_round", options.seconds},
+      {"rounds", rounds},
+      {"seconds_per_round", seconds},
       {"threads", 1},
   };
+}
+
+int RunBenchEnv(const BenchOptions& options) {
+  const EnvConfig config = LoadProjectConfig(options.config).env;
+  if (config.action_mode != ActionMode::kDiscretePush) {
+    std::cerr << "higher: bench env measures the push mode; set env.action_mode to \"push\"\n";
+    return 2;
+  }
+  const nlohmann::json out = MeasureEnv(config, options.seconds, options.rounds, options.seed);
+  std::cout << (options.json ? out.dump() : out.dump(2)) << "\n";
+  return 0;
+}
+
+namespace {
+
+// Env steps per second of a VecEnv of `num_envs` worlds on `threads` workers (0: the caller),
+// random pushes, each world reset where its episode ends.
+double VecEnvRate(const std::shared_ptr<const WorldModel>& model, int num_envs, int threads, double seconds,
+                  uint64_t seed) {
+  VecEnv envs(model, num_envs, GoalSplit::kTrain, threads);
+  const int obs = envs.observation_size();
+  std::vector<float> observations(static_cast<size_t>(num_envs) * obs);
+  std::vector<int> actions(num_envs);
+  std::vector<StepResult> results(num_envs);
+  std::vector<uint64_t> seeds(num_envs);
+  for (int i = 0; i < num_envs; ++i) seeds[i] = seed + i;
+  envs.Reset(seeds.data(), observations.data());
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<int> action(0, envs.num_actions() - 1);
+  uint64_t next_seed = seed + num_envs;
+  long steps = 0;
+  const auto start = Clock::now();
+  while (Seconds(start) < seconds) {
+    for (int& a : actions) a = action(rng);
+    envs.Step(actions.data(), observations.data(), results.data());
+    steps += num_envs;
+    for (int i = 0; i < num_envs; ++i) {
+      if (results[i].terminated || results[i].truncated) envs.env(i).Reset(next_seed++, observations.data() + i * obs);
+    }
+  }
+  return steps / Seconds(start);
+}
+
+// Random-policy episodes into the buffer, with their sampled instructions as tokens.
+void FillWithRandomEpisodes(const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
+                            int episodes, uint64_t seed, ReplayBuffer* replay) {
+  BlockWorld world(model);
+  const int obs = world.observation_size();
+  std::mt19937_64 rng(seed);
+  std::uniform_int_distribution<int> action(0, world.num_actions() - 1);
+  std::vector<int32_t> tokens(tokenizer.max_length());
+  for (int e = 0; e < episodes; ++e) {
+    std::vector<float> states(obs);
+    world.Reset(seed * 7919 + e, states.data());
+    const int count = tokenizer.EncodePadded(RealizeRandom(world.goal(), PhrasingSplit::kTrain, rng), tokens.data());
+    std::vector<int> actions;
+    std::vector<float> rewards;
+    StepResult result;
+    do {
+      actions.push_back(action(rng));
+      states.resize(states.size() + obs);
+      world.Step(actions.back(), states.data() + states.size() - obs, &result);
+      rewards.push_back(result.reward);
+    } while (!result.terminated && !result.truncated);
+    replay->Add(states.data(), static_cast<int>(actions.size()), actions.data(), rewards.data(), result.terminated,
+                tokens.data(), count);
+  }
+}
+
+// Median seconds per call of `work` over rounds of `calls` calls.
+double TimePerCall(int rounds, int calls, const std::function<void()>& work) {
+  std::vector<double> per_call;
+  for (int round = 0; round <= rounds; ++round) {
+    const auto start = Clock::now();
+    for (int i = 0; i < calls; ++i) work();
+    if (round > 0) per_call.push_back(Seconds(start) / calls);  // round 0 warms up
+  }
+  return Median(per_call);
+}
+
+}  // namespace
+
+int RunBenchAll(const BenchAllOptions& options) {
+  const ProjectConfig project = LoadProjectConfig(options.config, options.overrides);
+  const AgentConfig& agent = project.agent;
+  if (project.env.action_mode != ActionMode::kDiscretePush) {
+    std::cerr << "higher: bench all measures the push mode; set env.action_mode to \"push\"\n";
+    return 2;
+  }
+  UseOneComputeThread();
+  auto model = std::make_shared<const WorldModel>(project.env);
+  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), project.tokenizer);
+  nlohmann::json out = {{"machine", {{"cores", std::thread::hardware_concurrency()}}}};
+  std::cerr << "bench all: env\n";
+
+  // Environment: one world against a bare mj_step loop; a VecEnv of the training's size on 0-2 workers.
+  out["env"] = MeasureEnv(project.env, options.seconds, options.rounds, options.seed);
+  {
+    std::vector<std::vector<double>> rates(3);
+    for (int round = 0; round < options.rounds; ++round) {
+      for (int threads = 0; threads < 3; ++threads) {
+        rates[threads].push_back(VecEnvRate(model, agent.num_envs, threads, options.seconds, options.seed + round));
+      }
+    }
+    out["vec_env"] = {{"num_envs", agent.num_envs},
+                      {"env_steps_per_s_caller", Median(rates[0])},
+                      {"env_steps_per_s_1_thread", Median(rates[1])},
+                      {"env_steps_per_s_2_threads", Median(rates[2])},
+                      {"ratio_2_threads_to_1", Median(rates[2]) / Median(rates[1])}};
+  }
+
+  // A buffer of random-policy episodes; the generator learns from it and labels it.
+  std::cerr << "bench all: replay and generator\n";
+  const int obs_size = ObservationSize(project.env.num_blocks);
+  const int token_length = tokenizer.max_length();
+  ReplayBuffer replay(agent.replay_capacity, obs_size, token_length);
+  FillWithRandomEpisodes(model, tokenizer, 600, options.seed, &replay);
+  GeneratorConfig generator_config = project.generator;
+  generator_config.min_pairs = 1;  // active from the first success: the labels are what is timed
+  HigherRelabel higher(generator_config, tokenizer, replay, options.seed);
+  const auto label_start = Clock::now();
+  for (int64_t id = 0; id < replay.episodes_stored(); ++id) higher.OnEpisodeStored(replay.Episode(id));
+  higher.Publish();
+  const double label_seconds = Seconds(label_start);
+
+  // Generator: batched greedy decoding, and the steps of one retraining round.
+  {
+    InstructionGenerator generator(generator_config, obs_size, tokenizer.vocab_size(), token_length, options.seed);
+    PairSet pairs(obs_size, token_length);
+    for (int64_t id = 0; id < replay.episodes_stored(); ++id) {
+      const EpisodeView e = replay.Episode(id);
+      pairs.Add(e.state(0), e.state(e.length), e.tokens, e.token_count, -1);
+    }
+    std::vector<int> rows(generator_config.batch_size);
+    std::mt19937_64 rng(options.seed);
+    const double train_step_s = TimePerCall(options.rounds, 20, [&] {
+      for (int& row : rows) row = static_cast<int>(rng() % pairs.size());
+      generator.TrainStep(pairs, rows);
+    });
+    nlohmann::json decode;
+    for (const int n : {10, 64}) {
+      const double s = TimePerCall(options.rounds, 10, [&] { generator.Greedy(pairs.starts.data(), pairs.ends.data(), n); });
+      decode["instructions_per_s_batch_" + std::to_string(n)] = n / s;
+    }
+    out["generator"] = {{"decode", decode},
+                        {"train_step_s", train_step_s},
+                        {"round_s_at_max_steps", train_step_s * generator_config.max_round_steps},
+                        {"max_round_steps", generator_config.max_round_steps},
+                        {"labelling_s_per_episode", label_seconds / replay.episodes_stored()},
+                        {"episodes_labelled", replay.episodes_stored()}};
+  }
+
+  // Replay: sampling and relabelling a batch, against one learner update.
+  std::cerr << "bench all: replay and learner\n";
+  SampleOptions sample;
+  sample.batch_size = agent.batch_size;
+  sample.strategy = agent.strategy;
+  sample.relabel_k = agent.relabel_k;
+  sample.n_step = agent.n_step;
+  sample.gamma = agent.gamma;
+  const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
+  OracleRelabel oracle(project.env, table, agent.balance_relabel_kinds);
+  std::mt19937_64 rng(options.seed);
+  Batch batch;
+  auto sample_time = [&](RelabelSource* source, double* relabelled_share) {
+    int64_t relabelled = 0, rows = 0;
+    const double s = TimePerCall(options.rounds, 200, [&] {
+      replay.Sample(sample, source, rng, &batch);
+      relabelled += batch.relabelled;
+      rows += batch.size;
+    });
+    if (relabelled_share != nullptr) *relabelled_share = static_cast<double>(relabelled) / rows;
+    return s;
+  };
+  double generator_share = 0, oracle_share = 0;
+  const double sample_none = sample_time(nullptr, nullptr), sample_generator = sample_time(&higher, &generator_share);
+  const double sample_oracle = sample_time(&oracle, &oracle_share);  // last: its batch is the learner's below
+  const LearnerTiming learner = TimeLearner(agent, obs_size, project.env.num_blocks * kNumDirections,
+                                            tokenizer.vocab_size(), token_length, ColourTokenIds(tokenizer), batch,
+                                            options.rounds, 50);
+  out["replay"] = {{"batch_size", agent.batch_size},
+                   {"sample_s_no_relabel", sample_none},
+                   {"sample_s_oracle", sample_oracle},
+                   {"sample_s_generator", sample_generator},
+                   {"relabelled_share_oracle", oracle_share},
+                   {"relabelled_share_generator", generator_share},
+                   {"share_of_update_oracle", sample_oracle / learner.update_s},
+                   {"share_of_update_generator", sample_generator / learner.update_s},
+                   {"bytes_per_state", static_cast<double>(replay.bytes()) / replay.capacity()},
+                   {"capacity_states", replay.capacity()}};
+  out["learner"] = {{"update_s", learner.update_s},
+                    {"updates_per_s", 1 / learner.update_s},
+                    {"raw_step_s", learner.raw_step_s},
+                    {"raw_dqn_s", learner.raw_dqn_s},
+                    {"ratio_to_raw_step", learner.raw_step_s / learner.update_s},
+                    {"ratio_to_raw_dqn", learner.raw_dqn_s / learner.update_s}};
+
+  // End to end: `higher train --relabel oracle` on one thread and with the actor thread, in
+  // alternating runs (a 2-episode evaluation at the end only).
+  std::vector<double> walls[2], updates_per_s[2], env_steps_per_s[2];
+  const std::string scratch = (std::filesystem::temp_directory_path() /
+                               ("higher-bench-all-" + std::to_string(::getpid()))).string();
+  for (int round = 0; round < options.train_rounds; ++round) {
+    for (int mode = 0; mode < 2; ++mode) {
+      std::cerr << "bench all: training " << options.train_steps << " env steps, "
+                << (mode == 0 ? "one thread" : "actor thread") << " (run " << round + 1 << ")\n";
+      TrainOptions train;
+      train.env = project.env;
+      train.agent = agent;
+      train.agent.actor_thread = mode == 1;
+      train.agent.eval_every = static_cast<int>(options.train_steps);
+      train.agent.eval_episodes = 2;
+      train.tokenizer = project.tokenizer;
+      train.relabel = RelabelKind::kOracle;
+      train.steps = options.train_steps;
+      train.seed = options.seed;
+      train.out = scratch + "/run";
+      std::filesystem::remove_all(scratch);
+      const auto start = Clock::now();
+      const nlohmann::json line = Train(train);
+      const double wall = Seconds(start);
+      walls[mode].push_back(wall);
+      env_steps_per_s[mode].push_back(line.at("env_steps").get<double>() / wall);
+      updates_per_s[mode].push_back(line.at("updates").get<double>() / wall);
+    }
+  }
+  std::filesystem::remove_all(scratch);
+  auto mode_json = [&](int mode) {
+    return nlohmann::json{{"wall_s", Median(walls[mode])},
+                          {"env_steps_per_s", Median(env_steps_per_s[mode])},
+                          {"updates_per_s", Median(updates_per_s[mode])}};
+  };
+  out["end_to_end"] = {{"env_steps", options.train_steps},
+                       {"runs_per_mode", options.train_rounds},
+                       {"serial", mode_json(0)},
+                       {"actor_thread", mode_json(1)},
+                       {"speedup", Median(walls[0]) / Median(walls[1])}};
+  out["rounds"] = options.rounds;
   std::cout << (options.json ? out.dump() : out.dump(2)) << "\n";
   return 0;
 }

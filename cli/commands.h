@@ -44,6 +44,18 @@ struct BenchOptions {
 int RunBenchRandom(const BenchOptions& options);
 int RunBenchEnv(const BenchOptions& options);
 
+struct BenchAllOptions {
+  std::string config;
+  std::vector<std::string> overrides;
+  uint64_t seed = 0;
+  double seconds = 1.0;     // per measured round of the env loops
+  int rounds = 5;           // alternating rounds; medians are reported
+  int64_t train_steps = 10000;  // end to end: env steps per training run
+  int train_rounds = 1;     // end to end: runs per mode (serial, actor thread)
+  bool json = false;
+};
+int RunBenchAll(const BenchAllOptions& options);
+
 }  // namespace higher
 
 namespace higher {

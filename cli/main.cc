@@ -152,6 +152,20 @@ int main(int argc, char** argv) {
   train_command->callback([&] { exit_code = RunTrain(train); });
 
   BenchLearnOptions learn;
+  BenchAllOptions all;
+  CLI::App* all_command = bench_command->add_subcommand(
+      "all", "Throughput of each part against its raw limit, and of training serial and with the actor thread");
+  AddConfig(all_command, &all.config);
+  AddOverrides(all_command, &all.overrides);
+  all_command->add_option("--seconds", all.seconds, "Seconds per round of the env loops")->check(CLI::Range(0.05, 600.0));
+  all_command->add_option("--rounds", all.rounds, "Alternating rounds (medians are reported)")->check(CLI::Range(1, 1000));
+  all_command->add_option("--train-steps", all.train_steps, "End to end: env steps per training run")
+      ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
+  all_command->add_option("--train-rounds", all.train_rounds, "End to end: runs per mode")->check(CLI::Range(1, 100));
+  all_command->add_option("--seed", all.seed, "Seed");
+  all_command->add_flag("--json", all.json, "One-line JSON");
+  all_command->callback([&] { exit_code = RunBenchAll(all); });
+
   CLI::App* learn_command = bench_command->add_subcommand(
       "learn", "Oracle hindsight against no relabelling, same seed and budget (long: minutes)");
   AddConfig(learn_command, &learn.config);

@@ -85,7 +85,7 @@ TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
 }
 
 // The same config and seed give the same run, with the actor on its own thread or not: every
-// metrics field but the times agrees.
+// metrics field but the times and memory agrees.
 TEST(Train, TheSameSeedGivesTheSameMetricsWithOrWithoutTheActorThread) {
   std::vector<std::vector<nlohmann::json>> runs;
   for (const bool actor_thread : {true, true, false}) {
@@ -101,6 +101,7 @@ TEST(Train, TheSameSeedGivesTheSameMetricsWithOrWithoutTheActorThread) {
     for (nlohmann::json& line : run) {
       line.erase("wall_s");
       line.erase("time_s");
+      line.erase("peak_rss_mb");
     }
   }
   for (size_t i = 0; i < runs[0].size(); ++i) {

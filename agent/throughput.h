@@ -1,0 +1,24 @@
+// Timing of one learner update against the bare libtorch work of the same shapes, for
+// `higher bench all` (docs/performance.md). No torch in this header.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "agent/batch.h"
+#include "agent/config.h"
+
+namespace higher {
+
+// Median seconds per update over rounds that alternate the three loops.
+struct LearnerTiming {
+  double update_s = 0;      // Learner::Update on the batch
+  double raw_step_s = 0;    // bare: the network's forward, Huber loss, backward, Adam, on tensors made once
+  double raw_dqn_s = 0;     // raw_step plus the double-DQN target's no-grad forwards (target net, online argmax)
+};
+
+LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
+                          int token_length, const std::vector<int32_t>& colour_tokens, const Batch& batch,
+                          int rounds, int updates_per_round);
+
+}  // namespace higher
