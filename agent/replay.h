@@ -64,6 +64,9 @@ class RelabelSource {
   // Reached only at Publish(), which the training loop calls while nothing samples.
   virtual void OnEpisodeStored(const EpisodeView& /*episode*/) {}
   virtual void Publish() {}
+  // Called once per actor step, on the actor's thread: a slice of the source's own work (a
+  // learned source's training), so that it never holds the learner up for long.
+  virtual void Work() {}
 
   // Telemetry and checkpoints, for sources that learn (the defaults suit fixed ones).
   // Descriptions issued since the last call, so the training loop can measure them.

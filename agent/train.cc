@@ -533,6 +533,7 @@ nlohmann::json Train(const TrainOptions& options) {
   std::uniform_int_distribution<int> random_action(0, envs.num_actions() - 1);
   auto collect = [&] {
     AddTime timed(&times.collect);
+    if (source != nullptr) source->Work();
     for (const int64_t id : stored_ids) describe_stored(id);
     stored_ids.clear();
     const double epsilon = Epsilon(c, env_steps);

@@ -290,6 +290,7 @@ int RunBenchAll(const BenchAllOptions& options) {
   FillWithRandomEpisodes(model, tokenizer, 600, options.seed, &replay);
   GeneratorConfig generator_config = project.generator;
   generator_config.min_pairs = 1;  // active from the first success: the labels are what is timed
+  generator_config.round_steps_per_work = 0;  // rounds at once: nothing calls Work() here
   HigherRelabel higher(generator_config, tokenizer, replay, options.seed);
   const auto label_start = Clock::now();
   for (int64_t id = 0; id < replay.episodes_stored(); ++id) higher.OnEpisodeStored(replay.Episode(id));

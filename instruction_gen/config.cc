@@ -16,6 +16,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("retrain_every", &c.retrain_every);
   f.Read("target_accuracy", &c.target_accuracy);
   f.Read("max_round_steps", &c.max_round_steps);
+  f.Read("round_steps_per_work", &c.round_steps_per_work);
   f.Read("validation_share", &c.validation_share);
   f.Read("max_pairs", &c.max_pairs);
   f.Read("label_states", &c.label_states);
@@ -40,6 +41,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   Require(c.retrain_every > 0, f.Name("retrain_every"), "must be positive");
   Require(c.target_accuracy > 0 && c.target_accuracy <= 1, f.Name("target_accuracy"), "must be in (0, 1]");
   Require(c.max_round_steps >= 0, f.Name("max_round_steps"), "must be 0 or more");
+  Require(c.round_steps_per_work >= 0, f.Name("round_steps_per_work"), "must be 0 or more");
   Require(c.validation_share >= 0 && c.validation_share < 1, f.Name("validation_share"), "must be in [0, 1)");
   Require(c.max_pairs > 0, f.Name("max_pairs"), "must be positive");
   Require(c.label_states == "final" || c.label_states == "all", f.Name("label_states"),
@@ -63,6 +65,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"retrain_every", c.retrain_every},
           {"target_accuracy", c.target_accuracy},
           {"max_round_steps", c.max_round_steps},
+          {"round_steps_per_work", c.round_steps_per_work},
           {"validation_share", c.validation_share},
           {"max_pairs", c.max_pairs},
           {"label_states", c.label_states},

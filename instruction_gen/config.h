@@ -25,6 +25,10 @@ struct GeneratorConfig {
   int retrain_every = 150;
   double target_accuracy = 0.9;
   int max_round_steps = 400;
+  // Training steps of a round per actor step (Work()), so that a round (up to 11 s here) runs
+  // beside the learner's updates instead of stopping them; labels meanwhile come from the
+  // generator as it trains. 0: a whole round at once when it is due.
+  int round_steps_per_work = 1;
   double validation_share = 0.1;   // share of pairs held out to measure token accuracy
   int max_pairs = 20000;           // oldest pairs are dropped beyond this
   // Which states of a failed episode get descriptions: "final" (its last state) or "all"

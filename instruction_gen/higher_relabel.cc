@@ -15,7 +15,8 @@ constexpr int kRoundChunk = 50;           // training steps between accuracy che
 constexpr int kMaxValidationRows = 512;   // pairs the token accuracy is measured on
 constexpr int kMaxCheckerExamples = 50000;
 constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
-constexpr char kMagic[] = "HIGHER-RELABEL/1";
+constexpr char kMagic[] = "HIGHER-RELABEL/2";
+constexpr char kMagicWithoutRounds[] = "HIGHER-RELABEL/1";  // before rounds ran in slices
 
 void PutPairs(std::string* out, const PairSet& pairs) {
   PutVector(out, pairs.starts);
@@ -75,37 +76,53 @@ std::vector<int> HigherRelabel::TrainingRows(bool validation) const {
   return rows;
 }
 
-void HigherRelabel::Retrain() {
-  // The generator: rounds of steps until the held-out token accuracy reaches the target.
+void HigherRelabel::StartRound() {
+  // No steps when there is nothing to train on or the generator is already good enough.
+  in_round_ = true;
+  round_steps_ = 0;
+  const std::vector<int> train = TrainingRows(false);
+  const std::vector<int> validation = TrainingRows(true);
+  token_accuracy_ = generator_.TokenAccuracy(pairs_, validation.empty() ? train : validation);
+  if (train.empty() || config_.max_round_steps == 0 || token_accuracy_ >= config_.target_accuracy) FinishRound();
+}
+
+void HigherRelabel::TrainRound(int steps) {
+  // The generator: steps on the pairs as they are now, the held-out token accuracy measured
+  // every kRoundChunk of them; the round ends at the target accuracy or max_round_steps.
   const std::vector<int> train = TrainingRows(false);
   const std::vector<int> validation = TrainingRows(true);
   const std::vector<int>& measured = validation.empty() ? train : validation;
-  if (!train.empty()) {
-    // Rows by kind, for balanced draws (kind -1: text that does not parse, its own group).
-    std::vector<std::vector<int>> by_kind(kNumGoalKinds + 1);
-    for (int row : train) by_kind[pairs_.kinds[row] + 1].push_back(row);
-    std::vector<int> present;
-    for (int k = 0; k <= kNumGoalKinds; ++k) {
-      if (!by_kind[k].empty()) present.push_back(k);
-    }
-    std::vector<int> batch(config_.batch_size);
-    token_accuracy_ = generator_.TokenAccuracy(pairs_, measured);
-    for (int step = 0; step < config_.max_round_steps && token_accuracy_ < config_.target_accuracy;) {
-      for (int i = 0; i < kRoundChunk; ++i, ++step) {
-        for (int& row : batch) {
-          if (config_.balance_kinds) {
-            const std::vector<int>& group = by_kind[present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng_)]];
-            row = group[std::uniform_int_distribution<size_t>(0, group.size() - 1)(rng_)];
-          } else {
-            row = train[std::uniform_int_distribution<size_t>(0, train.size() - 1)(rng_)];
-          }
-        }
-        generator_.TrainStep(pairs_, batch);
+  // Rows by kind, for balanced draws (kind -1: text that does not parse, its own group).
+  std::vector<std::vector<int>> by_kind(kNumGoalKinds + 1);
+  for (int row : train) by_kind[pairs_.kinds[row] + 1].push_back(row);
+  std::vector<int> present;
+  for (int k = 0; k <= kNumGoalKinds; ++k) {
+    if (!by_kind[k].empty()) present.push_back(k);
+  }
+  std::vector<int> batch(config_.batch_size);
+  for (int step = 0; step < steps && in_round_; ++step) {
+    for (int& row : batch) {
+      if (config_.balance_kinds) {
+        const std::vector<int>& group = by_kind[present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng_)]];
+        row = group[std::uniform_int_distribution<size_t>(0, group.size() - 1)(rng_)];
+      } else {
+        row = train[std::uniform_int_distribution<size_t>(0, train.size() - 1)(rng_)];
       }
+    }
+    generator_.TrainStep(pairs_, batch);
+    ++round_steps_;
+    if (round_steps_ % kRoundChunk == 0 || round_steps_ >= config_.max_round_steps) {
       token_accuracy_ = generator_.TokenAccuracy(pairs_, measured);
+      if (token_accuracy_ >= config_.target_accuracy || round_steps_ >= config_.max_round_steps) FinishRound();
     }
   }
+}
 
+void HigherRelabel::Work() {
+  if (in_round_ && config_.round_steps_per_work > 0) TrainRound(config_.round_steps_per_work);
+}
+
+void HigherRelabel::FinishRound() {
   // The checker: balanced batches of the agent's own positives and negatives.
   if (config_.checker_abstain || config_.checker_reward) {
     std::vector<int> positives, negatives;
@@ -139,6 +156,12 @@ void HigherRelabel::Retrain() {
   }
   ++retrains_;
   new_pairs_ = 0;
+  in_round_ = false;
+  // The first round makes the source active: describe what the buffer holds already.
+  if (!active_) {
+    active_ = true;
+    LabelBacklog();
+  }
 }
 
 HigherRelabel::EpisodeLabels* HigherRelabel::Find(int64_t id) {
@@ -170,17 +193,16 @@ void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
     if (checker_examples_.size() > kMaxCheckerExamples + kEraseChunk) checker_examples_.EraseFront(kEraseChunk);
   }
 
-  // The schedule: first training at min_pairs, then every retrain_every new pairs.
-  const bool due = active_ ? new_pairs_ >= config_.retrain_every : pairs_.size() >= config_.min_pairs && pairs_.size() > 0;
+  // The schedule: a round at min_pairs, then every retrain_every new pairs; it runs in slices
+  // (Work) or, with round_steps_per_work 0, here at once.
+  const bool was_active = active_;
+  const bool due = !in_round_ && (active_ ? new_pairs_ >= config_.retrain_every
+                                          : pairs_.size() >= config_.min_pairs && pairs_.size() > 0);
   if (due) {
-    Retrain();
-    if (!active_) {
-      active_ = true;
-      LabelBacklog();
-      return;  // the backlog included this episode
-    }
+    StartRound();
+    if (config_.round_steps_per_work == 0 && in_round_) TrainRound(std::max(1, config_.max_round_steps));
   }
-  if (active_) Label(episode);
+  if (active_ && was_active) Label(episode);  // (a first round's backlog included this episode)
 }
 
 void HigherRelabel::LabelBacklog() {
@@ -373,13 +395,18 @@ std::string HigherRelabel::Serialize() const {
   PutValue(&out, issued_);
   PutValue(&out, abstained_);
   PutValue(&out, checker_accuracy_);
+  PutValue(&out, static_cast<uint8_t>(in_round_));
+  PutValue(&out, static_cast<int32_t>(round_steps_));
   PutString(&out, generator_.Serialize());
   PutString(&out, checker_.Serialize());
   return out;
 }
 
 void HigherRelabel::Deserialize(const std::string& bytes) {
-  if (bytes.compare(0, std::strlen(kMagic), kMagic) != 0) throw std::runtime_error("not relabel state (bad magic)");
+  const bool with_rounds = bytes.compare(0, std::strlen(kMagic), kMagic) == 0;
+  if (!with_rounds && bytes.compare(0, std::strlen(kMagicWithoutRounds), kMagicWithoutRounds) != 0) {
+    throw std::runtime_error("not relabel state (bad magic)");
+  }
   ByteReader in(bytes, std::strlen(kMagic), "relabel state bytes");
   GetPairs(&in, &pairs_);
   in.GetVector(&pair_serials_);
@@ -393,6 +420,8 @@ void HigherRelabel::Deserialize(const std::string& bytes) {
   issued_ = in.Get<int64_t>();
   abstained_ = in.Get<int64_t>();
   checker_accuracy_ = in.Get<double>();
+  in_round_ = with_rounds && in.Get<uint8_t>() != 0;
+  round_steps_ = with_rounds ? in.Get<int32_t>() : 0;
   generator_.Deserialize(in.GetString());
   checker_.Deserialize(in.GetString());
   // Labels are not stored: describe the buffer's episodes again with the restored generator.

@@ -31,6 +31,9 @@ class HigherRelabel : public RelabelSource {
   void OnEpisodeStored(const EpisodeView& episode) override;
   // The labels made since the last call become visible to Choose and Reached.
   void Publish() override;
+  // round_steps_per_work steps of a retraining round under way (the round ends at the target
+  // accuracy or max_round_steps; the first one makes the source active).
+  void Work() override;
   bool Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
               HindsightGoal* goal) override;
   // At the described state, and where the checker accepts it (checker_reward) or the generator
@@ -46,6 +49,7 @@ class HigherRelabel : public RelabelSource {
   void Export(const std::string& run_dir) const override;
 
   bool active() const { return active_; }
+  bool in_round() const { return in_round_; }
   int pairs() const { return pairs_.size(); }
   int retrains() const { return retrains_; }
   const InstructionGenerator& generator() const { return generator_; }
@@ -60,7 +64,10 @@ class HigherRelabel : public RelabelSource {
     std::vector<int> first;        // labels of state s are first[s] .. first[s+1]-1 (length + 2 entries)
     std::vector<uint8_t> reached;  // labels x (length + 1): it holds there (checker or generator); may be empty
   };
-  void Retrain();
+  // A round: Train chunks of generator steps, then the checker's steps and the bookkeeping.
+  void StartRound();
+  void TrainRound(int steps);
+  void FinishRound();
   void Label(const EpisodeView& episode);
   void LabelBacklog();
   // Whether the checker accepts each (state index, instruction ids) row of the episode.
@@ -80,6 +87,8 @@ class HigherRelabel : public RelabelSource {
   int64_t next_serial_ = 0;
   PairSet checker_examples_;          // (start, state, instruction); kinds hold the label 0/1
   int new_pairs_ = 0;                 // since the last retrain
+  bool in_round_ = false;             // a retraining round under way
+  int round_steps_ = 0;               // its generator steps so far
   bool active_ = false;
   int retrains_ = 0;
   double token_accuracy_ = 0;

@@ -32,6 +32,7 @@ GeneratorConfig SmallSchedule() {
   c.min_pairs = 3;
   c.retrain_every = 2;
   c.max_round_steps = 50;
+  c.round_steps_per_work = 0;  // whole rounds when due (sliced rounds have their own test)
   c.label_states = "final";
   c.require_parse = false;  // a barely trained generator writes text the grammar may not parse
   return c;
@@ -99,6 +100,44 @@ TEST(HigherRelabel, RelabelsOnlyFromMinPairsSuccessesOn) {
   EXPECT_EQ(source.retrains(), 1);
   Store(&replay, &source, true, 0.07f);
   EXPECT_EQ(source.retrains(), 2);
+}
+
+// With round_steps_per_work, a round runs in slices, one per Work() call (the actor's step):
+// the source turns active only when its first round ends, and then describes the backlog.
+TEST(HigherRelabel, SlicedRoundsEndAfterTheirStepsInWorkCalls) {
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  GeneratorConfig config = SmallSchedule();
+  config.round_steps_per_work = 10;
+  config.target_accuracy = 1.01;  // unreachable: every round runs its 50 steps
+  HigherRelabel source(config, GrammarTokenizer(), replay, 0);
+  const int64_t failure = Store(&replay, &source, false, 0.01f);
+  for (int i = 0; i < 3; ++i) Store(&replay, &source, true, 0.02f * (i + 1));
+  EXPECT_TRUE(source.in_round());
+  EXPECT_FALSE(source.active());
+  for (int work = 1; work <= 5; ++work) {
+    EXPECT_FALSE(source.active()) << "before Work() call " << work;
+    source.Work();
+  }
+  EXPECT_FALSE(source.in_round());
+  EXPECT_TRUE(source.active());
+  EXPECT_EQ(source.retrains(), 1);
+  EXPECT_EQ(source.generator().steps(), 50);
+  source.Publish();
+  std::mt19937_64 rng(0);
+  HindsightGoal goal;
+  EXPECT_TRUE(source.Choose(replay.Episode(failure), 0, 3, rng, &goal)) << "the backlog is described";
+  // A round under way survives a checkpoint.
+  Store(&replay, &source, true, 0.06f);
+  Store(&replay, &source, true, 0.07f);
+  ASSERT_TRUE(source.in_round());
+  source.Work();
+  HigherRelabel restored(config, GrammarTokenizer(), replay, 1);
+  restored.Deserialize(source.Serialize());
+  EXPECT_TRUE(restored.in_round());
+  for (int work = 0; work < 4; ++work) restored.Work();
+  EXPECT_FALSE(restored.in_round());
+  EXPECT_EQ(restored.retrains(), 2);
+  EXPECT_EQ(restored.generator().steps(), 100);
 }
 
 TEST(HigherRelabel, WithSparseRewardTheGoalIsReachedOnlyAtTheDescribedState) {
@@ -220,6 +259,18 @@ TEST(HigherRelabel, ShortTrainingRunRelabelsWithTheGeneratorAndReportsItsPrecisi
   EXPECT_GT(last["relabel_share"].get<double>(), 0.0);
   EXPECT_GE(last["first_relabel_env_steps"].get<int>(), 500);
   EXPECT_TRUE(std::filesystem::exists(run + "/generator/generator.json"));
+  // On one thread the run is the same: labels, rounds and sampling meet in the same order.
+  {
+    TrainOptions serial = options;
+    serial.out = run + "_serial";
+    std::filesystem::remove_all(serial.out);
+    serial.agent.actor_thread = false;
+    nlohmann::json expected = last, got = Train(serial);
+    for (nlohmann::json* line : {&expected, &got}) {
+      for (const char* key : {"wall_s", "time_s", "peak_rss_mb"}) line->erase(key);
+    }
+    EXPECT_EQ(got.dump(), expected.dump());
+  }
   // It resumes with the generator's state from the checkpoint.
   options.resume = true;
   options.steps = 6000;
