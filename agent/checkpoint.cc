@@ -11,9 +11,10 @@ namespace {
 
 constexpr char kCheckpointMagic[] = "HIGHER-CHECKPOINT/1\n";
 
-// FNV-1a, 64 bit.
-uint64_t Checksum(const char* data, size_t size) {
-  uint64_t hash = 1469598103934665603ULL;
+constexpr uint64_t kChecksumStart = 1469598103934665603ULL;
+
+// FNV-1a, 64 bit, continued from `hash`.
+uint64_t Checksum(const char* data, size_t size, uint64_t hash = kChecksumStart) {
   for (size_t i = 0; i < size; ++i) {
     hash ^= static_cast<unsigned char>(data[i]);
     hash *= 1099511628211ULL;
@@ -23,16 +24,21 @@ uint64_t Checksum(const char* data, size_t size) {
 
 }  // namespace
 
-std::string PackCheckpoint(const CheckpointSections& sections) {
-  std::string out(kCheckpointMagic);
+void WriteCheckpoint(const std::string& path, const CheckpointSections& sections) {
+  AtomicFile file(path);
+  uint64_t checksum = kChecksumStart;
+  auto write = [&](const std::string& bytes) {
+    checksum = Checksum(bytes.data(), bytes.size(), checksum);
+    file.Write(bytes);
+  };
+  auto size_of = [](uint64_t size) { return std::string(reinterpret_cast<const char*>(&size), 8); };
+  write(kCheckpointMagic);
   for (const auto& [name, bytes] : sections) {
-    const uint64_t name_size = name.size(), size = bytes.size();
-    out.append(reinterpret_cast<const char*>(&name_size), 8).append(name);
-    out.append(reinterpret_cast<const char*>(&size), 8).append(bytes);
+    write(size_of(name.size()) + name + size_of(bytes.size()));
+    write(bytes);
   }
-  const uint64_t checksum = Checksum(out.data(), out.size());
-  out.append(reinterpret_cast<const char*>(&checksum), 8);
-  return out;
+  file.Write(size_of(checksum));
+  file.Commit();
 }
 
 std::map<std::string, std::string> ReadCheckpoint(const std::string& path) {

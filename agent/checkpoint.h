@@ -12,8 +12,9 @@ namespace higher {
 
 using CheckpointSections = std::vector<std::pair<std::string, std::string>>;
 
-// The file's bytes: magic, sections, checksum.
-std::string PackCheckpoint(const CheckpointSections& sections);
+// Writes magic, sections and checksum to a temporary file and renames it over `path`. The
+// sections go to the file as they are (no packed copy: a 1M-state replay buffer is 185 MB).
+void WriteCheckpoint(const std::string& path, const CheckpointSections& sections);
 // Reads and checks a checkpoint; throws std::runtime_error naming the path and the fault
 // (missing, another format, checksum mismatch, truncated section).
 std::map<std::string, std::string> ReadCheckpoint(const std::string& path);

@@ -33,6 +33,18 @@ const ReplayBuffer::EpisodeSlot* ReplayBuffer::Slot(int64_t id) const {
   return slot.id == id ? &slot : nullptr;
 }
 
+SampleOptions SampleOptionsFor(const AgentConfig& c) {
+  SampleOptions sample;
+  sample.batch_size = c.batch_size;
+  sample.strategy = c.strategy;
+  sample.relabel_k = c.relabel_k;
+  sample.n_step = c.n_step;
+  sample.gamma = c.gamma;
+  sample.success_reward = static_cast<float>(c.success_reward);
+  sample.step_reward = static_cast<float>(c.step_reward);
+  return sample;
+}
+
 size_t ReplayBuffer::bytes() const {
   return states_.size() * sizeof(float) + actions_.size() * sizeof(int) + rewards_.size() * sizeof(float) +
          row_episode_.size() * sizeof(int64_t) + slots_.size() * sizeof(EpisodeSlot) + tokens_.size() * sizeof(int32_t);

@@ -87,6 +87,8 @@ struct SampleOptions {
   float success_reward = 1;  // relabelled rewards: on reaching the goal ...
   float step_reward = 0;     // ... and on every other step
 };
+// The sampling settings of an agent config.
+SampleOptions SampleOptionsFor(const AgentConfig& config);
 
 class ReplayBuffer {
  public:

@@ -246,14 +246,7 @@ nlohmann::json Train(const TrainOptions& options) {
   const char* relabel_name = options.relabel == RelabelKind::kNone     ? "none"
                              : options.relabel == RelabelKind::kOracle ? "oracle"
                                                                        : "higher";
-  SampleOptions sample;
-  sample.batch_size = c.batch_size;
-  sample.strategy = c.strategy;
-  sample.relabel_k = c.relabel_k;
-  sample.n_step = c.n_step;
-  sample.gamma = c.gamma;
-  sample.success_reward = static_cast<float>(c.success_reward);
-  sample.step_reward = static_cast<float>(c.step_reward);
+  const SampleOptions sample = SampleOptionsFor(c);
 
   // Telemetry of a learned source: the oracle judges each description it issued (achieved at
   // the described state and not at the episode's start). Only measured, never fed back.
@@ -310,6 +303,7 @@ nlohmann::json Train(const TrainOptions& options) {
     for (const nlohmann::json& line : ReadMetricsLines(options.out)) {
       if (line.at("env_steps").get<int64_t>() <= env_steps) metric_lines.push_back(line.dump());
     }
+    sections.clear();  // restored: the replay section alone can be hundreds of MB
   } else {
     // Datasets go into the replay buffer before the first step.
     for (const std::string& path : options.datasets) {
@@ -442,7 +436,7 @@ nlohmann::json Train(const TrainOptions& options) {
       std::string relabel_state = source->Serialize();
       if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
     }
-    WriteFileAtomically(checkpoint_path, PackCheckpoint(checkpoint));
+    WriteCheckpoint(checkpoint_path, checkpoint);
     if (source != nullptr) source->Export(options.out);
   };
 

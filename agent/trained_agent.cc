@@ -80,7 +80,7 @@ void ExportAgent(const std::string& run, const std::string& out) {
   const CheckpointSections kept = {{"meta", meta.dump()},
                                    {"tokenizer", RequireSection(sections, "tokenizer", agent.path)},
                                    {"learner", RequireSection(sections, "learner", agent.path)}};
-  WriteFileAtomically(out, PackCheckpoint(kept));
+  WriteCheckpoint(out, kept);
 }
 
 }  // namespace higher

@@ -288,50 +288,49 @@ int RunBenchAll(const BenchAllOptions& options) {
   const int token_length = tokenizer.max_length();
   ReplayBuffer replay(agent.replay_capacity, obs_size, token_length);
   FillWithRandomEpisodes(model, tokenizer, 600, options.seed, &replay);
+  // Generator: training steps on (start, end, instruction) pairs of those episodes (what the
+  // text says is not checked: only time is measured here), then batched greedy decoding.
   GeneratorConfig generator_config = project.generator;
-  generator_config.min_pairs = 1;  // active from the first success: the labels are what is timed
-  generator_config.round_steps_per_work = 0;  // rounds at once: nothing calls Work() here
+  InstructionGenerator generator(generator_config, obs_size, tokenizer.vocab_size(), token_length, options.seed);
+  if (generator_config.augment_colours) generator.SetColourTokens(ColourTokenIds(tokenizer));
+  PairSet pairs(obs_size, token_length);
+  for (int64_t id = 0; id < replay.episodes_stored(); ++id) {
+    const EpisodeView e = replay.Episode(id);
+    pairs.Add(e.state(0), e.state(e.length), e.tokens, e.token_count, -1);
+  }
+  std::vector<int> rows(generator_config.batch_size);
+  std::mt19937_64 pair_rng(options.seed);
+  const double train_step_s = TimePerCall(options.rounds, 40, [&] {
+    for (int& row : rows) row = static_cast<int>(pair_rng() % pairs.size());
+    generator.TrainStep(pairs, rows);
+  });
+  nlohmann::json decode;
+  for (const int n : {10, 64}) {
+    const double s = TimePerCall(options.rounds, 10, [&] { generator.Greedy(pairs.starts.data(), pairs.ends.data(), n); });
+    decode["instructions_per_s_batch_" + std::to_string(n)] = n / s;
+  }
+
+  // HIGhER's source with that generator, active at once: it describes every stored failure.
+  generator_config.min_pairs = 0;
   HigherRelabel higher(generator_config, tokenizer, replay, options.seed);
+  higher.LoadGenerator(generator.Serialize());
   const auto label_start = Clock::now();
   for (int64_t id = 0; id < replay.episodes_stored(); ++id) higher.OnEpisodeStored(replay.Episode(id));
-  higher.Publish();
   const double label_seconds = Seconds(label_start);
-
-  // Generator: batched greedy decoding, and the steps of one retraining round.
-  {
-    InstructionGenerator generator(generator_config, obs_size, tokenizer.vocab_size(), token_length, options.seed);
-    PairSet pairs(obs_size, token_length);
-    for (int64_t id = 0; id < replay.episodes_stored(); ++id) {
-      const EpisodeView e = replay.Episode(id);
-      pairs.Add(e.state(0), e.state(e.length), e.tokens, e.token_count, -1);
-    }
-    std::vector<int> rows(generator_config.batch_size);
-    std::mt19937_64 rng(options.seed);
-    const double train_step_s = TimePerCall(options.rounds, 20, [&] {
-      for (int& row : rows) row = static_cast<int>(rng() % pairs.size());
-      generator.TrainStep(pairs, rows);
-    });
-    nlohmann::json decode;
-    for (const int n : {10, 64}) {
-      const double s = TimePerCall(options.rounds, 10, [&] { generator.Greedy(pairs.starts.data(), pairs.ends.data(), n); });
-      decode["instructions_per_s_batch_" + std::to_string(n)] = n / s;
-    }
-    out["generator"] = {{"decode", decode},
-                        {"train_step_s", train_step_s},
-                        {"round_s_at_max_steps", train_step_s * generator_config.max_round_steps},
-                        {"max_round_steps", generator_config.max_round_steps},
-                        {"labelling_s_per_episode", label_seconds / replay.episodes_stored()},
-                        {"episodes_labelled", replay.episodes_stored()}};
-  }
+  higher.Publish();
+  std::vector<IssuedLabel> labels;
+  higher.TakeIssued(&labels);
+  out["generator"] = {{"decode", decode},
+                      {"train_step_s", train_step_s},
+                      {"round_s_at_max_steps", train_step_s * generator_config.max_round_steps},
+                      {"max_round_steps", generator_config.max_round_steps},
+                      {"labelling_s_per_episode", label_seconds / replay.episodes_stored()},
+                      {"episodes_stored", replay.episodes_stored()},
+                      {"labels_kept", labels.size()}};
 
   // Replay: sampling and relabelling a batch, against one learner update.
   std::cerr << "bench all: replay and learner\n";
-  SampleOptions sample;
-  sample.batch_size = agent.batch_size;
-  sample.strategy = agent.strategy;
-  sample.relabel_k = agent.relabel_k;
-  sample.n_step = agent.n_step;
-  sample.gamma = agent.gamma;
+  const SampleOptions sample = SampleOptionsFor(agent);
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
   OracleRelabel oracle(project.env, table, agent.balance_relabel_kinds);
   std::mt19937_64 rng(options.seed);

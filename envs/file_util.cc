@@ -47,12 +47,14 @@ AtomicFile::~AtomicFile() {
 
 void AtomicFile::Write(const std::string& data) {
   if (fd_ < 0) throw FileError(path_ + ": write after commit");
-  buffer_ += data;
-  if (buffer_.size() < kFlushBytes) return;
-  if (const int error = WriteAll(fd_, buffer_.data(), buffer_.size())) {
-    throw FileError(path_ + ": cannot write: " + std::strerror(error));
-  }
+  // Small pieces are batched; a large one goes out as it is, without a copy.
+  const bool large = data.size() >= kFlushBytes;
+  if (!large) buffer_ += data;
+  if (buffer_.size() < kFlushBytes && !large) return;
+  int error = WriteAll(fd_, buffer_.data(), buffer_.size());
   buffer_.clear();
+  if (error == 0 && large) error = WriteAll(fd_, data.data(), data.size());
+  if (error != 0) throw FileError(path_ + ": cannot write: " + std::strerror(error));
 }
 
 void AtomicFile::Commit() {
