@@ -197,6 +197,7 @@ void ReplayBuffer::Sample(const SampleOptions& options, RelabelSource* source, s
 
 std::string ReplayBuffer::Serialize() const {
   std::string out(kReplayMagic, sizeof(kReplayMagic));
+  out.reserve(sizeof(kReplayMagic) + 128 + bytes());  // one allocation: growing would hold two copies at once
   PutValue(&out, capacity_);
   PutValue(&out, observation_size_);
   PutValue(&out, token_length_);
