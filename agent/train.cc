@@ -289,6 +289,10 @@ nlohmann::json Train(const TrainOptions& options) {
     learner.Deserialize(RequireSection(sections, "learner", checkpoint_path));
     if (actor != &learner) actor->CopyOnlineFrom(learner);
     replay.Deserialize(RequireSection(sections, "replay", checkpoint_path));
+    if (!meta.contains("actor_rng") || !meta.contains("stored_ids")) {
+      throw std::runtime_error(checkpoint_path + ": made before training had an actor thread (no actor_rng); "
+                                                 "it cannot be resumed: start a new run");
+    }
     SetRngState(meta.at("rng"), &learner_rng);
     SetRngState(meta.at("actor_rng"), &actor_rng);
     stored_ids = meta.at("stored_ids").get<std::vector<int64_t>>();

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "agent/checkpoint.h"
 #include "tests/agent/quick_train.h"
 
 namespace higher {
@@ -68,14 +69,33 @@ TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
   options.agent.eval_episodes = 10;
   options.steps = 1000;
   Train(options);
+  options.resume = true;
+  options.steps = 2000;
+  // A checkpoint from before the actor thread (no actor random stream) is refused by name.
+  {
+    const std::map<std::string, std::string> sections = ReadCheckpoint(run + "/checkpoint.bin");
+    nlohmann::json meta = nlohmann::json::parse(sections.at("meta"));
+    meta.erase("actor_rng");
+    CheckpointSections old;
+    for (const auto& [name, bytes] : sections) old.emplace_back(name, name == "meta" ? meta.dump() : bytes);
+    const std::string path = TempRun("corrupt_old");
+    std::filesystem::create_directories(path);
+    WriteCheckpoint(path + "/checkpoint.bin", old);
+    TrainOptions resume = options;
+    resume.out = path;
+    try {
+      Train(resume);
+      FAIL() << "no error";
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find("before training had an actor thread"), std::string::npos) << e.what();
+    }
+  }
   // Flip one byte in the middle.
   {
     std::fstream file(run + "/checkpoint.bin", std::ios::in | std::ios::out | std::ios::binary);
     file.seekp(5000);
     file.put('\x7f');
   }
-  options.resume = true;
-  options.steps = 2000;
   try {
     Train(options);
     FAIL() << "no error";
