@@ -195,18 +195,19 @@ void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
 
   // The schedule: a round at min_pairs, then every retrain_every new pairs; it runs in slices
   // (Work) or, with round_steps_per_work 0, here at once.
-  const bool was_active = active_;
   const bool due = !in_round_ && (active_ ? new_pairs_ >= config_.retrain_every
                                           : pairs_.size() >= config_.min_pairs && pairs_.size() > 0);
   if (due) {
     StartRound();
     if (config_.round_steps_per_work == 0 && in_round_) TrainRound(std::max(1, config_.max_round_steps));
   }
-  if (active_ && was_active) Label(episode);  // (a first round's backlog included this episode)
+  // (A first round's backlog may have described this episode already.)
+  if (active_ && episode.id >= backlog_end_) Label(episode);
 }
 
 void HigherRelabel::LabelBacklog() {
   const int64_t stored = replay_.episodes_stored();
+  backlog_end_ = stored;
   for (int64_t id = std::max<int64_t>(0, stored - static_cast<int64_t>(labels_.size())); id < stored; ++id) {
     if (replay_.Valid(id)) Label(replay_.Episode(id));
   }

@@ -96,6 +96,7 @@ class HigherRelabel : public RelabelSource {
   double checker_accuracy_ = 0;       // on its recent training batches
   std::vector<EpisodeLabels> labels_;  // ring, by episode id
   std::vector<EpisodeLabels> pending_;  // made by OnEpisodeStored, not yet published
+  int64_t backlog_end_ = 0;             // episodes below this id were described by LabelBacklog
   std::vector<IssuedLabel> issued_since_;
 };
 
