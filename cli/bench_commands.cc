@@ -186,6 +186,8 @@ int RunBenchEnv(const BenchOptions& options) {
 
 namespace {
 
+constexpr int kGeneratorStepsBeforeLabelling = 240;  // bench all: as many as 5 timed rounds give
+
 // Env steps per second of a VecEnv of `num_envs` worlds on `threads` workers (0: the caller),
 // random pushes, each world reset where its episode ends.
 double VecEnvRate(const std::shared_ptr<const WorldModel>& model, int num_envs, int threads, double seconds,
@@ -304,6 +306,12 @@ int RunBenchAll(const BenchAllOptions& options) {
     for (int& row : rows) row = static_cast<int>(pair_rng() % pairs.size());
     generator.TrainStep(pairs, rows);
   });
+  // Enough steps, timed or not, that the generator writes text the grammar parses (else the
+  // source would keep no labels to time).
+  for (int64_t step = generator.steps(); step < kGeneratorStepsBeforeLabelling; ++step) {
+    for (int& row : rows) row = static_cast<int>(pair_rng() % pairs.size());
+    generator.TrainStep(pairs, rows);
+  }
   nlohmann::json decode;
   for (const int n : {10, 64}) {
     const double s = TimePerCall(options.rounds, 10, [&] { generator.Greedy(pairs.starts.data(), pairs.ends.data(), n); });

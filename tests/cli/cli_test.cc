@@ -101,6 +101,26 @@ TEST(Cli, ConfigErrorsNameTheKey) {
   EXPECT_EQ(out.exit_code, 0) << out.text;
 }
 
+// bench all reports each part with its raw limit, in the documented fields (a tiny run: the
+// figures themselves are docs/performance.md's, measured with the full command).
+TEST(Cli, BenchAllReportsEveryPartAgainstItsLimit) {
+  const Output out = RunHigher("bench all --json --rounds 1 --seconds 0.05 --train-steps 200 --train-rounds 1");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const std::string last_line = out.text.substr(out.text.rfind('{', out.text.rfind("\"end_to_end\"")));
+  const nlohmann::json report = nlohmann::json::parse(last_line);
+  for (const char* part : {"env", "vec_env", "replay", "learner", "generator", "end_to_end"}) {
+    EXPECT_TRUE(report.contains(part)) << part;
+  }
+  EXPECT_GT(report["env"]["overhead_ratio"].get<double>(), 0.3);
+  EXPECT_LT(report["env"]["overhead_ratio"].get<double>(), 3.0);
+  EXPECT_GT(report["learner"]["ratio_to_raw_dqn"].get<double>(), 0.0);
+  EXPECT_GT(report["replay"]["relabelled_share_oracle"].get<double>(), 0.0);
+  EXPECT_GT(report["replay"]["relabelled_share_generator"].get<double>(), 0.0) << "the generator's labels were used";
+  EXPECT_GT(report["generator"]["labels_kept"].get<int>(), 0);
+  EXPECT_EQ(report["end_to_end"]["env_steps"], 200);
+  EXPECT_GT(report["end_to_end"]["speedup"].get<double>(), 0.0);
+}
+
 TEST(Cli, SceneXmlIsTheMjcf) {
   const Output out = RunHigher("scene --xml");
   EXPECT_EQ(out.exit_code, 0);
