@@ -15,6 +15,19 @@ void UseOneComputeThread() {
   if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(1);
 }
 
+namespace {
+
+// Copies one network's parameters into another of the same shape.
+void CopyParameters(QNetwork& from, QNetwork& to) {
+  torch::NoGradGuard no_grad;
+  const auto source = from->parameters();
+  auto destination = to->parameters();
+  if (source.size() != destination.size()) throw std::logic_error("copying parameters between networks of other shapes");
+  for (size_t i = 0; i < source.size(); ++i) destination[i].copy_(source[i]);
+}
+
+}  // namespace
+
 struct Learner::Impl {
   AgentConfig config;
   QNetworkShape shape;
@@ -45,12 +58,7 @@ Learner::Learner(const AgentConfig& config, int observation_size, int num_action
   m.online = QNetwork(config, m.shape);
   m.target = QNetwork(config, m.shape);
   // The target starts as a copy and never trains.
-  {
-    torch::NoGradGuard no_grad;
-    auto source = m.online->parameters();
-    auto destination = m.target->parameters();
-    for (size_t i = 0; i < source.size(); ++i) destination[i].copy_(source[i]);
-  }
+  CopyParameters(m.online, m.target);
   for (auto& parameter : m.target->parameters()) parameter.set_requires_grad(false);
   m.optimizer = std::make_unique<torch::optim::Adam>(m.online->parameters(),
                                                      torch::optim::AdamOptions(config.learning_rate));
@@ -137,26 +145,18 @@ UpdateStats Learner::Update(const Batch& batch) {
   ++m.updates;
 
   // Target network: Polyak average every update, or a hard copy every target_every.
-  {
+  if (c.target_update == TargetUpdate::kPolyak) {
     torch::NoGradGuard no_grad;
     auto source = m.online->parameters();
     auto destination = m.target->parameters();
-    if (c.target_update == TargetUpdate::kPolyak) {
-      for (size_t i = 0; i < source.size(); ++i) destination[i].mul_(1 - c.tau).add_(source[i], c.tau);
-    } else if (m.updates % c.target_every == 0) {
-      for (size_t i = 0; i < source.size(); ++i) destination[i].copy_(source[i]);
-    }
+    for (size_t i = 0; i < source.size(); ++i) destination[i].mul_(1 - c.tau).add_(source[i], c.tau);
+  } else if (m.updates % c.target_every == 0) {
+    CopyParameters(m.online, m.target);
   }
   return stats;
 }
 
-void Learner::CopyOnlineFrom(const Learner& other) {
-  torch::NoGradGuard no_grad;
-  const auto source = other.impl_->online->parameters();
-  auto destination = impl_->online->parameters();
-  if (source.size() != destination.size()) throw std::logic_error("CopyOnlineFrom: networks of another shape");
-  for (size_t i = 0; i < source.size(); ++i) destination[i].copy_(source[i]);
-}
+void Learner::CopyOnlineFrom(const Learner& other) { CopyParameters(other.impl_->online, impl_->online); }
 
 std::string Learner::Serialize() const {
   const Impl& m = *impl_;

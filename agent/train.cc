@@ -445,7 +445,6 @@ nlohmann::json Train(const TrainOptions& options) {
   };
 
   auto evaluate_and_save = [&]() {
-    Clock::time_point evaluation_start = Clock::now();
     // Greedy evaluation on the three splits, each in two halves of its episodes: the second
     // on the helper with the actor's copy of the network (the same weights by now).
     auto evaluate = [&](GoalSplit goals, PhrasingSplit phrasings) {
@@ -462,10 +461,13 @@ nlohmann::json Train(const TrainOptions& options) {
       result.Add(other);
       return result;
     };
-    const EvalResult train = evaluate(GoalSplit::kTrain, PhrasingSplit::kTrain);
-    const EvalResult heldout = evaluate(GoalSplit::kHeldout, PhrasingSplit::kTrain);
-    const EvalResult phrasings = evaluate(GoalSplit::kTrain, PhrasingSplit::kHeldout);
-    times.evaluate += std::chrono::duration<double>(Clock::now() - evaluation_start).count();
+    EvalResult train, heldout, phrasings;
+    {
+      AddTime timed(&times.evaluate);
+      train = evaluate(GoalSplit::kTrain, PhrasingSplit::kTrain);
+      heldout = evaluate(GoalSplit::kHeldout, PhrasingSplit::kTrain);
+      phrasings = evaluate(GoalSplit::kTrain, PhrasingSplit::kHeldout);
+    }
     const double wall = wall_before + std::chrono::duration<double>(Clock::now() - start_time).count();
     const nlohmann::json heldout_json = heldout.ToJson();
     nlohmann::json line = {

@@ -100,6 +100,9 @@ struct ActedStep {
   bool done = false;
 };
 
+// "1 push", "3 pushes".
+std::string PushCount(size_t n) { return std::to_string(n) + (n == 1 ? " push" : " pushes"); }
+
 // Where each push comes from: the agent, or a recorded episode; t counts from 0.
 using ChoosePush = std::function<int(int t)>;
 
@@ -130,8 +133,7 @@ std::vector<ActedStep> ActOut(Session* s, const std::string& instruction, int ma
   }
   if (film != nullptr) {
     const bool done = !steps.empty() && steps.back().done;
-    const std::string pushes = std::to_string(steps.size()) + (steps.size() == 1 ? " push" : " pushes");
-    film->Roll(instruction, done ? "DONE in " + pushes : "NOT DONE after " + pushes);
+    film->Roll(instruction, done ? "DONE in " + PushCount(steps.size()) : "NOT DONE after " + PushCount(steps.size()));
     film->Capture();
   }
   return steps;
@@ -187,7 +189,7 @@ int RunAgentCommand(const AgentRunOptions& options) {
     std::cout << out.dump(2) << "\n";
   } else {
     std::cout << (success ? "success" : "failure") << ": " << Statement(goal)
-              << (success ? " after " : " not reached in ") << steps.size() << (steps.size() == 1 ? " push\n" : " pushes\n");
+              << (success ? " after " : " not reached in ") << PushCount(steps.size()) << "\n";
     if (film != nullptr) std::cout << "wrote " << options.render << " (" << film->size() << " frames)\n";
   }
   return success ? 0 : 1;

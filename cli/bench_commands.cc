@@ -302,16 +302,14 @@ int RunBenchAll(const BenchAllOptions& options) {
   }
   std::vector<int> rows(generator_config.batch_size);
   std::mt19937_64 pair_rng(options.seed);
-  const double train_step_s = TimePerCall(options.rounds, 40, [&] {
+  auto train_step = [&] {
     for (int& row : rows) row = static_cast<int>(pair_rng() % pairs.size());
     generator.TrainStep(pairs, rows);
-  });
+  };
+  const double train_step_s = TimePerCall(options.rounds, 40, train_step);
   // Enough steps, timed or not, that the generator writes text the grammar parses (else the
   // source would keep no labels to time).
-  for (int64_t step = generator.steps(); step < kGeneratorStepsBeforeLabelling; ++step) {
-    for (int& row : rows) row = static_cast<int>(pair_rng() % pairs.size());
-    generator.TrainStep(pairs, rows);
-  }
+  while (generator.steps() < kGeneratorStepsBeforeLabelling) train_step();
   nlohmann::json decode;
   for (const int n : {10, 64}) {
     const double s = TimePerCall(options.rounds, 10, [&] { generator.Greedy(pairs.starts.data(), pairs.ends.data(), n); });
