@@ -82,6 +82,7 @@ struct DataOptions {
   std::string phrasing = "train";
   std::string out;
   bool pairs = false;
+  std::vector<std::string> prefer;  // goal kind names, first preferred first
   bool named_states = false;
   std::string file;  // check
   bool skip_bad = false;

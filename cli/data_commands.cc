@@ -57,6 +57,12 @@ int RunDataGenerate(const DataOptions& options) {
   generate.phrasing = options.phrasing == "heldout" ? PhrasingSplit::kHeldout : PhrasingSplit::kTrain;
   generate.pairs = options.pairs;
   generate.form = options.named_states ? StateForm::kNamed : StateForm::kVector;
+  if (!options.prefer.empty() && !options.pairs) throw std::runtime_error("data generate: --prefer needs --pairs");
+  for (const std::string& name : options.prefer) {
+    for (int kind = 0; kind < kNumGoalKinds; ++kind) {
+      if (name == GoalKindName(static_cast<GoalKind>(kind))) generate.prefer.push_back(static_cast<GoalKind>(kind));
+    }
+  }
 
   AtomicFile out(options.out);
   Progress progress("generate", options.episodes);

@@ -121,6 +121,10 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"train", "heldout"}));
   generate->add_option("--out", data.out, "JSONL file to write")->required();
   generate->add_flag("--pairs", data.pairs, "Write pair records (start, end, instruction) instead of episodes");
+  generate->add_option("--prefer", data.prefer,
+                       "With --pairs: goal kinds to describe first, in order (e.g. relation,near)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"relation", "region", "near"}));
   generate->add_flag("--named-states", data.named_states, "Write states as named objects instead of vectors");
   generate->add_flag("--json", data.json, "Print the summary as JSON");
   generate->callback([&] { exit_code = RunDataGenerate(data); });

@@ -6,6 +6,7 @@
 #include <functional>
 #include <map>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -26,6 +27,10 @@ struct GenerateOptions {
   GoalSplit split = GoalSplit::kTrain;            // which goals the tasks are drawn from
   PhrasingSplit phrasing = PhrasingSplit::kTrain; // which phrasings instructions use
   bool pairs = false;  // write pair records: (start, end, the instruction or an achieved goal)
+  // Pairs only: the goal kinds to describe first, in order. A pair names an achieved goal of
+  // the first listed kind that has one (else any achieved goal). Random rollouts rarely make
+  // relations, so a generator trained on them seldom names one (docs/higher.md).
+  std::vector<GoalKind> prefer;
   StateForm form = StateForm::kVector;
 };
 

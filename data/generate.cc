@@ -1,3 +1,4 @@
+#include <algorithm>
 #include <chrono>
 
 #include "data/dataset_tools.h"
@@ -12,6 +13,18 @@ uint64_t EpisodeSeed(uint64_t seed, uint64_t index) {
   z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
   z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
   return z ^ (z >> 31);
+}
+
+// The achieved goals of the first preferred kind that has any; all of them without one.
+std::vector<Goal> PreferredGoals(const std::vector<Goal>& achieved, const std::vector<GoalKind>& prefer) {
+  for (GoalKind kind : prefer) {
+    std::vector<Goal> of_kind;
+    for (const Goal& goal : achieved) {
+      if (goal.kind == kind) of_kind.push_back(goal);
+    }
+    if (!of_kind.empty()) return of_kind;
+  }
+  return achieved;
 }
 
 }  // namespace
@@ -67,12 +80,15 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
       pair.num_blocks = episode.num_blocks;
       pair.start_state.assign(episode.state(0), episode.state(0) + size);
       pair.end_state.assign(episode.state(episode.steps()), episode.state(episode.steps()) + size);
-      if (episode.success) {
+      const std::vector<Goal> preferred = PreferredGoals(achieved, options.prefer);
+      const bool own_goal_preferred =
+          std::find(preferred.begin(), preferred.end(), episode.goal) != preferred.end();
+      if (episode.success && (options.prefer.empty() || own_goal_preferred)) {
         pair.instruction = episode.instruction;
         pair.goal = episode.goal;
       } else {
-        std::uniform_int_distribution<size_t> pick(0, achieved.size() - 1);
-        pair.goal = achieved[pick(rng)];
+        std::uniform_int_distribution<size_t> pick(0, preferred.size() - 1);
+        pair.goal = preferred[pick(rng)];
         pair.instruction = RealizeRandom(*pair.goal, options.phrasing, rng);
       }
       out->Write(PairToJson(pair, options.form) + "\n");

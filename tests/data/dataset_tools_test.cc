@@ -87,6 +87,29 @@ TEST(GenerateDataset, PairsDescribeWhatWasAchieved) {
   EXPECT_LE(pairs, 40);
 }
 
+TEST(GenerateDataset, PairsNameThePreferredKindWheneverOneWasAchieved) {
+  GenerateOptions options;
+  options.episodes = 60;
+  options.pairs = true;
+  options.prefer = {GoalKind::kRelation};
+  const std::string path = Generate("preferred_pairs.jsonl", options);
+  const Oracle oracle{EnvConfig{}};
+  RecordReader reader(path, false);
+  Record record;
+  int relation_pairs = 0;
+  while (reader.Next(&record)) {
+    WorldState start, end;
+    DecodeObservation(record.pair.start_state.data(), record.pair.num_blocks, &start);
+    DecodeObservation(record.pair.end_state.data(), record.pair.num_blocks, &end);
+    bool relation_achieved = false;
+    for (const Goal& goal : oracle.Achieved(start, end)) relation_achieved |= goal.kind == GoalKind::kRelation;
+    EXPECT_EQ(record.pair.goal->kind == GoalKind::kRelation, relation_achieved) << record.pair.instruction;
+    EXPECT_TRUE(oracle.Satisfied(*record.pair.goal, end));
+    relation_pairs += relation_achieved ? 1 : 0;
+  }
+  EXPECT_GT(relation_pairs, 3);  // about one random episode in five makes a relation
+}
+
 TEST(CheckDataset, CountsWhatTheFileHolds) {
   GenerateOptions options;
   options.episodes = 25;
