@@ -224,9 +224,9 @@ int main(int argc, char** argv) {
   compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->delimiter(',');
   compare_command->add_option("--variants", compare.variants,
                               "none, oracle, higher, higher-plain, higher-any-text, higher-sparse, higher-abstain, higher-reward, higher-abstain-reward, "
-                              "higher-sample, higher-beam, higher-balance, higher-pretrained (comma-separated)")
+                              "higher-sample, higher-beam, higher-balance, higher-pretrained, higher-pretrained-frozen (comma-separated)")
       ->delimiter(',');
-  compare_command->add_option("--generator", compare.generator, "Pretrained generator for higher-pretrained")
+  compare_command->add_option("--generator", compare.generator, "Pretrained generator for higher-pretrained and higher-pretrained-frozen")
       ->check(CLI::ExistingDirectory);
   compare_command->add_option("--out", compare.out, "Folder of the runs and compare.json");
   compare_command->add_option("--report", compare.report, "Where the JSON report goes (default: OUT/compare.json)");

@@ -172,6 +172,10 @@ const std::map<std::string, Variant>& Variants() {
       {"higher-beam", {RelabelKind::kHigher, {"generator.candidates=\"beam\""}}},
       {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
       {"higher-pretrained", {RelabelKind::kHigher, {"generator.min_pairs=0"}, true}},
+      // The pretrained generator as it is: no retraining on the agent's successes, which are
+      // mostly region goals and pull its descriptions away from relations.
+      {"higher-pretrained-frozen",
+       {RelabelKind::kHigher, {"generator.min_pairs=0", "generator.retrain_every=1000000000"}, true}},
   };
   return variants;
 }

@@ -12,6 +12,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("learning_rate", &c.learning_rate);
   f.Read("batch_size", &c.batch_size);
   f.Read("augment_colours", &c.augment_colours);
+  f.Read("pair_codes", &c.pair_codes);
   f.Read("min_pairs", &c.min_pairs);
   f.Read("retrain_every", &c.retrain_every);
   f.Read("target_accuracy", &c.target_accuracy);
@@ -61,6 +62,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"learning_rate", c.learning_rate},
           {"batch_size", c.batch_size},
           {"augment_colours", c.augment_colours},
+          {"pair_codes", c.pair_codes},
           {"min_pairs", c.min_pairs},
           {"retrain_every", c.retrain_every},
           {"target_accuracy", c.target_accuracy},

@@ -18,6 +18,10 @@ struct GeneratorConfig {
   // Permute the colours of each training pair (in its states and its words) at random: colours
   // are symmetric in this world, and the permutations multiply the data
   bool augment_colours = true;
+  // Attend also over a code per ordered pair of blocks (their positions relative to each
+  // other at the start and now, and their colours): relations and "near" are pairwise, and from
+  // block codes alone the decoder named relations right 18% of the time (docs/higher.md).
+  bool pair_codes = true;
   // Online schedule: relabel only from min_pairs successful episodes on; retrain every
   // retrain_every new pairs, each round until held-out token accuracy >= target_accuracy or
   // max_round_steps training steps.

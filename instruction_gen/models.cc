@@ -97,7 +97,9 @@ int64_t LoadArchive(const std::string& bytes, const char* what, torch::nn::Modul
 // Encoder MLP over the state pair -> the GRU decoder's first hidden state; beside it, a shared
 // MLP encodes each block (its start and end position, its move, its colour) and the decoder
 // attends over those block codes at every step, so naming a block's colour and then its place
-// reads one block instead of untangling slots from a flat vector.
+// reads one block instead of untangling slots from a flat vector. With pair_codes, a second
+// MLP encodes each ordered pair of blocks (where one is relative to the other at the start and
+// now, and both colours), and the decoder attends over block and pair codes together.
 class GeneratorNetImpl : public torch::nn::Module {
  public:
   GeneratorNetImpl(const GeneratorConfig& c, int observation_size, int vocab_size)
@@ -109,11 +111,23 @@ class GeneratorNetImpl : public torch::nn::Module {
     gru_ = register_module(
         "gru", torch::nn::GRU(torch::nn::GRUOptions(c.embedding_dim + c.hidden, c.hidden).batch_first(true)));
     output_ = register_module("output", torch::nn::Linear(2 * c.hidden, vocab_size));
+    if (c.pair_codes) {
+      std::vector<int64_t> first, second;
+      for (int i = 0; i < num_blocks_; ++i) {
+        for (int j = 0; j < num_blocks_; ++j) {
+          if (i != j) first.push_back(i), second.push_back(j);
+        }
+      }
+      pair_first_ = torch::tensor(first, torch::kInt64);
+      pair_second_ = torch::tensor(second, torch::kInt64);
+      pair1_ = register_module("pair1", torch::nn::Linear(4 + 2 * kNumColors, c.hidden));
+      pair2_ = register_module("pair2", torch::nn::Linear(c.hidden, c.hidden));
+    }
   }
 
   struct Code {
     torch::Tensor pair;    // [B, H], also the first hidden state
-    torch::Tensor blocks;  // [B, n, H]
+    torch::Tensor blocks;  // [B, n, H], or [B, n + n(n-1), H] with the pair codes after the blocks'
   };
   // [B, 3D] (start, state, change) -> codes.
   Code Encode(const torch::Tensor& pair) {
@@ -123,25 +137,42 @@ class GeneratorNetImpl : public torch::nn::Module {
     for (int part = 0; part < 3; ++part) {
       parts.push_back(pair.narrow(1, part * D, num_blocks_ * kFloatsPerBlock).view({batch, num_blocks_, kFloatsPerBlock}));
     }
-    const torch::Tensor blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
-    // The pair code pools the block codes: the same for any order of the block slots.
-    const torch::Tensor pair_code = torch::tanh(encoder2_->forward(std::get<0>(blocks.max(1))));
-    return {pair_code, blocks};
+    torch::Tensor codes = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
+    if (pair1_) {
+      // Offsets between the two blocks at the start and now, scaled up: relations hold within
+      // 0.12 m, where the block inputs' scale leaves less than 0.5.
+      auto offset = [&](const torch::Tensor& part) {
+        const torch::Tensor positions = part.narrow(2, 0, 2);
+        return (positions.index_select(1, pair_first_) - positions.index_select(1, pair_second_)) *
+               (kPairOffsetScale / kPositionScale);
+      };
+      const torch::Tensor colours = parts[1].narrow(2, 2, kNumColors);
+      const torch::Tensor input = torch::cat(
+          {offset(parts[0]), offset(parts[1]), colours.index_select(1, pair_first_), colours.index_select(1, pair_second_)}, 2);
+      codes = torch::cat({codes, torch::relu(pair2_->forward(torch::relu(pair1_->forward(input))))}, 1);
+    }
+    // The pair code pools the codes: the same for any order of the block slots.
+    const torch::Tensor pair_code = torch::tanh(encoder2_->forward(std::get<0>(codes.max(1))));
+    return {pair_code, codes};
   }
   // Tokens [B, T] with codes and hidden [1, B, H] -> logits [B, T, V], new hidden.
   std::pair<torch::Tensor, torch::Tensor> Decode(const torch::Tensor& tokens, const Code& code,
                                                  const torch::Tensor& hidden) {
     const torch::Tensor context = code.pair.unsqueeze(1).expand({-1, tokens.size(1), -1});
     auto [outputs, next] = gru_->forward(torch::cat({embedding_->forward(tokens), context}, 2), hidden);
-    // Dot-product attention of each step's output over the block codes.
+    // Dot-product attention of each step's output over the block (and pair) codes.
     const torch::Tensor weights = torch::softmax(torch::bmm(outputs, code.blocks.transpose(1, 2)), 2);
     const torch::Tensor attended = torch::bmm(weights, code.blocks);
     return {output_->forward(torch::cat({outputs, attended}, 2)), next};
   }
 
  private:
+  // Pair offsets in units of 0.1 m.
+  static constexpr float kPairOffsetScale = 10.0f;
   int num_blocks_;
   torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
+  torch::nn::Linear pair1_{nullptr}, pair2_{nullptr};
+  torch::Tensor pair_first_, pair_second_;  // block indices of each ordered pair
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};
 };
