@@ -173,6 +173,14 @@ TEST(Cli, DataGenerateThenCheck) {
   EXPECT_EQ(skipped.exit_code, 1);
   EXPECT_NE(skipped.text.find("\"skipped\": 1"), std::string::npos) << skipped.text;
   EXPECT_NE(skipped.text.find("\"records\": 12"), std::string::npos);
+
+  // --prefer chooses among pairs' goals, so it means nothing for episode records.
+  const Output prefer = RunHigher("data generate --episodes 2 --prefer relation --out " + path);
+  EXPECT_EQ(prefer.exit_code, 1);
+  EXPECT_NE(prefer.text.find("--prefer needs --pairs"), std::string::npos) << prefer.text;
+  const Output unknown_kind = RunHigher("data generate --episodes 2 --pairs --prefer colour --out " + path);
+  EXPECT_NE(unknown_kind.exit_code, 0);
+  EXPECT_NE(unknown_kind.text.find("--prefer"), std::string::npos) << unknown_kind.text;
 }
 
 }  // namespace
