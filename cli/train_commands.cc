@@ -62,7 +62,7 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, const std::string& p
   options.env = config.env;
   options.agent = config.agent;
   options.tokenizer = config.tokenizer;
-  options.extra_config = {{"generator", GeneratorConfigToJson(config.generator)}};
+  GeneratorConfig generator = config.generator;
   std::string network_bytes, tokenizer_bytes;
   if (!pretrained.empty()) {
     const GeneratorDir dir = LoadGeneratorDir(pretrained);
@@ -70,11 +70,15 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, const std::string& p
       throw std::runtime_error(pretrained + ": the generator was trained for " + std::to_string(dir.num_blocks) +
                                " blocks, the config has " + std::to_string(config.env.num_blocks));
     }
+    // The network's shape is the pretrained one's; the schedule and the relabelling are the run's.
+    generator.embedding_dim = dir.config.embedding_dim;
+    generator.hidden = dir.config.hidden;
+    generator.pair_codes = dir.config.pair_codes;
     network_bytes = dir.network_bytes;
     tokenizer_bytes = dir.tokenizer_bytes;
     options.extra_config["generator_dir"] = pretrained;
   }
-  const GeneratorConfig generator = config.generator;
+  options.extra_config["generator"] = GeneratorConfigToJson(generator);
   options.make_learned_source = [generator, network_bytes, tokenizer_bytes, pretrained](
                                     const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed) {
     auto source = std::make_unique<HigherRelabel>(generator, tokenizer, replay, seed);

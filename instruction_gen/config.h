@@ -21,7 +21,7 @@ struct GeneratorConfig {
   // Attend also over a code per ordered pair of blocks (their positions relative to each
   // other at the start and now, and their colours): relations and "near" are pairwise, and from
   // block codes alone the decoder named relations right 18% of the time (docs/higher.md).
-  bool pair_codes = true;
+  bool pair_codes = false;
   // Online schedule: relabel only from min_pairs successful episodes on; retrain every
   // retrain_every new pairs, each round until held-out token accuracy >= target_accuracy or
   // max_round_steps training steps.

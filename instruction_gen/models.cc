@@ -99,7 +99,8 @@ int64_t LoadArchive(const std::string& bytes, const char* what, torch::nn::Modul
 // attends over those block codes at every step, so naming a block's colour and then its place
 // reads one block instead of untangling slots from a flat vector. With pair_codes, a second
 // MLP encodes each ordered pair of blocks (where one is relative to the other at the start and
-// now, and both colours), and the decoder attends over block and pair codes together.
+// now, and both colours), and the decoder attends over those pair codes apart: in one
+// attention with the block codes they took region precision from 0.73 to 0.28.
 class GeneratorNetImpl : public torch::nn::Module {
  public:
   GeneratorNetImpl(const GeneratorConfig& c, int observation_size, int vocab_size)
@@ -110,7 +111,7 @@ class GeneratorNetImpl : public torch::nn::Module {
     embedding_ = register_module("embedding", torch::nn::Embedding(vocab_size, c.embedding_dim));
     gru_ = register_module(
         "gru", torch::nn::GRU(torch::nn::GRUOptions(c.embedding_dim + c.hidden, c.hidden).batch_first(true)));
-    output_ = register_module("output", torch::nn::Linear(2 * c.hidden, vocab_size));
+    output_ = register_module("output", torch::nn::Linear((c.pair_codes ? 3 : 2) * c.hidden, vocab_size));
     if (c.pair_codes) {
       std::vector<int64_t> first, second;
       for (int i = 0; i < num_blocks_; ++i) {
@@ -127,7 +128,8 @@ class GeneratorNetImpl : public torch::nn::Module {
 
   struct Code {
     torch::Tensor pair;    // [B, H], also the first hidden state
-    torch::Tensor blocks;  // [B, n, H], or [B, n + n(n-1), H] with the pair codes after the blocks'
+    torch::Tensor blocks;  // [B, n, H]
+    torch::Tensor pairs;   // [B, n(n-1), H] with pair_codes, else undefined
   };
   // [B, 3D] (start, state, change) -> codes.
   Code Encode(const torch::Tensor& pair) {
@@ -137,7 +139,8 @@ class GeneratorNetImpl : public torch::nn::Module {
     for (int part = 0; part < 3; ++part) {
       parts.push_back(pair.narrow(1, part * D, num_blocks_ * kFloatsPerBlock).view({batch, num_blocks_, kFloatsPerBlock}));
     }
-    torch::Tensor codes = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
+    Code code;
+    code.blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
     if (pair1_) {
       // Offsets between the two blocks at the start and now, scaled up: relations hold within
       // 0.12 m, where the block inputs' scale leaves less than 0.5.
@@ -149,26 +152,28 @@ class GeneratorNetImpl : public torch::nn::Module {
       const torch::Tensor colours = parts[1].narrow(2, 2, kNumColors);
       const torch::Tensor input = torch::cat(
           {offset(parts[0]), offset(parts[1]), colours.index_select(1, pair_first_), colours.index_select(1, pair_second_)}, 2);
-      codes = torch::cat({codes, torch::relu(pair2_->forward(torch::relu(pair1_->forward(input))))}, 1);
+      code.pairs = torch::relu(pair2_->forward(torch::relu(pair1_->forward(input))));
     }
-    // The pair code pools the codes: the same for any order of the block slots.
-    const torch::Tensor pair_code = torch::tanh(encoder2_->forward(std::get<0>(codes.max(1))));
-    return {pair_code, codes};
+    // The pair code pools the block codes: the same for any order of the block slots.
+    code.pair = torch::tanh(encoder2_->forward(std::get<0>(code.blocks.max(1))));
+    return code;
   }
   // Tokens [B, T] with codes and hidden [1, B, H] -> logits [B, T, V], new hidden.
   std::pair<torch::Tensor, torch::Tensor> Decode(const torch::Tensor& tokens, const Code& code,
                                                  const torch::Tensor& hidden) {
     const torch::Tensor context = code.pair.unsqueeze(1).expand({-1, tokens.size(1), -1});
     auto [outputs, next] = gru_->forward(torch::cat({embedding_->forward(tokens), context}, 2), hidden);
-    // Dot-product attention of each step's output over the block (and pair) codes.
-    const torch::Tensor weights = torch::softmax(torch::bmm(outputs, code.blocks.transpose(1, 2)), 2);
-    const torch::Tensor attended = torch::bmm(weights, code.blocks);
-    return {output_->forward(torch::cat({outputs, attended}, 2)), next};
+    // Dot-product attention of each step's output over the block codes (and the pair codes).
+    auto attend = [&](const torch::Tensor& codes) {
+      return torch::bmm(torch::softmax(torch::bmm(outputs, codes.transpose(1, 2)), 2), codes);
+    };
+    if (!code.pairs.defined()) return {output_->forward(torch::cat({outputs, attend(code.blocks)}, 2)), next};
+    return {output_->forward(torch::cat({outputs, attend(code.blocks), attend(code.pairs)}, 2)), next};
   }
 
  private:
   // Pair offsets in units of 0.1 m.
-  static constexpr float kPairOffsetScale = 10.0f;
+  static constexpr float kPairOffsetScale = 4.0f;
   int num_blocks_;
   torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
   torch::nn::Linear pair1_{nullptr}, pair2_{nullptr};
@@ -285,7 +290,10 @@ struct InstructionGenerator::Impl {
   GeneratorNetImpl::Code Encode(const float* starts, const float* states, int n, int copies) {
     GeneratorNetImpl::Code code = net->Encode(StatePair(Rows(starts, n, observation_size), Rows(states, n, observation_size)));
     if (copies == 1) return code;
-    return {code.pair.repeat_interleave(copies, 0), code.blocks.repeat_interleave(copies, 0)};
+    code.pair = code.pair.repeat_interleave(copies, 0);
+    code.blocks = code.blocks.repeat_interleave(copies, 0);
+    if (code.pairs.defined()) code.pairs = code.pairs.repeat_interleave(copies, 0);
+    return code;
   }
 
   // Decodes `copies` descriptions of each row, one position at a time, taking the token that

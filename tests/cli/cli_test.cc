@@ -191,7 +191,8 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   const std::string dir = testing::TempDir() + "/cli_generator";
   std::filesystem::remove_all(dir);
   const std::string data = std::string(HIGHER_SOURCE_DIR) + "/data/datasets/random_pairs_validation.jsonl";
-  const Output trained = RunHigher("train-generator --data " + data + " --max-pairs 100 --epochs 2 --json --out " + dir);
+  const Output trained = RunHigher("train-generator --data " + data + " --max-pairs 100 --epochs 2 --json --out " + dir +
+                                   " --set generator.pair_codes=true");
   ASSERT_EQ(trained.exit_code, 0) << trained.text;
   for (const char* field : {"\"token_accuracy\"", "\"exact_match\"", "\"oracle_precision\"", "\"by_kind\""}) {
     EXPECT_NE(trained.text.find(field), std::string::npos) << field;
@@ -202,6 +203,16 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   EXPECT_EQ(described.exit_code, 0) << described.text;
   EXPECT_NE(described.text.find("generator's descriptions"), std::string::npos);
   EXPECT_NE(described.text.find("oracle, achieved"), std::string::npos);
+  // A run started from it takes the network's shape from the directory, whatever its own config says.
+  const std::string run = testing::TempDir() + "/cli_pretrained_run";
+  std::filesystem::remove_all(run);
+  const Output pretrained = RunHigher(
+      "train --relabel higher --generator " + dir + " --set generator.min_pairs=0 --steps 200 --out " + run +
+      " --set agent.eval_every=200 --set agent.eval_episodes=4 --set agent.learning_starts=100 --set agent.num_envs=4");
+  ASSERT_EQ(pretrained.exit_code, 0) << pretrained.text;
+  std::ifstream config_file(run + "/config.json");
+  const nlohmann::json run_config = nlohmann::json::parse(config_file);
+  EXPECT_TRUE(run_config["generator"]["pair_codes"].get<bool>());
   // Not a generator directory: one line, exit 1.
   const Output missing = RunHigher("describe --run " + testing::TempDir());
   EXPECT_EQ(missing.exit_code, 1);

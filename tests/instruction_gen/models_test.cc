@@ -40,6 +40,13 @@ std::vector<int> AllRows(const PairSet& pairs) {
   return rows;
 }
 
+// The generator with and without pair codes: every decoding and saving test runs on both.
+std::vector<GeneratorConfig> BothShapes() {
+  GeneratorConfig blocks_only, with_pairs;
+  with_pairs.pair_codes = true;
+  return {blocks_only, with_pairs};
+}
+
 // Whether a decoded row is BOS ... EOS within the length, padding after it, no EOS before.
 void ExpectWellFormed(const Descriptions& d, int row, int k) {
   const int count = d.count(row, k);
@@ -53,16 +60,19 @@ void ExpectWellFormed(const Descriptions& d, int row, int k) {
 }
 
 TEST(InstructionGenerator, UntrainedDecodesEndWithEosWithinTheMaximumLength) {
-  InstructionGenerator generator(GeneratorConfig{}, Obs(), kVocab, kLength, 1);
-  const PairSet pairs = TinyPairs(6);
-  const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 6);
-  const Descriptions beam = generator.Beam(pairs.start(0), pairs.end(0), 6, 3, 3);
-  const Descriptions sampled = generator.Sample(pairs.start(0), pairs.end(0), 6, 2, 5);
-  for (int i = 0; i < 6; ++i) {
-    ExpectWellFormed(greedy, i, 0);
-    for (int k = 0; k < 3; ++k) ExpectWellFormed(beam, i, k);
-    for (int k = 0; k < 2; ++k) ExpectWellFormed(sampled, i, k);
-    EXPECT_LE(greedy.log_prob(i, 0), 0.0f);
+  for (const GeneratorConfig& config : BothShapes()) {
+    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    InstructionGenerator generator(config, Obs(), kVocab, kLength, 1);
+    const PairSet pairs = TinyPairs(6);
+    const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 6);
+    const Descriptions beam = generator.Beam(pairs.start(0), pairs.end(0), 6, 3, 3);
+    const Descriptions sampled = generator.Sample(pairs.start(0), pairs.end(0), 6, 2, 5);
+    for (int i = 0; i < 6; ++i) {
+      ExpectWellFormed(greedy, i, 0);
+      for (int k = 0; k < 3; ++k) ExpectWellFormed(beam, i, k);
+      for (int k = 0; k < 2; ++k) ExpectWellFormed(sampled, i, k);
+      EXPECT_LE(greedy.log_prob(i, 0), 0.0f);
+    }
   }
 }
 
@@ -75,46 +85,55 @@ InstructionGenerator* Overfit(InstructionGenerator* generator, const PairSet& pa
 }
 
 TEST(InstructionGenerator, OverfitsATinyDatasetToFullTokenAccuracy) {
-  const PairSet pairs = TinyPairs(8);
-  InstructionGenerator generator(GeneratorConfig{}, Obs(), kVocab, kLength, 2);
-  EXPECT_LT(generator.TokenAccuracy(pairs, AllRows(pairs)), 0.5);
-  Overfit(&generator, pairs);
-  EXPECT_DOUBLE_EQ(generator.TokenAccuracy(pairs, AllRows(pairs)), 1.0);
-  // Greedy decoding then gives back each pair's instruction.
-  const Descriptions d = generator.Greedy(pairs.start(0), pairs.end(0), pairs.size());
-  for (int i = 0; i < pairs.size(); ++i) {
-    EXPECT_EQ(d.count(i, 0), pairs.counts[i]);
-    EXPECT_TRUE(std::equal(pairs.ids(i), pairs.ids(i) + kLength, d.ids(i, 0))) << "pair " << i;
+  for (const GeneratorConfig& config : BothShapes()) {
+    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    const PairSet pairs = TinyPairs(8);
+    InstructionGenerator generator(config, Obs(), kVocab, kLength, 2);
+    EXPECT_LT(generator.TokenAccuracy(pairs, AllRows(pairs)), 0.5);
+    Overfit(&generator, pairs);
+    EXPECT_DOUBLE_EQ(generator.TokenAccuracy(pairs, AllRows(pairs)), 1.0);
+    // Greedy decoding then gives back each pair's instruction.
+    const Descriptions d = generator.Greedy(pairs.start(0), pairs.end(0), pairs.size());
+    for (int i = 0; i < pairs.size(); ++i) {
+      EXPECT_EQ(d.count(i, 0), pairs.counts[i]);
+      EXPECT_TRUE(std::equal(pairs.ids(i), pairs.ids(i) + kLength, d.ids(i, 0))) << "pair " << i;
+    }
   }
 }
 
 TEST(InstructionGenerator, BeamOfWidthOneEqualsGreedyAndWiderBeamsAreSortedAndNoWorse) {
-  const PairSet pairs = TinyPairs(8);
-  InstructionGenerator generator(GeneratorConfig{}, Obs(), kVocab, kLength, 3);
-  for (int step = 0; step < 40; ++step) generator.TrainStep(pairs, AllRows(pairs));  // partly trained: ties unlikely
-  const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 8);
-  const Descriptions beam1 = generator.Beam(pairs.start(0), pairs.end(0), 8, 1, 1);
-  const Descriptions beam4 = generator.Beam(pairs.start(0), pairs.end(0), 8, 4, 4);
-  for (int i = 0; i < 8; ++i) {
-    EXPECT_EQ(greedy.count(i, 0), beam1.count(i, 0));
-    EXPECT_TRUE(std::equal(greedy.ids(i, 0), greedy.ids(i, 0) + kLength, beam1.ids(i, 0)));
-    EXPECT_NEAR(greedy.log_prob(i, 0), beam1.log_prob(i, 0), 1e-4);
-    EXPECT_GE(beam4.log_prob(i, 0), greedy.log_prob(i, 0) - 1e-4);
-    for (int k = 1; k < 4; ++k) EXPECT_GE(beam4.log_prob(i, k - 1), beam4.log_prob(i, k));
+  for (const GeneratorConfig& config : BothShapes()) {
+    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    const PairSet pairs = TinyPairs(8);
+    InstructionGenerator generator(config, Obs(), kVocab, kLength, 3);
+    for (int step = 0; step < 40; ++step) generator.TrainStep(pairs, AllRows(pairs));  // partly trained: ties unlikely
+    const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 8);
+    const Descriptions beam1 = generator.Beam(pairs.start(0), pairs.end(0), 8, 1, 1);
+    const Descriptions beam4 = generator.Beam(pairs.start(0), pairs.end(0), 8, 4, 4);
+    for (int i = 0; i < 8; ++i) {
+      EXPECT_EQ(greedy.count(i, 0), beam1.count(i, 0));
+      EXPECT_TRUE(std::equal(greedy.ids(i, 0), greedy.ids(i, 0) + kLength, beam1.ids(i, 0)));
+      EXPECT_NEAR(greedy.log_prob(i, 0), beam1.log_prob(i, 0), 1e-4);
+      EXPECT_GE(beam4.log_prob(i, 0), greedy.log_prob(i, 0) - 1e-4);
+      for (int k = 1; k < 4; ++k) EXPECT_GE(beam4.log_prob(i, k - 1), beam4.log_prob(i, k));
+    }
   }
 }
 
 TEST(InstructionGenerator, SaveThenLoadDecodesIdentically) {
-  const PairSet pairs = TinyPairs(8);
-  InstructionGenerator trained(GeneratorConfig{}, Obs(), kVocab, kLength, 4);
-  for (int step = 0; step < 30; ++step) trained.TrainStep(pairs, AllRows(pairs));
-  InstructionGenerator loaded(GeneratorConfig{}, Obs(), kVocab, kLength, 99);
-  loaded.Deserialize(trained.Serialize());
-  EXPECT_EQ(loaded.steps(), 30);
-  const Descriptions a = trained.Beam(pairs.start(0), pairs.end(0), 8, 3, 3);
-  const Descriptions b = loaded.Beam(pairs.start(0), pairs.end(0), 8, 3, 3);
-  EXPECT_EQ(a.tokens, b.tokens);
-  EXPECT_EQ(a.log_probs, b.log_probs);
+  for (const GeneratorConfig& config : BothShapes()) {
+    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    const PairSet pairs = TinyPairs(8);
+    InstructionGenerator trained(config, Obs(), kVocab, kLength, 4);
+    for (int step = 0; step < 30; ++step) trained.TrainStep(pairs, AllRows(pairs));
+    InstructionGenerator loaded(config, Obs(), kVocab, kLength, 99);
+    loaded.Deserialize(trained.Serialize());
+    EXPECT_EQ(loaded.steps(), 30);
+    const Descriptions a = trained.Beam(pairs.start(0), pairs.end(0), 8, 3, 3);
+    const Descriptions b = loaded.Beam(pairs.start(0), pairs.end(0), 8, 3, 3);
+    EXPECT_EQ(a.tokens, b.tokens);
+    EXPECT_EQ(a.log_probs, b.log_probs);
+  }
 }
 
 TEST(InstructionGenerator, RefusesBytesOfAnotherShapeOrNoArchive) {
@@ -123,6 +142,10 @@ TEST(InstructionGenerator, RefusesBytesOfAnotherShapeOrNoArchive) {
   wide.hidden = 64;
   InstructionGenerator other(wide, Obs(), kVocab, kLength, 5);
   EXPECT_THROW(other.Deserialize(small.Serialize()), std::runtime_error);
+  GeneratorConfig with_pairs;
+  with_pairs.pair_codes = true;
+  InstructionGenerator paired(with_pairs, Obs(), kVocab, kLength, 5);
+  EXPECT_THROW(paired.Deserialize(small.Serialize()), std::runtime_error);
   EXPECT_THROW(small.Deserialize("not an archive"), std::runtime_error);
 }
 
