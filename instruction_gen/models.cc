@@ -100,7 +100,7 @@ int64_t LoadArchive(const std::string& bytes, const char* what, torch::nn::Modul
 // reads one block instead of untangling slots from a flat vector. With pair_codes, a second
 // MLP encodes each ordered pair of blocks (where one is relative to the other at the start and
 // now, and both colours), and the decoder attends over those pair codes apart: in one
-// attention with the block codes they took region precision from 0.73 to 0.28.
+// attention with the block codes they took precision on the random pairs from 0.73 to 0.28.
 class GeneratorNetImpl : public torch::nn::Module {
  public:
   GeneratorNetImpl(const GeneratorConfig& c, int observation_size, int vocab_size)
@@ -142,8 +142,7 @@ class GeneratorNetImpl : public torch::nn::Module {
     Code code;
     code.blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
     if (pair1_) {
-      // Offsets between the two blocks at the start and now, scaled up: relations hold within
-      // 0.12 m, where the block inputs' scale leaves less than 0.5.
+      // Offsets between the two blocks at the start and now, at the scale kPairOffsetScale.
       auto offset = [&](const torch::Tensor& part) {
         const torch::Tensor positions = part.narrow(2, 0, 2);
         return (positions.index_select(1, pair_first_) - positions.index_select(1, pair_second_)) *
@@ -172,7 +171,8 @@ class GeneratorNetImpl : public torch::nn::Module {
   }
 
  private:
-  // Pair offsets in units of 0.1 m.
+  // Pair offsets at the block inputs' scale (metres x 4). Scaled x 10 in one attention with the
+  // block codes, region precision on the random pairs fell further (0.17 against 0.28 at x 4).
   static constexpr float kPairOffsetScale = 4.0f;
   int num_blocks_;
   torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
