@@ -286,13 +286,13 @@ nlohmann::json Train(const TrainOptions& options) {
   std::vector<std::string> metric_lines;
   if (resuming) {
     const nlohmann::json meta = nlohmann::json::parse(RequireSection(sections, "meta", checkpoint_path));
-    learner.Deserialize(RequireSection(sections, "learner", checkpoint_path));
-    if (actor != &learner) actor->CopyOnlineFrom(learner);
-    replay.Deserialize(RequireSection(sections, "replay", checkpoint_path));
     if (!meta.contains("actor_rng") || !meta.contains("stored_ids")) {
       throw std::runtime_error(checkpoint_path + ": made before training had an actor thread (no actor_rng); "
                                                  "it cannot be resumed: start a new run");
     }
+    learner.Deserialize(RequireSection(sections, "learner", checkpoint_path));
+    if (actor != &learner) actor->CopyOnlineFrom(learner);
+    replay.Deserialize(RequireSection(sections, "replay", checkpoint_path));
     SetRngState(meta.at("rng"), &learner_rng);
     SetRngState(meta.at("actor_rng"), &actor_rng);
     stored_ids = meta.at("stored_ids").get<std::vector<int64_t>>();

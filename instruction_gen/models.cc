@@ -166,8 +166,9 @@ class GeneratorNetImpl : public torch::nn::Module {
     auto attend = [&](const torch::Tensor& codes) {
       return torch::bmm(torch::softmax(torch::bmm(outputs, codes.transpose(1, 2)), 2), codes);
     };
-    if (!code.pairs.defined()) return {output_->forward(torch::cat({outputs, attend(code.blocks)}, 2)), next};
-    return {output_->forward(torch::cat({outputs, attend(code.blocks), attend(code.pairs)}, 2)), next};
+    std::vector<torch::Tensor> features = {outputs, attend(code.blocks)};
+    if (code.pairs.defined()) features.push_back(attend(code.pairs));
+    return {output_->forward(torch::cat(features, 2)), next};
   }
 
  private:
