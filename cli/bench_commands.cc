@@ -294,7 +294,7 @@ int RunBenchAll(const BenchAllOptions& options) {
   // text says is not checked: only time is measured here), then batched greedy decoding.
   GeneratorConfig generator_config = project.generator;
   InstructionGenerator generator(generator_config, obs_size, tokenizer.vocab_size(), token_length, options.seed);
-  if (generator_config.augment_colours) generator.SetColourTokens(ColourTokenIds(tokenizer));
+  generator.SetTokenizer(tokenizer);
   PairSet pairs(obs_size, token_length);
   for (int64_t id = 0; id < replay.episodes_stored(); ++id) {
     const EpisodeView e = replay.Episode(id);

@@ -125,7 +125,8 @@ struct GeneratorCommandOptions {
   std::vector<std::string> data;        // pair or episode JSONL files
   std::vector<std::string> validation;  // held-out records (default: every tenth pair of data)
   int max_pairs = 0;                    // train on the first N pairs only (0: all)
-  int epochs = 30;
+  std::string from;                     // start from this generator directory's network
+  int epochs = 30;                      // 0 with `from`: only the report
   int beam = 1;                         // report: greedy (1) or the best of this many beams
   uint64_t seed = 0;
   std::string out;
@@ -153,6 +154,8 @@ struct BenchCompareOptions {
   std::string report;  // default: OUT/compare.json
   bool json = false;
 };
+// The names of bench compare's variants, comma-separated (for its --help).
+std::string BenchCompareVariantNames();
 int RunBenchCompare(const BenchCompareOptions& options);
 
 struct AgentRunOptions {

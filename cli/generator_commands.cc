@@ -30,10 +30,11 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
   UseOneComputeThread();
   const ProjectConfig config = LoadProjectConfig(command.config, command.overrides);
   const Tokenizer tokenizer = GrammarTokenizer(config);
-  PairSet train = ReadPairs(command.data, tokenizer, config.env.num_blocks);
+  int heldout_dropped = 0;
+  PairSet train = ReadPairs(command.data, tokenizer, config.env.num_blocks, 0, &heldout_dropped);
   PairSet validation(train.observation_size, train.token_length);
   if (!command.validation.empty()) {
-    validation = ReadPairs(command.validation, tokenizer, config.env.num_blocks);
+    validation = ReadPairs(command.validation, tokenizer, config.env.num_blocks, 0, &heldout_dropped);
   } else {
     // Every tenth pair is held out.
     PairSet kept(train.observation_size, train.token_length);
@@ -49,26 +50,41 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
     train = std::move(first);
   }
   if (train.size() == 0) throw std::runtime_error("no training pairs in --data");
+  if (command.epochs == 0 && command.from.empty()) throw std::runtime_error("--epochs 0 needs --from DIR (a report only)");
 
-  InstructionGenerator generator(config.generator, train.observation_size, tokenizer.vocab_size(), train.token_length,
+  GeneratorConfig generator_config = config.generator;
+  std::string network_bytes;
+  if (!command.from.empty()) {
+    const GeneratorDir from = LoadGeneratorDir(command.from);
+    if (from.tokenizer_bytes != tokenizer.bytes()) {
+      throw std::runtime_error(command.from + ": its tokenizer differs from this config's");
+    }
+    CopyNetworkShape(from.config, &generator_config);
+    network_bytes = from.network_bytes;
+  }
+  InstructionGenerator generator(generator_config, train.observation_size, tokenizer.vocab_size(), train.token_length,
                                  command.seed);
-  if (config.generator.augment_colours) generator.SetColourTokens(ColourTokenIds(tokenizer));
-  Progress progress("train-generator", command.epochs);
+  if (!network_bytes.empty()) generator.Deserialize(network_bytes);
+  generator.SetTokenizer(tokenizer);
   const auto start = std::chrono::steady_clock::now();
-  TrainGeneratorOffline(&generator, train, command.epochs, config.generator.batch_size, command.seed,
-                        [&](int epoch, double loss) {
-                          char status[48];
-                          std::snprintf(status, sizeof(status), "loss %.3f", loss);
-                          progress.Update(epoch, status);
-                        });
-  progress.Finish();
+  if (command.epochs > 0) {
+    Progress progress("train-generator", command.epochs);
+    TrainGeneratorOffline(&generator, train, command.epochs, config.generator.batch_size, command.seed,
+                          [&](int epoch, double loss) {
+                            char status[48];
+                            std::snprintf(status, sizeof(status), "loss %.3f", loss);
+                            progress.Update(epoch, status);
+                          });
+    progress.Finish();
+  }
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   const GeneratorReport report = EvaluateGenerator(generator, validation, tokenizer, config.env, command.beam);
   nlohmann::json out = report.ToJson();
   out["training_pairs"] = train.size();
+  out["heldout_goal_records_dropped"] = heldout_dropped;
   out["epochs"] = command.epochs;
   out["train_s"] = seconds;
-  SaveGeneratorDir(command.out, config.generator, config.env, tokenizer, generator, out);
+  SaveGeneratorDir(command.out, generator_config, config.env, tokenizer, generator, out, &train);
   if (command.json) {
     std::cout << out.dump() << "\n";
   } else {

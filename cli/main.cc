@@ -151,7 +151,7 @@ int main(int argc, char** argv) {
   train_command->add_flag("--offline", train.offline, "Learn from the datasets alone (the env only evaluates)");
   AddOverrides(train_command, &train.overrides);
   train_command->add_option("--generator", train.generator,
-                            "With --relabel higher: start from this generator directory (higher train-generator)")
+                            "With --relabel higher: start from this generator directory instead of generator.start_from")
       ->check(CLI::ExistingDirectory);
   train_command->callback([&] { exit_code = RunTrain(train); });
 
@@ -194,7 +194,11 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   generator_command->add_option("--max-pairs", generator.max_pairs, "Train on the first N pairs only")
       ->check(CLI::Range(0, 100000000));
-  generator_command->add_option("--epochs", generator.epochs, "Passes over the pairs")->check(CLI::Range(1, 100000));
+  generator_command->add_option("--epochs", generator.epochs, "Passes over the pairs (0 with --from: report only)")
+      ->check(CLI::Range(0, 100000));
+  generator_command->add_option("--from", generator.from,
+                                "Start from this generator directory (its network's shape replaces the config's)")
+      ->check(CLI::ExistingDirectory);
   generator_command->add_option("--beam", generator.beam, "Report on the best of this many beams (1: greedy)")
       ->check(CLI::Range(1, 16));
   generator_command->add_option("--seed", generator.seed, "Seed");
@@ -223,10 +227,9 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
   compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->delimiter(',');
   compare_command->add_option("--variants", compare.variants,
-                              "none, oracle, higher, higher-plain, higher-any-text, higher-sparse, higher-abstain, higher-reward, higher-abstain-reward, "
-                              "higher-sample, higher-beam, higher-balance, higher-pretrained, higher-pretrained-frozen (comma-separated)")
+                              BenchCompareVariantNames() + " (comma-separated)")
       ->delimiter(',');
-  compare_command->add_option("--generator", compare.generator, "Pretrained generator for higher-pretrained and higher-pretrained-frozen")
+  compare_command->add_option("--generator", compare.generator, "Start the higher variants from this generator directory instead of generator.start_from")
       ->check(CLI::ExistingDirectory);
   compare_command->add_option("--out", compare.out, "Folder of the runs and compare.json");
   compare_command->add_option("--report", compare.report, "Where the JSON report goes (default: OUT/compare.json)");

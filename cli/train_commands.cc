@@ -1,4 +1,5 @@
 // higher train | bench learn
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -55,38 +56,61 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   return last;
 }
 
-// The config's sections in fresh TrainOptions; with --relabel higher, the generator's source
-// (started from a pretrained generator directory when one is given).
-TrainOptions OptionsFromConfig(const ProjectConfig& config, const std::string& pretrained = "") {
+// A generator directory named relative to the working directory or, failing that, to the
+// project's root (the executable is ROOT/build/higher), so the shipped one is found from anywhere.
+std::string ResolveGeneratorDir(const std::string& path) {
+  if (std::filesystem::exists(path + "/generator.json")) return path;
+  std::error_code error;
+  const std::filesystem::path root = std::filesystem::read_symlink("/proc/self/exe", error).parent_path().parent_path();
+  if (!error && std::filesystem::path(path).is_relative() && std::filesystem::exists(root / path / "generator.json")) {
+    return (root / path).string();
+  }
+  throw std::runtime_error("generator.start_from: " + path + ": no generator directory there (looked in the working directory" +
+                           (error ? std::string(")") : " and in " + root.string() + ")") +
+                           "; --set generator.start_from= starts from scratch");
+}
+
+// The config's sections in fresh TrainOptions. With --relabel higher, the generator's source,
+// started from `pretrained` or else from generator.start_from (empty: from scratch).
+TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel, const std::string& pretrained = "") {
   TrainOptions options;
   options.env = config.env;
   options.agent = config.agent;
   options.tokenizer = config.tokenizer;
+  options.relabel = relabel;
   GeneratorConfig generator = config.generator;
-  std::string network_bytes, tokenizer_bytes;
-  if (!pretrained.empty()) {
-    const GeneratorDir dir = LoadGeneratorDir(pretrained);
+  std::string network_bytes, tokenizer_bytes, pairs_bytes;
+  const std::string start_from = pretrained.empty() ? generator.start_from : pretrained;
+  if (relabel == RelabelKind::kHigher && !start_from.empty()) {
+    const std::string dir_path = ResolveGeneratorDir(start_from);
+    const GeneratorDir dir = LoadGeneratorDir(dir_path);
     if (dir.num_blocks != config.env.num_blocks) {
       throw std::runtime_error(pretrained + ": the generator was trained for " + std::to_string(dir.num_blocks) +
                                " blocks, the config has " + std::to_string(config.env.num_blocks));
     }
     // The network's shape is the pretrained one's; the schedule and the relabelling are the run's.
-    generator.embedding_dim = dir.config.embedding_dim;
-    generator.hidden = dir.config.hidden;
-    generator.pair_codes = dir.config.pair_codes;
+    CopyNetworkShape(dir.config, &generator);
+    generator.start_from = start_from;
     network_bytes = dir.network_bytes;
     tokenizer_bytes = dir.tokenizer_bytes;
-    options.extra_config["generator_dir"] = pretrained;
+    pairs_bytes = dir.pairs_bytes;
+    options.extra_config["generator_dir"] = dir_path;
+  } else {
+    generator.start_from = "";
   }
   options.extra_config["generator"] = GeneratorConfigToJson(generator);
-  options.make_learned_source = [generator, network_bytes, tokenizer_bytes, pretrained](
+  options.make_learned_source = [generator, network_bytes, tokenizer_bytes, pairs_bytes](
                                     const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed) {
     auto source = std::make_unique<HigherRelabel>(generator, tokenizer, replay, seed);
     if (!network_bytes.empty()) {
       if (tokenizer_bytes != tokenizer.bytes()) {
-        throw std::runtime_error(pretrained + ": its tokenizer differs from the run's (train both with this config)");
+        throw std::runtime_error(generator.start_from + ": its tokenizer differs from the run's (train both with this config)");
       }
       source->LoadGenerator(network_bytes);
+      if (!pairs_bytes.empty()) {
+        source->SetRehearsalPairs(PairsFromBytes(pairs_bytes, replay.observation_size(), replay.token_length(),
+                                                 generator.start_from + "/pairs.bin"));
+      }
     }
     return std::unique_ptr<RelabelSource>(std::move(source));
   };
@@ -96,8 +120,8 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, const std::string& p
 }  // namespace
 
 int RunTrain(const TrainCommandOptions& command) {
-  TrainOptions options = OptionsFromConfig(LoadProjectConfig(command.config, command.overrides), command.generator);
-  options.relabel = ParseRelabel(command.relabel);
+  TrainOptions options =
+      OptionsFromConfig(LoadProjectConfig(command.config, command.overrides), ParseRelabel(command.relabel), command.generator);
   options.steps = command.steps;
   options.seed = command.seed;
   options.out = command.out;
@@ -125,8 +149,7 @@ int RunBenchLearn(const BenchLearnOptions& command) {
   const ProjectConfig config = LoadProjectConfig(command.config);
   nlohmann::json out = {{"env_steps", command.steps}, {"seed", command.seed}};
   for (const char* relabel : {"oracle", "none"}) {
-    TrainOptions options = OptionsFromConfig(config);
-    options.relabel = ParseRelabel(relabel);
+    TrainOptions options = OptionsFromConfig(config, ParseRelabel(relabel));
     options.steps = command.steps;
     options.seed = command.seed;
     options.out = command.out + "/" + relabel;
@@ -149,10 +172,11 @@ int RunBenchLearn(const BenchLearnOptions& command) {
 namespace {
 
 // The variants bench compare knows: a relabel source and config overrides on top of --config.
+// The `higher` ones start from generator.start_from (the shipped relation generator, or
+// --generator DIR) unless they say otherwise.
 struct Variant {
   RelabelKind relabel;
   std::vector<std::string> overrides;
-  bool pretrained = false;  // starts from --generator
 };
 
 const std::map<std::string, Variant>& Variants() {
@@ -160,12 +184,20 @@ const std::map<std::string, Variant>& Variants() {
       {"none", {RelabelKind::kNone, {}}},
       {"oracle", {RelabelKind::kOracle, {}}},
       {"higher", {RelabelKind::kHigher, {}}},
-      // The HIGhER paper's own recipe: the final state, the argmax description, nothing else.
+      // The HIGhER paper's pure variant: the generator learns from the agent's successes alone,
+      // no dataset: what the dataset adds is the difference to `higher`.
+      {"higher-scratch", {RelabelKind::kHigher, {"generator.start_from=\"\""}}},
+      // Retrained on the agent's successes alone, without the dataset's pairs beside them.
+      {"higher-no-rehearsal", {RelabelKind::kHigher, {"generator.rehearsal_share=0"}}},
+      // The pretrained generator as it is: never retrained.
+      {"higher-frozen", {RelabelKind::kHigher, {"generator.retrain_every=1000000000"}}},
+      // The HIGhER paper's own recipe: from scratch, the final state, the argmax description,
+      // nothing else.
       {"higher-plain",
        {RelabelKind::kHigher,
-        {"generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.checker_abstain=false",
-         "generator.checker_reward=false", "generator.balance_kinds=false", "generator.require_parse=false",
-         "generator.consistent_reward=false"}}},
+        {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"",
+         "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
+         "generator.require_parse=false", "generator.consistent_reward=false"}}},
       {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
       {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
       {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
@@ -175,11 +207,6 @@ const std::map<std::string, Variant>& Variants() {
       {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
       {"higher-beam", {RelabelKind::kHigher, {"generator.candidates=\"beam\""}}},
       {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
-      {"higher-pretrained", {RelabelKind::kHigher, {"generator.min_pairs=0"}, true}},
-      // The pretrained generator as it is: no retraining on the agent's successes, which are
-      // mostly region goals and pull its descriptions away from relations.
-      {"higher-pretrained-frozen",
-       {RelabelKind::kHigher, {"generator.min_pairs=0", "generator.retrain_every=1000000000"}, true}},
   };
   return variants;
 }
@@ -201,15 +228,16 @@ std::pair<double, double> MeanInterval(const std::vector<double>& values) {
 
 }  // namespace
 
+std::string BenchCompareVariantNames() {
+  std::string names;
+  for (const auto& [name, variant] : Variants()) names += (names.empty() ? "" : ", ") + name;
+  return names;
+}
+
 int RunBenchCompare(const BenchCompareOptions& command) {
   for (const std::string& name : command.variants) {
     if (Variants().count(name) == 0) {
-      std::string known;
-      for (const auto& [key, variant] : Variants()) known += (known.empty() ? "" : ", ") + key;
-      throw std::runtime_error("bench compare: unknown variant \"" + name + "\" (known: " + known + ")");
-    }
-    if (Variants().at(name).pretrained && command.generator.empty()) {
-      throw std::runtime_error("bench compare: variant " + name + " needs --generator DIR");
+      throw std::runtime_error("bench compare: unknown variant \"" + name + "\" (known: " + BenchCompareVariantNames() + ")");
     }
   }
   nlohmann::json out = {{"env_steps", command.steps}, {"seeds", command.seeds}, {"variants", nlohmann::json::object()}};
@@ -229,8 +257,10 @@ int RunBenchCompare(const BenchCompareOptions& command) {
       std::vector<nlohmann::json> lines = ReadMetricsLines(run);
       if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
         std::filesystem::remove_all(run);
-        TrainOptions options = OptionsFromConfig(config, variant.pretrained ? command.generator : "");
-        options.relabel = variant.relabel;
+        // --generator replaces the default start, not a variant's own (from scratch).
+        const bool own_start = std::find(variant.overrides.begin(), variant.overrides.end(),
+                                         "generator.start_from=\"\"") != variant.overrides.end();
+        TrainOptions options = OptionsFromConfig(config, variant.relabel, own_start ? "" : command.generator);
         options.steps = command.steps;
         options.seed = seed;
         options.out = run;

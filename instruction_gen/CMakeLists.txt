@@ -5,7 +5,7 @@
 #                           offline tools (dataset pairs, training, the oracle-scored report)
 add_library(instruction_gen_models STATIC models.cc)
 target_include_directories(instruction_gen_models PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(instruction_gen_models PUBLIC envs tokenizer nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
+target_link_libraries(instruction_gen_models PUBLIC envs tokenizer agent_relabel nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
 target_compile_options(instruction_gen_models PRIVATE ${TORCH_CXX_FLAGS})
 target_precompile_headers(instruction_gen_models PRIVATE <torch/torch.h>)
 

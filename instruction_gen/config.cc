@@ -13,6 +13,12 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("batch_size", &c.batch_size);
   f.Read("augment_colours", &c.augment_colours);
   f.Read("pair_codes", &c.pair_codes);
+  f.Read("pair_geometry", &c.pair_geometry);
+  f.Read("decoder", &c.decoder);
+  f.Read("input_feeding", &c.input_feeding);
+  f.Read("colour_keys", &c.colour_keys);
+  f.Read("start_from", &c.start_from);
+  f.Read("rehearsal_share", &c.rehearsal_share);
   f.Read("min_pairs", &c.min_pairs);
   f.Read("retrain_every", &c.retrain_every);
   f.Read("target_accuracy", &c.target_accuracy);
@@ -38,6 +44,9 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   Require(c.hidden > 0, f.Name("hidden"), "must be positive");
   Require(c.learning_rate > 0, f.Name("learning_rate"), "must be positive");
   Require(c.batch_size > 0, f.Name("batch_size"), "must be positive");
+  Require(c.decoder == "goal" || c.decoder == "text", f.Name("decoder"),
+          "expected \"goal\" or \"text\", got \"" + c.decoder + "\"");
+  Require(c.rehearsal_share >= 0 && c.rehearsal_share <= 1, f.Name("rehearsal_share"), "must be in [0, 1]");
   Require(c.min_pairs >= 0, f.Name("min_pairs"), "must be 0 or more");
   Require(c.retrain_every > 0, f.Name("retrain_every"), "must be positive");
   Require(c.target_accuracy > 0 && c.target_accuracy <= 1, f.Name("target_accuracy"), "must be in (0, 1]");
@@ -56,6 +65,16 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   return c;
 }
 
+void CopyNetworkShape(const GeneratorConfig& from, GeneratorConfig* to) {
+  to->decoder = from.decoder;
+  to->embedding_dim = from.embedding_dim;
+  to->hidden = from.hidden;
+  to->pair_codes = from.pair_codes;
+  to->pair_geometry = from.pair_geometry;
+  to->input_feeding = from.input_feeding;
+  to->colour_keys = from.colour_keys;
+}
+
 nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
   return {{"embedding_dim", c.embedding_dim},
           {"hidden", c.hidden},
@@ -63,6 +82,12 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"batch_size", c.batch_size},
           {"augment_colours", c.augment_colours},
           {"pair_codes", c.pair_codes},
+          {"pair_geometry", c.pair_geometry},
+          {"decoder", c.decoder},
+          {"input_feeding", c.input_feeding},
+          {"colour_keys", c.colour_keys},
+          {"start_from", c.start_from},
+          {"rehearsal_share", c.rehearsal_share},
           {"min_pairs", c.min_pairs},
           {"retrain_every", c.retrain_every},
           {"target_accuracy", c.target_accuracy},

@@ -9,8 +9,13 @@
 namespace higher {
 
 struct GeneratorConfig {
-  // Model: an MLP over (start state, described state, their difference) gives the first
-  // hidden state of a GRU decoder over SentencePiece tokens.
+  // Model: codes of each block and each ordered pair of blocks from (start state, described
+  // state, their difference), then a decoder: "goal" scores every goal the scene allows (a
+  // relation or "near" per pair, a region per block) and writes the best one in a training
+  // phrasing; "text" is the HIGhER paper's GRU over SentencePiece tokens, attending over the
+  // codes. The text decoder named the right blocks of a relation in the wrong direction in most
+  // of its wrong relation descriptions (docs/higher.md).
+  std::string decoder = "goal";
   int embedding_dim = 32;          // token embedding width
   int hidden = 128;                // encoder layers and GRU hidden width
   double learning_rate = 1e-3;     // Adam
@@ -22,7 +27,28 @@ struct GeneratorConfig {
   // other at the start and now, and their colours): relations and "near" are pairwise, and from
   // block codes alone the decoder named relations right 18% of the time (docs/higher.md).
   bool pair_codes = false;
-  // Online schedule: relabel only from min_pairs successful episodes on; retrain every
+  // The pair codes read, beside each offset, its length and its direction: a relation is a cone
+  // around a direction within a distance, so each limit becomes one threshold of one input.
+  bool pair_geometry = true;
+  // Each decoder step also reads the codes the step before attended to (Luong's input
+  // feeding), so one description keeps to the blocks it began with.
+  bool input_feeding = true;
+  // The attention's keys add a projection of the colours to the codes: a pair and its reverse
+  // ("A left of B", "B right of A") then differ in a term the query can match linearly, where
+  // before the decoder mixed them, naming A as the subject with B's direction (docs/higher.md).
+  bool colour_keys = true;
+  // With --relabel higher, start from this generator directory (`higher train-generator`): a
+  // relative path is looked up from the working directory, then from the project's root (the
+  // executable's parent's parent). The shipped one is the relation generator of
+  // scripts/pretrain-relation-generator.sh. Empty: start from scratch, the HIGhER paper's
+  // pure variant, which learns only from the agent's own successes. --generator DIR overrides it.
+  std::string start_from = "models/relation_generator";
+  // Share of each retraining batch drawn from the start_from generator's own training pairs
+  // (its pairs.bin), the rest from the agent's successes: retrained on those alone, the
+  // generator drifted to the region and near goals the agent achieves (docs/higher.md).
+  double rehearsal_share = 0.5;
+  // Online schedule: relabel only from min_pairs successful episodes on (from scratch; a
+  // start_from generator relabels from the first episode); retrain every
   // retrain_every new pairs, each round until held-out token accuracy >= target_accuracy or
   // max_round_steps training steps.
   int min_pairs = 300;
@@ -61,6 +87,10 @@ struct GeneratorConfig {
   double checker_threshold = 0.5;
   int checker_steps = 100;         // checker training steps per round
 };
+
+// The keys that fix the network's shape (widths and which parts it has), from one config to
+// another: a generator directory's network needs its own shape, whatever the run's config says.
+void CopyNetworkShape(const GeneratorConfig& from, GeneratorConfig* to);
 
 GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::string& where = "generator");
 nlohmann::json GeneratorConfigToJson(const GeneratorConfig& config);

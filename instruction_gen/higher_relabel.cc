@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <numeric>
 
 #include "agent/bytes.h"
 #include "envs/language.h"
@@ -18,27 +19,6 @@ constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a 
 constexpr char kMagic[] = "HIGHER-RELABEL/2";
 constexpr char kMagicWithoutRounds[] = "HIGHER-RELABEL/1";  // before rounds ran in slices
 
-void PutPairs(std::string* out, const PairSet& pairs) {
-  PutVector(out, pairs.starts);
-  PutVector(out, pairs.ends);
-  PutVector(out, pairs.tokens);
-  PutVector(out, pairs.counts);
-  PutVector(out, pairs.kinds);
-}
-
-void GetPairs(ByteReader* in, PairSet* pairs) {
-  in->GetVector(&pairs->starts);
-  in->GetVector(&pairs->ends);
-  in->GetVector(&pairs->tokens);
-  in->GetVector(&pairs->counts);
-  in->GetVector(&pairs->kinds);
-  const size_t n = pairs->counts.size();
-  if (pairs->kinds.size() != n || pairs->starts.size() != n * pairs->observation_size ||
-      pairs->ends.size() != n * pairs->observation_size || pairs->tokens.size() != n * pairs->token_length) {
-    throw std::runtime_error("relabel state has pairs of another shape than this config makes");
-  }
-}
-
 }  // namespace
 
 HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay,
@@ -52,16 +32,59 @@ HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tok
       checker_(config, replay.observation_size(), tokenizer.vocab_size(), replay.token_length(), seed),
       rng_(seed * 0x2545F4914F6CDD1DULL + 3),
       pairs_(replay.observation_size(), replay.token_length()),
+      rehearsal_(replay.observation_size(), replay.token_length()),
       checker_examples_(replay.observation_size(), replay.token_length()),
       labels_(replay.capacity() / 2 + 1) {
-  if (config.augment_colours) generator_.SetColourTokens(ColourTokenIds(tokenizer));
+  generator_.SetTokenizer(tokenizer);
 }
 
 HigherRelabel::~HigherRelabel() = default;
 
 void HigherRelabel::LoadGenerator(const std::string& network_bytes) {
   generator_.Deserialize(network_bytes);
-  if (config_.min_pairs == 0) active_ = true;
+  active_ = true;
+}
+
+int HigherRelabel::SetRehearsalPairs(const PairSet& pairs) {
+  if (pairs.observation_size != observation_size_ || pairs.token_length != token_length_) {
+    throw std::runtime_error("rehearsal pairs are of another shape than this run makes");
+  }
+  rehearsal_ = PairSet(observation_size_, token_length_);
+  int dropped = 0;
+  for (int i = 0; i < pairs.size(); ++i) {
+    const ParseResult parsed = Parse(tokenizer_.Decode(pairs.ids(i), pairs.counts[i]));
+    if (parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain) {
+      ++dropped;
+      continue;
+    }
+    rehearsal_.AddRow(pairs, i);
+  }
+  return dropped;
+}
+
+PairSet HigherRelabel::RetrainingBatch() {
+  const std::vector<int> train = TrainingRows(false);
+  // Rows by kind, for balanced draws (kind -1: text that does not parse, its own group).
+  std::vector<std::vector<int>> by_kind(kNumGoalKinds + 1);
+  for (int row : train) by_kind[pairs_.kinds[row] + 1].push_back(row);
+  std::vector<int> present;
+  for (int k = 0; k <= kNumGoalKinds; ++k) {
+    if (!by_kind[k].empty()) present.push_back(k);
+  }
+  PairSet batch(observation_size_, token_length_);
+  std::bernoulli_distribution rehearse(config_.rehearsal_share);
+  for (int i = 0; i < config_.batch_size; ++i) {
+    // (No draw without rehearsal pairs: a run from scratch keeps its random stream.)
+    if (rehearsal_.size() > 0 && (train.empty() || rehearse(rng_))) {
+      batch.AddRow(rehearsal_, std::uniform_int_distribution<int>(0, rehearsal_.size() - 1)(rng_));
+    } else if (config_.balance_kinds) {
+      const std::vector<int>& group = by_kind[present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng_)]];
+      batch.AddRow(pairs_, group[std::uniform_int_distribution<size_t>(0, group.size() - 1)(rng_)]);
+    } else {
+      batch.AddRow(pairs_, train[std::uniform_int_distribution<size_t>(0, train.size() - 1)(rng_)]);
+    }
+  }
+  return batch;
 }
 
 std::vector<int> HigherRelabel::TrainingRows(bool validation) const {
@@ -89,27 +112,12 @@ void HigherRelabel::StartRound() {
 void HigherRelabel::TrainRound(int steps) {
   // The generator: steps on the pairs as they are now, the held-out token accuracy measured
   // every kRoundChunk of them; the round ends at the target accuracy or max_round_steps.
-  const std::vector<int> train = TrainingRows(false);
   const std::vector<int> validation = TrainingRows(true);
-  const std::vector<int>& measured = validation.empty() ? train : validation;
-  // Rows by kind, for balanced draws (kind -1: text that does not parse, its own group).
-  std::vector<std::vector<int>> by_kind(kNumGoalKinds + 1);
-  for (int row : train) by_kind[pairs_.kinds[row] + 1].push_back(row);
-  std::vector<int> present;
-  for (int k = 0; k <= kNumGoalKinds; ++k) {
-    if (!by_kind[k].empty()) present.push_back(k);
-  }
-  std::vector<int> batch(config_.batch_size);
+  const std::vector<int> measured = validation.empty() ? TrainingRows(false) : validation;
+  std::vector<int> rows(config_.batch_size);
+  std::iota(rows.begin(), rows.end(), 0);
   for (int step = 0; step < steps && in_round_; ++step) {
-    for (int& row : batch) {
-      if (config_.balance_kinds) {
-        const std::vector<int>& group = by_kind[present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng_)]];
-        row = group[std::uniform_int_distribution<size_t>(0, group.size() - 1)(rng_)];
-      } else {
-        row = train[std::uniform_int_distribution<size_t>(0, train.size() - 1)(rng_)];
-      }
-    }
-    generator_.TrainStep(pairs_, batch);
+    generator_.TrainStep(RetrainingBatch(), rows);
     ++round_steps_;
     if (round_steps_ % kRoundChunk == 0 || round_steps_ >= config_.max_round_steps) {
       token_accuracy_ = generator_.TokenAccuracy(pairs_, measured);

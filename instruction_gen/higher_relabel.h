@@ -23,8 +23,15 @@ class HigherRelabel : public RelabelSource {
   HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed);
   ~HigherRelabel() override;
 
-  // Starts from a pretrained generator's network bytes (then min_pairs may be 0).
+  // Starts from a pretrained generator's network bytes: the source is active at once.
   void LoadGenerator(const std::string& network_bytes);
+  // The pretrained generator's own training pairs: rehearsal_share of every retraining batch
+  // comes from them. Pairs whose text names a held-out goal are dropped (the protocol);
+  // returns how many.
+  int SetRehearsalPairs(const PairSet& pairs);
+  // The rows of one retraining step: batch_size draws, each from the rehearsal pairs with
+  // probability rehearsal_share (when there are some), else from the agent's training pairs.
+  PairSet RetrainingBatch();
 
   // A stored episode: a success becomes a training pair (and a checker positive), a failure a
   // checker negative; retrains on schedule; then, once active, describes the failure's states.
@@ -51,6 +58,7 @@ class HigherRelabel : public RelabelSource {
   bool active() const { return active_; }
   bool in_round() const { return in_round_; }
   int pairs() const { return pairs_.size(); }
+  int rehearsal_pairs() const { return rehearsal_.size(); }
   int retrains() const { return retrains_; }
   const InstructionGenerator& generator() const { return generator_; }
 
@@ -83,6 +91,7 @@ class HigherRelabel : public RelabelSource {
   AchievementChecker checker_;
   std::mt19937_64 rng_;
   PairSet pairs_;
+  PairSet rehearsal_;                  // the pretrained generator's pairs, never trained on the agent
   std::vector<int64_t> pair_serials_;  // per pair: its number among all pairs ever (fixes its split)
   int64_t next_serial_ = 0;
   PairSet checker_examples_;          // (start, state, instruction); kinds hold the label 0/1

@@ -9,7 +9,9 @@
 #include <random>
 #include <sstream>
 
+#include "agent/relabel.h"
 #include "envs/goal.h"
+#include "envs/language.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -108,11 +110,24 @@ class GeneratorNetImpl : public torch::nn::Module {
     encoder2_ = register_module("encoder2", torch::nn::Linear(c.hidden, c.hidden));
     block1_ = register_module("block1", torch::nn::Linear(3 * kFloatsPerBlock, c.hidden));
     block2_ = register_module("block2", torch::nn::Linear(c.hidden, c.hidden));
-    embedding_ = register_module("embedding", torch::nn::Embedding(vocab_size, c.embedding_dim));
-    gru_ = register_module(
-        "gru", torch::nn::GRU(torch::nn::GRUOptions(c.embedding_dim + c.hidden, c.hidden).batch_first(true)));
-    output_ = register_module("output", torch::nn::Linear((c.pair_codes ? 3 : 2) * c.hidden, vocab_size));
-    if (c.pair_codes) {
+    if (c.decoder != "goal") embedding_ = register_module("embedding", torch::nn::Embedding(vocab_size, c.embedding_dim));
+    hidden_ = c.hidden;
+    const bool pairs = c.pair_codes || c.decoder == "goal";
+    attended_ = (pairs ? 2 : 1) * c.hidden;
+    if (c.decoder == "goal") {
+      relation_head1_ = register_module("relation_head1", torch::nn::Linear(2 * c.hidden, c.hidden));
+      relation_head2_ = register_module("relation_head2", torch::nn::Linear(c.hidden, kScoresPerPair));
+      region_head1_ = register_module("region_head1", torch::nn::Linear(2 * c.hidden, c.hidden));
+      region_head2_ = register_module("region_head2", torch::nn::Linear(c.hidden, kNumRegions));
+    } else if (c.input_feeding) {
+      cell_ = register_module("cell", torch::nn::GRUCell(torch::nn::GRUCellOptions(
+                                          c.embedding_dim + c.hidden + attended_, c.hidden)));
+    } else {
+      gru_ = register_module(
+          "gru", torch::nn::GRU(torch::nn::GRUOptions(c.embedding_dim + c.hidden, c.hidden).batch_first(true)));
+    }
+    if (c.decoder != "goal") output_ = register_module("output", torch::nn::Linear(c.hidden + attended_, vocab_size));
+    if (pairs) {
       std::vector<int64_t> first, second;
       for (int i = 0; i < num_blocks_; ++i) {
         for (int j = 0; j < num_blocks_; ++j) {
@@ -121,15 +136,26 @@ class GeneratorNetImpl : public torch::nn::Module {
       }
       pair_first_ = torch::tensor(first, torch::kInt64);
       pair_second_ = torch::tensor(second, torch::kInt64);
-      pair1_ = register_module("pair1", torch::nn::Linear(4 + 2 * kNumColors, c.hidden));
+      pair_geometry_ = c.pair_geometry;
+      const int per_state = pair_geometry_ ? kPairGeometry : 2;
+      pair1_ = register_module("pair1", torch::nn::Linear(2 * per_state + 2 * kNumColors, c.hidden));
       pair2_ = register_module("pair2", torch::nn::Linear(c.hidden, c.hidden));
+      if (c.colour_keys && c.decoder != "goal") pair_key_ = register_module("pair_key", torch::nn::Linear(2 * kNumColors, c.hidden));
     }
+    if (c.colour_keys && c.decoder != "goal") block_key_ = register_module("block_key", torch::nn::Linear(kNumColors, c.hidden));
   }
 
   struct Code {
     torch::Tensor pair;    // [B, H], also the first hidden state
     torch::Tensor blocks;  // [B, n, H]
     torch::Tensor pairs;   // [B, n(n-1), H] with pair_codes, else undefined
+    // What the attention matches its query against: the codes, plus with colour_keys a
+    // projection of the colours (each block's; each pair's first and second).
+    torch::Tensor block_keys, pair_keys;
+    Code Repeated(int copies) const {
+      auto repeat = [&](const torch::Tensor& t) { return t.defined() ? t.repeat_interleave(copies, 0) : t; };
+      return {repeat(pair), repeat(blocks), repeat(pairs), repeat(block_keys), repeat(pair_keys)};
+    }
   };
   // [B, 3D] (start, state, change) -> codes.
   Code Encode(const torch::Tensor& pair) {
@@ -141,46 +167,96 @@ class GeneratorNetImpl : public torch::nn::Module {
     }
     Code code;
     code.blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
+    const torch::Tensor colours = parts[1].narrow(2, 2, kNumColors);
+    code.block_keys = block_key_ ? code.blocks + block_key_->forward(colours) : code.blocks;
     if (pair1_) {
-      // Offsets between the two blocks at the start and now, at the scale kPairOffsetScale.
-      auto offset = [&](const torch::Tensor& part) {
+      // Where the first block is from the second, at the start and now: the offset, its length
+      // and its direction. Relations are a cone around a direction within a distance, so with
+      // the length and direction as inputs each limit is one threshold of one input.
+      auto geometry = [&](const torch::Tensor& part) {
         const torch::Tensor positions = part.narrow(2, 0, 2);
-        return (positions.index_select(1, pair_first_) - positions.index_select(1, pair_second_)) *
-               (kPairOffsetScale / kPositionScale);
+        const torch::Tensor offset = positions.index_select(1, pair_first_) - positions.index_select(1, pair_second_);
+        if (!pair_geometry_) return offset;
+        const torch::Tensor length = offset.norm(2, 2, true);
+        return torch::cat({offset, length, offset / length.clamp_min(kMinPairDistance)}, 2);
       };
-      const torch::Tensor colours = parts[1].narrow(2, 2, kNumColors);
-      const torch::Tensor input = torch::cat(
-          {offset(parts[0]), offset(parts[1]), colours.index_select(1, pair_first_), colours.index_select(1, pair_second_)}, 2);
+      const torch::Tensor pair_colours = torch::cat({colours.index_select(1, pair_first_), colours.index_select(1, pair_second_)}, 2);
+      const torch::Tensor input = torch::cat({geometry(parts[0]), geometry(parts[1]), pair_colours}, 2);
       code.pairs = torch::relu(pair2_->forward(torch::relu(pair1_->forward(input))));
+      code.pair_keys = pair_key_ ? code.pairs + pair_key_->forward(pair_colours) : code.pairs;
     }
     // The pair code pools the block codes: the same for any order of the block slots.
     code.pair = torch::tanh(encoder2_->forward(std::get<0>(code.blocks.max(1))));
     return code;
   }
-  // Tokens [B, T] with codes and hidden [1, B, H] -> logits [B, T, V], new hidden.
-  std::pair<torch::Tensor, torch::Tensor> Decode(const torch::Tensor& tokens, const Code& code,
-                                                 const torch::Tensor& hidden) {
-    const torch::Tensor context = code.pair.unsqueeze(1).expand({-1, tokens.size(1), -1});
-    auto [outputs, next] = gru_->forward(torch::cat({embedding_->forward(tokens), context}, 2), hidden);
-    // Dot-product attention of each step's output over the block codes (and the pair codes).
-    auto attend = [&](const torch::Tensor& codes) {
-      return torch::bmm(torch::softmax(torch::bmm(outputs, codes.transpose(1, 2)), 2), codes);
+  // The goal decoder's scores [B, candidates]: per ordered pair of blocks (first, second), one per
+  // relation of the first to the second, then "near"; then per block one per region. Each reads
+  // its pair's or block's code beside the pooled code of the whole scene.
+  torch::Tensor GoalLogits(const Code& code) {
+    auto head = [&](const torch::Tensor& codes, torch::nn::Linear& first, torch::nn::Linear& second) {
+      const torch::Tensor scene = code.pair.unsqueeze(1).expand({-1, codes.size(1), -1});
+      return second->forward(torch::relu(first->forward(torch::cat({codes, scene}, 2)))).flatten(1);
     };
-    std::vector<torch::Tensor> features = {outputs, attend(code.blocks)};
-    if (code.pairs.defined()) features.push_back(attend(code.pairs));
-    return {output_->forward(torch::cat(features, 2)), next};
+    return torch::cat({head(code.pairs, relation_head1_, relation_head2_), head(code.blocks, region_head1_, region_head2_)}, 1);
+  }
+  // The goal decoder's candidates per pair: a relation each, then "near".
+  static constexpr int kScoresPerPair = kNumRelations + 1;
+
+  // The decoder's state before the first token, [1, B, S]: the GRU's hidden state (the pooled
+  // code) and, with input feeding, the attended codes of the step before (zeros at first).
+  torch::Tensor InitialState(const Code& code) const {
+    if (!cell_) return code.pair.unsqueeze(0);
+    return torch::cat({code.pair, torch::zeros({code.pair.size(0), attended_})}, 1).unsqueeze(0);
+  }
+  // Tokens [B, T] with codes and a state [1, B, S] -> logits [B, T, V], the state after them.
+  std::pair<torch::Tensor, torch::Tensor> Decode(const torch::Tensor& tokens, const Code& code,
+                                                 const torch::Tensor& state) {
+    const torch::Tensor embedded = embedding_->forward(tokens);
+    if (!cell_) {
+      const torch::Tensor context = code.pair.unsqueeze(1).expand({-1, tokens.size(1), -1});
+      auto [outputs, next] = gru_->forward(torch::cat({embedded, context}, 2), state);
+      return {output_->forward(torch::cat({outputs, Attend(outputs, code)}, 2)), next};
+    }
+    // Input feeding: each step reads what the step before attended to, so the block or pair
+    // it named a colour from is the one it goes on to name a direction, region and reference
+    // from (without it, most wrong relations had the right blocks in the wrong direction).
+    torch::Tensor hidden = state[0].narrow(1, 0, hidden_), attended = state[0].narrow(1, hidden_, attended_);
+    std::vector<torch::Tensor> logits;
+    for (int64_t t = 0; t < tokens.size(1); ++t) {
+      hidden = cell_->forward(torch::cat({embedded.select(1, t), code.pair, attended}, 1), hidden);
+      attended = Attend(hidden.unsqueeze(1), code).squeeze(1);
+      logits.push_back(output_->forward(torch::cat({hidden, attended}, 1)));
+    }
+    return {torch::stack(logits, 1), torch::cat({hidden, attended}, 1).unsqueeze(0)};
   }
 
  private:
-  // Pair offsets at the block inputs' scale (metres x 4). Scaled x 10 in one attention with the
-  // block codes, region precision on the random pairs fell further (0.17 against 0.28 at x 4).
-  static constexpr float kPairOffsetScale = 4.0f;
+  // Dot-product attention of decoder outputs [B, T, H] over the block codes, and apart over the
+  // pair codes when there are some: [B, T, attended_].
+  torch::Tensor Attend(const torch::Tensor& outputs, const Code& code) const {
+    auto attend = [&](const torch::Tensor& keys, const torch::Tensor& codes) {
+      return torch::bmm(torch::softmax(torch::bmm(outputs, keys.transpose(1, 2)), 2), codes);
+    };
+    if (!code.pairs.defined()) return attend(code.block_keys, code.blocks);
+    return torch::cat({attend(code.block_keys, code.blocks), attend(code.pair_keys, code.pairs)}, 2);
+  }
+
+  // Pair inputs per state: offset (2), its length, its direction (2); at the block inputs'
+  // scale (metres x kPositionScale).
+  static constexpr int kPairGeometry = 5;
+  // Below this (scaled) length a direction is noise; blocks are never this close (5 cm cubes).
+  static constexpr float kMinPairDistance = 1e-3f;
   int num_blocks_;
+  int hidden_ = 0, attended_ = 0;  // GRU width; width of the attended codes
+  bool pair_geometry_ = false;
   torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
   torch::nn::Linear pair1_{nullptr}, pair2_{nullptr};
+  torch::nn::Linear block_key_{nullptr}, pair_key_{nullptr};  // with colour_keys
+  torch::nn::Linear relation_head1_{nullptr}, relation_head2_{nullptr}, region_head1_{nullptr}, region_head2_{nullptr};
   torch::Tensor pair_first_, pair_second_;  // block indices of each ordered pair
   torch::nn::Embedding embedding_{nullptr};
-  torch::nn::GRU gru_{nullptr};
+  torch::nn::GRU gru_{nullptr};       // without input feeding: the whole sequence in one call
+  torch::nn::GRUCell cell_{nullptr};  // with it: one step at a time
 };
 TORCH_MODULE(GeneratorNet);
 
@@ -246,6 +322,101 @@ struct InstructionGenerator::Impl {
 
   std::vector<int32_t> colour_tokens;  // empty: no colour augmentation
   std::mt19937_64 augment_rng;
+  // The goal decoder's language: the tokenizer that reads the pairs' texts, and every training
+  // phrasing of every goal in its ids.
+  const Tokenizer* tokenizer = nullptr;
+  std::unique_ptr<InstructionTable> phrasings;
+
+  bool goal_decoder() const { return config.decoder == "goal"; }
+  int num_blocks() const { return (observation_size - 2) / kFloatsPerBlock; }
+  int num_pairs() const { return num_blocks() * (num_blocks() - 1); }
+  int num_candidates() const { return num_pairs() * GeneratorNetImpl::kScoresPerPair + num_blocks() * kNumRegions; }
+  // Ordered pair p's blocks, in GeneratorNetImpl's order: (0,1), (0,2), ..., (1,0), ...
+  std::pair<int, int> PairBlocks(int p) const {
+    const int first = p / (num_blocks() - 1), rest = p % (num_blocks() - 1);
+    return {first, rest < first ? rest : rest + 1};
+  }
+  int PairIndex(int first, int second) const { return first * (num_blocks() - 1) + (second < first ? second : second - 1); }
+  // The colour of each block slot of an observation.
+  std::vector<Color> SlotColours(const float* observation) const {
+    std::vector<Color> colours(num_blocks());
+    for (int b = 0; b < num_blocks(); ++b) {
+      const float* one_hot = observation + b * kFloatsPerBlock + 2;
+      colours[b] = static_cast<Color>(std::max_element(one_hot, one_hot + kNumColors) - one_hot);
+    }
+    return colours;
+  }
+  Goal CandidateGoal(int candidate, const std::vector<Color>& colours) const {
+    const int pair_scores = num_pairs() * GeneratorNetImpl::kScoresPerPair;
+    if (candidate >= pair_scores) {
+      const int block = (candidate - pair_scores) / kNumRegions;
+      return Goal::MakeRegion(colours[block], static_cast<Region>((candidate - pair_scores) % kNumRegions));
+    }
+    const auto [first, second] = PairBlocks(candidate / GeneratorNetImpl::kScoresPerPair);
+    const int score = candidate % GeneratorNetImpl::kScoresPerPair;
+    if (score == kNumRelations) return Goal::MakeNear(colours[first], colours[second]);
+    return Goal::MakeRelation(colours[first], static_cast<Relation>(score), colours[second]);
+  }
+  // The candidates that say a goal: its own and the same fact said the other way round
+  // ("A left of B" is "B right of A"; "near" is symmetric). Empty when the scene lacks a block.
+  std::vector<int> CandidatesOf(const Goal& goal, const std::vector<Color>& colours) const {
+    auto slot = [&](Color c) { return static_cast<int>(std::find(colours.begin(), colours.end(), c) - colours.begin()); };
+    const int s = slot(goal.subject), r = slot(goal.reference), n = num_blocks();
+    if (s >= n) return {};
+    if (goal.kind == GoalKind::kRegion) return {num_pairs() * GeneratorNetImpl::kScoresPerPair + s * kNumRegions + static_cast<int>(goal.region)};
+    if (r >= n || r == s) return {};
+    const int k = GeneratorNetImpl::kScoresPerPair;
+    if (goal.kind == GoalKind::kNear) return {PairIndex(s, r) * k + kNumRelations, PairIndex(r, s) * k + kNumRelations};
+    static constexpr Relation kInverse[kNumRelations] = {Relation::kRightOf, Relation::kLeftOf, Relation::kBehind,
+                                                         Relation::kInFrontOf};
+    const int relation = static_cast<int>(goal.relation);
+    return {PairIndex(s, r) * k + relation, PairIndex(r, s) * k + static_cast<int>(kInverse[relation])};
+  }
+  // [rows, candidates]: true where a candidate says the row's instruction (none when its text does
+  // not parse or names a block the scene lacks: such rows do not train the goal decoder).
+  torch::Tensor GoalTargets(const PairSet& pairs, const std::vector<int>& rows) const {
+    if (tokenizer == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
+    torch::Tensor targets = torch::zeros({static_cast<int64_t>(rows.size()), num_candidates()}, torch::kBool);
+    auto a = targets.accessor<bool, 2>();
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const ParseResult parsed = Parse(tokenizer->Decode(pairs.ids(rows[i]), pairs.counts[rows[i]]));
+      if (!parsed.ok) continue;
+      for (int c : CandidatesOf(parsed.goal, SlotColours(pairs.start(rows[i])))) a[i][c] = true;
+    }
+    return targets;
+  }
+  // The goal decoder's descriptions: for each row `chosen` candidates [n, k], written in a
+  // training phrasing that depends on the goal and the row's start state only, so that one
+  // episode's states get the same text for the same goal (consistent_reward compares texts).
+  Descriptions WriteGoals(const float* starts, int n, const torch::Tensor& chosen, const torch::Tensor& log_probs) const {
+    const int k = static_cast<int>(chosen.size(1)), L = token_length;
+    Descriptions out{n, k, L, std::vector<int32_t>(static_cast<size_t>(n) * k * L, kPadId), std::vector<int32_t>(n * k),
+                     std::vector<float>(n * k)};
+    const auto chosen_a = chosen.accessor<int64_t, 2>();
+    const auto log_a = log_probs.accessor<float, 2>();
+    for (int i = 0; i < n; ++i) {
+      const float* start = starts + static_cast<size_t>(i) * observation_size;
+      const uint64_t start_hash = std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), observation_size * sizeof(float)));
+      const std::vector<Color> colours = SlotColours(start);
+      for (int j = 0; j < k; ++j) {
+        const int candidate = static_cast<int>(chosen_a[i][j]);
+        const Goal goal = CandidateGoal(candidate, colours);
+        const int phrasing = static_cast<int>((start_hash ^ (GoalIndex(goal) * 0x9E3779B97F4A7C15ULL)) % phrasings->phrasings(goal));
+        int count = 0;
+        const int32_t* ids = phrasings->Tokens(goal, phrasing, &count);
+        std::copy_n(ids, L, out.tokens.data() + (static_cast<size_t>(i) * k + j) * L);
+        out.counts[i * k + j] = count;
+        out.log_probs[i * k + j] = log_a[i][candidate];
+      }
+    }
+    return out;
+  }
+  // Log-probabilities of every candidate of n (start, state) rows: [n, candidates].
+  torch::Tensor GoalLogProbs(const float* starts, const float* states, int n) {
+    torch::NoGradGuard no_grad;
+    if (phrasings == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
+    return torch::log_softmax(net->GoalLogits(Encode(starts, states, n, 1)), 1);
+  }
 
   // Pair rows as tensors: state pairs [n, 3D] and tokens [n, L]; `augment` permutes colours.
   void Gather(const PairSet& pairs, const std::vector<int>& rows, bool augment, torch::Tensor* pair,
@@ -290,11 +461,7 @@ struct InstructionGenerator::Impl {
   // The codes of n (start, state) rows, each repeated `copies` times in a row.
   GeneratorNetImpl::Code Encode(const float* starts, const float* states, int n, int copies) {
     GeneratorNetImpl::Code code = net->Encode(StatePair(Rows(starts, n, observation_size), Rows(states, n, observation_size)));
-    if (copies == 1) return code;
-    code.pair = code.pair.repeat_interleave(copies, 0);
-    code.blocks = code.blocks.repeat_interleave(copies, 0);
-    if (code.pairs.defined()) code.pairs = code.pairs.repeat_interleave(copies, 0);
-    return code;
+    return copies == 1 ? code : code.Repeated(copies);
   }
 
   // Decodes `copies` descriptions of each row, one position at a time, taking the token that
@@ -307,7 +474,7 @@ struct InstructionGenerator::Impl {
     Descriptions out{n, copies, L, std::vector<int32_t>(static_cast<size_t>(rows) * L, kPadId),
                      std::vector<int32_t>(rows, 1), std::vector<float>(rows, 0)};
     const GeneratorNetImpl::Code code = Encode(starts, states, n, copies);
-    torch::Tensor hidden = code.pair.unsqueeze(0);
+    torch::Tensor hidden = net->InitialState(code);
     torch::Tensor previous = torch::full({rows, 1}, kBosId, torch::kInt64);
     std::vector<bool> done(rows, false);
     for (int r = 0; r < rows; ++r) out.tokens[static_cast<size_t>(r) * L] = kBosId;
@@ -337,7 +504,7 @@ struct InstructionGenerator::Impl {
   // Teacher forcing: logits for positions 1..L-1 from the tokens before them.
   torch::Tensor Logits(const torch::Tensor& pair, const torch::Tensor& tokens) {
     const GeneratorNetImpl::Code code = net->Encode(pair);
-    return net->Decode(tokens.narrow(1, 0, token_length - 1), code, code.pair.unsqueeze(0)).first;
+    return net->Decode(tokens.narrow(1, 0, token_length - 1), code, net->InitialState(code)).first;
   }
 };
 
@@ -360,11 +527,35 @@ InstructionGenerator::~InstructionGenerator() = default;
 
 void InstructionGenerator::SetColourTokens(const std::vector<int32_t>& ids) { impl_->colour_tokens = ids; }
 
+void InstructionGenerator::SetTokenizer(const Tokenizer& tokenizer) {
+  Impl& m = *impl_;
+  if (m.config.augment_colours) m.colour_tokens = ColourTokenIds(tokenizer);
+  if (!m.goal_decoder()) return;
+  m.tokenizer = &tokenizer;
+  m.phrasings = std::make_unique<InstructionTable>(tokenizer, PhrasingSplit::kTrain);
+}
+
 int64_t InstructionGenerator::steps() const { return impl_->steps; }
 
 float InstructionGenerator::TrainStep(const PairSet& pairs, const std::vector<int>& rows) {
   Impl& m = *impl_;
   torch::Tensor pair, tokens;
+  if (m.goal_decoder()) {
+    // The targets from the rows as they are (colour augmentation leaves the block slots, and so
+    // the candidates, unchanged); the loss is that of the goal said either way round.
+    const torch::Tensor targets = m.GoalTargets(pairs, rows);
+    m.Gather(pairs, rows, true, &pair, &tokens);
+    const torch::Tensor logits = m.net->GoalLogits(m.net->Encode(pair));
+    const torch::Tensor said = torch::logsumexp(logits.masked_fill(targets.logical_not(), -INFINITY), 1);
+    const torch::Tensor trained = targets.any(1);
+    if (!trained.any().item<bool>()) return 0.0f;
+    const torch::Tensor loss = (torch::logsumexp(logits, 1) - said).masked_select(trained).mean();
+    m.optimizer->zero_grad();
+    loss.backward();
+    m.optimizer->step();
+    ++m.steps;
+    return loss.item<float>();
+  }
   m.Gather(pairs, rows, true, &pair, &tokens);
   const torch::Tensor logits = m.Logits(pair, tokens);
   const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
@@ -383,6 +574,15 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
   Impl& m = *impl_;
   torch::NoGradGuard no_grad;
   torch::Tensor pair, tokens;
+  if (m.goal_decoder()) {
+    // The share of rows whose best goal is the row's instruction (said either way round).
+    const torch::Tensor targets = m.GoalTargets(pairs, rows);
+    m.Gather(pairs, rows, false, &pair, &tokens);
+    const torch::Tensor best = m.net->GoalLogits(m.net->Encode(pair)).argmax(1, true);
+    const torch::Tensor trained = targets.any(1);
+    const torch::Tensor right = targets.gather(1, best).squeeze(1) & trained;
+    return right.sum().item<double>() / std::max<int64_t>(1, trained.sum().item<int64_t>());
+  }
   m.Gather(pairs, rows, false, &pair, &tokens);
   const torch::Tensor predicted = m.Logits(pair, tokens).argmax(2);
   const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
@@ -391,17 +591,26 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
 }
 
 Descriptions InstructionGenerator::Greedy(const float* starts, const float* states, int n) const {
+  if (impl_->goal_decoder()) {
+    const torch::Tensor log_probs = impl_->GoalLogProbs(starts, states, n);
+    return impl_->WriteGoals(starts, n, log_probs.argmax(1, true), log_probs);
+  }
   return impl_->Unroll(starts, states, n, 1, [](const torch::Tensor& log_probs) { return log_probs.argmax(1); });
 }
 
 Descriptions InstructionGenerator::Beam(const float* starts, const float* states, int n, int width, int keep) const {
   Impl& m = *impl_;
   torch::NoGradGuard no_grad;
-  const int L = m.token_length, V = m.vocab_size, W = width;
   keep = std::min(keep, width);
+  if (m.goal_decoder()) {
+    // Every goal is one step: the beams are the `keep` best goals.
+    const torch::Tensor log_probs = m.GoalLogProbs(starts, states, n);
+    return m.WriteGoals(starts, n, std::get<1>(log_probs.topk(std::min<int64_t>(keep, log_probs.size(1)), 1)), log_probs);
+  }
+  const int L = m.token_length, V = m.vocab_size, W = width;
   // Beams of row i are rows i*W .. i*W+W-1; at first only beam 0 is live.
   const GeneratorNetImpl::Code code = m.Encode(starts, states, n, W);
-  torch::Tensor hidden = code.pair.unsqueeze(0);
+  torch::Tensor hidden = m.net->InitialState(code);
   torch::Tensor scores = torch::full({n, W}, -INFINITY);
   scores.select(1, 0).fill_(0);
   torch::Tensor history = torch::full({n, W, L}, kPadId, torch::kInt64);
@@ -452,6 +661,10 @@ Descriptions InstructionGenerator::Beam(const float* starts, const float* states
 Descriptions InstructionGenerator::Sample(const float* starts, const float* states, int n, int samples,
                                           uint64_t seed) const {
   torch::Generator generator = at::make_generator<at::CPUGeneratorImpl>(seed);
+  if (impl_->goal_decoder()) {
+    const torch::Tensor log_probs = impl_->GoalLogProbs(starts, states, n);
+    return impl_->WriteGoals(starts, n, torch::multinomial(log_probs.exp(), samples, true, generator), log_probs);
+  }
   return impl_->Unroll(starts, states, n, samples, [&](const torch::Tensor& log_probs) {
     return torch::multinomial(log_probs.exp(), 1, false, generator).squeeze(1);
   });

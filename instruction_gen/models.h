@@ -57,9 +57,14 @@ class InstructionGenerator {
   // row gets a random permutation of the colours, applied alike to the one-hot colours of its
   // states and to the colour words of its instruction. Empty: no augmentation.
   void SetColourTokens(const std::vector<int32_t>& ids);
+  // The run's tokenizer (it must outlive the generator): its colour words for augmentation
+  // (augment_colours), and for the goal decoder the language it reads its targets in and
+  // writes its goals in. The goal decoder needs it before training or decoding.
+  void SetTokenizer(const Tokenizer& tokenizer);
   // One teacher-forced cross-entropy Adam step on the given pair rows; returns the loss.
   float TrainStep(const PairSet& pairs, const std::vector<int>& rows);
-  // Share of next tokens (EOS included, padding not) predicted right under teacher forcing.
+  // Share of next tokens (EOS included, padding not) predicted right under teacher forcing; for
+  // the goal decoder, the share of rows whose best goal is the row's instruction.
   double TokenAccuracy(const PairSet& pairs, const std::vector<int>& rows) const;
 
   // Decoding of n (start, state) rows; every description ends with EOS within token_length ids.

@@ -1,6 +1,8 @@
 #include "instruction_gen/offline.h"
 
 #include <algorithm>
+#include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <numeric>
 #include <random>
@@ -16,6 +18,8 @@ namespace {
 
 constexpr const char* kGeneratorFormat = "higher.generator/1";
 constexpr int kDecodeBatch = 256;  // rows decoded together in evaluation
+constexpr char kPairsMagic[] = "HIGHER-PAIRS/1";
+constexpr size_t kErrorExamples = 12;  // wrong relation descriptions quoted in the report
 
 }  // namespace
 
@@ -24,7 +28,19 @@ int KindOfText(const std::string& text) {
   return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
 }
 
-PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs) {
+PairSet PairsFromBytes(const std::string& bytes, int observation_size, int token_length, const std::string& what) {
+  PairSet pairs(observation_size, token_length);
+  ByteReader in(bytes, 0, what);
+  try {
+    GetPairs(&in, &pairs);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(what + ": " + e.what());
+  }
+  return pairs;
+}
+
+PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs,
+                  int* heldout_dropped) {
   const int obs_size = ObservationSize(num_blocks);
   PairSet pairs(obs_size, tokenizer.max_length());
   std::vector<int32_t> ids(tokenizer.max_length());
@@ -33,13 +49,18 @@ PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokeni
     Record record;
     // One pair, its text tokenized; a text the tokenizer cannot hold names its line.
     auto add = [&](const float* start, const float* end, const std::string& text) {
+      const ParseResult parsed = Parse(text);
+      if (parsed.ok && SplitOf(parsed.goal) == GoalSplit::kHeldout) {
+        if (heldout_dropped != nullptr) ++*heldout_dropped;
+        return;
+      }
       int count = 0;
       try {
         count = tokenizer.EncodePadded(text, ids.data());
       } catch (const TokenizerError& e) {
         throw DataError(path + ":" + std::to_string(reader.line()) + ": " + e.what());
       }
-      pairs.Add(start, end, ids.data(), count, KindOfText(text));
+      pairs.Add(start, end, ids.data(), count, parsed.ok ? static_cast<int>(parsed.goal.kind) : -1);
     };
     while (reader.Next(&record) && (max_pairs == 0 || pairs.size() < max_pairs)) {
       const int blocks = record.kind == Record::Kind::kPair ? record.pair.num_blocks : record.episode.num_blocks;
@@ -59,6 +80,61 @@ PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokeni
     }
   }
   return pairs;
+}
+
+const char* RelationErrorName(RelationError error) {
+  static constexpr const char* kNames[kNumRelationErrors] = {
+      "held_at_start", "wrong_subject",  "wrong_reference", "opposite_direction", "perpendicular_direction",
+      "swapped",       "none_achieved", "other"};
+  return kNames[static_cast<int>(error)];
+}
+
+RelationErrorVerdict ClassifyRelationError(const EnvConfig& env, const Goal& described, const WorldState& start,
+                                           const WorldState& end) {
+  const Oracle oracle(env);
+  RelationErrorVerdict verdict;
+  const bool held_at_start = oracle.Satisfied(described, start);
+  // Near a limit: the offset's cosine to the direction, or its length, at the deciding state.
+  const WorldState& deciding = held_at_start ? start : end;
+  const int s = deciding.SlotOf(described.subject), r = deciding.SlotOf(described.reference);
+  if (s >= 0 && r >= 0 && s != r) {
+    const Eigen::Vector2d offset = deciding.positions[s] - deciding.positions[r];
+    const double distance = offset.norm();
+    const double cosine = distance > 0 ? offset.dot(RelationDirection(described.relation)) / distance : 0.0;
+    verdict.near_threshold = std::abs(cosine - env.relation_cos) < kThresholdMargin ||
+                             std::abs(distance - env.relation_distance) < kThresholdDistance;
+  }
+  if (held_at_start) {
+    verdict.error = RelationError::kHeldAtStart;
+    return verdict;
+  }
+  // Against the achieved relations, the first explanation that fits, in the enum's order.
+  std::vector<Goal> achieved;
+  for (const Goal& goal : oracle.Achieved(start, end)) {
+    if (goal.kind == GoalKind::kRelation) achieved.push_back(goal);
+  }
+  if (achieved.empty()) {
+    verdict.error = RelationError::kNoneAchieved;
+    return verdict;
+  }
+  auto any = [&](const std::function<bool(const Goal&)>& fits) {
+    return std::any_of(achieved.begin(), achieved.end(), fits);
+  };
+  const Goal& d = described;
+  if (any([&](const Goal& a) { return a.subject != d.subject && a.relation == d.relation && a.reference == d.reference; })) {
+    verdict.error = RelationError::kWrongSubject;
+  } else if (any([&](const Goal& a) { return a.subject == d.subject && a.relation == d.relation && a.reference != d.reference; })) {
+    verdict.error = RelationError::kWrongReference;
+  } else if (any([&](const Goal& a) { return a.subject == d.subject && a.relation != d.relation && a.reference == d.reference; })) {
+    const bool opposite = any([&](const Goal& a) {
+      return a.subject == d.subject && a.reference == d.reference &&
+             RelationDirection(a.relation).dot(RelationDirection(d.relation)) < 0;
+    });
+    verdict.error = opposite ? RelationError::kOppositeDirection : RelationError::kPerpendicularDirection;
+  } else if (any([&](const Goal& a) { return a.subject == d.reference && a.reference == d.subject; })) {
+    verdict.error = RelationError::kSwapped;
+  }
+  return verdict;
 }
 
 void TrainGeneratorOffline(InstructionGenerator* generator, const PairSet& pairs, int epochs, int batch_size,
@@ -94,6 +170,7 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
   const Oracle oracle(env);
   std::vector<int> count_by_kind(kNumGoalKinds + 1, 0), correct_by_kind(kNumGoalKinds + 1, 0);
   int exact = 0, correct = 0;
+  report.relation_errors.assign(kNumRelationErrors, 0);
   for (int begin = 0; begin < pairs.size(); begin += kDecodeBatch) {
     const int n = std::min(kDecodeBatch, pairs.size() - begin);
     const Descriptions d = beam_width > 1 ? generator.Beam(pairs.start(begin), pairs.end(begin), n, beam_width, 1)
@@ -106,6 +183,24 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
       count_by_kind[verdict.kind] += 1;
       correct += verdict.achieved;
       correct_by_kind[verdict.kind] += verdict.achieved;
+      report.relation_records += pairs.kinds[row] == static_cast<int>(GoalKind::kRelation);
+      if (verdict.kind == static_cast<int>(GoalKind::kRelation) && !verdict.achieved) {
+        WorldState from, to;
+        DecodeObservation(pairs.start(row), env.num_blocks, &from);
+        DecodeObservation(pairs.end(row), env.num_blocks, &to);
+        const RelationErrorVerdict error = ClassifyRelationError(env, Parse(text).goal, from, to);
+        report.relation_errors[static_cast<int>(error.error)] += 1;
+        report.relation_errors_near_threshold += error.near_threshold;
+        if (report.relation_error_examples.size() < kErrorExamples) {
+          nlohmann::json achieved = nlohmann::json::array();
+          for (const Goal& goal : oracle.Achieved(from, to)) achieved.push_back(GoalKey(goal));
+          report.relation_error_examples.push_back({{"described", text},
+                                                    {"record", tokenizer.Decode(pairs.ids(row), pairs.counts[row])},
+                                                    {"error", RelationErrorName(error.error)},
+                                                    {"near_threshold", error.near_threshold},
+                                                    {"achieved", achieved}});
+        }
+      }
     }
   }
   report.exact_match = static_cast<double>(exact) / pairs.size();
@@ -121,18 +216,51 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
 nlohmann::json GeneratorReport::ToJson() const {
   nlohmann::json kinds = nlohmann::json::object();
   for (const auto& [name, figures] : by_kind) kinds[name] = {{"count", figures.first}, {"oracle_precision", figures.second}};
+  nlohmann::json errors = nlohmann::json::object();
+  for (size_t e = 0; e < relation_errors.size(); ++e) errors[RelationErrorName(static_cast<RelationError>(e))] = relation_errors[e];
+  errors["near_threshold"] = relation_errors_near_threshold;
   return {{"pairs", pairs},
           {"token_accuracy", token_accuracy},
           {"exact_match", exact_match},
           {"oracle_precision", oracle_precision},
           {"beam_width", beam_width},
-          {"by_kind", kinds}};
+          {"by_kind", kinds},
+          {"relation_records", relation_records},
+          {"relation_errors", errors},
+          {"relation_error_examples", relation_error_examples}};
+}
+
+void PutPairs(std::string* out, const PairSet& pairs) {
+  PutVector(out, pairs.starts);
+  PutVector(out, pairs.ends);
+  PutVector(out, pairs.tokens);
+  PutVector(out, pairs.counts);
+  PutVector(out, pairs.kinds);
+}
+
+void GetPairs(ByteReader* in, PairSet* pairs) {
+  in->GetVector(&pairs->starts);
+  in->GetVector(&pairs->ends);
+  in->GetVector(&pairs->tokens);
+  in->GetVector(&pairs->counts);
+  in->GetVector(&pairs->kinds);
+  const size_t n = pairs->counts.size();
+  if (pairs->kinds.size() != n || pairs->starts.size() != n * pairs->observation_size ||
+      pairs->ends.size() != n * pairs->observation_size || pairs->tokens.size() != n * pairs->token_length) {
+    throw std::runtime_error("pairs of another shape than this config makes");
+  }
 }
 
 void SaveGeneratorDir(const std::string& dir, const GeneratorConfig& config, const EnvConfig& env,
-                      const Tokenizer& tokenizer, const InstructionGenerator& generator, const nlohmann::json& report) {
+                      const Tokenizer& tokenizer, const InstructionGenerator& generator, const nlohmann::json& report,
+                      const PairSet* training_pairs) {
   std::filesystem::create_directories(dir);
   WriteFileAtomically(dir + "/generator.bin", generator.Serialize());
+  if (training_pairs != nullptr) {
+    std::string bytes(kPairsMagic);
+    PutPairs(&bytes, *training_pairs);
+    WriteFileAtomically(dir + "/pairs.bin", bytes);
+  }
   tokenizer.Save(dir + "/tokenizer.model");
   const nlohmann::json meta = {{"format", kGeneratorFormat},
                                {"generator", GeneratorConfigToJson(config)},
@@ -156,10 +284,24 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
     throw std::runtime_error(meta_path + ": expected \"generator\" and an integer \"num_blocks\"");
   }
   out.config = GeneratorConfigFromJson(meta["generator"], meta_path + ": generator");
+  // Generators written before pair_geometry existed read offsets alone.
+  if (!meta["generator"].contains("pair_geometry")) out.config.pair_geometry = false;
+  if (!meta["generator"].contains("input_feeding")) out.config.input_feeding = false;
+  if (!meta["generator"].contains("colour_keys")) out.config.colour_keys = false;
+  if (!meta["generator"].contains("decoder")) out.config.decoder = "text";
   out.num_blocks = meta["num_blocks"];
   out.report = meta.value("report", nlohmann::json::object());
   if (!ReadFile(dir + "/tokenizer.model", &out.tokenizer_bytes)) throw std::runtime_error(dir + "/tokenizer.model: cannot open");
   if (!ReadFile(dir + "/generator.bin", &out.network_bytes)) throw std::runtime_error(dir + "/generator.bin: cannot open");
+  const std::string pairs_path = dir + "/pairs.bin";
+  if (std::filesystem::exists(pairs_path)) {
+    std::string bytes;
+    if (!ReadFile(pairs_path, &bytes)) throw std::runtime_error(pairs_path + ": cannot open");
+    if (bytes.compare(0, std::strlen(kPairsMagic), kPairsMagic) != 0) {
+      throw std::runtime_error(pairs_path + ": expected a file that starts \"" + kPairsMagic + "\"");
+    }
+    out.pairs_bytes = bytes.substr(std::strlen(kPairsMagic));
+  }
   return out;
 }
 
@@ -174,6 +316,7 @@ OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_l
   out.tokenizer = std::make_unique<Tokenizer>(Tokenizer::FromBytes(dir.tokenizer_bytes, max_length));
   out.network = std::make_unique<InstructionGenerator>(dir.config, ObservationSize(num_blocks),
                                                        out.tokenizer->vocab_size(), max_length, 0);
+  out.network->SetTokenizer(*out.tokenizer);
   out.network->Deserialize(dir.network_bytes);
   return out;
 }

@@ -10,6 +10,8 @@
 #include <nlohmann/json.hpp>
 
 #include "envs/config.h"
+#include "agent/bytes.h"
+#include "envs/goal.h"
 #include "instruction_gen/config.h"
 #include "instruction_gen/models.h"
 #include "tokenizer/tokenizer.h"
@@ -21,8 +23,14 @@ int KindOfText(const std::string& text);
 
 // Pairs from pair records and from successful episode records (start, end, instruction), and
 // from episode records' "achieved" lists. Throws DataError (FILE:LINE) on a bad line or one
-// made for another number of blocks; stops after max_pairs (0: no limit).
-PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs = 0);
+// made for another number of blocks; stops after max_pairs (0: no limit). A text that names a
+// held-out goal is dropped (the protocol: held-out goals never reach training, not even through
+// a generator's dataset) and counted in *heldout_dropped when given.
+PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs = 0,
+                  int* heldout_dropped = nullptr);
+
+// The pairs of GeneratorDir::pairs_bytes; throws std::runtime_error naming `what`.
+PairSet PairsFromBytes(const std::string& bytes, int observation_size, int token_length, const std::string& what);
 
 struct GeneratorReport {
   int pairs = 0;                   // validation pairs
@@ -32,8 +40,34 @@ struct GeneratorReport {
   int beam_width = 1;
   // By the goal kind the generated text names ("unparsed" when it does not parse).
   std::vector<std::pair<std::string, std::pair<int, double>>> by_kind;  // kind -> (count, precision)
+  int relation_records = 0;        // validation records whose own text names a relation
+  // The wrong relation descriptions by what is wrong with them (RelationErrorName's names).
+  std::vector<int> relation_errors;
+  int relation_errors_near_threshold = 0;  // of those, how many lie near the cone or distance limit
+  nlohmann::json relation_error_examples = nlohmann::json::array();  // the first few, to read
   nlohmann::json ToJson() const;
 };
+
+// What is wrong with a relation description that does not hold as achieved, measured against
+// the relations that were achieved: it held already at the start; an achieved relation differs
+// from it only in its subject, only in its reference, only in its direction, or is it with
+// subject and reference swapped; no relation was achieved at all; or none of these. A wrong
+// direction is the opposite one (left for right) or a perpendicular one.
+enum class RelationError {
+  kHeldAtStart, kWrongSubject, kWrongReference, kOppositeDirection, kPerpendicularDirection, kSwapped, kNoneAchieved, kOther
+};
+constexpr int kNumRelationErrors = 8;
+const char* RelationErrorName(RelationError error);  // "held_at_start", "wrong_subject", ...
+struct RelationErrorVerdict {
+  RelationError error = RelationError::kOther;
+  // The deciding state (the start when it held there, else the end) lies within
+  // kThresholdMargin of the cone's cosine or kThresholdDistance of the distance limit.
+  bool near_threshold = false;
+};
+constexpr double kThresholdMargin = 0.05;    // in cosine
+constexpr double kThresholdDistance = 0.02;  // in metres
+RelationErrorVerdict ClassifyRelationError(const EnvConfig& env, const Goal& described, const WorldState& start,
+                                           const WorldState& end);
 
 // Epochs over the pairs in shuffled batches; on_epoch(epoch, loss) after each, may be empty.
 void TrainGeneratorOffline(InstructionGenerator* generator, const PairSet& pairs, int epochs, int batch_size,
@@ -43,15 +77,23 @@ void TrainGeneratorOffline(InstructionGenerator* generator, const PairSet& pairs
 GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const PairSet& pairs,
                                   const Tokenizer& tokenizer, const EnvConfig& env, int beam_width = 1);
 
-// A generator directory: generator.bin, tokenizer.model, generator.json (written atomically).
+// Pairs as bytes (the relabel checkpoint's and pairs.bin's layout), and back; Get throws
+// std::runtime_error when the bytes do not hold pairs of the set's shape.
+void PutPairs(std::string* out, const PairSet& pairs);
+void GetPairs(ByteReader* in, PairSet* pairs);
+
+// A generator directory: generator.bin, tokenizer.model, generator.json and, when given, the
+// pairs it was trained on as pairs.bin (for rehearsal in online retraining); written atomically.
 void SaveGeneratorDir(const std::string& dir, const GeneratorConfig& config, const EnvConfig& env,
-                      const Tokenizer& tokenizer, const InstructionGenerator& generator, const nlohmann::json& report);
+                      const Tokenizer& tokenizer, const InstructionGenerator& generator, const nlohmann::json& report,
+                      const PairSet* training_pairs = nullptr);
 
 struct GeneratorDir {
   GeneratorConfig config;
   int num_blocks = 0;
   std::string tokenizer_bytes;
   std::string network_bytes;
+  std::string pairs_bytes;  // pairs.bin, empty when the directory has none
   nlohmann::json report;
 };
 // Reads and checks one; throws std::runtime_error naming the file and what is wrong.

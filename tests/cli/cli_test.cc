@@ -194,11 +194,16 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   const Output trained = RunHigher("train-generator --data " + data + " --max-pairs 100 --epochs 2 --json --out " + dir +
                                    " --set generator.pair_codes=true");
   ASSERT_EQ(trained.exit_code, 0) << trained.text;
-  for (const char* field : {"\"token_accuracy\"", "\"exact_match\"", "\"oracle_precision\"", "\"by_kind\""}) {
+  for (const char* field : {"\"token_accuracy\"", "\"exact_match\"", "\"oracle_precision\"", "\"by_kind\"",
+                            "\"relation_errors\"", "\"wrong_direction\"", "\"near_threshold\""}) {
     EXPECT_NE(trained.text.find(field), std::string::npos) << field;
   }
+  // The data names held-out goals in some records: they are dropped, and counted.
+  const nlohmann::json report = nlohmann::json::parse(trained.text.substr(trained.text.find('{')));
+  EXPECT_GT(report["heldout_goal_records_dropped"].get<int>(), 0) << trained.text;
   EXPECT_TRUE(std::filesystem::exists(dir + "/generator.bin"));
   EXPECT_TRUE(std::filesystem::exists(dir + "/tokenizer.model"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/pairs.bin")) << "the training pairs, for rehearsal";
   const Output described = RunHigher("describe --run " + dir + " --seed 3 --top 2");
   EXPECT_EQ(described.exit_code, 0) << described.text;
   EXPECT_NE(described.text.find("generator's descriptions"), std::string::npos);
@@ -213,10 +218,43 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   std::ifstream config_file(run + "/config.json");
   const nlohmann::json run_config = nlohmann::json::parse(config_file);
   EXPECT_TRUE(run_config["generator"]["pair_codes"].get<bool>());
+  EXPECT_EQ(run_config["generator"]["start_from"].get<std::string>(), dir);
   // Not a generator directory: one line, exit 1.
   const Output missing = RunHigher("describe --run " + testing::TempDir());
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.text.find("not a generator directory"), std::string::npos);
+}
+
+// `higher train --relabel higher` with no flags starts from the shipped relation generator,
+// found from any working directory; an empty start_from starts from scratch.
+TEST(Cli, DefaultHigherTrainingStartsFromTheShippedGenerator) {
+  const std::string run = testing::TempDir() + "/cli_default_higher";
+  const std::string small = " --steps 200 --set agent.eval_every=200 --set agent.eval_episodes=4"
+                            " --set agent.learning_starts=100 --set agent.num_envs=4 --out " + run;
+  std::filesystem::remove_all(run);
+  const Output trained = RunHigher("train --relabel higher" + small);
+  ASSERT_EQ(trained.exit_code, 0) << trained.text;
+  std::ifstream config_file(run + "/config.json");
+  const nlohmann::json config = nlohmann::json::parse(config_file);
+  EXPECT_EQ(std::filesystem::canonical(config["generator_dir"].get<std::string>()),
+            std::filesystem::canonical(std::string(HIGHER_SOURCE_DIR) + "/models/relation_generator"));
+  std::ifstream metrics_file(run + "/metrics.jsonl");
+  std::string line;
+  std::getline(metrics_file, line);
+  const nlohmann::json metrics = nlohmann::json::parse(line);
+  EXPECT_TRUE(metrics["generator_active"].get<bool>()) << "active from the first episode";
+  EXPECT_GT(metrics["generator_labels"].get<int>(), 0);
+
+  std::filesystem::remove_all(run);
+  const Output scratch = RunHigher("train --relabel higher --set generator.start_from=" + small);
+  ASSERT_EQ(scratch.exit_code, 0) << scratch.text;
+  std::ifstream scratch_config(run + "/config.json");
+  EXPECT_FALSE(nlohmann::json::parse(scratch_config).contains("generator_dir"));
+
+  std::filesystem::remove_all(run);
+  const Output missing = RunHigher("train --relabel higher --set generator.start_from=no/such/dir" + small);
+  EXPECT_NE(missing.exit_code, 0);
+  EXPECT_NE(missing.text.find("generator.start_from: no/such/dir"), std::string::npos) << missing.text;
 }
 
 TEST(Cli, BadDatasetLinesAndOverridesAreNamed) {

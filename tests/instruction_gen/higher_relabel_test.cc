@@ -231,6 +231,72 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
   }
 }
 
+// Pairs whose start states carry `tag` in block 0's x, told `text`.
+PairSet TaggedPairs(int n, float tag, const std::string& text) {
+  const int obs = ObservationSize(kBlocks);
+  PairSet pairs(obs, GrammarTokenizer().max_length());
+  std::vector<float> start(obs, 0.0f);
+  start[0] = tag;
+  std::vector<int32_t> ids(GrammarTokenizer().max_length());
+  const int count = GrammarTokenizer().EncodePadded(text, ids.data());
+  for (int i = 0; i < n; ++i) pairs.Add(start.data(), start.data(), ids.data(), count, 0);
+  return pairs;
+}
+
+// A pretrained generator's own pairs go into retraining batches beside the agent's successes,
+// in the configured share; those naming a held-out goal never do.
+TEST(HigherRelabel, RetrainingBatchesMixTheRehearsalPairsInTheirShare) {
+  std::string train_text, heldout_text;
+  for (const Goal& goal : AllGoals()) {
+    if (goal.kind != GoalKind::kRelation) continue;
+    (SplitOf(goal) == GoalSplit::kTrain ? train_text : heldout_text) = Describe(goal);
+  }
+  for (double share : {0.0, 0.5, 1.0}) {
+    ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+    GeneratorConfig config = SmallSchedule();
+    config.rehearsal_share = share;
+    config.batch_size = 400;
+    HigherRelabel source(config, GrammarTokenizer(), replay, 5);
+    PairSet rehearsal = TaggedPairs(20, 7.0f, train_text);
+    const PairSet heldout = TaggedPairs(5, 9.0f, heldout_text);
+    for (int i = 0; i < heldout.size(); ++i) rehearsal.AddRow(heldout, i);
+    EXPECT_EQ(source.SetRehearsalPairs(rehearsal), 5) << "the held-out pairs are dropped";
+    EXPECT_EQ(source.rehearsal_pairs(), 20);
+    for (int i = 0; i < 2; ++i) Store(&replay, &source, true, 0.02f * (i + 1));
+    const PairSet batch = source.RetrainingBatch();
+    ASSERT_EQ(batch.size(), 400);
+    int rehearsed = 0;
+    for (int i = 0; i < batch.size(); ++i) {
+      EXPECT_NE(batch.start(i)[0], 9.0f) << "a held-out pair in the batch";
+      rehearsed += batch.start(i)[0] == 7.0f;
+    }
+    SCOPED_TRACE(share);
+    EXPECT_NEAR(rehearsed / 400.0, share, 0.08);
+  }
+  // Without rehearsal pairs every row is the agent's own, whatever the share.
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  GeneratorConfig config = SmallSchedule();
+  config.rehearsal_share = 1.0;
+  HigherRelabel source(config, GrammarTokenizer(), replay, 5);
+  for (int i = 0; i < 2; ++i) Store(&replay, &source, true, 0.02f * (i + 1));
+  const PairSet batch = source.RetrainingBatch();
+  EXPECT_EQ(batch.size(), config.batch_size);
+}
+
+// A pretrained generator relabels from the first episode on, whatever min_pairs says.
+TEST(HigherRelabel, APretrainedGeneratorIsActiveAtOnce) {
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  HigherRelabel trained(SmallSchedule(), GrammarTokenizer(), replay, 0);
+  HigherRelabel source(SmallSchedule(), GrammarTokenizer(), replay, 0);
+  EXPECT_FALSE(source.active());
+  source.LoadGenerator(trained.generator().Serialize());
+  EXPECT_TRUE(source.active());
+  const int64_t failure = Store(&replay, &source, false, 0.01f);
+  std::mt19937_64 rng(0);
+  HindsightGoal goal;
+  EXPECT_TRUE(source.Choose(replay.Episode(failure), 0, 3, rng, &goal));
+}
+
 // A short `higher train --relabel higher` run: the generator learns from the run's own
 // successes, relabels, and the oracle only shows up in the telemetry.
 TEST(HigherRelabel, ShortTrainingRunRelabelsWithTheGeneratorAndReportsItsPrecision) {

@@ -40,11 +40,16 @@ std::vector<int> AllRows(const PairSet& pairs) {
   return rows;
 }
 
-// The generator with and without pair codes: every decoding and saving test runs on both.
+// The generator's shapes: block codes alone without input feeding (the shipped models/default
+// generator), with it, and pair codes with and without their geometry inputs. Every decoding
+// and saving test runs on each.
 std::vector<GeneratorConfig> BothShapes() {
-  GeneratorConfig blocks_only, with_pairs;
+  GeneratorConfig blocks_only, blocks_fed, with_pairs, pair_offsets_only;
+  blocks_only.input_feeding = false;
   with_pairs.pair_codes = true;
-  return {blocks_only, with_pairs};
+  pair_offsets_only.pair_codes = true;
+  pair_offsets_only.pair_geometry = false;
+  return {blocks_only, blocks_fed, with_pairs, pair_offsets_only};
 }
 
 // Whether a decoded row is BOS ... EOS within the length, padding after it, no EOS before.
@@ -61,7 +66,7 @@ void ExpectWellFormed(const Descriptions& d, int row, int k) {
 
 TEST(InstructionGenerator, UntrainedDecodesEndWithEosWithinTheMaximumLength) {
   for (const GeneratorConfig& config : BothShapes()) {
-    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    SCOPED_TRACE(GeneratorConfigToJson(config).dump());
     InstructionGenerator generator(config, Obs(), kVocab, kLength, 1);
     const PairSet pairs = TinyPairs(6);
     const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 6);
@@ -86,7 +91,7 @@ InstructionGenerator* Overfit(InstructionGenerator* generator, const PairSet& pa
 
 TEST(InstructionGenerator, OverfitsATinyDatasetToFullTokenAccuracy) {
   for (const GeneratorConfig& config : BothShapes()) {
-    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    SCOPED_TRACE(GeneratorConfigToJson(config).dump());
     const PairSet pairs = TinyPairs(8);
     InstructionGenerator generator(config, Obs(), kVocab, kLength, 2);
     EXPECT_LT(generator.TokenAccuracy(pairs, AllRows(pairs)), 0.5);
@@ -103,7 +108,7 @@ TEST(InstructionGenerator, OverfitsATinyDatasetToFullTokenAccuracy) {
 
 TEST(InstructionGenerator, BeamOfWidthOneEqualsGreedyAndWiderBeamsAreSortedAndNoWorse) {
   for (const GeneratorConfig& config : BothShapes()) {
-    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    SCOPED_TRACE(GeneratorConfigToJson(config).dump());
     const PairSet pairs = TinyPairs(8);
     InstructionGenerator generator(config, Obs(), kVocab, kLength, 3);
     for (int step = 0; step < 40; ++step) generator.TrainStep(pairs, AllRows(pairs));  // partly trained: ties unlikely
@@ -122,7 +127,7 @@ TEST(InstructionGenerator, BeamOfWidthOneEqualsGreedyAndWiderBeamsAreSortedAndNo
 
 TEST(InstructionGenerator, SaveThenLoadDecodesIdentically) {
   for (const GeneratorConfig& config : BothShapes()) {
-    SCOPED_TRACE(config.pair_codes ? "pair codes" : "block codes only");
+    SCOPED_TRACE(GeneratorConfigToJson(config).dump());
     const PairSet pairs = TinyPairs(8);
     InstructionGenerator trained(config, Obs(), kVocab, kLength, 4);
     for (int step = 0; step < 30; ++step) trained.TrainStep(pairs, AllRows(pairs));
@@ -146,6 +151,10 @@ TEST(InstructionGenerator, RefusesBytesOfAnotherShapeOrNoArchive) {
   with_pairs.pair_codes = true;
   InstructionGenerator paired(with_pairs, Obs(), kVocab, kLength, 5);
   EXPECT_THROW(paired.Deserialize(small.Serialize()), std::runtime_error);
+  GeneratorConfig unfed;
+  unfed.input_feeding = false;
+  InstructionGenerator without_feeding(unfed, Obs(), kVocab, kLength, 5);
+  EXPECT_THROW(without_feeding.Deserialize(small.Serialize()), std::runtime_error);
   EXPECT_THROW(small.Deserialize("not an archive"), std::runtime_error);
 }
 
