@@ -365,12 +365,22 @@ struct InstructionGenerator::Impl {
     if (s >= n) return {};
     if (goal.kind == GoalKind::kRegion) return {num_pairs() * GeneratorNetImpl::kScoresPerPair + s * kNumRegions + static_cast<int>(goal.region)};
     if (r >= n || r == s) return {};
+    const int own = PairIndex(s, r) * GeneratorNetImpl::kScoresPerPair +
+                    (goal.kind == GoalKind::kNear ? kNumRelations : static_cast<int>(goal.relation));
+    return {own, Reverse(own)};
+  }
+  // The candidate that says the same fact the other way round: "A left of B" for "B right of
+  // A", "B near A" for "A near B"; a region candidate itself.
+  int Reverse(int candidate) const {
     const int k = GeneratorNetImpl::kScoresPerPair;
-    if (goal.kind == GoalKind::kNear) return {PairIndex(s, r) * k + kNumRelations, PairIndex(r, s) * k + kNumRelations};
-    static constexpr Relation kInverse[kNumRelations] = {Relation::kRightOf, Relation::kLeftOf, Relation::kBehind,
-                                                         Relation::kInFrontOf};
-    const int relation = static_cast<int>(goal.relation);
-    return {PairIndex(s, r) * k + relation, PairIndex(r, s) * k + static_cast<int>(kInverse[relation])};
+    if (candidate >= num_pairs() * k) return candidate;
+    static constexpr int kInverse[kNumRelations + 1] = {1, 0, 3, 2, kNumRelations};  // left/right, front/behind, near
+    const auto [first, second] = PairBlocks(candidate / k);
+    return PairIndex(second, first) * k + kInverse[candidate % k];
+  }
+  // A start state's hash: it picks the phrasings and the ways round of the row's descriptions.
+  uint64_t StartHash(const float* start) const {
+    return std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), observation_size * sizeof(float)));
   }
   // [rows, candidates]: true where a candidate says the row's instruction (none when its text does
   // not parse or names a block the scene lacks: such rows do not train the goal decoder).
@@ -396,7 +406,7 @@ struct InstructionGenerator::Impl {
     const auto log_a = log_probs.accessor<float, 2>();
     for (int i = 0; i < n; ++i) {
       const float* start = starts + static_cast<size_t>(i) * observation_size;
-      const uint64_t start_hash = std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), observation_size * sizeof(float)));
+      const uint64_t start_hash = StartHash(start);
       const std::vector<Color> colours = SlotColours(start);
       for (int j = 0; j < k; ++j) {
         const int candidate = static_cast<int>(chosen_a[i][j]);
@@ -411,11 +421,33 @@ struct InstructionGenerator::Impl {
     }
     return out;
   }
-  // Log-probabilities of every candidate of n (start, state) rows: [n, candidates].
+  // Log-probabilities of the facts of n (start, state) rows, [n, candidates]: a relation or
+  // "near" has the probability of both ways of saying it, and only one way is open, the one the
+  // row's start state picks (the other is -inf). So one episode says one fact one way at all its
+  // states (consistent_reward compares texts), and the choice between facts is not split
+  // between their two ways.
   torch::Tensor GoalLogProbs(const float* starts, const float* states, int n) {
     torch::NoGradGuard no_grad;
     if (phrasings == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
-    return torch::log_softmax(net->GoalLogits(Encode(starts, states, n, 1)), 1);
+    const torch::Tensor views = torch::log_softmax(net->GoalLogits(Encode(starts, states, n, 1)), 1);
+    const int C = num_candidates();
+    std::vector<int64_t> reverse(C);
+    for (int c = 0; c < C; ++c) reverse[c] = Reverse(c);
+    const torch::Tensor reversed = views.index_select(1, torch::tensor(reverse, torch::kInt64));
+    torch::Tensor open = torch::ones({n, C}, torch::kBool);
+    auto open_a = open.accessor<bool, 2>();
+    for (int i = 0; i < n; ++i) {
+      const uint64_t hash = StartHash(starts + static_cast<size_t>(i) * observation_size);
+      for (int c = 0; c < C; ++c) {
+        if (reverse[c] == c) continue;
+        const int fact = std::min<int>(c, static_cast<int>(reverse[c]));
+        const bool first_way = ((hash >> (fact % 61)) & 1) == 0;
+        open_a[i][c] = (c == fact) == first_way;
+      }
+    }
+    const torch::Tensor is_region = torch::tensor(reverse, torch::kInt64).eq(torch::arange(C)).unsqueeze(0);
+    const torch::Tensor facts = torch::where(is_region, views, torch::logaddexp(views, reversed));
+    return facts.masked_fill(open.logical_not(), -INFINITY);
   }
 
   // Pair rows as tensors: state pairs [n, 3D] and tokens [n, L]; `augment` permutes colours.

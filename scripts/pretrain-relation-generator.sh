@@ -1,17 +1,23 @@
 #!/usr/bin/env bash
-# The pretrained generator of HIGhER's best variant (docs/higher.md): 20,000 random-policy
-# episodes whose pair records name a relation when the episode made one (else "near", else any
-# achieved goal), 15 epochs, reported on 2,000 other episodes' pairs. The oracle labels this
-# dataset (an instruction dataset, as a human annotator would write one); during training the
-# generator then relabels without it. About 10 minutes on 2 cores.
-# Then: higher bench compare --variants higher-pretrained --generator "$OUT/generator"
+# Rebuilds models/relation_generator, the generator `higher train --relabel higher` starts from
+# (generator.start_from): 20,000 random-policy episodes whose pair records name a relation when
+# the episode made one (else "near", else any achieved goal), the goal decoder trained 120
+# epochs, reported on 2,000 other episodes' pairs. Records that name a held-out goal are dropped
+# from both. The oracle labels this dataset (an instruction dataset, as a human annotator would
+# write one); during training the generator then relabels without it. About 13 minutes here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 higher=${HIGHER:-./build/higher}
-out=${OUT:-runs/relation_generator}
-mkdir -p "$out"
-"$higher" data generate --episodes 20000 --pairs --prefer relation,near --seed 11 --out "$out/train.jsonl" --json 2>/dev/null
-"$higher" data generate --episodes 2000 --pairs --prefer relation,near --seed 12 --out "$out/validation.jsonl" --json 2>/dev/null
-"$higher" train-generator --data "$out/train.jsonl" --validation "$out/validation.jsonl" --epochs 15 \
-  --set generator.pair_codes=true \
-  --out "$out/generator" --json 2>/dev/null
+data=${DATA:-runs/relation_generator}
+out=${OUT:-models/relation_generator}
+mkdir -p "$data"
+"$higher" data generate --episodes 20000 --pairs --prefer relation,near --seed 11 --out "$data/train.jsonl" --json 2>/dev/null
+"$higher" data generate --episodes 2000 --pairs --prefer relation,near --seed 12 --out "$data/validation.jsonl" --json 2>/dev/null
+"$higher" train-generator --data "$data/train.jsonl" --validation "$data/validation.jsonl" --epochs 120 \
+  --out "$out" --json 2>/dev/null
+cat > "$out/COMMAND" <<DONE
+# $out was made by scripts/pretrain-relation-generator.sh; its report is in generator.json.
+$higher data generate --episodes 20000 --pairs --prefer relation,near --seed 11 --out $data/train.jsonl
+$higher data generate --episodes 2000 --pairs --prefer relation,near --seed 12 --out $data/validation.jsonl
+$higher train-generator --data $data/train.jsonl --validation $data/validation.jsonl --epochs 120 --out $out
+DONE

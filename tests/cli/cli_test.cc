@@ -195,7 +195,7 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
                                    " --set generator.pair_codes=true");
   ASSERT_EQ(trained.exit_code, 0) << trained.text;
   for (const char* field : {"\"token_accuracy\"", "\"exact_match\"", "\"oracle_precision\"", "\"by_kind\"",
-                            "\"relation_errors\"", "\"wrong_direction\"", "\"near_threshold\""}) {
+                            "\"relation_errors\"", "\"opposite_direction\"", "\"near_threshold\""}) {
     EXPECT_NE(trained.text.find(field), std::string::npos) << field;
   }
   // The data names held-out goals in some records: they are dropped, and counted.

@@ -190,7 +190,9 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
   // training goal and dropped when it is a held-out one.
   std::string train_text, heldout_text;
   for (const Goal& goal : AllGoals()) {
-    if (goal.kind != GoalKind::kRelation || goal.subject == Color::kGreen || goal.reference == Color::kGreen) continue;
+    // Region goals of the scene's red and blue blocks: a relation can also be said the other
+    // way round, which may be a training goal.
+    if (goal.kind != GoalKind::kRegion || (goal.subject != Color::kRed && goal.subject != Color::kBlue)) continue;
     (SplitOf(goal) == GoalSplit::kTrain ? train_text : heldout_text) = Describe(goal);
   }
   ASSERT_FALSE(train_text.empty());
@@ -212,7 +214,9 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
     const bool relabelled = source.Choose(replay.Episode(failure), 0, 3, rng, &goal);
     if (text == train_text) {
       ASSERT_TRUE(relabelled);
-      EXPECT_EQ(GrammarTokenizer().Decode(goal.tokens, goal.token_count), text);
+      const ParseResult said = Parse(GrammarTokenizer().Decode(goal.tokens, goal.token_count));
+      ASSERT_TRUE(said.ok);
+      EXPECT_EQ(said.goal, Parse(text).goal);
       // Consistent reward: it wrote this one sentence for every state, so it holds at each of them.
       HigherRelabel every_state([&] {
         GeneratorConfig all = config;

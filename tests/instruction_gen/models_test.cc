@@ -3,8 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <set>
 
 #include "envs/goal.h"
+#include "envs/language.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -44,7 +46,9 @@ std::vector<int> AllRows(const PairSet& pairs) {
 // generator), with it, and pair codes with and without their geometry inputs. Every decoding
 // and saving test runs on each.
 std::vector<GeneratorConfig> BothShapes() {
-  GeneratorConfig blocks_only, blocks_fed, with_pairs, pair_offsets_only;
+  GeneratorConfig text;
+  text.decoder = "text";
+  GeneratorConfig blocks_only = text, blocks_fed = text, with_pairs = text, pair_offsets_only = text;
   blocks_only.input_feeding = false;
   with_pairs.pair_codes = true;
   pair_offsets_only.pair_codes = true;
@@ -142,16 +146,20 @@ TEST(InstructionGenerator, SaveThenLoadDecodesIdentically) {
 }
 
 TEST(InstructionGenerator, RefusesBytesOfAnotherShapeOrNoArchive) {
-  InstructionGenerator small(GeneratorConfig{}, Obs(), kVocab, kLength, 5);
-  GeneratorConfig wide;
+  GeneratorConfig text;
+  text.decoder = "text";
+  InstructionGenerator small(text, Obs(), kVocab, kLength, 5);
+  InstructionGenerator goal(GeneratorConfig{}, Obs(), kVocab, kLength, 5);
+  EXPECT_THROW(goal.Deserialize(small.Serialize()), std::runtime_error);
+  GeneratorConfig wide = text;
   wide.hidden = 64;
   InstructionGenerator other(wide, Obs(), kVocab, kLength, 5);
   EXPECT_THROW(other.Deserialize(small.Serialize()), std::runtime_error);
-  GeneratorConfig with_pairs;
+  GeneratorConfig with_pairs = text;
   with_pairs.pair_codes = true;
   InstructionGenerator paired(with_pairs, Obs(), kVocab, kLength, 5);
   EXPECT_THROW(paired.Deserialize(small.Serialize()), std::runtime_error);
-  GeneratorConfig unfed;
+  GeneratorConfig unfed = text;
   unfed.input_feeding = false;
   InstructionGenerator without_feeding(unfed, Obs(), kVocab, kLength, 5);
   EXPECT_THROW(without_feeding.Deserialize(small.Serialize()), std::runtime_error);
@@ -179,6 +187,111 @@ TEST(AchievementChecker, LearnsASeparableRuleAndSurvivesSaveAndLoad) {
   loaded.Deserialize(checker.Serialize());
   loaded.Probabilities(starts.data(), states.data(), tokens.data(), n, q.data());
   EXPECT_EQ(p, q);
+}
+
+}  // namespace
+}  // namespace higher
+
+namespace higher {
+namespace {
+
+// ---- the goal decoder: scores every goal of the scene, writes the best in a training phrasing ----
+
+const Tokenizer& GrammarTokenizer() {
+  static const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  return tokenizer;
+}
+
+// Three blocks (red, green, blue); pair i moves block i % 3 by a different step, told text i.
+PairSet GoalPairs(const std::vector<std::string>& texts) {
+  const int obs = ObservationSize(3);
+  PairSet pairs(obs, GrammarTokenizer().max_length());
+  std::vector<int32_t> ids(GrammarTokenizer().max_length());
+  for (size_t i = 0; i < texts.size(); ++i) {
+    std::vector<float> start(obs, 0.0f), end;
+    for (int b = 0; b < 3; ++b) {
+      start[b * kFloatsPerBlock] = -0.2f + 0.2f * b;
+      start[b * kFloatsPerBlock + 2 + b] = 1.0f;
+    }
+    end = start;
+    end[(i % 3) * kFloatsPerBlock + 1] += 0.05f * (1 + i);
+    const int count = GrammarTokenizer().EncodePadded(texts[i], ids.data());
+    pairs.Add(start.data(), end.data(), ids.data(), count, 0);
+  }
+  return pairs;
+}
+
+GoalKind KindOf(const std::string& text) { return Parse(text).goal.kind; }
+
+TEST(GoalDecoder, LearnsEachPairsGoalAndWritesItInWordsTheGrammarParses) {
+  const std::vector<std::string> texts = {"push the red block left of the blue block", "move the green cube into the centre",
+                                          "slide the blue box near the red box", "put the red block in front of the green block"};
+  const PairSet pairs = GoalPairs(texts);
+  InstructionGenerator generator(GeneratorConfig{}, pairs.observation_size, GrammarTokenizer().vocab_size(),
+                                 pairs.token_length, 3);
+  generator.SetTokenizer(GrammarTokenizer());
+  std::vector<int> rows = {0, 1, 2, 3};
+  for (int step = 0; step < 400 && generator.TokenAccuracy(pairs, rows) < 1.0; ++step) generator.TrainStep(pairs, rows);
+  ASSERT_EQ(generator.TokenAccuracy(pairs, rows), 1.0);
+  const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 4);
+  const Descriptions beam = generator.Beam(pairs.start(0), pairs.end(0), 4, 3, 3);
+  for (int i = 0; i < 4; ++i) {
+    SCOPED_TRACE(texts[i]);
+    const std::string text = GrammarTokenizer().Decode(greedy.ids(i, 0), greedy.count(i, 0));
+    const ParseResult said = Parse(text), told = Parse(texts[i]);
+    ASSERT_TRUE(said.ok) << text;
+    EXPECT_EQ(said.goal.kind, told.goal.kind) << text;
+    if (told.goal.kind == GoalKind::kRegion) {
+      EXPECT_EQ(said.goal, told.goal) << text;
+    } else if (told.goal.kind == GoalKind::kNear) {
+      EXPECT_TRUE(said.goal == told.goal || said.goal == Goal::MakeNear(told.goal.reference, told.goal.subject)) << text;
+    } else {
+      // The same fact, said either way round ("red left of blue" is "blue right of red").
+      const bool same = said.goal == told.goal;
+      const bool reversed = said.goal.subject == told.goal.reference && said.goal.reference == told.goal.subject &&
+                            RelationDirection(said.goal.relation).dot(RelationDirection(told.goal.relation)) < 0;
+      EXPECT_TRUE(same || reversed) << text;
+    }
+    // The best beam is the greedy goal; beams come best first.
+    EXPECT_EQ(GrammarTokenizer().Decode(beam.ids(i, 0), beam.count(i, 0)), text);
+    EXPECT_GE(beam.log_prob(i, 0), beam.log_prob(i, 1));
+    EXPECT_GE(beam.log_prob(i, 1), beam.log_prob(i, 2));
+    EXPECT_NEAR(beam.log_prob(i, 0), greedy.log_prob(i, 0), 1e-5);
+  }
+  // Saved and loaded, it decodes the same.
+  InstructionGenerator loaded(GeneratorConfig{}, pairs.observation_size, GrammarTokenizer().vocab_size(),
+                              pairs.token_length, 9);
+  loaded.SetTokenizer(GrammarTokenizer());
+  loaded.Deserialize(generator.Serialize());
+  EXPECT_EQ(loaded.Greedy(pairs.start(0), pairs.end(0), 4).tokens, greedy.tokens);
+}
+
+// The phrasing depends on the goal and the episode's start only: one episode's states that
+// achieve the same goal get the same text (consistent_reward compares texts), other episodes
+// other phrasings.
+TEST(GoalDecoder, OneStartGivesOneGoalOnePhrasing) {
+  const PairSet pairs = GoalPairs({"move the green cube into the centre", "move the green cube into the centre"});
+  InstructionGenerator generator(GeneratorConfig{}, pairs.observation_size, GrammarTokenizer().vocab_size(),
+                                 pairs.token_length, 4);
+  generator.SetTokenizer(GrammarTokenizer());
+  for (int step = 0; step < 400 && generator.TokenAccuracy(pairs, {0, 1}) < 1.0; ++step) generator.TrainStep(pairs, {0, 1});
+  ASSERT_EQ(generator.TokenAccuracy(pairs, {0, 1}), 1.0);
+  // Both rows share their start; their end states differ.
+  const Descriptions d = generator.Greedy(pairs.start(0), pairs.end(0), 2);
+  ASSERT_EQ(KindOf(GrammarTokenizer().Decode(d.ids(0, 0), d.count(0, 0))), GoalKind::kRegion);
+  EXPECT_EQ(GrammarTokenizer().Decode(d.ids(0, 0), d.count(0, 0)), GrammarTokenizer().Decode(d.ids(1, 0), d.count(1, 0)));
+  // Over many starts, more than one phrasing of the goal appears.
+  std::set<std::string> texts;
+  const int obs = pairs.observation_size;
+  for (int s = 0; s < 20; ++s) {
+    std::vector<float> start(pairs.start(0), pairs.start(0) + obs), end(pairs.end(0), pairs.end(0) + obs);
+    start[0] += 0.001f * s;
+    end[0] += 0.001f * s;
+    const Descriptions one = generator.Greedy(start.data(), end.data(), 1);
+    const std::string text = GrammarTokenizer().Decode(one.ids(0, 0), one.count(0, 0));
+    if (Parse(text).ok && Parse(text).goal == Parse("move the green cube into the centre").goal) texts.insert(text);
+  }
+  EXPECT_GT(texts.size(), 1u);
 }
 
 }  // namespace
