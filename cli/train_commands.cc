@@ -195,7 +195,7 @@ const std::map<std::string, Variant>& Variants() {
       // nothing else.
       {"higher-plain",
        {RelabelKind::kHigher,
-        {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"",
+        {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
          "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
          "generator.require_parse=false", "generator.consistent_reward=false"}}},
       {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
@@ -205,8 +205,9 @@ const std::map<std::string, Variant>& Variants() {
       {"higher-abstain-reward",
        {RelabelKind::kHigher, {"generator.checker_abstain=true", "generator.checker_reward=true"}}},
       {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
-      {"higher-beam", {RelabelKind::kHigher, {"generator.candidates=\"beam\""}}},
       {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
+      // One label per described state, the generator's best goal.
+      {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
   };
   return variants;
 }

@@ -129,6 +129,18 @@ bool Goal::operator==(const Goal& other) const {
   return false;
 }
 
+Goal OtherWayRound(const Goal& goal) {
+  static constexpr Relation kInverse[kNumRelations] = {Relation::kRightOf, Relation::kLeftOf, Relation::kBehind,
+                                                       Relation::kInFrontOf};
+  switch (goal.kind) {
+    case GoalKind::kRelation:
+      return Goal::MakeRelation(goal.reference, kInverse[static_cast<int>(goal.relation)], goal.subject);
+    case GoalKind::kNear: return Goal::MakeNear(goal.reference, goal.subject);
+    case GoalKind::kRegion: return goal;
+  }
+  return goal;
+}
+
 std::string GoalKey(const Goal& goal) {
   std::string key = std::string(GoalKindName(goal.kind)) + ":" + ColorName(goal.subject) + ":";
   switch (goal.kind) {

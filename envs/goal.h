@@ -74,6 +74,9 @@ struct Goal {
   bool operator==(const Goal& other) const;
   bool operator!=(const Goal& other) const { return !(*this == other); }
 };
+// The same fact said the other way round: "B right of A" for "A left of B", "B near A" for
+// "A near B"; a region goal itself.
+Goal OtherWayRound(const Goal& goal);
 // A compact, stable key: "relation:red:left_of:blue", "region:red:centre", "near:red:blue".
 std::string GoalKey(const Goal& goal);
 

@@ -64,11 +64,15 @@ struct GeneratorConfig {
   // Which states of a failed episode get descriptions: "final" (its last state) or "all"
   // (every state after the start, for `future` relabels).
   std::string label_states = "all";
-  // Candidates per described state: "argmax" (greedy), "sample" (candidates draws from the
-  // decoder) or "beam" (the candidates best beams); a relabel picks one uniformly.
-  std::string candidates = "argmax";
-  int num_candidates = 3;
-  double min_probability = 0.0;    // abstain when a description's sequence probability is lower
+  // Candidates per described state: "argmax" (greedy), "sample" (num_candidates draws from the
+  // decoder) or "beam" (the num_candidates best beams); a relabel draws one of its goal state's
+  // candidates that does not hold where the transition starts. The default keeps every goal the
+  // goal decoder gives at least min_probability of its 4 best: the reward then holds wherever a
+  // state has the goal among its labels (one label per state: docs/higher.md). With the text
+  // decoder a description's probability is spread over its phrasings: use argmax and 0 there.
+  std::string candidates = "beam";
+  int num_candidates = 4;
+  double min_probability = 0.15;   // abstain when a description's (sequence) probability is lower
   // Abstain from descriptions the instruction grammar does not parse: they cannot be correct
   // instructions (the parser knows only the language, not the world). Off, a third of the first
   // generator's descriptions were such text (docs/higher.md).

@@ -242,11 +242,25 @@ void HigherRelabel::Label(const EpisodeView& episode) {
     std::copy_n(episode.state(0), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
     std::copy_n(episode.state(described[i]), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
   }
-  const Descriptions d = config_.candidates == "beam"
+  Descriptions d = config_.candidates == "beam"
                              ? generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates)
                          : config_.candidates == "sample"
                              ? generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_())
                              : generator_.Greedy(starts.data(), states.data(), n);
+
+  // A held-out goal whose fact is a training goal said the other way round ("B right of A" for a
+  // held-out "A left of B") is said that way: the protocol keeps held-out goals out of training,
+  // not the facts they share with training goals (oracle hindsight uses them too).
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < d.per_row; ++k) {
+      const ParseResult parsed = Parse(tokenizer_.Decode(d.ids(i, k), d.count(i, k)));
+      if (!parsed.ok || SplitOf(parsed.goal) == GoalSplit::kTrain) continue;
+      const Goal other = OtherWayRound(parsed.goal);
+      if (SplitOf(other) != GoalSplit::kTrain) continue;
+      int32_t* ids = d.tokens.data() + (static_cast<size_t>(i) * d.per_row + k) * L;
+      d.counts[static_cast<size_t>(i) * d.per_row + k] = tokenizer_.EncodePadded(Describe(other), ids);
+    }
+  }
 
   // Candidates that pass: probable enough, not the episode's own (failed) instruction, not
   // repeated, not a held-out goal, parsed by the grammar (require_parse), and, with abstention,
@@ -353,10 +367,19 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   if (s <= from_state || s > entry->length) return false;
   const int first = entry->first[s], count = entry->first[s + 1] - first;
   if (count == 0) return false;
-  const int label = first + std::uniform_int_distribution<int>(0, count - 1)(rng);
-  // A goal that already holds where the transition starts teaches nothing (as with the oracle).
-  if (!entry->reached.empty() && entry->reached[static_cast<size_t>(label) * (entry->length + 1) + from_state]) {
-    return false;
+  // A goal that already holds where the transition starts teaches nothing (as with the oracle):
+  // with several labels at the goal state, one of those that do not.
+  int label = -1;
+  if (count == 1 || entry->reached.empty()) {
+    label = first + std::uniform_int_distribution<int>(0, count - 1)(rng);
+    if (!entry->reached.empty() && entry->reached[static_cast<size_t>(label) * (entry->length + 1) + from_state]) return false;
+  } else {
+    std::vector<int> open;
+    for (int j = first; j < first + count; ++j) {
+      if (!entry->reached[static_cast<size_t>(j) * (entry->length + 1) + from_state]) open.push_back(j);
+    }
+    if (open.empty()) return false;
+    label = open[std::uniform_int_distribution<size_t>(0, open.size() - 1)(rng)];
   }
   goal->tokens = entry->tokens.data() + static_cast<size_t>(label) * token_length_;
   goal->token_count = entry->counts[label];

@@ -84,8 +84,8 @@ PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokeni
 
 const char* RelationErrorName(RelationError error) {
   static constexpr const char* kNames[kNumRelationErrors] = {
-      "held_at_start", "wrong_subject",  "wrong_reference", "opposite_direction", "perpendicular_direction",
-      "swapped",       "none_achieved", "other"};
+      "held_at_start", "wrong_subject", "wrong_reference", "opposite_direction", "perpendicular_direction",
+      "none_achieved", "other"};
   return kNames[static_cast<int>(error)];
 }
 
@@ -131,8 +131,6 @@ RelationErrorVerdict ClassifyRelationError(const EnvConfig& env, const Goal& des
              RelationDirection(a.relation).dot(RelationDirection(d.relation)) < 0;
     });
     verdict.error = opposite ? RelationError::kOppositeDirection : RelationError::kPerpendicularDirection;
-  } else if (any([&](const Goal& a) { return a.subject == d.reference && a.reference == d.subject; })) {
-    verdict.error = RelationError::kSwapped;
   }
   return verdict;
 }

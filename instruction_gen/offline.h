@@ -49,14 +49,14 @@ struct GeneratorReport {
 };
 
 // What is wrong with a relation description that does not hold as achieved, measured against
-// the relations that were achieved: it held already at the start; an achieved relation differs
-// from it only in its subject, only in its reference, only in its direction, or is it with
-// subject and reference swapped; no relation was achieved at all; or none of these. A wrong
-// direction is the opposite one (left for right) or a perpendicular one.
+// the relations that were achieved (both ways of saying each): it held already at the start; an
+// achieved relation differs from it only in its subject, only in its reference, or only in its
+// direction, the opposite one (left for right: the two blocks' roles mixed up) or a
+// perpendicular one; no relation was achieved at all; or none of these.
 enum class RelationError {
-  kHeldAtStart, kWrongSubject, kWrongReference, kOppositeDirection, kPerpendicularDirection, kSwapped, kNoneAchieved, kOther
+  kHeldAtStart, kWrongSubject, kWrongReference, kOppositeDirection, kPerpendicularDirection, kNoneAchieved, kOther
 };
-constexpr int kNumRelationErrors = 8;
+constexpr int kNumRelationErrors = 7;
 const char* RelationErrorName(RelationError error);  // "held_at_start", "wrong_subject", ...
 struct RelationErrorVerdict {
   RelationError error = RelationError::kOther;

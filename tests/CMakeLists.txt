@@ -42,6 +42,6 @@ target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>
 add_dependencies(cli_test higher)
 
 higher_test(instruction_gen_test LIBRARIES instruction_gen agent_train
-            SOURCES instruction_gen/config_test.cc instruction_gen/models_test.cc
+            SOURCES instruction_gen/config_test.cc instruction_gen/models_test.cc instruction_gen/offline_test.cc
                     instruction_gen/higher_relabel_test.cc)
 target_compile_definitions(instruction_gen_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

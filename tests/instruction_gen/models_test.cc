@@ -274,7 +274,7 @@ TEST(GoalDecoder, OneStartGivesOneGoalOnePhrasing) {
   InstructionGenerator generator(GeneratorConfig{}, pairs.observation_size, GrammarTokenizer().vocab_size(),
                                  pairs.token_length, 4);
   generator.SetTokenizer(GrammarTokenizer());
-  for (int step = 0; step < 400 && generator.TokenAccuracy(pairs, {0, 1}) < 1.0; ++step) generator.TrainStep(pairs, {0, 1});
+  for (int step = 0; step < 300; ++step) generator.TrainStep(pairs, {0, 1});
   ASSERT_EQ(generator.TokenAccuracy(pairs, {0, 1}), 1.0);
   // Both rows share their start; their end states differ.
   const Descriptions d = generator.Greedy(pairs.start(0), pairs.end(0), 2);
@@ -292,6 +292,35 @@ TEST(GoalDecoder, OneStartGivesOneGoalOnePhrasing) {
     if (Parse(text).ok && Parse(text).goal == Parse("move the green cube into the centre").goal) texts.insert(text);
   }
   EXPECT_GT(texts.size(), 1u);
+}
+
+// A relation is one fact said two ways; one start state always says it the same way (so that
+// an episode's states agree), and other starts say it the other way too.
+TEST(GoalDecoder, OneStartSaysARelationOneWayOtherStartsBothWays) {
+  const PairSet pairs = GoalPairs({"push the red block left of the blue block"});
+  InstructionGenerator generator(GeneratorConfig{}, pairs.observation_size, GrammarTokenizer().vocab_size(),
+                                 pairs.token_length, 6);
+  generator.SetTokenizer(GrammarTokenizer());
+  for (int step = 0; step < 400 && generator.TokenAccuracy(pairs, {0}) < 1.0; ++step) generator.TrainStep(pairs, {0});
+  const int obs = pairs.observation_size;
+  std::set<Color> subjects;
+  for (int s = 0; s < 30; ++s) {
+    std::vector<float> start(pairs.start(0), pairs.start(0) + obs), ends;
+    start[1] += 0.001f * s;
+    for (int copy = 0; copy < 2; ++copy) {
+      ends.insert(ends.end(), pairs.end(0), pairs.end(0) + obs);
+      ends[copy * obs + 1] += 0.001f * s + 0.002f * copy;  // two states of one episode
+    }
+    const std::vector<float> starts = [&] { std::vector<float> two(start); two.insert(two.end(), start.begin(), start.end()); return two; }();
+    const Descriptions d = generator.Greedy(starts.data(), ends.data(), 2);
+    const std::string first = GrammarTokenizer().Decode(d.ids(0, 0), d.count(0, 0));
+    EXPECT_EQ(first, GrammarTokenizer().Decode(d.ids(1, 0), d.count(1, 0)));
+    const ParseResult said = Parse(first);
+    ASSERT_TRUE(said.ok) << first;
+    ASSERT_EQ(said.goal.kind, GoalKind::kRelation) << first;
+    subjects.insert(said.goal.subject);
+  }
+  EXPECT_EQ(subjects, (std::set<Color>{Color::kRed, Color::kBlue})) << "red left of blue, and blue right of red";
 }
 
 }  // namespace
