@@ -352,14 +352,14 @@ TEST(CliAgent, EvalWritesItsReportsAndNamesABadInstructionLine) {
   EXPECT_NE(bad.text.find("behind"), std::string::npos) << bad.text;
 }
 
-// The recorded figure in models/default/eval.json is what a user gets: 200 held-out episodes
+// The recorded figure in models/default/eval.json is what a user gets: 300 held-out episodes
 // reproduce it within 0.05 (the scenes are fixed; the tolerance covers libtorch's arithmetic
 // differing across CPUs).
 TEST(CliAgent, ShippedModelReachesItsRecordedHeldOutSuccess) {
   const nlohmann::json recorded = nlohmann::json::parse(ReadText(kModel + "/eval.json"));
-  ASSERT_EQ(recorded["episodes_per_split"], 200);
+  ASSERT_EQ(recorded["episodes_per_split"], 300);
   const std::string dir = testing::TempDir() + "/cli_eval_shipped";
-  const Output out = RunHigher("eval --run " + kModel + " --episodes 200 --split heldout-goals --json --out " + dir);
+  const Output out = RunHigher("eval --run " + kModel + " --episodes 300 --split heldout-goals --json --out " + dir);
   ASSERT_EQ(out.exit_code, 0) << out.text;
   const nlohmann::json measured = nlohmann::json::parse(out.text);
   EXPECT_NEAR(measured["splits"]["heldout-goals"]["success"].get<double>(),

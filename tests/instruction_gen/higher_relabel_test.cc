@@ -290,8 +290,10 @@ TEST(HigherRelabel, RetrainingBatchesMixTheRehearsalPairsInTheirShare) {
 // A pretrained generator relabels from the first episode on, whatever min_pairs says.
 TEST(HigherRelabel, APretrainedGeneratorIsActiveAtOnce) {
   ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
-  HigherRelabel trained(SmallSchedule(), GrammarTokenizer(), replay, 0);
-  HigherRelabel source(SmallSchedule(), GrammarTokenizer(), replay, 0);
+  GeneratorConfig config = SmallSchedule();
+  config.min_probability = 0;  // an untrained generator spreads its probability over every goal
+  HigherRelabel trained(config, GrammarTokenizer(), replay, 0);
+  HigherRelabel source(config, GrammarTokenizer(), replay, 0);
   EXPECT_FALSE(source.active());
   source.LoadGenerator(trained.generator().Serialize());
   EXPECT_TRUE(source.active());
