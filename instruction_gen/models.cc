@@ -96,13 +96,13 @@ int64_t LoadArchive(const std::string& bytes, const char* what, torch::nn::Modul
   }
 }
 
-// Encoder MLP over the state pair -> the GRU decoder's first hidden state; beside it, a shared
-// MLP encodes each block (its start and end position, its move, its colour) and the decoder
-// attends over those block codes at every step, so naming a block's colour and then its place
-// reads one block instead of untangling slots from a flat vector. With pair_codes, a second
-// MLP encodes each ordered pair of blocks (where one is relative to the other at the start and
-// now, and both colours), and the decoder attends over those pair codes apart: in one
-// attention with the block codes they took precision on the random pairs from 0.73 to 0.28.
+// A shared MLP encodes each block (its start and end position, its move, its colour), and their
+// max-pool codes the scene; with pair codes (pair_codes, or the goal decoder) a second MLP
+// encodes each ordered pair of blocks (where one is from the other at the start and now, and
+// both colours). The goal decoder scores every goal from those codes (GoalLogits); the text
+// decoder is a GRU that starts from the scene's code and attends, at every step, over the block
+// codes and apart over the pair codes, so naming a block's colour and then its place reads one
+// block instead of untangling slots from a flat vector.
 class GeneratorNetImpl : public torch::nn::Module {
  public:
   GeneratorNetImpl(const GeneratorConfig& c, int observation_size, int vocab_size)
