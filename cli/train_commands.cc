@@ -1,5 +1,4 @@
 // higher train | bench learn
-#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -258,10 +257,9 @@ int RunBenchCompare(const BenchCompareOptions& command) {
       std::vector<nlohmann::json> lines = ReadMetricsLines(run);
       if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
         std::filesystem::remove_all(run);
-        // --generator replaces the default start, not a variant's own (from scratch).
-        const bool own_start = std::find(variant.overrides.begin(), variant.overrides.end(),
-                                         "generator.start_from=\"\"") != variant.overrides.end();
-        TrainOptions options = OptionsFromConfig(config, variant.relabel, own_start ? "" : command.generator);
+        // --generator replaces the start the config gives, not a start from scratch.
+        const bool from_scratch = config.generator.start_from.empty();
+        TrainOptions options = OptionsFromConfig(config, variant.relabel, from_scratch ? "" : command.generator);
         options.steps = command.steps;
         options.seed = seed;
         options.out = run;

@@ -62,15 +62,21 @@ int HigherRelabel::SetRehearsalPairs(const PairSet& pairs) {
   return dropped;
 }
 
-PairSet HigherRelabel::RetrainingBatch() {
-  const std::vector<int> train = TrainingRows(false);
-  // Rows by kind, for balanced draws (kind -1: text that does not parse, its own group).
-  std::vector<std::vector<int>> by_kind(kNumGoalKinds + 1);
-  for (int row : train) by_kind[pairs_.kinds[row] + 1].push_back(row);
-  std::vector<int> present;
+HigherRelabel::Draws HigherRelabel::TrainingDraws() const {
+  Draws draws;
+  draws.train = TrainingRows(false);
+  draws.by_kind.resize(kNumGoalKinds + 1);
+  for (int row : draws.train) draws.by_kind[pairs_.kinds[row] + 1].push_back(row);
   for (int k = 0; k <= kNumGoalKinds; ++k) {
-    if (!by_kind[k].empty()) present.push_back(k);
+    if (!draws.by_kind[k].empty()) draws.present.push_back(k);
   }
+  return draws;
+}
+
+PairSet HigherRelabel::RetrainingBatch(const Draws& draws) {
+  const std::vector<int>& train = draws.train;
+  const std::vector<std::vector<int>>& by_kind = draws.by_kind;
+  const std::vector<int>& present = draws.present;
   PairSet batch(observation_size_, token_length_);
   std::bernoulli_distribution rehearse(config_.rehearsal_share);
   for (int i = 0; i < config_.batch_size; ++i) {
@@ -112,12 +118,13 @@ void HigherRelabel::StartRound() {
 void HigherRelabel::TrainRound(int steps) {
   // The generator: steps on the pairs as they are now, the held-out token accuracy measured
   // every kRoundChunk of them; the round ends at the target accuracy or max_round_steps.
+  const Draws draws = TrainingDraws();
   const std::vector<int> validation = TrainingRows(true);
-  const std::vector<int> measured = validation.empty() ? TrainingRows(false) : validation;
+  const std::vector<int>& measured = validation.empty() ? draws.train : validation;
   std::vector<int> rows(config_.batch_size);
   std::iota(rows.begin(), rows.end(), 0);
   for (int step = 0; step < steps && in_round_; ++step) {
-    generator_.TrainStep(RetrainingBatch(), rows);
+    generator_.TrainStep(RetrainingBatch(draws), rows);
     ++round_steps_;
     if (round_steps_ % kRoundChunk == 0 || round_steps_ >= config_.max_round_steps) {
       token_accuracy_ = generator_.TokenAccuracy(pairs_, measured);
@@ -248,20 +255,6 @@ void HigherRelabel::Label(const EpisodeView& episode) {
                              ? generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_())
                              : generator_.Greedy(starts.data(), states.data(), n);
 
-  // A held-out goal whose fact is a training goal said the other way round ("B right of A" for a
-  // held-out "A left of B") is said that way: the protocol keeps held-out goals out of training,
-  // not the facts they share with training goals (oracle hindsight uses them too).
-  for (int i = 0; i < n; ++i) {
-    for (int k = 0; k < d.per_row; ++k) {
-      const ParseResult parsed = Parse(tokenizer_.Decode(d.ids(i, k), d.count(i, k)));
-      if (!parsed.ok || SplitOf(parsed.goal) == GoalSplit::kTrain) continue;
-      const Goal other = OtherWayRound(parsed.goal);
-      if (SplitOf(other) != GoalSplit::kTrain) continue;
-      int32_t* ids = d.tokens.data() + (static_cast<size_t>(i) * d.per_row + k) * L;
-      d.counts[static_cast<size_t>(i) * d.per_row + k] = tokenizer_.EncodePadded(Describe(other), ids);
-    }
-  }
-
   // Candidates that pass: probable enough, not the episode's own (failed) instruction, not
   // repeated, not a held-out goal, parsed by the grammar (require_parse), and, with abstention,
   // accepted by the checker.
@@ -272,12 +265,19 @@ void HigherRelabel::Label(const EpisodeView& episode) {
   for (int i = 0; i < n; ++i) {
     for (int k = 0; k < d.per_row; ++k) {
       ++issued_;
-      const int32_t* ids = d.ids(i, k);
+      int32_t* ids = d.tokens.data() + (static_cast<size_t>(i) * d.per_row + k) * L;
+      ParseResult parsed = Parse(tokenizer_.Decode(ids, d.count(i, k)));
+      // A held-out goal whose fact is a training goal said the other way round ("B right of A"
+      // for a held-out "A left of B") is said that way: the protocol keeps held-out goals out of
+      // training, not the facts they share with training goals (oracle hindsight uses them too).
+      if (parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain && SplitOf(OtherWayRound(parsed.goal)) == GoalSplit::kTrain) {
+        parsed.goal = OtherWayRound(parsed.goal);
+        d.counts[static_cast<size_t>(i) * d.per_row + k] = tokenizer_.EncodePadded(Describe(parsed.goal), ids);
+      }
       const bool own = d.count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens);
       bool repeated = false;
       for (int j = 0; j < k; ++j) repeated = repeated || std::equal(ids, ids + L, d.ids(i, j));
       // Held-out goals stay out of training (the grammar, not the oracle, tells which they are).
-      const ParseResult parsed = Parse(tokenizer_.Decode(ids, d.count(i, k)));
       const bool held_out = parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain;
       const bool unparsed = config_.require_parse && !parsed.ok;
       if (own || repeated || held_out || unparsed || std::exp(d.log_prob(i, k)) < config_.min_probability) {

@@ -31,7 +31,7 @@ class HigherRelabel : public RelabelSource {
   int SetRehearsalPairs(const PairSet& pairs);
   // The rows of one retraining step: batch_size draws, each from the rehearsal pairs with
   // probability rehearsal_share (when there are some), else from the agent's training pairs.
-  PairSet RetrainingBatch();
+  PairSet RetrainingBatch() { return RetrainingBatch(TrainingDraws()); }
 
   // A stored episode: a success becomes a training pair (and a checker positive), a failure a
   // checker negative; retrains on schedule; then, once active, describes the failure's states.
@@ -82,6 +82,15 @@ class HigherRelabel : public RelabelSource {
   std::vector<uint8_t> CheckerAccepts(const EpisodeView& episode, const std::vector<std::pair<int, const int32_t*>>& rows);  // every stored episode, when the generator becomes active or is reloaded
   EpisodeLabels* Find(int64_t id);
   std::vector<int> TrainingRows(bool validation) const;
+  // The agent's training rows, and by goal kind for balanced draws (kind -1, text that does not
+  // parse, is its own group): fixed while a round's steps run, so found once per slice.
+  struct Draws {
+    std::vector<int> train;
+    std::vector<std::vector<int>> by_kind;
+    std::vector<int> present;  // the kinds (+1) that have rows
+  };
+  Draws TrainingDraws() const;
+  PairSet RetrainingBatch(const Draws& draws);
 
   GeneratorConfig config_;
   const Tokenizer& tokenizer_;

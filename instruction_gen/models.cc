@@ -372,11 +372,14 @@ struct InstructionGenerator::Impl {
   // The candidate that says the same fact the other way round: "A left of B" for "B right of
   // A", "B near A" for "A near B"; a region candidate itself.
   int Reverse(int candidate) const {
-    const int k = GeneratorNetImpl::kScoresPerPair;
+    const int k = GeneratorNetImpl::kScoresPerPair, score = candidate % k;
     if (candidate >= num_pairs() * k) return candidate;
-    static constexpr int kInverse[kNumRelations + 1] = {1, 0, 3, 2, kNumRelations};  // left/right, front/behind, near
     const auto [first, second] = PairBlocks(candidate / k);
-    return PairIndex(second, first) * k + kInverse[candidate % k];
+    // Colours stand in for the slots: only the relation's inverse is read.
+    const int inverse = score == kNumRelations ? score
+                        : static_cast<int>(OtherWayRound(Goal::MakeRelation(Color::kRed, static_cast<Relation>(score),
+                                                                            Color::kGreen)).relation);
+    return PairIndex(second, first) * k + inverse;
   }
   // A start state's hash: it picks the phrasings and the ways round of the row's descriptions.
   uint64_t StartHash(const float* start) const {
@@ -433,7 +436,8 @@ struct InstructionGenerator::Impl {
     const int C = num_candidates();
     std::vector<int64_t> reverse(C);
     for (int c = 0; c < C; ++c) reverse[c] = Reverse(c);
-    const torch::Tensor reversed = views.index_select(1, torch::tensor(reverse, torch::kInt64));
+    const torch::Tensor reverse_index = torch::tensor(reverse, torch::kInt64);
+    const torch::Tensor reversed = views.index_select(1, reverse_index);
     torch::Tensor open = torch::ones({n, C}, torch::kBool);
     auto open_a = open.accessor<bool, 2>();
     for (int i = 0; i < n; ++i) {
@@ -445,7 +449,7 @@ struct InstructionGenerator::Impl {
         open_a[i][c] = (c == fact) == first_way;
       }
     }
-    const torch::Tensor is_region = torch::tensor(reverse, torch::kInt64).eq(torch::arange(C)).unsqueeze(0);
+    const torch::Tensor is_region = reverse_index.eq(torch::arange(C)).unsqueeze(0);
     const torch::Tensor facts = torch::where(is_region, views, torch::logaddexp(views, reversed));
     return facts.masked_fill(open.logical_not(), -INFINITY);
   }
@@ -533,6 +537,28 @@ struct InstructionGenerator::Impl {
     return out;
   }
 
+  // The goal decoder's loss on colour-augmented rows: that of each row's goal said either way
+  // round. The targets come from the rows as they are (augmentation leaves the block slots, and
+  // so the candidates, unchanged). Undefined when no row names a goal of its scene.
+  torch::Tensor GoalLoss(const PairSet& pairs, const std::vector<int>& rows) {
+    torch::Tensor pair, tokens;
+    const torch::Tensor targets = GoalTargets(pairs, rows);
+    Gather(pairs, rows, true, &pair, &tokens);
+    const torch::Tensor logits = net->GoalLogits(net->Encode(pair));
+    const torch::Tensor said = torch::logsumexp(logits.masked_fill(targets.logical_not(), -INFINITY), 1);
+    const torch::Tensor trained = targets.any(1);
+    if (!trained.any().item<bool>()) return {};
+    return (torch::logsumexp(logits, 1) - said).masked_select(trained).mean();
+  }
+  // The text decoder's teacher-forced cross-entropy on colour-augmented rows (padding ignored).
+  torch::Tensor TextLoss(const PairSet& pairs, const std::vector<int>& rows) {
+    torch::Tensor pair, tokens;
+    Gather(pairs, rows, true, &pair, &tokens);
+    const torch::Tensor targets = tokens.narrow(1, 1, token_length - 1);
+    return torch::nn::functional::cross_entropy(Logits(pair, tokens).reshape({-1, vocab_size}), targets.reshape({-1}),
+                                                torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kPadId));
+  }
+
   // Teacher forcing: logits for positions 1..L-1 from the tokens before them.
   torch::Tensor Logits(const torch::Tensor& pair, const torch::Tensor& tokens) {
     const GeneratorNetImpl::Code code = net->Encode(pair);
@@ -557,8 +583,6 @@ InstructionGenerator::InstructionGenerator(const GeneratorConfig& config, int ob
 
 InstructionGenerator::~InstructionGenerator() = default;
 
-void InstructionGenerator::SetColourTokens(const std::vector<int32_t>& ids) { impl_->colour_tokens = ids; }
-
 void InstructionGenerator::SetTokenizer(const Tokenizer& tokenizer) {
   Impl& m = *impl_;
   if (m.config.augment_colours) m.colour_tokens = ColourTokenIds(tokenizer);
@@ -571,29 +595,8 @@ int64_t InstructionGenerator::steps() const { return impl_->steps; }
 
 float InstructionGenerator::TrainStep(const PairSet& pairs, const std::vector<int>& rows) {
   Impl& m = *impl_;
-  torch::Tensor pair, tokens;
-  if (m.goal_decoder()) {
-    // The targets from the rows as they are (colour augmentation leaves the block slots, and so
-    // the candidates, unchanged); the loss is that of the goal said either way round.
-    const torch::Tensor targets = m.GoalTargets(pairs, rows);
-    m.Gather(pairs, rows, true, &pair, &tokens);
-    const torch::Tensor logits = m.net->GoalLogits(m.net->Encode(pair));
-    const torch::Tensor said = torch::logsumexp(logits.masked_fill(targets.logical_not(), -INFINITY), 1);
-    const torch::Tensor trained = targets.any(1);
-    if (!trained.any().item<bool>()) return 0.0f;
-    const torch::Tensor loss = (torch::logsumexp(logits, 1) - said).masked_select(trained).mean();
-    m.optimizer->zero_grad();
-    loss.backward();
-    m.optimizer->step();
-    ++m.steps;
-    return loss.item<float>();
-  }
-  m.Gather(pairs, rows, true, &pair, &tokens);
-  const torch::Tensor logits = m.Logits(pair, tokens);
-  const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
-  const torch::Tensor loss = torch::nn::functional::cross_entropy(
-      logits.reshape({-1, m.vocab_size}), targets.reshape({-1}),
-      torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kPadId));
+  const torch::Tensor loss = m.goal_decoder() ? m.GoalLoss(pairs, rows) : m.TextLoss(pairs, rows);
+  if (!loss.defined()) return 0.0f;
   m.optimizer->zero_grad();
   loss.backward();
   m.optimizer->step();

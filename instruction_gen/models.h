@@ -53,13 +53,11 @@ class InstructionGenerator {
   InstructionGenerator(const InstructionGenerator&) = delete;
   InstructionGenerator& operator=(const InstructionGenerator&) = delete;
 
-  // Colour augmentation: with the token id of each colour word (in Color order), every training
-  // row gets a random permutation of the colours, applied alike to the one-hot colours of its
-  // states and to the colour words of its instruction. Empty: no augmentation.
-  void SetColourTokens(const std::vector<int32_t>& ids);
-  // The run's tokenizer (it must outlive the generator): its colour words for augmentation
-  // (augment_colours), and for the goal decoder the language it reads its targets in and
-  // writes its goals in. The goal decoder needs it before training or decoding.
+  // The run's tokenizer (it must outlive the generator). With augment_colours, its colour words:
+  // every training row gets a random permutation of the colours, applied alike to the one-hot
+  // colours of its states and to the colour words of its instruction. For the goal decoder, the
+  // language it reads its targets in and writes its goals in; it needs it before training or
+  // decoding.
   void SetTokenizer(const Tokenizer& tokenizer);
   // One teacher-forced cross-entropy Adam step on the given pair rows; returns the loss.
   float TrainStep(const PairSet& pairs, const std::vector<int>& rows);
