@@ -41,10 +41,12 @@ struct HindsightGoal {
   int64_t label = 0;                // the source's own handle (e.g. a goal index)
 };
 
-// A description a learned source wrote for state `state` of an episode.
+// A description a learned source wrote for state `state` of an episode, of what changed since
+// state `from_state`.
 struct IssuedLabel {
   int64_t episode = -1;
   int state = 0;
+  int from_state = 0;
   std::vector<int32_t> tokens;  // BOS ... EOS, unpadded
 };
 

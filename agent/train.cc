@@ -249,9 +249,9 @@ nlohmann::json Train(const TrainOptions& options) {
   const SampleOptions sample = SampleOptionsFor(c);
 
   // Telemetry of a learned source: the oracle judges each description it issued (achieved at
-  // the described state and not at the episode's start). Only measured, never fed back.
+  // the described state and not at the state it describes from). Only measured, never fed back.
   const Oracle judge(options.env);
-  std::array<int64_t, kNumGoalKinds + 1> judged{}, correct{};  // by kind of the text; last: unparsed
+  std::array<int64_t, kNumVerdictKinds> judged{}, correct{};  // by verdict kind of the text
   std::vector<IssuedLabel> issued;
   // (On the actor's thread: it reads the buffer while the learner samples it; neither writes.)
   auto describe_stored = [&](int64_t id) {
@@ -264,7 +264,7 @@ nlohmann::json Train(const TrainOptions& options) {
       const EpisodeView episode = replay.Episode(label.episode);
       const DescriptionVerdict verdict =
           JudgeDescription(judge, tokenizer.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())),
-                           episode.state(0), episode.state(label.state), options.env.num_blocks);
+                           episode.state(label.from_state), episode.state(label.state), options.env.num_blocks);
       judged[verdict.kind] += 1;
       correct[verdict.kind] += verdict.achieved;
     }
@@ -499,7 +499,7 @@ nlohmann::json Train(const TrainOptions& options) {
       line.update(learned_source->Stats());
       int64_t all_judged = 0, all_correct = 0;
       nlohmann::json precision_by_kind = nlohmann::json::object(), labels_by_kind = nlohmann::json::object();
-      for (int k = 0; k <= kNumGoalKinds; ++k) {
+      for (int k = 0; k < kNumVerdictKinds; ++k) {
         all_judged += judged[k];
         all_correct += correct[k];
         if (judged[k] == 0) continue;

@@ -84,6 +84,7 @@ struct DataOptions {
   bool pairs = false;
   std::vector<std::string> prefer;  // goal kind names, first preferred first
   bool named_states = false;
+  bool spans = false;  // with pairs: from a random span of each episode
   std::string file;  // check
   bool skip_bad = false;
   bool json = false;

@@ -57,7 +57,9 @@ int RunDataGenerate(const DataOptions& options) {
   generate.phrasing = options.phrasing == "heldout" ? PhrasingSplit::kHeldout : PhrasingSplit::kTrain;
   generate.pairs = options.pairs;
   generate.form = options.named_states ? StateForm::kNamed : StateForm::kVector;
+  generate.spans = options.spans;
   if (!options.prefer.empty() && !options.pairs) throw std::runtime_error("data generate: --prefer needs --pairs");
+  if (options.spans && !options.pairs) throw std::runtime_error("data generate: --spans needs --pairs");
   for (const std::string& name : options.prefer) {
     for (int kind = 0; kind < kNumGoalKinds; ++kind) {
       if (name == GoalKindName(static_cast<GoalKind>(kind))) generate.prefer.push_back(static_cast<GoalKind>(kind));

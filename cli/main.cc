@@ -125,6 +125,8 @@ int main(int argc, char** argv) {
                        "With --pairs: goal kinds to describe first, in order (e.g. relation,near)")
       ->delimiter(',')
       ->check(CLI::IsMember({"relation", "region", "near"}));
+  generate->add_flag("--spans", data.spans,
+                     "With --pairs: each pair from a random span of its episode (a state and a later one), not start to end");
   generate->add_flag("--named-states", data.named_states, "Write states as named objects instead of vectors");
   generate->add_flag("--json", data.json, "Print the summary as JSON");
   generate->callback([&] { exit_code = RunDataGenerate(data); });

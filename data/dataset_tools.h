@@ -31,6 +31,11 @@ struct GenerateOptions {
   // the first listed kind that has one (else any achieved goal). Random rollouts rarely make
   // relations, so a generator trained on them seldom names one (docs/higher.md).
   std::vector<GoalKind> prefer;
+  // Pairs only: from a random span of the episode (a state and a later one) instead of from its
+  // start to its end, naming a goal achieved over that span, or with an empty instruction when
+  // nothing was: the pairs HIGhER describes from each transition's start
+  // (generator.describe_from "transition_start"), many of which achieve nothing.
+  bool spans = false;
   StateForm form = StateForm::kVector;
 };
 
@@ -49,6 +54,7 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
 // Statistics of a dataset file, gathered while streaming it.
 struct DatasetStats {
   int64_t records = 0, episodes = 0, pairs = 0, successes = 0, skipped = 0;
+  int64_t nothing_pairs = 0;  // pairs whose empty instruction says nothing was achieved
   std::array<int64_t, kNumGoalKinds> by_kind{};          // records per instruction goal kind
   std::array<int64_t, kNumGoalKinds> successes_by_kind{};
   std::array<int64_t, kNumRelations> by_relation{};

@@ -40,6 +40,7 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
   GenerateSummary summary;
 
   EpisodeRecord episode;
+  std::vector<WorldState> world_states;  // with spans: the oracle's view of each state
   for (int64_t index = 0; index < options.episodes; ++index) {
     // Scene, task and its wording, all from the episode's own seed.
     const uint64_t seed = EpisodeSeed(options.seed, index);
@@ -57,12 +58,14 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
     // Roll out until the goal holds or the step limit.
     std::uniform_int_distribution<int> random_action(0, world.num_actions() - 1);
     StepResult result;
+    world_states.assign(1, start);
     do {
       const int action = options.policy == DataPolicy::kExpert ? expert.Act(world.State(), world.goal())
                                                                : random_action(rng);
       episode.actions.push_back(action);
       episode.states.resize(episode.states.size() + size);
       world.Step(action, episode.states.data() + episode.states.size() - size, &result);
+      if (options.spans) world_states.push_back(world.State());
     } while (!result.terminated && !result.truncated);
     episode.success = result.terminated;
     const std::vector<Goal> achieved = oracle.Achieved(start, world.State());
@@ -73,6 +76,22 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
 
     if (!options.pairs) {
       out->Write(EpisodeToJson(episode, options.form) + "\n");
+      ++summary.records;
+    } else if (options.spans) {
+      // A span (from, to) drawn uniformly, and a goal achieved over it, or nothing.
+      const int steps = episode.steps();
+      const int from = std::uniform_int_distribution<int>(0, steps - 1)(rng);
+      const int to = std::uniform_int_distribution<int>(from + 1, steps)(rng);
+      const std::vector<Goal> preferred = PreferredGoals(oracle.Achieved(world_states[from], world_states[to]), options.prefer);
+      PairRecord pair;
+      pair.num_blocks = episode.num_blocks;
+      pair.start_state.assign(episode.state(from), episode.state(from) + size);
+      pair.end_state.assign(episode.state(to), episode.state(to) + size);
+      if (!preferred.empty()) {
+        pair.goal = preferred[std::uniform_int_distribution<size_t>(0, preferred.size() - 1)(rng)];
+        pair.instruction = RealizeRandom(*pair.goal, options.phrasing, rng);
+      }
+      out->Write(PairToJson(pair, options.form) + "\n");
       ++summary.records;
     } else if (episode.success || !achieved.empty()) {
       // The episode's own instruction when it succeeded, else one achieved goal.

@@ -270,7 +270,16 @@ std::string ParsePair(const nlohmann::json& json, PairRecord* pair) {
       !error.empty()) {
     return error;
   }
-  if (std::string error = ReadInstruction(json, &pair->instruction, &pair->goal); !error.empty()) return error;
+  // An empty instruction says that nothing was achieved between the two states.
+  const auto text = json.find("instruction");
+  const bool nothing = text != json.end() && text->is_string() && text->get<std::string>().empty();
+  if (nothing) {
+    if (const auto given = json.find("goal"); given != json.end() && !given->is_null()) {
+      return "goal: an empty instruction (nothing achieved) names no goal";
+    }
+  } else if (std::string error = ReadInstruction(json, &pair->instruction, &pair->goal); !error.empty()) {
+    return error;
+  }
   std::vector<Color> colors;
   for (const char* key : {"start_state", "end_state"}) {
     const auto state = json.find(key);

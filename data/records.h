@@ -43,7 +43,7 @@ struct PairRecord {
   int num_blocks = 0;
   std::vector<float> start_state;  // observation vectors
   std::vector<float> end_state;
-  std::string instruction;
+  std::string instruction;  // "": nothing was achieved between the two states (and no goal)
   std::optional<Goal> goal;
 };
 

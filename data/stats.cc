@@ -15,6 +15,7 @@ void DatasetStats::Add(const Record& record) {
     ++lengths[record.episode.steps()];
   } else {
     ++pairs;
+    nothing_pairs += instruction.empty() ? 1 : 0;
   }
   if (goal) {
     const int kind = static_cast<int>(goal->kind);
@@ -53,6 +54,7 @@ nlohmann::json DatasetStats::ToJson() const {
   return {{"records", records},
           {"episodes", episodes},
           {"pairs", pairs},
+          {"nothing_pairs", nothing_pairs},
           {"skipped", skipped},
           {"skipped_errors", skipped_errors},
           {"success_rate", episodes > 0 ? static_cast<double>(successes) / episodes : 0.0},
@@ -68,8 +70,9 @@ nlohmann::json DatasetStats::ToJson() const {
 std::string DatasetStats::ToText() const {
   const nlohmann::json json = ToJson();
   std::ostringstream out;
-  out << records << " records (" << episodes << " episodes, " << pairs << " pairs), " << skipped
-      << " bad lines skipped\n";
+  out << records << " records (" << episodes << " episodes, " << pairs << " pairs";
+  if (nothing_pairs > 0) out << ", " << nothing_pairs << " of them over which nothing was achieved";
+  out << "), " << skipped << " bad lines skipped\n";
   if (episodes > 0) {
     out << "success rate " << json["success_rate"].get<double>() << "\nepisode lengths:";
     for (const auto& [length, count] : lengths) out << " " << length << ":" << count;

@@ -118,18 +118,23 @@ std::optional<Goal> TaskSampler::Sample(const WorldState& state, std::mt19937_64
 DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const float* start,
                                     const float* end, int num_blocks) {
   DescriptionVerdict verdict;
-  const ParseResult parsed = Parse(text);
-  if (!parsed.ok) return verdict;
-  verdict.kind = static_cast<int>(parsed.goal.kind);
   WorldState from, to;
   DecodeObservation(start, num_blocks, &from);
   DecodeObservation(end, num_blocks, &to);
+  if (text.empty()) {
+    verdict.kind = kVerdictNothing;
+    verdict.achieved = oracle.Achieved(from, to).empty();
+    return verdict;
+  }
+  const ParseResult parsed = Parse(text);
+  if (!parsed.ok) return verdict;
+  verdict.kind = static_cast<int>(parsed.goal.kind);
   verdict.achieved = oracle.Satisfied(parsed.goal, to) && !oracle.Satisfied(parsed.goal, from);
   return verdict;
 }
 
 const char* VerdictKindName(int kind) {
-  return kind < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(kind)) : "unparsed";
+  return kind < kNumGoalKinds ? GoalKindName(static_cast<GoalKind>(kind)) : kind == kVerdictNothing ? "nothing" : "unparsed";
 }
 
 bool GoalBlocksPresent(const Goal& goal, const WorldState& state) {

@@ -41,15 +41,20 @@ bool GoalBlocksPresent(const Goal& goal, const WorldState& state);
 bool GoalOpen(const Oracle& oracle, const Goal& goal, const WorldState& state);
 
 // The oracle's verdict on a text that says what was achieved between two observations: the
-// goal kind it names (kNumGoalKinds when the grammar does not parse it) and whether that goal
-// holds at the end and not at the start. It measures learned descriptions; it never makes them.
+// goal kind it names (kVerdictUnparsed when the grammar does not parse it) and whether that goal
+// holds at the end and not at the start. The empty text says nothing was achieved
+// (kVerdictNothing): right when no goal holds at the end that did not at the start. It
+// measures learned descriptions; it never makes them.
+constexpr int kVerdictUnparsed = kNumGoalKinds;
+constexpr int kVerdictNothing = kNumGoalKinds + 1;
+constexpr int kNumVerdictKinds = kNumGoalKinds + 2;
 struct DescriptionVerdict {
-  int kind = kNumGoalKinds;
+  int kind = kVerdictUnparsed;
   bool achieved = false;
 };
 DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const float* start,
                                     const float* end, int num_blocks);
-// A verdict kind's name: the goal kind's, or "unparsed".
+// A verdict kind's name: the goal kind's, "unparsed" or "nothing".
 const char* VerdictKindName(int kind);
 
 // Every goal the palette allows (145: 80 relation, 45 region, 20 near), in Candidates' order.

@@ -17,6 +17,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("decoder", &c.decoder);
   f.Read("input_feeding", &c.input_feeding);
   f.Read("colour_keys", &c.colour_keys);
+  f.Read("describe_nothing", &c.describe_nothing);
   f.Read("start_from", &c.start_from);
   f.Read("rehearsal_share", &c.rehearsal_share);
   f.Read("min_pairs", &c.min_pairs);
@@ -27,6 +28,9 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("validation_share", &c.validation_share);
   f.Read("max_pairs", &c.max_pairs);
   f.Read("label_states", &c.label_states);
+  f.Read("describe_from", &c.describe_from);
+  f.Read("label_successes", &c.label_successes);
+  f.Read("balance_label_kinds", &c.balance_label_kinds);
   f.Read("candidates", &c.candidates);
   f.Read("num_candidates", &c.num_candidates);
   f.Read("min_probability", &c.min_probability);
@@ -56,6 +60,10 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   Require(c.max_pairs > 0, f.Name("max_pairs"), "must be positive");
   Require(c.label_states == "final" || c.label_states == "all", f.Name("label_states"),
           "expected \"final\" or \"all\", got \"" + c.label_states + "\"");
+  Require(c.describe_from == "episode_start" || c.describe_from == "transition_start", f.Name("describe_from"),
+          "expected \"episode_start\" or \"transition_start\", got \"" + c.describe_from + "\"");
+  Require(!(c.checker_reward && c.describe_from == "transition_start"), f.Name("checker_reward"),
+          "the checker judges from the episode's start: it needs describe_from \"episode_start\"");
   Require(c.candidates == "argmax" || c.candidates == "sample" || c.candidates == "beam", f.Name("candidates"),
           "expected \"argmax\", \"sample\" or \"beam\", got \"" + c.candidates + "\"");
   Require(c.num_candidates >= 1 && c.num_candidates <= 16, f.Name("num_candidates"), "must be in 1..16");
@@ -73,6 +81,7 @@ void CopyNetworkShape(const GeneratorConfig& from, GeneratorConfig* to) {
   to->pair_geometry = from.pair_geometry;
   to->input_feeding = from.input_feeding;
   to->colour_keys = from.colour_keys;
+  to->describe_nothing = from.describe_nothing;
 }
 
 nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
@@ -86,6 +95,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"decoder", c.decoder},
           {"input_feeding", c.input_feeding},
           {"colour_keys", c.colour_keys},
+          {"describe_nothing", c.describe_nothing},
           {"start_from", c.start_from},
           {"rehearsal_share", c.rehearsal_share},
           {"min_pairs", c.min_pairs},
@@ -96,6 +106,9 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"validation_share", c.validation_share},
           {"max_pairs", c.max_pairs},
           {"label_states", c.label_states},
+          {"describe_from", c.describe_from},
+          {"label_successes", c.label_successes},
+          {"balance_label_kinds", c.balance_label_kinds},
           {"candidates", c.candidates},
           {"num_candidates", c.num_candidates},
           {"min_probability", c.min_probability},

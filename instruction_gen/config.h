@@ -37,6 +37,11 @@ struct GeneratorConfig {
   // ("A left of B", "B right of A") then differ in a term the query can match linearly, where
   // before the decoder mixed them, naming A as the subject with B's direction (docs/higher.md).
   bool colour_keys = true;
+  // The goal decoder also scores "nothing was achieved", trained on pairs whose instruction is
+  // empty (a dataset's spans over which no goal came to hold): described from every transition's
+  // start, many pairs achieve nothing, and a decoder that must name a goal names a wrong one.
+  // Its description is the empty text, which relabelling never uses.
+  bool describe_nothing = true;
   // With --relabel higher, start from this generator directory (`higher train-generator`): a
   // relative path is looked up from the working directory, then from the project's root (the
   // executable's parent's parent). The shipped one is the relation generator of
@@ -64,6 +69,17 @@ struct GeneratorConfig {
   // Which states of a failed episode get descriptions: "final" (its last state) or "all"
   // (every state after the start, for `future` relabels).
   std::string label_states = "all";
+  // What each description is of: "episode_start", (the episode's start, a state), as the HIGhER
+  // paper does; "transition_start", (a transition's start, a later state), for every transition
+  // of the episode, which is what oracle hindsight relabels with (a goal achieved since that
+  // transition's start). A relabel then draws one of the labels of its own (start, goal state).
+  std::string describe_from = "episode_start";
+  // Describe successful episodes too, not only failures (the paper's choice): their states before
+  // the last achieved other goals, which oracle hindsight relabels them with.
+  bool label_successes = false;
+  // A relabel draws a goal kind first (uniformly among those its labels have, from the grammar's
+  // parse), then a label of it, as oracle hindsight does (agent.balance_relabel_kinds).
+  bool balance_label_kinds = false;
   // Candidates per described state: "argmax" (greedy), "sample" (num_candidates draws from the
   // decoder) or "beam" (the num_candidates best beams); a relabel draws one of its goal state's
   // candidates that does not hold where the transition starts. The default keeps every goal the

@@ -1,8 +1,10 @@
 #include "instruction_gen/higher_relabel.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <numeric>
 
 #include "agent/bytes.h"
@@ -186,12 +188,17 @@ HigherRelabel::EpisodeLabels* HigherRelabel::Find(int64_t id) {
 
 void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
   // What the agent's own reward says: a success is a pair and a positive, a failure a negative;
-  // any state before the last one did not satisfy the instruction either.
+  // any state before the last one did not satisfy the instruction either. So described from
+  // each transition's start, a success is a pair from each of its states before the last.
   const float* start = episode.state(0);
   const float* end = episode.state(episode.length);
   if (episode.terminated) {
-    pairs_.Add(start, end, episode.tokens, episode.token_count, KindOfText(tokenizer_.Decode(episode.tokens, episode.token_count)));
-    pair_serials_.push_back(next_serial_++);
+    const int kind = KindOfText(tokenizer_.Decode(episode.tokens, episode.token_count));
+    const int last_from = config_.describe_from == "transition_start" ? episode.length - 1 : 0;
+    for (int f = 0; f <= last_from; ++f) {
+      pairs_.Add(episode.state(f), end, episode.tokens, episode.token_count, kind);
+      pair_serials_.push_back(next_serial_++);
+    }
     ++new_pairs_;
     if (pairs_.size() > config_.max_pairs) {
       const int drop = pairs_.size() - config_.max_pairs;
@@ -230,24 +237,31 @@ void HigherRelabel::LabelBacklog() {
 
 void HigherRelabel::Label(const EpisodeView& episode) {
   EpisodeLabels entry;
-  // HIGhER relabels failures only: a success already carries a true instruction.
-  if (episode.terminated || episode.length == 0) return;
+  // HIGhER relabels failures (a success already carries a true instruction); label_successes
+  // describes the states successes passed through as well.
+  if ((episode.terminated && !config_.label_successes) || episode.length == 0) return;
   const int T = episode.length, L = token_length_;
   entry.id = episode.id;
   entry.length = T;
 
-  // The states to describe, each paired with the episode's start.
-  std::vector<int> described;
-  if (config_.label_states == "final") {
-    described.push_back(T);
-  } else {
-    for (int s = 1; s <= T; ++s) described.push_back(s);
+  // The (from, state) pairs to describe: from the episode's start, or from every transition's.
+  struct Pair {
+    int from, state;
+  };
+  std::vector<Pair> described;
+  const int last_from = config_.describe_from == "transition_start" ? T - 1 : 0;
+  for (int f = 0; f <= last_from; ++f) {
+    if (config_.label_states == "final") {
+      described.push_back({f, T});
+    } else {
+      for (int s = f + 1; s <= T; ++s) described.push_back({f, s});
+    }
   }
   const int n = static_cast<int>(described.size());
   std::vector<float> starts(static_cast<size_t>(n) * observation_size_), states(starts.size());
   for (int i = 0; i < n; ++i) {
-    std::copy_n(episode.state(0), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
-    std::copy_n(episode.state(described[i]), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
+    std::copy_n(episode.state(described[i].from), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
+    std::copy_n(episode.state(described[i].state), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
   }
   Descriptions d = config_.candidates == "beam"
                              ? generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates)
@@ -255,13 +269,17 @@ void HigherRelabel::Label(const EpisodeView& episode) {
                              ? generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_())
                              : generator_.Greedy(starts.data(), states.data(), n);
 
-  // Candidates that pass: probable enough, not the episode's own (failed) instruction, not
-  // repeated, not a held-out goal, parsed by the grammar (require_parse), and, with abstention,
-  // accepted by the checker.
+  // Candidates that pass: a goal (not the empty "nothing achieved"), probable enough, not the
+  // episode's own instruction's goal in any phrasing (it held at no described state of a
+  // failure; at a success's end its own transition says it), not repeated,
+  // not a held-out goal, parsed by the grammar (require_parse), and, with abstention, accepted
+  // by the checker.
   struct Candidate {
     int row, k;
+    int8_t kind;
   };
   std::vector<Candidate> kept;
+  const ParseResult own_goal = Parse(tokenizer_.Decode(episode.tokens, episode.token_count));
   for (int i = 0; i < n; ++i) {
     for (int k = 0; k < d.per_row; ++k) {
       ++issued_;
@@ -274,22 +292,24 @@ void HigherRelabel::Label(const EpisodeView& episode) {
         parsed.goal = OtherWayRound(parsed.goal);
         d.counts[static_cast<size_t>(i) * d.per_row + k] = tokenizer_.EncodePadded(Describe(parsed.goal), ids);
       }
-      const bool own = d.count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens);
+      const bool own = (parsed.ok && own_goal.ok && parsed.goal == own_goal.goal) ||
+                       (d.count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens));
       bool repeated = false;
       for (int j = 0; j < k; ++j) repeated = repeated || std::equal(ids, ids + L, d.ids(i, j));
       // Held-out goals stay out of training (the grammar, not the oracle, tells which they are).
       const bool held_out = parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain;
       const bool unparsed = config_.require_parse && !parsed.ok;
-      if (own || repeated || held_out || unparsed || std::exp(d.log_prob(i, k)) < config_.min_probability) {
+      const bool nothing = d.count(i, k) <= 2;  // BOS EOS: "nothing was achieved" is no goal
+      if (own || repeated || held_out || unparsed || nothing || std::exp(d.log_prob(i, k)) < config_.min_probability) {
         ++abstained_;
         continue;
       }
-      kept.push_back({i, k});
+      kept.push_back({i, k, static_cast<int8_t>(parsed.ok ? static_cast<int>(parsed.goal.kind) : -1)});
     }
   }
   if (config_.checker_abstain && !kept.empty()) {
-    std::vector<std::pair<int, const int32_t*>> rows;
-    for (const Candidate& c : kept) rows.push_back({described[c.row], d.ids(c.row, c.k)});
+    std::vector<CheckerRow> rows;
+    for (const Candidate& c : kept) rows.push_back({described[c.row].from, described[c.row].state, d.ids(c.row, c.k)});
     const std::vector<uint8_t> accepts = CheckerAccepts(episode, rows);
     std::vector<Candidate> accepted;
     for (size_t j = 0; j < kept.size(); ++j) {
@@ -299,39 +319,43 @@ void HigherRelabel::Label(const EpisodeView& episode) {
     kept = accepted;
   }
 
-  // Store them grouped by state (rows are in state order), and issue them for telemetry.
-  entry.first.assign(T + 2, 0);
+  // Store them by pair (rows are in pair order), each text once, and issue them for telemetry.
+  // (An episode with more distinct texts than a label index holds keeps the first ones.)
+  const int num_pairs = (T + 1) * (T + 1);
+  entry.first.assign(num_pairs + 1, 0);
   for (const Candidate& c : kept) {
-    entry.tokens.insert(entry.tokens.end(), d.ids(c.row, c.k), d.ids(c.row, c.k) + L);
-    entry.counts.push_back(d.count(c.row, c.k));
-    entry.first[described[c.row] + 1] += 1;
-    issued_since_.push_back({episode.id, described[c.row],
-                             std::vector<int32_t>(d.ids(c.row, c.k), d.ids(c.row, c.k) + d.count(c.row, c.k))});
+    const int32_t* ids = d.ids(c.row, c.k);
+    int j = 0;
+    while (j < static_cast<int>(entry.counts.size()) && !std::equal(ids, ids + L, entry.tokens.data() + static_cast<size_t>(j) * L)) ++j;
+    if (j == static_cast<int>(entry.counts.size())) {
+      if (j > std::numeric_limits<uint8_t>::max()) continue;
+      entry.tokens.insert(entry.tokens.end(), ids, ids + L);
+      entry.counts.push_back(d.count(c.row, c.k));
+      entry.kinds.push_back(c.kind);
+    }
+    const Pair& pair = described[c.row];
+    entry.label.push_back(static_cast<uint8_t>(j));
+    entry.first[entry.pair(pair.from, pair.state) + 1] += 1;
+    issued_since_.push_back({episode.id, pair.state, pair.from, std::vector<int32_t>(ids, ids + d.count(c.row, c.k))});
   }
-  for (int s = 1; s <= T + 1; ++s) entry.first[s] += entry.first[s - 1];
+  for (int p = 1; p <= num_pairs; ++p) entry.first[p] += entry.first[p - 1];
 
   // The learned reward: where along the episode the checker accepts each description.
-  if (config_.checker_reward && !kept.empty()) {
-    std::vector<std::pair<int, const int32_t*>> cells;  // label-major: (label j, state s) at j * (T + 1) + s
-    for (size_t j = 0; j < kept.size(); ++j) {
-      for (int s = 0; s <= T; ++s) cells.push_back({s, entry.tokens.data() + j * L});
+  const int distinct = static_cast<int>(entry.counts.size());
+  if (config_.checker_reward && distinct > 0) {
+    std::vector<CheckerRow> cells;  // label-major: (label j, state s) at j * (T + 1) + s
+    for (int j = 0; j < distinct; ++j) {
+      for (int s = 0; s <= T; ++s) cells.push_back({0, s, entry.tokens.data() + static_cast<size_t>(j) * L});
     }
     entry.reached = CheckerAccepts(episode, cells);
-  } else if (config_.consistent_reward && !kept.empty()) {
-    // The generator's own reward: a description holds wherever the generator wrote the same
-    // text for that state, not only at the state it was written for.
-    const int m = static_cast<int>(kept.size());
-    entry.reached.assign(static_cast<size_t>(m) * (T + 1), 0);
-    for (int j = 0; j < m; ++j) {
-      const int32_t* label = entry.tokens.data() + static_cast<size_t>(j) * L;
-      for (int i = 0; i < n; ++i) {
-        for (int k = 0; k < d.per_row; ++k) {
-          if (std::equal(label, label + L, d.ids(i, k))) entry.reached[static_cast<size_t>(j) * (T + 1) + described[i]] = 1;
-        }
-      }
-    }
   }
   pending_.push_back(std::move(entry));  // visible to sampling at Publish()
+}
+
+bool HigherRelabel::EpisodeLabels::Has(int from, int state, int j) const {
+  if (state <= from) return false;
+  const int p = pair(from, state);
+  return std::find(label.begin() + first[p], label.begin() + first[p + 1], j) != label.begin() + first[p + 1];
 }
 
 void HigherRelabel::Publish() {
@@ -341,16 +365,15 @@ void HigherRelabel::Publish() {
   pending_.clear();
 }
 
-std::vector<uint8_t> HigherRelabel::CheckerAccepts(const EpisodeView& episode,
-                                                   const std::vector<std::pair<int, const int32_t*>>& rows) {
-  // One batch of (the episode's start, state, instruction) rows.
+std::vector<uint8_t> HigherRelabel::CheckerAccepts(const EpisodeView& episode, const std::vector<CheckerRow>& rows) {
+  // One batch of (from state, state, instruction) rows.
   const size_t n = rows.size();
   std::vector<float> starts(n * observation_size_), states(starts.size()), p(n);
   std::vector<int32_t> ids(n * token_length_);
   for (size_t j = 0; j < n; ++j) {
-    std::copy_n(episode.state(0), observation_size_, starts.data() + j * observation_size_);
-    std::copy_n(episode.state(rows[j].first), observation_size_, states.data() + j * observation_size_);
-    std::copy_n(rows[j].second, token_length_, ids.data() + j * token_length_);
+    std::copy_n(episode.state(rows[j].from), observation_size_, starts.data() + j * observation_size_);
+    std::copy_n(episode.state(rows[j].state), observation_size_, states.data() + j * observation_size_);
+    std::copy_n(rows[j].ids, token_length_, ids.data() + j * token_length_);
   }
   checker_.Probabilities(starts.data(), states.data(), ids.data(), static_cast<int>(n), p.data());
   std::vector<uint8_t> accepts(n);
@@ -360,39 +383,56 @@ std::vector<uint8_t> HigherRelabel::CheckerAccepts(const EpisodeView& episode,
 
 bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
                            HindsightGoal* goal) {
-  EpisodeLabels* entry = Find(episode.id);
+  const EpisodeLabels* entry = Find(episode.id);
   if (entry == nullptr) return false;
   // With final-state labels every relabel describes the last state.
-  const int s = config_.label_states == "final" ? entry->length : goal_state;
-  if (s <= from_state || s > entry->length) return false;
-  const int first = entry->first[s], count = entry->first[s + 1] - first;
-  if (count == 0) return false;
-  // A goal that already holds where the transition starts teaches nothing (as with the oracle):
-  // with several labels at the goal state, one of those that do not.
-  int label = -1;
-  if (count == 1 || entry->reached.empty()) {
-    label = first + std::uniform_int_distribution<int>(0, count - 1)(rng);
-    if (!entry->reached.empty() && entry->reached[static_cast<size_t>(label) * (entry->length + 1) + from_state]) return false;
-  } else {
-    std::vector<int> open;
-    for (int j = first; j < first + count; ++j) {
-      if (!entry->reached[static_cast<size_t>(j) * (entry->length + 1) + from_state]) open.push_back(j);
-    }
-    if (open.empty()) return false;
-    label = open[std::uniform_int_distribution<size_t>(0, open.size() - 1)(rng)];
+  const int T = entry->length;
+  const int s = config_.label_states == "final" ? T : goal_state;
+  if (s <= from_state || s > T) return false;
+  // The labels of the transition's own start, or of the episode's.
+  const int from = config_.describe_from == "transition_start" ? from_state : 0;
+  const int p = entry->pair(from, s);
+
+  // A goal that already holds where the transition starts teaches nothing (as with the oracle).
+  // Described from the transition's start, none does; from the episode's, those the reward says
+  // hold there are left out.
+  std::vector<int> open;
+  for (uint32_t m = entry->first[p]; m < entry->first[p + 1]; ++m) {
+    const int j = entry->label[m];
+    const bool held = config_.checker_reward      ? entry->reached[static_cast<size_t>(j) * (T + 1) + from_state] != 0
+                      : config_.consistent_reward ? entry->Has(from, from_state, j)
+                                                  : false;
+    if (!held) open.push_back(j);
   }
+  if (open.empty()) return false;
+  // A label, or (balance_label_kinds) a goal kind first, uniformly among the open labels', then
+  // a label of it.
+  const std::vector<int>* group = &open;
+  std::array<std::vector<int>, kNumGoalKinds + 1> by_kind;  // at kind + 1 (-1: text that does not parse)
+  if (config_.balance_label_kinds) {
+    std::vector<const std::vector<int>*> present;
+    for (int j : open) by_kind[entry->kinds[j] + 1].push_back(j);
+    for (const std::vector<int>& kind : by_kind) {
+      if (!kind.empty()) present.push_back(&kind);
+    }
+    group = present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng)];
+  }
+  const int label = (*group)[std::uniform_int_distribution<size_t>(0, group->size() - 1)(rng)];
   goal->tokens = entry->tokens.data() + static_cast<size_t>(label) * token_length_;
   goal->token_count = entry->counts[label];
   goal->goal_state = s;
-  goal->label = label;
+  goal->label = static_cast<int64_t>(from) << 8 | label;
   return true;
 }
 
 bool HigherRelabel::Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) {
   if (state == goal.goal_state) return true;
   const EpisodeLabels* entry = Find(episode.id);
-  return entry != nullptr && !entry->reached.empty() &&
-         entry->reached[static_cast<size_t>(goal.label) * (entry->length + 1) + state] != 0;
+  if (entry == nullptr) return false;
+  const int from = static_cast<int>(goal.label >> 8), label = static_cast<int>(goal.label & 0xFF);
+  if (config_.checker_reward) return entry->reached[static_cast<size_t>(label) * (entry->length + 1) + state] != 0;
+  // The generator's own reward: the label holds wherever it wrote the same text for that state.
+  return config_.consistent_reward && entry->Has(from, state, label);
 }
 
 void HigherRelabel::TakeIssued(std::vector<IssuedLabel>* labels) {

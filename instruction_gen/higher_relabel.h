@@ -63,23 +63,34 @@ class HigherRelabel : public RelabelSource {
   const InstructionGenerator& generator() const { return generator_; }
 
  private:
-  // The descriptions of one failed episode, grouped by state.
+  // The descriptions of one episode: its distinct label texts, and which of them the generator
+  // wrote for each (from, state) pair it described (from is 0 unless describe_from is
+  // "transition_start").
   struct EpisodeLabels {
     int64_t id = -1;
     int length = 0;
-    std::vector<int32_t> tokens;   // labels x token_length
-    std::vector<int32_t> counts;   // per label
-    std::vector<int> first;        // labels of state s are first[s] .. first[s+1]-1 (length + 2 entries)
-    std::vector<uint8_t> reached;  // labels x (length + 1): it holds there (checker or generator); may be empty
+    std::vector<int32_t> tokens;   // distinct labels x token_length
+    std::vector<int32_t> counts;   // per distinct label
+    std::vector<int8_t> kinds;     // per distinct label: its goal kind from the grammar, -1 none
+    // The labels of pair (from f, state s) are label[first[p] .. first[p+1]-1], p = f * (length + 1) + s.
+    std::vector<uint32_t> first;   // (length + 1)^2 + 1 entries
+    std::vector<uint8_t> label;    // indices of distinct labels
+    std::vector<uint8_t> reached;  // checker_reward: distinct labels x (length + 1), from state 0
+    int pair(int from, int state) const { return from * (length + 1) + state; }
+    bool Has(int from, int state, int j) const;
   };
   // A round: Train chunks of generator steps, then the checker's steps and the bookkeeping.
   void StartRound();
   void TrainRound(int steps);
   void FinishRound();
   void Label(const EpisodeView& episode);
-  void LabelBacklog();
-  // Whether the checker accepts each (state index, instruction ids) row of the episode.
-  std::vector<uint8_t> CheckerAccepts(const EpisodeView& episode, const std::vector<std::pair<int, const int32_t*>>& rows);  // every stored episode, when the generator becomes active or is reloaded
+  void LabelBacklog();  // every stored episode, when the generator becomes active or is reloaded
+  // Whether the checker accepts each (from state, state, instruction ids) row of the episode.
+  struct CheckerRow {
+    int from, state;
+    const int32_t* ids;
+  };
+  std::vector<uint8_t> CheckerAccepts(const EpisodeView& episode, const std::vector<CheckerRow>& rows);
   EpisodeLabels* Find(int64_t id);
   std::vector<int> TrainingRows(bool validation) const;
   // The agent's training rows, and by goal kind for balanced draws (kind -1, text that does not

@@ -119,6 +119,7 @@ class GeneratorNetImpl : public torch::nn::Module {
       relation_head2_ = register_module("relation_head2", torch::nn::Linear(c.hidden, kScoresPerPair));
       region_head1_ = register_module("region_head1", torch::nn::Linear(2 * c.hidden, c.hidden));
       region_head2_ = register_module("region_head2", torch::nn::Linear(c.hidden, kNumRegions));
+      if (c.describe_nothing) nothing_head_ = register_module("nothing_head", torch::nn::Linear(c.hidden, 1));
     } else if (c.input_feeding) {
       cell_ = register_module("cell", torch::nn::GRUCell(torch::nn::GRUCellOptions(
                                           c.embedding_dim + c.hidden + attended_, c.hidden)));
@@ -190,14 +191,18 @@ class GeneratorNetImpl : public torch::nn::Module {
     return code;
   }
   // The goal decoder's scores [B, candidates]: per ordered pair of blocks (first, second), one per
-  // relation of the first to the second, then "near"; then per block one per region. Each reads
-  // its pair's or block's code beside the pooled code of the whole scene.
+  // relation of the first to the second, then "near"; then per block one per region; with
+  // describe_nothing, last, "nothing was achieved". Each reads its pair's or block's code beside
+  // the pooled code of the whole scene (the last one that code alone).
   torch::Tensor GoalLogits(const Code& code) {
     auto head = [&](const torch::Tensor& codes, torch::nn::Linear& first, torch::nn::Linear& second) {
       const torch::Tensor scene = code.pair.unsqueeze(1).expand({-1, codes.size(1), -1});
       return second->forward(torch::relu(first->forward(torch::cat({codes, scene}, 2)))).flatten(1);
     };
-    return torch::cat({head(code.pairs, relation_head1_, relation_head2_), head(code.blocks, region_head1_, region_head2_)}, 1);
+    std::vector<torch::Tensor> scores = {head(code.pairs, relation_head1_, relation_head2_),
+                                         head(code.blocks, region_head1_, region_head2_)};
+    if (nothing_head_) scores.push_back(nothing_head_->forward(code.pair));
+    return torch::cat(scores, 1);
   }
   // The goal decoder's candidates per pair: a relation each, then "near".
   static constexpr int kScoresPerPair = kNumRelations + 1;
@@ -253,6 +258,7 @@ class GeneratorNetImpl : public torch::nn::Module {
   torch::nn::Linear pair1_{nullptr}, pair2_{nullptr};
   torch::nn::Linear block_key_{nullptr}, pair_key_{nullptr};  // with colour_keys
   torch::nn::Linear relation_head1_{nullptr}, relation_head2_{nullptr}, region_head1_{nullptr}, region_head2_{nullptr};
+  torch::nn::Linear nothing_head_{nullptr};  // describe_nothing
   torch::Tensor pair_first_, pair_second_;  // block indices of each ordered pair
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};       // without input feeding: the whole sequence in one call
@@ -330,7 +336,10 @@ struct InstructionGenerator::Impl {
   bool goal_decoder() const { return config.decoder == "goal"; }
   int num_blocks() const { return (observation_size - 2) / kFloatsPerBlock; }
   int num_pairs() const { return num_blocks() * (num_blocks() - 1); }
-  int num_candidates() const { return num_pairs() * GeneratorNetImpl::kScoresPerPair + num_blocks() * kNumRegions; }
+  int num_goal_candidates() const { return num_pairs() * GeneratorNetImpl::kScoresPerPair + num_blocks() * kNumRegions; }
+  // The goals, then with describe_nothing the candidate "nothing was achieved".
+  int num_candidates() const { return num_goal_candidates() + (config.describe_nothing ? 1 : 0); }
+  bool is_nothing(int candidate) const { return candidate == num_goal_candidates(); }
   // Ordered pair p's blocks, in GeneratorNetImpl's order: (0,1), (0,2), ..., (1,0), ...
   std::pair<int, int> PairBlocks(int p) const {
     const int first = p / (num_blocks() - 1), rest = p % (num_blocks() - 1);
@@ -385,14 +394,17 @@ struct InstructionGenerator::Impl {
   uint64_t StartHash(const float* start) const {
     return std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), observation_size * sizeof(float)));
   }
-  // [rows, candidates]: true where a candidate says the row's instruction (none when its text does
-  // not parse or names a block the scene lacks: such rows do not train the goal decoder).
+  // [rows, candidates]: true where a candidate says the row's instruction, or "nothing" for an
+  // empty one (none when its text does not parse or names a block the scene lacks, or is empty
+  // without describe_nothing: such rows do not train the goal decoder).
   torch::Tensor GoalTargets(const PairSet& pairs, const std::vector<int>& rows) const {
     if (tokenizer == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
     torch::Tensor targets = torch::zeros({static_cast<int64_t>(rows.size()), num_candidates()}, torch::kBool);
     auto a = targets.accessor<bool, 2>();
     for (size_t i = 0; i < rows.size(); ++i) {
-      const ParseResult parsed = Parse(tokenizer->Decode(pairs.ids(rows[i]), pairs.counts[rows[i]]));
+      const std::string text = tokenizer->Decode(pairs.ids(rows[i]), pairs.counts[rows[i]]);
+      if (text.empty() && config.describe_nothing) a[i][num_goal_candidates()] = true;
+      const ParseResult parsed = Parse(text);
       if (!parsed.ok) continue;
       for (int c : CandidatesOf(parsed.goal, SlotColours(pairs.start(rows[i])))) a[i][c] = true;
     }
@@ -413,13 +425,19 @@ struct InstructionGenerator::Impl {
       const std::vector<Color> colours = SlotColours(start);
       for (int j = 0; j < k; ++j) {
         const int candidate = static_cast<int>(chosen_a[i][j]);
+        out.log_probs[i * k + j] = log_a[i][candidate];
+        if (is_nothing(candidate)) {  // the empty description
+          out.tokens[(static_cast<size_t>(i) * k + j) * L] = kBosId;
+          out.tokens[(static_cast<size_t>(i) * k + j) * L + 1] = kEosId;
+          out.counts[i * k + j] = 2;
+          continue;
+        }
         const Goal goal = CandidateGoal(candidate, colours);
         const int phrasing = static_cast<int>((start_hash ^ (GoalIndex(goal) * 0x9E3779B97F4A7C15ULL)) % phrasings->phrasings(goal));
         int count = 0;
         const int32_t* ids = phrasings->Tokens(goal, phrasing, &count);
         std::copy_n(ids, L, out.tokens.data() + (static_cast<size_t>(i) * k + j) * L);
         out.counts[i * k + j] = count;
-        out.log_probs[i * k + j] = log_a[i][candidate];
       }
     }
     return out;

@@ -166,7 +166,7 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
 
   // The best description of each pair, in batches; the oracle judges it against the two states.
   const Oracle oracle(env);
-  std::vector<int> count_by_kind(kNumGoalKinds + 1, 0), correct_by_kind(kNumGoalKinds + 1, 0);
+  std::vector<int> count_by_kind(kNumVerdictKinds, 0), correct_by_kind(kNumVerdictKinds, 0);
   int exact = 0, correct = 0;
   report.relation_errors.assign(kNumRelationErrors, 0);
   for (int begin = 0; begin < pairs.size(); begin += kDecodeBatch) {
@@ -203,7 +203,7 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
   }
   report.exact_match = static_cast<double>(exact) / pairs.size();
   report.oracle_precision = static_cast<double>(correct) / pairs.size();
-  for (int k = 0; k <= kNumGoalKinds; ++k) {
+  for (int k = 0; k < kNumVerdictKinds; ++k) {
     if (count_by_kind[k] == 0) continue;
     report.by_kind.push_back(
         {VerdictKindName(k), {count_by_kind[k], static_cast<double>(correct_by_kind[k]) / count_by_kind[k]}});
@@ -287,6 +287,7 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
   if (!meta["generator"].contains("input_feeding")) out.config.input_feeding = false;
   if (!meta["generator"].contains("colour_keys")) out.config.colour_keys = false;
   if (!meta["generator"].contains("decoder")) out.config.decoder = "text";
+  if (!meta["generator"].contains("describe_nothing")) out.config.describe_nothing = false;
   out.num_blocks = meta["num_blocks"];
   out.report = meta.value("report", nlohmann::json::object());
   if (!ReadFile(dir + "/tokenizer.model", &out.tokenizer_bytes)) throw std::runtime_error(dir + "/tokenizer.model: cannot open");

@@ -110,6 +110,41 @@ TEST(GenerateDataset, PairsNameThePreferredKindWheneverOneWasAchieved) {
   EXPECT_GT(relation_pairs, 3);  // about one random episode in five makes a relation
 }
 
+// Span pairs: from a state of the episode to a later one; each names a goal achieved over the
+// span, or is empty exactly when nothing was.
+TEST(GenerateDataset, SpanPairsNameWhatTheSpanAchievedOrNothing) {
+  GenerateOptions options;
+  options.episodes = 80;
+  options.pairs = true;
+  options.spans = true;
+  const std::string path = Generate("span_pairs.jsonl", options);
+  const Oracle oracle{EnvConfig{}};
+  RecordReader reader(path, false);
+  Record record;
+  int pairs = 0, nothing = 0;
+  while (reader.Next(&record)) {
+    WorldState start, end;
+    DecodeObservation(record.pair.start_state.data(), record.pair.num_blocks, &start);
+    DecodeObservation(record.pair.end_state.data(), record.pair.num_blocks, &end);
+    const bool achieved = !oracle.Achieved(start, end).empty();
+    ++pairs;
+    if (record.pair.instruction.empty()) {
+      EXPECT_FALSE(achieved);
+      EXPECT_FALSE(record.pair.goal.has_value());
+      ++nothing;
+      continue;
+    }
+    ASSERT_TRUE(record.pair.goal.has_value());
+    EXPECT_TRUE(oracle.Satisfied(*record.pair.goal, end));
+    EXPECT_FALSE(oracle.Satisfied(*record.pair.goal, start));
+  }
+  EXPECT_EQ(pairs, 80) << "one record per episode";
+  EXPECT_GT(nothing, 5);
+  EXPECT_LT(nothing, 60);
+  const DatasetStats stats = CheckDataset(path, false);
+  EXPECT_EQ(stats.nothing_pairs, nothing);
+}
+
 TEST(CheckDataset, CountsWhatTheFileHolds) {
   GenerateOptions options;
   options.episodes = 25;

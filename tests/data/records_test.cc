@@ -87,6 +87,23 @@ TEST(Records, PairRoundTripsInBothStateForms) {
   }
 }
 
+// A pair with an empty instruction says nothing was achieved: it has no goal, and may not name one.
+TEST(Records, APairWithAnEmptyInstructionSaysNothingWasAchieved) {
+  PairRecord nothing = SamplePair();
+  nothing.instruction = "";
+  nothing.goal.reset();
+  Record record;
+  ASSERT_EQ(ParseRecord(PairToJson(nothing), &record), "");
+  EXPECT_EQ(record.pair.instruction, "");
+  EXPECT_FALSE(record.pair.goal.has_value());
+  nlohmann::json with_goal = nlohmann::json::parse(PairToJson(SamplePair()));
+  with_goal["instruction"] = "";
+  EXPECT_NE(ErrorOf(with_goal.dump()).find("an empty instruction (nothing achieved) names no goal"), std::string::npos)
+      << ErrorOf(with_goal.dump());
+  with_goal["instruction"] = " ";
+  EXPECT_NE(ErrorOf(with_goal.dump()).find("instruction:"), std::string::npos) << "only the empty text says nothing";
+}
+
 TEST(Records, NamedStatesAreReadable) {
   const std::string line =
       R"({"format": "higher.pair/1", "instruction": "push the red block to the centre",

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "envs/language.h"
+
 namespace higher {
 namespace {
 
@@ -131,6 +133,28 @@ TEST(Oracle, AchievedIsTrueAtTheEndAndFalseAtTheStart) {
     EXPECT_TRUE(oracle.Satisfied(goal, end));
     EXPECT_FALSE(oracle.Satisfied(goal, start));
   }
+}
+
+// The oracle's verdict on learned descriptions: a goal achieved between two observations, text
+// the grammar does not parse, and the empty text, "nothing was achieved".
+TEST(Oracle, JudgesDescriptionsIncludingNothingAchieved) {
+  const Oracle oracle{EnvConfig{}};
+  const WorldState start = Scene({-0.3, 0}), end = Scene({-0.08, 0});
+  std::vector<float> from(ObservationSize(start.num_blocks)), to(from.size());
+  EncodeObservation(start, from.data());
+  EncodeObservation(end, to.data());
+  const int n = start.num_blocks;
+  DescriptionVerdict verdict = JudgeDescription(oracle, Describe(kRedLeftOfBlue), from.data(), to.data(), n);
+  EXPECT_EQ(verdict.kind, static_cast<int>(GoalKind::kRelation));
+  EXPECT_TRUE(verdict.achieved);
+  EXPECT_FALSE(JudgeDescription(oracle, Describe(kRedLeftOfBlue), to.data(), to.data(), n).achieved) << "held at the start";
+  EXPECT_EQ(JudgeDescription(oracle, "push the red blok", from.data(), to.data(), n).kind, kVerdictUnparsed);
+  verdict = JudgeDescription(oracle, "", from.data(), to.data(), n);
+  EXPECT_EQ(verdict.kind, kVerdictNothing);
+  EXPECT_FALSE(verdict.achieved) << "red reached the centre";
+  EXPECT_TRUE(JudgeDescription(oracle, "", to.data(), to.data(), n).achieved);
+  EXPECT_STREQ(VerdictKindName(kVerdictNothing), "nothing");
+  EXPECT_STREQ(VerdictKindName(kVerdictUnparsed), "unparsed");
 }
 
 TEST(TaskSampler, DrawsGoalsFalseAtResetFromItsSplitAndKinds) {

@@ -4,6 +4,8 @@
 
 #include <filesystem>
 #include <fstream>
+#include <map>
+#include <set>
 #include <type_traits>
 
 #include "agent/train.h"
@@ -231,6 +233,126 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
     } else {
       EXPECT_FALSE(relabelled) << "relabelled with the held-out goal \"" << text << "\"";
       EXPECT_GT(source.Stats()["generator_abstained_share"].get<double>(), 0.0);
+    }
+  }
+}
+
+// A source whose generator learnt one training sentence from three successes told it, and so
+// writes it for every state.
+GeneratorConfig MemorisingConfig() {
+  GeneratorConfig config = SmallSchedule();
+  config.require_parse = true;
+  config.target_accuracy = 1.0;
+  config.max_round_steps = 400;
+  config.batch_size = 8;
+  config.augment_colours = false;
+  config.label_states = "all";
+  return config;
+}
+std::string RegionText(GoalSplit split) {
+  for (const Goal& goal : AllGoals()) {
+    if (goal.kind == GoalKind::kRegion && goal.subject == Color::kRed && SplitOf(goal) == split) return Describe(goal);
+  }
+  return "";
+}
+void TrainOn(ReplayBuffer* replay, HigherRelabel* source, const std::string& text) {
+  for (int i = 0; i < 3; ++i) Store(replay, source, true, 0.02f * (i + 1), text);
+  ASSERT_GT(source->Stats()["generator_token_accuracy"].get<double>(), 0.99) << text;
+}
+
+// Described from each transition's start, a goal that held since early in the episode still
+// relabels later transitions (as oracle hindsight does), and its reward comes from the same
+// transition's descriptions.
+TEST(HigherRelabel, TransitionStartDescriptionsRelabelEveryTransitionWithWhatChangedSinceItsStart) {
+  const std::string text = RegionText(GoalSplit::kTrain);
+  ASSERT_FALSE(text.empty());
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  HigherRelabel from_episode(MemorisingConfig(), GrammarTokenizer(), replay, 3);
+  TrainOn(&replay, &from_episode, text);
+  GeneratorConfig config = MemorisingConfig();
+  config.describe_from = "transition_start";
+  HigherRelabel from_transition(config, GrammarTokenizer(), replay, 3);
+  from_transition.Deserialize(from_episode.Serialize());
+  const int64_t failure = Store(&replay, &from_episode, false, 0.01f);
+  from_transition.OnEpisodeStored(replay.Episode(failure));
+  from_transition.Publish();
+  std::mt19937_64 rng(0);
+  HindsightGoal goal;
+  EXPECT_FALSE(from_episode.Choose(replay.Episode(failure), 1, 3, rng, &goal)) << "held since state 1";
+  ASSERT_TRUE(from_transition.Choose(replay.Episode(failure), 1, 3, rng, &goal));
+  EXPECT_EQ(Parse(GrammarTokenizer().Decode(goal.tokens, goal.token_count)).goal, Parse(text).goal);
+  EXPECT_TRUE(from_transition.Reached(replay.Episode(failure), goal, 2)) << "written for (1, 2) too";
+  // Every (from, state) pair of the 3-step episode was described and issued as such.
+  std::vector<IssuedLabel> issued;
+  from_transition.TakeIssued(&issued);
+  std::set<std::pair<int, int>> pairs;
+  for (const IssuedLabel& label : issued) {
+    if (label.episode == failure) pairs.insert({label.from_state, label.state});
+  }
+  EXPECT_EQ(pairs, (std::set<std::pair<int, int>>{{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}}));
+  // The checker judges from the episode's start only: the two do not combine.
+  EXPECT_THROW(GeneratorConfigFromJson({{"describe_from", "transition_start"}, {"checker_reward", true}}), std::runtime_error);
+  EXPECT_THROW(GeneratorConfigFromJson({{"describe_from", "transition"}}), std::runtime_error);
+}
+
+// With label_successes a success's states are described too, except with its own instruction's
+// goal (in any phrasing).
+TEST(HigherRelabel, LabelSuccessesDescribesSuccessfulEpisodesButNotWithTheirOwnInstruction) {
+  const std::string text = RegionText(GoalSplit::kTrain);
+  const std::string other = "push the red block left of the blue block";
+  ASSERT_NE(text, other);
+  for (bool label_successes : {false, true}) {
+    SCOPED_TRACE(label_successes);
+    GeneratorConfig config = MemorisingConfig();
+    config.label_successes = label_successes;
+    ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+    HigherRelabel source(config, GrammarTokenizer(), replay, 3);
+    TrainOn(&replay, &source, text);
+    const int64_t told_other = Store(&replay, &source, true, 0.01f, other);
+    const int64_t told_text = Store(&replay, &source, true, 0.01f, text);
+    std::mt19937_64 rng(0);
+    HindsightGoal goal;
+    EXPECT_EQ(source.Choose(replay.Episode(told_other), 0, 2, rng, &goal), label_successes);
+    if (label_successes) EXPECT_EQ(Parse(GrammarTokenizer().Decode(goal.tokens, goal.token_count)).goal, Parse(text).goal);
+    EXPECT_FALSE(source.Choose(replay.Episode(told_text), 0, 2, rng, &goal)) << "its own instruction";
+  }
+}
+
+// balance_label_kinds draws a goal kind uniformly among those a state's labels have, then a label
+// of it; without it, every label is as likely.
+TEST(HigherRelabel, BalancedLabelKindsDrawTheKindFirst) {
+  for (bool balance : {false, true}) {
+    SCOPED_TRACE(balance);
+    GeneratorConfig config = SmallSchedule();
+    config.min_probability = 0;  // an untrained generator: its best goals are of mixed kinds
+    config.num_candidates = 16;
+    config.require_parse = true;
+    config.balance_label_kinds = balance;
+    ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+    HigherRelabel untrained(config, GrammarTokenizer(), replay, 0);
+    HigherRelabel source(config, GrammarTokenizer(), replay, 0);
+    source.LoadGenerator(untrained.generator().Serialize());
+    const int64_t failure = Store(&replay, &source, false, 0.01f);
+    std::mt19937_64 rng(0);
+    HindsightGoal goal;
+    constexpr int kDraws = 4000;
+    std::map<std::string, int> by_text;
+    for (int i = 0; i < kDraws; ++i) {
+      ASSERT_TRUE(source.Choose(replay.Episode(failure), 0, 3, rng, &goal));
+      by_text[GrammarTokenizer().Decode(goal.tokens, goal.token_count)] += 1;
+    }
+    std::map<GoalKind, int> labels_of_kind, draws_of_kind;
+    for (const auto& [text, draws] : by_text) {
+      const ParseResult parsed = Parse(text);
+      ASSERT_TRUE(parsed.ok) << text;
+      labels_of_kind[parsed.goal.kind] += 1;
+      draws_of_kind[parsed.goal.kind] += draws;
+    }
+    ASSERT_GE(labels_of_kind.size(), 2u);
+    ASSERT_NE(labels_of_kind.begin()->second, labels_of_kind.rbegin()->second) << "kinds with as many labels";
+    for (const auto& [kind, draws] : draws_of_kind) {
+      const double expected = balance ? 1.0 / labels_of_kind.size() : static_cast<double>(labels_of_kind[kind]) / by_text.size();
+      EXPECT_NEAR(static_cast<double>(draws) / kDraws, expected, 0.03) << GoalKindName(kind);
     }
   }
 }

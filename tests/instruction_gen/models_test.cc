@@ -266,6 +266,40 @@ TEST(GoalDecoder, LearnsEachPairsGoalAndWritesItInWordsTheGrammarParses) {
   EXPECT_EQ(loaded.Greedy(pairs.start(0), pairs.end(0), 4).tokens, greedy.tokens);
 }
 
+// Pairs whose instruction is empty (nothing was achieved) teach describe_nothing's candidate: the
+// generator then writes the empty text for them and goals for the others. Without it, such rows
+// do not train, and every description names a goal.
+TEST(GoalDecoder, SaysNothingWhereItsDataSaysNothingWasAchieved) {
+  const std::vector<std::string> texts = {"push the red block left of the blue block", "", "move the green cube into the centre", ""};
+  const PairSet pairs = GoalPairs(texts);
+  ASSERT_EQ(pairs.counts[1], 2) << "the empty instruction is BOS EOS";
+  std::vector<int> rows = {0, 1, 2, 3};
+  for (bool nothing : {true, false}) {
+    SCOPED_TRACE(nothing);
+    GeneratorConfig config;
+    config.describe_nothing = nothing;
+    InstructionGenerator generator(config, pairs.observation_size, GrammarTokenizer().vocab_size(), pairs.token_length, 3);
+    generator.SetTokenizer(GrammarTokenizer());
+    for (int step = 0; step < 400 && generator.TokenAccuracy(pairs, rows) < 1.0; ++step) generator.TrainStep(pairs, rows);
+    ASSERT_EQ(generator.TokenAccuracy(pairs, rows), 1.0);
+    const Descriptions greedy = generator.Greedy(pairs.start(0), pairs.end(0), 4);
+    for (int i = 0; i < 4; ++i) {
+      const std::string text = GrammarTokenizer().Decode(greedy.ids(i, 0), greedy.count(i, 0));
+      if (nothing && texts[i].empty()) {
+        EXPECT_EQ(greedy.count(i, 0), 2) << text;
+      } else {
+        EXPECT_TRUE(Parse(text).ok) << "row " << i << ": " << text;
+      }
+    }
+  }
+  // A generator saved without the candidate does not load into one with it.
+  GeneratorConfig with, without;
+  without.describe_nothing = false;
+  InstructionGenerator a(with, pairs.observation_size, GrammarTokenizer().vocab_size(), pairs.token_length, 1);
+  InstructionGenerator b(without, pairs.observation_size, GrammarTokenizer().vocab_size(), pairs.token_length, 1);
+  EXPECT_THROW(a.Deserialize(b.Serialize()), std::runtime_error);
+}
+
 // The phrasing depends on the goal and the episode's start only: one episode's states that
 // achieve the same goal get the same text (consistent_reward compares texts), other episodes
 // other phrasings.
