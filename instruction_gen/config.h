@@ -69,14 +69,16 @@ struct GeneratorConfig {
   // Which states of a failed episode get descriptions: "final" (its last state) or "all"
   // (every state after the start, for `future` relabels).
   std::string label_states = "all";
-  // What each description is of: "episode_start", (the episode's start, a state), as the HIGhER
-  // paper does; "transition_start", (a transition's start, a later state), for every transition
-  // of the episode, which is what oracle hindsight relabels with (a goal achieved since that
-  // transition's start). A relabel then draws one of the labels of its own (start, goal state).
-  std::string describe_from = "episode_start";
+  // What each description is of: "transition_start", (a transition's start, a later state), for
+  // every transition of the episode, which is what oracle hindsight relabels with (a goal
+  // achieved since that transition's start), and a relabel draws one of the labels of its own
+  // (start, goal state); "episode_start", (the episode's start, a state), as the HIGhER paper
+  // does, where a goal achieved early holds at the start of later transitions and teaches them
+  // nothing (docs/higher.md).
+  std::string describe_from = "transition_start";
   // Describe successful episodes too, not only failures (the paper's choice): their states before
   // the last achieved other goals, which oracle hindsight relabels them with.
-  bool label_successes = false;
+  bool label_successes = true;
   // A relabel draws a goal kind first (uniformly among those its labels have, from the grammar's
   // parse), then a label of it, as oracle hindsight does (agent.balance_relabel_kinds).
   bool balance_label_kinds = false;

@@ -2,11 +2,12 @@
 # Rebuilds models/relation_generator, the generator `higher train --relabel higher` starts from
 # (generator.start_from): 20,000 random-policy episodes whose pair records name a relation when
 # the episode made one (else "near", else any achieved goal), from each episode's start to its
-# end, and as many again from a random span of each episode (a state and a later one: HIGhER
-# describes every transition's start, generator.describe_from); the goal decoder trained 120
+# end, and 20,000 more from a random span of each episode (a state and a later one, with an empty
+# instruction when nothing was achieved over it: HIGhER describes from every transition's start,
+# generator.describe_from, and says nothing where nothing was achieved); the goal decoder trained 60
 # epochs, reported on 2,000 other episodes' pairs. Records that name a held-out goal are dropped
 # from both. The oracle labels this dataset (an instruction dataset, as a human annotator would
-# write one); during training the generator then relabels without it. About 25 minutes here.
+# write one); during training the generator then relabels without it. About 8 minutes here.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 higher=${HIGHER:-./build/higher}
@@ -16,12 +17,12 @@ mkdir -p "$data"
 "$higher" data generate --episodes 20000 --pairs --prefer relation,near --seed 11 --out "$data/train.jsonl" --json 2>/dev/null
 "$higher" data generate --episodes 20000 --pairs --spans --prefer relation,near --seed 13 --out "$data/train_spans.jsonl" --json 2>/dev/null
 "$higher" data generate --episodes 2000 --pairs --prefer relation,near --seed 12 --out "$data/validation.jsonl" --json 2>/dev/null
-"$higher" train-generator --data "$data/train.jsonl,$data/train_spans.jsonl" --validation "$data/validation.jsonl" --epochs 120 \
+"$higher" train-generator --data "$data/train.jsonl,$data/train_spans.jsonl" --validation "$data/validation.jsonl" --epochs 60 \
   --out "$out" --json 2>/dev/null
 cat > "$out/COMMAND" <<DONE
 # $out was made by scripts/pretrain-relation-generator.sh; its report is in generator.json.
 $higher data generate --episodes 20000 --pairs --prefer relation,near --seed 11 --out $data/train.jsonl
 $higher data generate --episodes 20000 --pairs --spans --prefer relation,near --seed 13 --out $data/train_spans.jsonl
 $higher data generate --episodes 2000 --pairs --prefer relation,near --seed 12 --out $data/validation.jsonl
-$higher train-generator --data $data/train.jsonl,$data/train_spans.jsonl --validation $data/validation.jsonl --epochs 120 --out $out
+$higher train-generator --data $data/train.jsonl,$data/train_spans.jsonl --validation $data/validation.jsonl --epochs 60 --out $out
 DONE
