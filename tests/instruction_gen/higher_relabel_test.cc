@@ -313,7 +313,9 @@ TEST(HigherRelabel, LabelSuccessesDescribesSuccessfulEpisodesButNotWithTheirOwnI
     std::mt19937_64 rng(0);
     HindsightGoal goal;
     EXPECT_EQ(source.Choose(replay.Episode(told_other), 0, 2, rng, &goal), label_successes);
-    if (label_successes) EXPECT_EQ(Parse(GrammarTokenizer().Decode(goal.tokens, goal.token_count)).goal, Parse(text).goal);
+    if (label_successes) {
+      EXPECT_EQ(Parse(GrammarTokenizer().Decode(goal.tokens, goal.token_count)).goal, Parse(text).goal);
+    }
     EXPECT_FALSE(source.Choose(replay.Episode(told_text), 0, 2, rng, &goal)) << "its own instruction";
   }
 }
