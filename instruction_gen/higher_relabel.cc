@@ -15,6 +15,7 @@ namespace higher {
 namespace {
 
 constexpr int kRoundChunk = 50;           // training steps between accuracy checks in a round
+constexpr int kMaxCandidates = 16;        // num_candidates' upper limit: labels per described pair
 constexpr int kMaxValidationRows = 512;   // pairs the token accuracy is measured on
 constexpr int kMaxCheckerExamples = 50000;
 constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
@@ -395,29 +396,36 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
 
   // A goal that already holds where the transition starts teaches nothing (as with the oracle).
   // Described from the transition's start, none does; from the episode's, those the reward says
-  // hold there are left out.
-  std::vector<int> open;
+  // hold there are left out. (A pair has at most num_candidates labels: no allocation here, in
+  // the sampling loop.)
+  std::array<int, kMaxCandidates> open;
+  int num_open = 0;
   for (uint32_t m = entry->first[p]; m < entry->first[p + 1]; ++m) {
     const int j = entry->label[m];
     const bool held = config_.checker_reward      ? entry->reached[static_cast<size_t>(j) * (T + 1) + from_state] != 0
                       : config_.consistent_reward ? entry->Has(from, from_state, j)
                                                   : false;
-    if (!held) open.push_back(j);
+    if (!held) open[num_open++] = j;
   }
-  if (open.empty()) return false;
+  if (num_open == 0) return false;
   // A label, or (balance_label_kinds) a goal kind first, uniformly among the open labels', then
   // a label of it.
-  const std::vector<int>* group = &open;
-  std::array<std::vector<int>, kNumGoalKinds + 1> by_kind;  // at kind + 1 (-1: text that does not parse)
   if (config_.balance_label_kinds) {
-    std::vector<const std::vector<int>*> present;
-    for (int j : open) by_kind[entry->kinds[j] + 1].push_back(j);
-    for (const std::vector<int>& kind : by_kind) {
-      if (!kind.empty()) present.push_back(&kind);
+    std::array<bool, kNumGoalKinds + 1> present{};  // at kind + 1 (-1: text that does not parse)
+    int kinds = 0;
+    for (int i = 0; i < num_open; ++i) {
+      kinds += !present[entry->kinds[open[i]] + 1];
+      present[entry->kinds[open[i]] + 1] = true;
     }
-    group = present[std::uniform_int_distribution<size_t>(0, present.size() - 1)(rng)];
+    int pick = std::uniform_int_distribution<int>(0, kinds - 1)(rng), kind = -1;
+    while (pick >= 0) pick -= present[++kind];
+    int of_kind = 0;
+    for (int i = 0; i < num_open; ++i) {
+      if (entry->kinds[open[i]] + 1 == kind) open[of_kind++] = open[i];
+    }
+    num_open = of_kind;
   }
-  const int label = (*group)[std::uniform_int_distribution<size_t>(0, group->size() - 1)(rng)];
+  const int label = open[std::uniform_int_distribution<int>(0, num_open - 1)(rng)];
   goal->tokens = entry->tokens.data() + static_cast<size_t>(label) * token_length_;
   goal->token_count = entry->counts[label];
   goal->goal_state = s;

@@ -37,6 +37,10 @@ GeneratorConfig SmallSchedule() {
   c.round_steps_per_work = 0;  // whole rounds when due (sliced rounds have their own test)
   c.label_states = "final";
   c.require_parse = false;  // a barely trained generator writes text the grammar may not parse
+  // The paper's labelling (failures, from the episode's start), so that a success is one pair;
+  // the tests of the other settings say so.
+  c.describe_from = "episode_start";
+  c.label_successes = false;
   return c;
 }
 
