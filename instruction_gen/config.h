@@ -52,10 +52,9 @@ struct GeneratorConfig {
   // (its pairs.bin), the rest from the agent's successes: retrained on those alone, the
   // generator drifted to the region and near goals the agent achieves (docs/higher.md).
   double rehearsal_share = 0.5;
-  // Online schedule: relabel only from min_pairs successful episodes on (from scratch; a
-  // start_from generator relabels from the first episode); retrain every
-  // retrain_every new pairs, each round until held-out token accuracy >= target_accuracy or
-  // max_round_steps training steps.
+  // Online schedule: relabel only from min_pairs training pairs on (from scratch; a start_from
+  // generator relabels from the first episode); retrain every retrain_every new successes, each
+  // round until held-out token accuracy >= target_accuracy or max_round_steps training steps.
   int min_pairs = 300;
   int retrain_every = 150;
   double target_accuracy = 0.9;
