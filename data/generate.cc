@@ -58,7 +58,7 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
     // Roll out until the goal holds or the step limit.
     std::uniform_int_distribution<int> random_action(0, world.num_actions() - 1);
     StepResult result;
-    world_states.assign(1, start);
+    if (options.spans) world_states.assign(1, start);
     do {
       const int action = options.policy == DataPolicy::kExpert ? expert.Act(world.State(), world.goal())
                                                                : random_action(rng);
@@ -74,6 +74,19 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
     ++summary.episodes;
     summary.successes += episode.success ? 1 : 0;
 
+    // A pair record of states `from` and `to`, and naming one of `goals` drawn at random in a
+    // random phrasing.
+    auto pair_of = [&](int from, int to) {
+      PairRecord pair;
+      pair.num_blocks = episode.num_blocks;
+      pair.start_state.assign(episode.state(from), episode.state(from) + size);
+      pair.end_state.assign(episode.state(to), episode.state(to) + size);
+      return pair;
+    };
+    auto name_one_of = [&](const std::vector<Goal>& goals, PairRecord* pair) {
+      pair->goal = goals[std::uniform_int_distribution<size_t>(0, goals.size() - 1)(rng)];
+      pair->instruction = RealizeRandom(*pair->goal, options.phrasing, rng);
+    };
     if (!options.pairs) {
       out->Write(EpisodeToJson(episode, options.form) + "\n");
       ++summary.records;
@@ -83,22 +96,13 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
       const int from = std::uniform_int_distribution<int>(0, steps - 1)(rng);
       const int to = std::uniform_int_distribution<int>(from + 1, steps)(rng);
       const std::vector<Goal> preferred = PreferredGoals(oracle.Achieved(world_states[from], world_states[to]), options.prefer);
-      PairRecord pair;
-      pair.num_blocks = episode.num_blocks;
-      pair.start_state.assign(episode.state(from), episode.state(from) + size);
-      pair.end_state.assign(episode.state(to), episode.state(to) + size);
-      if (!preferred.empty()) {
-        pair.goal = preferred[std::uniform_int_distribution<size_t>(0, preferred.size() - 1)(rng)];
-        pair.instruction = RealizeRandom(*pair.goal, options.phrasing, rng);
-      }
+      PairRecord pair = pair_of(from, to);
+      if (!preferred.empty()) name_one_of(preferred, &pair);
       out->Write(PairToJson(pair, options.form) + "\n");
       ++summary.records;
     } else if (episode.success || !achieved.empty()) {
       // The episode's own instruction when it succeeded, else one achieved goal.
-      PairRecord pair;
-      pair.num_blocks = episode.num_blocks;
-      pair.start_state.assign(episode.state(0), episode.state(0) + size);
-      pair.end_state.assign(episode.state(episode.steps()), episode.state(episode.steps()) + size);
+      PairRecord pair = pair_of(0, episode.steps());
       const std::vector<Goal> preferred = PreferredGoals(achieved, options.prefer);
       const bool own_goal_preferred =
           std::find(preferred.begin(), preferred.end(), episode.goal) != preferred.end();
@@ -106,9 +110,7 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
         pair.instruction = episode.instruction;
         pair.goal = episode.goal;
       } else {
-        std::uniform_int_distribution<size_t> pick(0, preferred.size() - 1);
-        pair.goal = preferred[pick(rng)];
-        pair.instruction = RealizeRandom(*pair.goal, options.phrasing, rng);
+        name_one_of(preferred, &pair);
       }
       out->Write(PairToJson(pair, options.form) + "\n");
       ++summary.records;

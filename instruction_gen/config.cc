@@ -66,7 +66,8 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
           "the checker judges from the episode's start: it needs describe_from \"episode_start\"");
   Require(c.candidates == "argmax" || c.candidates == "sample" || c.candidates == "beam", f.Name("candidates"),
           "expected \"argmax\", \"sample\" or \"beam\", got \"" + c.candidates + "\"");
-  Require(c.num_candidates >= 1 && c.num_candidates <= 16, f.Name("num_candidates"), "must be in 1..16");
+  Require(c.num_candidates >= 1 && c.num_candidates <= kMaxNumCandidates, f.Name("num_candidates"),
+          "must be in 1.." + std::to_string(kMaxNumCandidates));
   Require(c.min_probability >= 0 && c.min_probability <= 1, f.Name("min_probability"), "must be in [0, 1]");
   Require(c.checker_threshold > 0 && c.checker_threshold < 1, f.Name("checker_threshold"), "must be in (0, 1)");
   Require(c.checker_steps >= 0, f.Name("checker_steps"), "must be 0 or more");

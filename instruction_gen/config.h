@@ -8,6 +8,8 @@
 
 namespace higher {
 
+constexpr int kMaxNumCandidates = 16;  // num_candidates' upper limit: labels per described pair
+
 struct GeneratorConfig {
   // Model: codes of each block and each ordered pair of blocks from (start state, described
   // state, their difference), then a decoder: "goal" scores every goal the scene allows (a

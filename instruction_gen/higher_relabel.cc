@@ -15,7 +15,6 @@ namespace higher {
 namespace {
 
 constexpr int kRoundChunk = 50;           // training steps between accuracy checks in a round
-constexpr int kMaxCandidates = 16;        // num_candidates' upper limit: labels per described pair
 constexpr int kMaxValidationRows = 512;   // pairs the token accuracy is measured on
 constexpr int kMaxCheckerExamples = 50000;
 constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
@@ -398,7 +397,7 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   // Described from the transition's start, none does; from the episode's, those the reward says
   // hold there are left out. (A pair has at most num_candidates labels: no allocation here, in
   // the sampling loop.)
-  std::array<int, kMaxCandidates> open;
+  std::array<int, kMaxNumCandidates> open;
   int num_open = 0;
   for (uint32_t m = entry->first[p]; m < entry->first[p + 1]; ++m) {
     const int j = entry->label[m];
