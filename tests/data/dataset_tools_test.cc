@@ -23,6 +23,12 @@ std::string Generate(const std::string& name, GenerateOptions options) {
   return path;
 }
 
+// The oracle's view of a pair record's two states.
+void PairStates(const PairRecord& pair, WorldState* start, WorldState* end) {
+  ASSERT_EQ(DecodeObservation(pair.start_state.data(), pair.num_blocks, start), "");
+  ASSERT_EQ(DecodeObservation(pair.end_state.data(), pair.num_blocks, end), "");
+}
+
 TEST(GenerateDataset, SameSeedGivesIdenticalFiles) {
   GenerateOptions options;
   options.episodes = 20;
@@ -77,8 +83,7 @@ TEST(GenerateDataset, PairsDescribeWhatWasAchieved) {
   while (reader.Next(&record)) {
     ASSERT_EQ(record.kind, Record::Kind::kPair);
     WorldState start, end;
-    DecodeObservation(record.pair.start_state.data(), record.pair.num_blocks, &start);
-    DecodeObservation(record.pair.end_state.data(), record.pair.num_blocks, &end);
+    PairStates(record.pair, &start, &end);
     EXPECT_TRUE(oracle.Satisfied(*record.pair.goal, end));
     EXPECT_FALSE(oracle.Satisfied(*record.pair.goal, start));
     ++pairs;
@@ -99,8 +104,7 @@ TEST(GenerateDataset, PairsNameThePreferredKindWheneverOneWasAchieved) {
   int relation_pairs = 0;
   while (reader.Next(&record)) {
     WorldState start, end;
-    DecodeObservation(record.pair.start_state.data(), record.pair.num_blocks, &start);
-    DecodeObservation(record.pair.end_state.data(), record.pair.num_blocks, &end);
+    PairStates(record.pair, &start, &end);
     bool relation_achieved = false;
     for (const Goal& goal : oracle.Achieved(start, end)) relation_achieved |= goal.kind == GoalKind::kRelation;
     EXPECT_EQ(record.pair.goal->kind == GoalKind::kRelation, relation_achieved) << record.pair.instruction;
@@ -124,8 +128,7 @@ TEST(GenerateDataset, SpanPairsNameWhatTheSpanAchievedOrNothing) {
   int pairs = 0, nothing = 0;
   while (reader.Next(&record)) {
     WorldState start, end;
-    DecodeObservation(record.pair.start_state.data(), record.pair.num_blocks, &start);
-    DecodeObservation(record.pair.end_state.data(), record.pair.num_blocks, &end);
+    PairStates(record.pair, &start, &end);
     const bool achieved = !oracle.Achieved(start, end).empty();
     ++pairs;
     if (record.pair.instruction.empty()) {
