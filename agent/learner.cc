@@ -1,6 +1,7 @@
 #include "agent/learner.h"
 
 #include <dlfcn.h>
+#include <malloc.h>
 
 #include <sstream>
 
@@ -8,22 +9,92 @@
 
 namespace higher {
 
+namespace {
+// Blocks up to this size come from the heap and go back to it (not to the system) when freed.
+constexpr int kHeapBlockLimit = 256 << 20;
+}  // namespace
+
 void UseOneComputeThread() {
   torch::set_num_threads(1);
   // OpenBLAS reads OPENBLAS_NUM_THREADS when it loads, before main: set it through its API.
   using SetThreads = void (*)(int);
   if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(1);
+  // Keep freed tensors' memory in the heap: by default glibc maps each block above 128 KiB
+  // afresh and unmaps it when freed, so every update paid page faults and zeroing for its
+  // intermediate tensors (an update took 1.6x longer; docs/performance.md).
+  mallopt(M_MMAP_THRESHOLD, kHeapBlockLimit);
+  mallopt(M_TRIM_THRESHOLD, kHeapBlockLimit);
 }
 
 namespace {
 
-// Copies one network's parameters into another of the same shape.
-void CopyParameters(QNetwork& from, QNetwork& to) {
+// Floats in all of a network's parameters.
+int64_t CountParameters(const QNetwork& network) {
+  int64_t count = 0;
+  for (const auto& parameter : network->parameters()) count += parameter.numel();
+  return count;
+}
+
+// Makes every parameter of the network a view into `flat` (and, given `grads`, every gradient a
+// view into it), keeping the parameters' values. Then Adam, gradient clipping, the target's
+// Polyak average and copies are one operation on one tensor instead of one per parameter.
+void BindToFlat(QNetwork& network, const torch::Tensor& flat, const torch::Tensor& grads) {
   torch::NoGradGuard no_grad;
-  const auto source = from->parameters();
-  auto destination = to->parameters();
-  if (source.size() != destination.size()) throw std::logic_error("copying parameters between networks of other shapes");
-  for (size_t i = 0; i < source.size(); ++i) destination[i].copy_(source[i]);
+  int64_t offset = 0;
+  for (auto& parameter : network->parameters()) {
+    const int64_t n = parameter.numel();
+    const torch::Tensor place = flat.narrow(0, offset, n).view(parameter.sizes());
+    place.copy_(parameter);
+    parameter.set_data(place);
+    if (grads.defined()) parameter.mutable_grad() = grads.narrow(0, offset, n).view(parameter.sizes());
+    offset += n;
+  }
+}
+
+// A copy of parameters as one flat tensor, in order.
+torch::Tensor Flattened(const std::vector<torch::Tensor>& parameters) {
+  std::vector<torch::Tensor> pieces;
+  for (const auto& parameter : parameters) pieces.push_back(parameter.detach().reshape(-1));
+  return torch::cat(pieces);
+}
+
+// The key torch's optimizers file a parameter's state under.
+std::string ParameterKey(const torch::Tensor& parameter) {
+  return c10::guts::to_string(parameter.unsafeGetTensorImpl());
+}
+
+// Adam's state for the flat parameter vector, read from a checkpoint's optimizer archive, or
+// null before the first update. Checkpoints written before the parameters were flat hold one
+// state per parameter of `network`: those are joined in the same order.
+std::unique_ptr<torch::optim::OptimizerParamState> ReadAdamState(torch::serialize::InputArchive& archive,
+                                                                 const QNetwork& network) {
+  const std::vector<torch::Tensor> parameters = network->parameters();
+  const torch::Tensor flat = Flattened(parameters);
+  try {
+    torch::optim::Adam flat_adam(std::vector<torch::Tensor>{flat});
+    flat_adam.load(archive);
+    auto found = flat_adam.state().find(ParameterKey(flat));
+    return found == flat_adam.state().end() ? nullptr : std::move(found->second);
+  } catch (const c10::Error&) {
+    // not the flat layout: try the per-parameter one below
+  }
+  torch::optim::Adam per_parameter(parameters);
+  per_parameter.load(archive);
+  std::vector<torch::Tensor> exp_avg, exp_avg_sq;
+  int64_t step = 0;
+  for (const auto& parameter : parameters) {
+    auto found = per_parameter.state().find(ParameterKey(parameter));
+    if (found == per_parameter.state().end()) return nullptr;
+    const auto& state = static_cast<const torch::optim::AdamParamState&>(*found->second);
+    exp_avg.push_back(state.exp_avg().reshape(-1));
+    exp_avg_sq.push_back(state.exp_avg_sq().reshape(-1));
+    step = state.step();
+  }
+  auto joined = std::make_unique<torch::optim::AdamParamState>();
+  joined->step(step);
+  joined->exp_avg(torch::cat(exp_avg));
+  joined->exp_avg_sq(torch::cat(exp_avg_sq));
+  return joined;
 }
 
 }  // namespace
@@ -32,7 +103,9 @@ struct Learner::Impl {
   AgentConfig config;
   QNetworkShape shape;
   QNetwork online{nullptr}, target{nullptr};
-  std::unique_ptr<torch::optim::Adam> optimizer;
+  // Each network's parameters as one tensor (BindToFlat), and the online one's gradients.
+  torch::Tensor online_flat, online_grads, target_flat;
+  std::unique_ptr<torch::optim::Adam> optimizer;  // over online_flat
   int64_t updates = 0;
 
   // Batch rows as tensors; tokens trimmed to the longest instruction in the batch.
@@ -57,10 +130,17 @@ Learner::Learner(const AgentConfig& config, int observation_size, int num_action
   m.shape = {observation_size, num_actions, vocab_size, token_length, std::move(colour_tokens)};
   m.online = QNetwork(config, m.shape);
   m.target = QNetwork(config, m.shape);
+  const int64_t size = CountParameters(m.online);
+  m.online_flat = torch::empty({size});
+  m.online_grads = torch::zeros({size});
+  m.online_flat.mutable_grad() = m.online_grads;
+  m.target_flat = torch::empty({size});
+  BindToFlat(m.online, m.online_flat, m.online_grads);
   // The target starts as a copy and never trains.
-  CopyParameters(m.online, m.target);
+  BindToFlat(m.target, m.target_flat, {});
+  m.target_flat.copy_(m.online_flat);
   for (auto& parameter : m.target->parameters()) parameter.set_requires_grad(false);
-  m.optimizer = std::make_unique<torch::optim::Adam>(m.online->parameters(),
+  m.optimizer = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.online_flat},
                                                      torch::optim::AdamOptions(config.learning_rate));
 }
 
@@ -138,25 +218,30 @@ UpdateStats Learner::Update(const Batch& batch) {
     stats.finite = false;  // skip: a non-finite step would poison every weight
     return stats;
   }
-  m.optimizer->zero_grad();
+  // The parameters' gradients accumulate into online_grads, in place.
+  m.online_grads.zero_();
   loss.backward();
-  torch::nn::utils::clip_grad_norm_(m.online->parameters(), c.grad_clip);
+  torch::nn::utils::clip_grad_norm_(m.online_flat, c.grad_clip);
   m.optimizer->step();
   ++m.updates;
 
   // Target network: Polyak average every update, or a hard copy every target_every.
+  torch::NoGradGuard no_grad;
   if (c.target_update == TargetUpdate::kPolyak) {
-    torch::NoGradGuard no_grad;
-    auto source = m.online->parameters();
-    auto destination = m.target->parameters();
-    for (size_t i = 0; i < source.size(); ++i) destination[i].mul_(1 - c.tau).add_(source[i], c.tau);
+    m.target_flat.mul_(1 - c.tau).add_(m.online_flat, c.tau);
   } else if (m.updates % c.target_every == 0) {
-    CopyParameters(m.online, m.target);
+    m.target_flat.copy_(m.online_flat);
   }
   return stats;
 }
 
-void Learner::CopyOnlineFrom(const Learner& other) { CopyParameters(other.impl_->online, impl_->online); }
+void Learner::CopyOnlineFrom(const Learner& other) {
+  if (other.impl_->online_flat.sizes() != impl_->online_flat.sizes()) {
+    throw std::logic_error("copying parameters between networks of other shapes");
+  }
+  torch::NoGradGuard no_grad;
+  impl_->online_flat.copy_(other.impl_->online_flat);
+}
 
 std::string Learner::Serialize() const {
   const Impl& m = *impl_;
@@ -180,27 +265,39 @@ void Learner::Deserialize(const std::string& bytes) {
     std::istringstream in(bytes);
     torch::serialize::InputArchive archive;
     archive.load_from(in);
-    torch::serialize::InputArchive online, target, optimizer;
-    archive.read("online", online);
-    archive.read("target", target);
-    archive.read("optimizer", optimizer);
-    // torch replaces parameters whatever their shape: check it, so a checkpoint of another
-    // network size is refused instead of loaded.
-    std::vector<std::vector<int64_t>> shapes;
-    for (const auto& parameter : m.online->parameters()) shapes.push_back(parameter.sizes().vec());
-    m.online->load(online);
-    m.target->load(target);
-    const auto online_parameters = m.online->parameters();
-    const auto target_parameters = m.target->parameters();
-    for (size_t i = 0; i < shapes.size(); ++i) {
-      if (online_parameters[i].sizes().vec() != shapes[i] || target_parameters[i].sizes().vec() != shapes[i]) {
+    torch::serialize::InputArchive online_archive, target_archive, optimizer_archive;
+    archive.read("online", online_archive);
+    archive.read("target", target_archive);
+    archive.read("optimizer", optimizer_archive);
+    torch::Tensor updates;
+    archive.read("updates", updates);
+
+    // Read everything into fresh networks and a fresh optimizer first, so that a checkpoint
+    // that does not fit leaves this learner as it was. torch replaces parameters whatever
+    // their shape: check them, so a checkpoint of another network size is refused.
+    QNetwork online(m.config, m.shape), target(m.config, m.shape);
+    online->load(online_archive);
+    target->load(target_archive);
+    const auto expected = m.online->parameters();
+    const auto online_parameters = online->parameters();
+    const auto target_parameters = target->parameters();
+    if (online_parameters.size() != expected.size() || target_parameters.size() != expected.size()) {
+      throw std::runtime_error("checkpoint networks have other parameters than this config makes");
+    }
+    for (size_t i = 0; i < expected.size(); ++i) {
+      if (online_parameters[i].sizes() != expected[i].sizes() || target_parameters[i].sizes() != expected[i].sizes()) {
         throw std::runtime_error("checkpoint networks have other shapes than this config makes (parameter " +
                                  std::to_string(i) + ")");
       }
     }
-    m.optimizer->load(optimizer);
-    torch::Tensor updates;
-    archive.read("updates", updates);
+    std::unique_ptr<torch::optim::OptimizerParamState> adam_state = ReadAdamState(optimizer_archive, online);
+
+    // Take it all.
+    torch::NoGradGuard no_grad;
+    m.online_flat.copy_(Flattened(online_parameters));
+    m.target_flat.copy_(Flattened(target_parameters));
+    m.optimizer->state().clear();
+    if (adam_state) m.optimizer->state()[ParameterKey(m.online_flat)] = std::move(adam_state);
     m.updates = updates.item<int64_t>();
   } catch (const c10::Error& e) {
     // torch's message has a C++ backtrace after its first line: keep the first line.

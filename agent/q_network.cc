@@ -24,7 +24,6 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
       flat_(config.encoder == "flat"),
       blocks_(config.state_net == "blocks"),
       slot_attention_(blocks_ && config.slot_attention),
-      token_length_(shape.token_length),
       num_blocks_((shape.observation_size - 2) / kFloatsPerBlock) {
   // Instruction encoder
   embedding_ = register_module(
@@ -86,6 +85,35 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
   advantage_ = register_module("advantage", torch::nn::Linear(h, head_outputs));
 }
 
+double QNetworkImpl::ForwardMatmulFlops(int64_t rows, int64_t tokens) const {
+  // Each layer's multiply-adds per row it is applied to, times those rows.
+  auto layer = [](const torch::nn::Linear& linear, double applied_rows, int64_t inputs = -1) {
+    if (linear.is_empty()) return 0.0;
+    const double in = static_cast<double>(inputs >= 0 ? inputs : linear->weight.size(1));
+    return 2.0 * applied_rows * in * static_cast<double>(linear->weight.size(0));
+  };
+  const double b = static_cast<double>(rows), t = static_cast<double>(tokens);
+  const int64_t code_width = film1_->weight.size(1);
+  double flops = flat_ ? layer(flat_layer_, b, tokens * embedding_->weight.size(1)) : 0.0;
+  if (!flat_) {
+    const double hidden = static_cast<double>(gru_->options.hidden_size());
+    flops += 2.0 * b * t * 3 * hidden * (static_cast<double>(gru_->options.input_size()) + hidden);
+  }
+  flops += layer(film1_, b) + layer(film2_, b) + layer(value_, b);
+  if (!blocks_) return flops + layer(layer1_, b) + layer(layer2_, b) + layer(advantage_, b);
+  const double slots = b * num_blocks_;
+  flops += layer(pair_receiver_, slots) + layer(pair_sender_, slots) + layer(film_pair_, b);
+  flops += layer(layer1_, slots, layer1_->weight.size(1) - code_width) + layer(layer1_, b, code_width);
+  flops += layer(layer2_, slots) + layer(advantage_, slots);
+  if (slot_attention_) {
+    const double table_rows = static_cast<double>(embedding_->weight.size(0)) + t;  // vocabulary and positions
+    flops += layer(key_, table_rows) + layer(value_token_, table_rows);
+    flops += 2.0 * b * t * kAttentionWidth * kNumColors;  // keys onto the colours
+    flops += 2.0 * slots * t * (kNumColors + kAttentionWidth);  // scores and the weighted values
+  }
+  return flops;
+}
+
 InstructionCode InstructionCode::Detached() const {
   InstructionCode out{code.detach(), keys, values, padding};
   if (keys.defined()) {
@@ -97,17 +125,16 @@ InstructionCode InstructionCode::Detached() const {
 
 InstructionCode QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, const torch::Tensor& lengths) {
   InstructionCode out;
-  const torch::Tensor embedded = embedding_->forward(tokens);  // [B, L, E]
-  // What the code reads: the tokens, or with colour_free_code the tokens with every colour word
-  // as <unk>, so that which blocks are meant reaches the slots through attention alone.
-  torch::Tensor coded = embedded;
-  if (code_token_map_.defined()) {
-    coded = embedding_->forward(code_token_map_.index_select(0, tokens.flatten()).view_as(tokens));
-  }
+  // What the code reads: the tokens' embeddings [B, L, E], or with colour_free_code those of
+  // the tokens with every colour word as <unk>, so that which blocks are meant reaches the
+  // slots through attention alone.
+  const torch::Tensor coded = embedding_->forward(
+      code_token_map_.defined() ? code_token_map_.index_select(0, tokens.flatten()).view_as(tokens) : tokens);
   if (flat_) {
-    // Every position's embedding, padded to the full length, through one layer.
-    const torch::Tensor padded = torch::constant_pad_nd(coded, {0, 0, 0, token_length_ - tokens.size(1)}, 0);
-    out.code = torch::relu(flat_layer_->forward(padded.flatten(1)));
+    // Every position's embedding through one layer. Positions past the batch's longest
+    // instruction would be zeros, so only the weights of the positions present are used.
+    const torch::Tensor weight = flat_layer_->weight.narrow(1, 0, tokens.size(1) * coded.size(2));
+    out.code = torch::relu(torch::nn::functional::linear(coded.flatten(1), weight, flat_layer_->bias));
   } else {
     // The GRU output at each instruction's last real token (padding after it is ignored).
     const torch::Tensor outputs = std::get<0>(gru_->forward(coded));
@@ -116,9 +143,18 @@ InstructionCode QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, con
   }
   if (slot_attention_) {
     // Keys and values of each token, with its position: a colour word's place says whose it is.
-    const torch::Tensor placed = embedded + token_positions_.narrow(0, 0, tokens.size(1)).unsqueeze(0);
-    out.keys = key_->forward(placed);
-    out.values = value_token_->forward(placed);
+    // A key is linear in (embedding + position), so the vocabulary's and the positions' keys
+    // are projected once and each token's is looked up and summed: the same values as
+    // projecting every token of the batch, for a vocabulary's rows instead of B x L.
+    const int64_t length = tokens.size(1);
+    const torch::Tensor positions = token_positions_.narrow(0, 0, length);
+    auto project = [&](const torch::nn::Linear& layer) {
+      const torch::Tensor vocabulary = torch::nn::functional::linear(embedding_->weight, layer->weight);  // [V, d]
+      const torch::Tensor placed = torch::nn::functional::linear(positions, layer->weight, layer->bias);  // [L, d]
+      return vocabulary.index_select(0, tokens.flatten()).view({tokens.size(0), length, -1}) + placed.unsqueeze(0);
+    };
+    out.keys = project(key_);
+    out.values = project(value_token_);
     out.padding = tokens.eq(0);
   }
   return out;
@@ -170,10 +206,18 @@ torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const 
   // Slot attention: each slot's colour queries the instruction's tokens; what it reads (is my
   // colour named, and where) joins the slot's features, its own and those it sends.
   if (slot_attention_) {
-    const torch::Tensor queries = query_->forward(colours);                                   // [B, n, d]
-    torch::Tensor scores = torch::matmul(queries, instruction.keys.transpose(1, 2)) / std::sqrt(double{kAttentionWidth});
-    scores = scores.masked_fill(instruction.padding.unsqueeze(1), -1e9);                     // [B, n, L]
-    const torch::Tensor context = torch::matmul(torch::softmax(scores, 2), instruction.values);  // [B, n, d]
+    // The query is linear in the colour, q = W c + b, so q . k = c . (W^T k) + b . k: each
+    // token's key is projected onto the colours once, [B, L, colours], and a slot's scores are
+    // its colour's weights over that. No batched matmul: CPU torch runs one as a small matrix
+    // product per row of the batch, which cost more than the arithmetic (docs/performance.md).
+    const torch::Tensor& keys = instruction.keys;
+    const torch::Tensor colour_scores = torch::matmul(keys, query_->weight);          // [B, L, colours]
+    const torch::Tensor bias_scores = torch::matmul(keys, query_->bias).unsqueeze(1);  // [B, 1, L]
+    torch::Tensor scores = ((colours.unsqueeze(2) * colour_scores.unsqueeze(1)).sum(3) + bias_scores) /
+                           std::sqrt(double{kAttentionWidth});
+    scores = scores.masked_fill(instruction.padding.unsqueeze(1), -1e9);  // [B, n, L]
+    const torch::Tensor context =
+        (torch::softmax(scores, 2).unsqueeze(3) * instruction.values.unsqueeze(1)).sum(2);  // [B, n, d]
     own = torch::cat({own, context}, 2);
     sender_input = torch::cat({slots, context}, 2);
   }
@@ -186,12 +230,18 @@ torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const 
   const torch::Tensor sender = pair_sender_->forward(sender_input).unsqueeze(1);  // [B, 1, j, h]
   const torch::Tensor film_codes = codes.unsqueeze(1);
   torch::Tensor messages = Film(film_, receiver + sender, film_pair_->forward(film_codes).unsqueeze(1));
-  const torch::Tensor others = (1 - torch::eye(n, observations.options())).view({1, n, n, 1});
-  messages = (messages * others).sum(2) / static_cast<double>(std::max<int64_t>(n - 1, 1));
+  const torch::Tensor own_messages = messages.diagonal(0, 1, 2).transpose(1, 2);  // i = j: [B, n, h]
+  messages = (messages.sum(2) - own_messages) / static_cast<double>(std::max<int64_t>(n - 1, 1));
 
   // Block codes, then each slot's pushes from its own code; the value from all of them.
-  torch::Tensor h = torch::cat({own, messages, film_codes.expand({batch, n, codes.size(1)})}, 2);
-  h = Film(film_, layer1_->forward(h), film1_->forward(film_codes));
+  // layer1 reads (own, messages, instruction code); the code's part is the same for every slot
+  // of a row, so it is computed once per row and broadcast over the slots.
+  const torch::Tensor& weight1 = layer1_->weight;
+  const int64_t slot_inputs = weight1.size(1) - codes.size(1);
+  torch::Tensor h = torch::nn::functional::linear(torch::cat({own, messages}, 2), weight1.narrow(1, 0, slot_inputs),
+                                                  layer1_->bias) +
+                    torch::nn::functional::linear(film_codes, weight1.narrow(1, slot_inputs, codes.size(1)));
+  h = Film(film_, h, film1_->forward(film_codes));
   h = Film(film_, layer2_->forward(h), film2_->forward(film_codes));
   const torch::Tensor advantage = advantage_->forward(h).flatten(1);  // [B, n * directions], slot-major
   const torch::Tensor value = value_->forward(std::get<0>(h.max(1)));  // [B, 1]

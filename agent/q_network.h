@@ -42,6 +42,10 @@ class QNetworkImpl : public torch::nn::Module {
                         const torch::Tensor& lengths) {
     return Head(observations, EncodeInstruction(tokens, lengths));
   }
+  // Floating-point operations of the matrix products in one forward (2 per multiply-add), for
+  // `rows` observations with instructions of `tokens` tokens: the arithmetic the speed figures
+  // are measured against (the element-wise work is left out: it is a few percent).
+  double ForwardMatmulFlops(int64_t rows, int64_t tokens) const;
 
  private:
   // The state network's two variants; both give Q [B, A].
@@ -53,7 +57,6 @@ class QNetworkImpl : public torch::nn::Module {
   bool flat_;
   bool blocks_;
   bool slot_attention_;
-  int token_length_;
   int num_blocks_;  // with blocks_: slots in the observation (envs/goal.h layout)
   torch::Tensor observation_scale_;  // [D], see AgentConfig::position_scale
   torch::nn::Linear flat_layer_{nullptr};

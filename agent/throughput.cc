@@ -35,8 +35,11 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
       torch::from_blob(const_cast<float*>(batch.observations.data()), {n, observation_size}).clone();
   const torch::Tensor next_obs =
       torch::from_blob(const_cast<float*>(batch.next_observations.data()), {n, observation_size}).clone();
-  const torch::Tensor tokens =
-      torch::from_blob(const_cast<int32_t*>(batch.tokens.data()), {n, token_length}, torch::kInt32).to(torch::kInt64);
+  // Tokens trimmed to the batch's longest instruction, as the learner does.
+  const int longest = std::max(1, *std::max_element(batch.lengths.begin(), batch.lengths.end()));
+  const torch::Tensor tokens = torch::from_blob(const_cast<int32_t*>(batch.tokens.data()), {n, token_length}, torch::kInt32)
+                                   .narrow(1, 0, std::min(longest, token_length))
+                                   .to(torch::kInt64);
   const torch::Tensor lengths =
       torch::from_blob(const_cast<int32_t*>(batch.lengths.data()), {n}, torch::kInt32).to(torch::kInt64);
   const torch::Tensor actions = torch::from_blob(const_cast<int64_t*>(batch.actions.data()), {n, 1}, torch::kInt64).clone();
@@ -58,8 +61,13 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
     adam.step();
   };
 
-  // Alternating rounds, so that machine noise hits the three loops alike.
-  std::vector<double> update, raw_step, raw_dqn;
+  // The peak: a bare matrix product large enough to run at this core's full rate.
+  constexpr int kPeakSide = 512;
+  const torch::Tensor left = torch::rand({kPeakSide, kPeakSide}), right = torch::rand({kPeakSide, kPeakSide});
+  const double peak_flops = 2.0 * kPeakSide * kPeakSide * kPeakSide;
+
+  // Alternating rounds, so that machine noise hits the four loops alike.
+  std::vector<double> update, raw_step, raw_dqn, peak;
   for (int round = 0; round <= rounds; ++round) {
     auto start = Clock::now();
     for (int i = 0; i < updates_per_round; ++i) learner.Update(batch);
@@ -70,12 +78,20 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
     start = Clock::now();
     for (int i = 0; i < updates_per_round; ++i) raw_update(true);
     const double d = std::chrono::duration<double>(Clock::now() - start).count() / updates_per_round;
+    start = Clock::now();
+    for (int i = 0; i < updates_per_round; ++i) torch::mm(left, right);
+    const double p = std::chrono::duration<double>(Clock::now() - start).count() / updates_per_round;
     if (round == 0) continue;  // warm-up
     update.push_back(u);
     raw_step.push_back(s);
     raw_dqn.push_back(d);
+    peak.push_back(peak_flops / p);
   }
-  return {Median(update), Median(raw_step), Median(raw_dqn)};
+  LearnerTiming timing{Median(update), Median(raw_step), Median(raw_dqn)};
+  const double forward = online->ForwardMatmulFlops(n, tokens.size(1));
+  timing.update_flops = 3 * forward + 2 * forward;  // forward and backward, then the two no-grad forwards
+  timing.peak_flops_per_s = Median(peak);
+  return timing;
 }
 
 }  // namespace higher

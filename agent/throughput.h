@@ -15,6 +15,11 @@ struct LearnerTiming {
   double update_s = 0;      // Learner::Update on the batch
   double raw_step_s = 0;    // bare: the network's forward, Huber loss, backward, Adam, on tensors made once
   double raw_dqn_s = 0;     // raw_step plus the double-DQN target's no-grad forwards (target net, online argmax)
+  // The physical limit: the update's matrix-product arithmetic (the online forward, a backward
+  // of twice its products, and the two no-grad forwards of double DQN), and this core's rate
+  // on a bare 512x512 matrix product, measured in the same rounds.
+  double update_flops = 0;
+  double peak_flops_per_s = 0;
 };
 
 LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,

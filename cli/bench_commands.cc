@@ -372,7 +372,11 @@ int RunBenchAll(const BenchAllOptions& options) {
                     {"raw_step_s", learner.raw_step_s},
                     {"raw_dqn_s", learner.raw_dqn_s},
                     {"ratio_to_raw_step", learner.raw_step_s / learner.update_s},
-                    {"ratio_to_raw_dqn", learner.raw_dqn_s / learner.update_s}};
+                    {"ratio_to_raw_dqn", learner.raw_dqn_s / learner.update_s},
+                    {"matmul_flops_per_update", learner.update_flops},
+                    {"peak_gflops", learner.peak_flops_per_s / 1e9},
+                    {"achieved_gflops", learner.update_flops / learner.update_s / 1e9},
+                    {"share_of_peak", learner.update_flops / learner.update_s / learner.peak_flops_per_s}};
 
   // End to end: `higher train --relabel oracle` on one thread and with the actor thread, in
   // alternating runs (a 2-episode evaluation at the end only).

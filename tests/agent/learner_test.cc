@@ -1,10 +1,13 @@
 #include "agent/learner.h"
 
 #include <gtest/gtest.h>
+#include <torch/torch.h>
 
 #include <cmath>
 #include <random>
+#include <sstream>
 
+#include "agent/q_network.h"
 #include "envs/goal.h"
 
 namespace higher {
@@ -39,7 +42,7 @@ AgentConfig MlpConfig() {
 }
 
 std::vector<float> Q(const Learner& learner, const Batch& batch) {
-  std::vector<float> q(batch.size * kActions);
+  std::vector<float> q(batch.size * learner.num_actions());
   learner.QValues(batch.observations.data(), batch.tokens.data(), batch.lengths.data(), batch.size, kTokens, q.data());
   return q;
 }
@@ -161,6 +164,155 @@ TEST(Learner, BlocksNetworkFollowsABlockAcrossSlots) {
       }
     }
   }
+}
+
+// A random batch for the default (blocks) network: one-hot colours, 2 to 5 real tokens.
+Batch BlocksBatch(int rows, uint32_t seed) {
+  constexpr int kBlocks = 3;
+  Batch batch;
+  batch.Resize(rows, ObservationSize(kBlocks), kTokens);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> position(-0.4f, 0.4f);
+  for (std::vector<float>* side : {&batch.observations, &batch.next_observations}) {
+    for (int i = 0; i < rows; ++i) {
+      float* row = side->data() + i * batch.observation_size;
+      for (int f = 0; f < batch.observation_size; ++f) row[f] = position(rng);
+      for (int b = 0; b < kBlocks; ++b) {
+        for (int c = 0; c < kNumColors; ++c) row[b * kFloatsPerBlock + 2 + c] = c == b ? 1.0f : 0.0f;
+      }
+    }
+  }
+  for (int i = 0; i < rows; ++i) {
+    batch.lengths[i] = 2 + static_cast<int>(rng() % 4);
+    for (int t = 0; t < batch.lengths[i]; ++t) batch.tokens[i * kTokens + t] = 1 + static_cast<int32_t>(rng() % (kVocab - 1));
+    batch.actions[i] = static_cast<int64_t>(rng() % (kBlocks * 8));
+    batch.returns[i] = rng() % 3 == 0 ? 1.0f : 0.0f;
+    batch.discounts[i] = batch.returns[i] > 0 ? 0.0f : 0.5f;
+  }
+  return batch;
+}
+
+// The learner's update as first written, one tensor per parameter: per-parameter Adam,
+// gradient clipping over the parameter list, and a per-parameter Polyak average.
+struct ReferenceLearner {
+  AgentConfig config;
+  QNetwork online, target;
+  std::unique_ptr<torch::optim::Adam> adam;
+
+  ReferenceLearner(const AgentConfig& c, const QNetworkShape& shape, const std::string& checkpoint)
+      : config(c), online(c, shape), target(c, shape) {
+    std::istringstream in(checkpoint);
+    torch::serialize::InputArchive archive, online_archive, target_archive;
+    archive.load_from(in);
+    archive.read("online", online_archive);
+    archive.read("target", target_archive);
+    online->load(online_archive);
+    target->load(target_archive);
+    adam = std::make_unique<torch::optim::Adam>(online->parameters(), torch::optim::AdamOptions(c.learning_rate));
+  }
+
+  void Update(const Batch& b) {
+    const int n = b.size;
+    int longest = 1;
+    for (int i = 0; i < n; ++i) longest = std::max(longest, static_cast<int>(b.lengths[i]));
+    const torch::Tensor tokens = torch::from_blob(const_cast<int32_t*>(b.tokens.data()), {n, b.token_length}, torch::kInt32)
+                                     .narrow(1, 0, longest).to(torch::kInt64);
+    const torch::Tensor lengths = torch::from_blob(const_cast<int32_t*>(b.lengths.data()), {n}, torch::kInt32).to(torch::kInt64);
+    auto rows = [&](const std::vector<float>& data) {
+      return torch::from_blob(const_cast<float*>(data.data()), {n, b.observation_size});
+    };
+    const torch::Tensor actions = torch::from_blob(const_cast<int64_t*>(b.actions.data()), {n, 1}, torch::kInt64);
+    const torch::Tensor returns = torch::from_blob(const_cast<float*>(b.returns.data()), {n});
+    const torch::Tensor discounts = torch::from_blob(const_cast<float*>(b.discounts.data()), {n});
+    const InstructionCode codes = online->EncodeInstruction(tokens, lengths);
+    torch::Tensor goal;
+    {
+      torch::NoGradGuard no_grad;
+      const torch::Tensor next_target = target->forward(rows(b.next_observations), tokens, lengths);
+      const torch::Tensor next_action = online->Head(rows(b.next_observations), codes.Detached()).argmax(1, true);
+      goal = (returns + discounts * next_target.gather(1, next_action).squeeze(1)).clamp(0.0, 1.0 / (1 - config.gamma));
+    }
+    const torch::Tensor q = online->Head(rows(b.observations), codes).gather(1, actions).squeeze(1);
+    const torch::Tensor loss = torch::nn::functional::huber_loss(
+        q, goal, torch::nn::functional::HuberLossFuncOptions().delta(config.huber_delta));
+    adam->zero_grad();
+    loss.backward();
+    torch::nn::utils::clip_grad_norm_(online->parameters(), config.grad_clip);
+    adam->step();
+    torch::NoGradGuard no_grad;
+    auto source = online->parameters();
+    auto destination = target->parameters();
+    for (size_t i = 0; i < source.size(); ++i) destination[i].mul_(1 - config.tau).add_(source[i], config.tau);
+  }
+
+  // A checkpoint as the learner wrote them before its parameters were one tensor.
+  std::string PerParameterCheckpoint(int64_t updates) const {
+    torch::serialize::OutputArchive archive, online_archive, target_archive, optimizer_archive;
+    online->save(online_archive);
+    target->save(target_archive);
+    adam->save(optimizer_archive);
+    archive.write("online", online_archive);
+    archive.write("target", target_archive);
+    archive.write("optimizer", optimizer_archive);
+    archive.write("updates", torch::tensor(updates, torch::kInt64));
+    std::ostringstream out;
+    archive.save_to(out);
+    return out.str();
+  }
+
+  std::vector<float> Q(const Batch& b) {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor tokens =
+        torch::from_blob(const_cast<int32_t*>(b.tokens.data()), {b.size, b.token_length}, torch::kInt32).to(torch::kInt64);
+    const torch::Tensor lengths = torch::from_blob(const_cast<int32_t*>(b.lengths.data()), {b.size}, torch::kInt32).to(torch::kInt64);
+    const torch::Tensor q = online->forward(torch::from_blob(const_cast<float*>(b.observations.data()),
+                                                             {b.size, b.observation_size}), tokens, lengths).contiguous();
+    return std::vector<float>(q.data_ptr<float>(), q.data_ptr<float>() + q.numel());
+  }
+};
+
+void ExpectNear(const std::vector<float>& a, const std::vector<float>& b) {
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i], b[i], 1e-4 + 1e-4 * std::abs(b[i])) << "value " << i;
+}
+
+// The learner keeps each network's parameters in one tensor, so that Adam, clipping and the
+// Polyak average are one operation each: its updates must follow the per-parameter ones.
+TEST(Learner, UpdatesMatchThePerParameterUpdateAndLoadItsCheckpoints) {
+  UseOneComputeThread();
+  AgentConfig config;
+  config.learning_rate = 1e-2;  // large steps, so that a mistake shows within a few updates
+  config.grad_clip = 0.5;       // and clipping acts
+  const int obs_size = ObservationSize(3), num_actions = 3 * 8;
+  const std::vector<int32_t> colour_tokens = {3, 4, 5, 6, 7};
+  Learner learner(config, obs_size, num_actions, kVocab, kTokens, 6, colour_tokens);
+  const QNetworkShape shape{obs_size, num_actions, kVocab, kTokens, colour_tokens};
+  ReferenceLearner reference(config, shape, learner.Serialize());
+  const Batch probe = BlocksBatch(16, 100);
+  ExpectNear(Q(learner, probe), reference.Q(probe));
+
+  for (uint32_t step = 0; step < 6; ++step) {
+    const Batch batch = BlocksBatch(32, step);
+    learner.Update(batch);
+    reference.Update(batch);
+  }
+  const std::vector<float> learned = Q(learner, probe);
+  ExpectNear(learned, reference.Q(probe));
+  // The target followed too: a reference read from the learner's checkpoint has the same target.
+  ReferenceLearner reread(config, shape, learner.Serialize());
+  for (size_t i = 0; i < reread.target->parameters().size(); ++i) {
+    EXPECT_TRUE(torch::allclose(reread.target->parameters()[i], reference.target->parameters()[i], 1e-4, 1e-5)) << i;
+  }
+
+  // A checkpoint from before (one Adam state per parameter) loads, and training goes on alike.
+  Learner restored(config, obs_size, num_actions, kVocab, kTokens, 99, colour_tokens);
+  restored.Deserialize(reference.PerParameterCheckpoint(6));
+  EXPECT_EQ(restored.updates(), 6);
+  const Batch next = BlocksBatch(32, 50);
+  restored.Update(next);
+  reference.Update(next);
+  ExpectNear(Q(restored, probe), reference.Q(probe));
+  EXPECT_NE(Q(restored, probe), learned);
 }
 
 }  // namespace

@@ -1,0 +1,130 @@
+// The Q-network's blocks that were rewritten for speed (issue #16), against their first, plainer
+// formulation: the same Q-values and the same gradients on random inputs.
+#include "agent/q_network.h"
+
+#include <gtest/gtest.h>
+
+#include "envs/goal.h"
+
+namespace higher {
+namespace {
+
+namespace F = torch::nn::functional;
+
+constexpr int kBlocks = 3, kDirections = 8, kTokens = 10, kVocab = 16;
+const std::vector<int32_t> kColourTokens = {3, 4, 5, 6, 7};  // stand-ins for the colour words' ids
+
+QNetworkShape BlocksShape() {
+  return {ObservationSize(kBlocks), kBlocks * kDirections, kVocab, kTokens, kColourTokens};
+}
+
+// The network as first written: tokens padded to the full length before the flat layer,
+// attention through batched matmuls, messages averaged through a mask over pairs, and layer1
+// over the whole concatenation with the instruction code repeated per slot.
+torch::Tensor FirstFormulation(QNetwork& network, const AgentConfig& config, const torch::Tensor& observations,
+                               const torch::Tensor& tokens) {
+  auto parameters = network->named_parameters();
+  auto buffers = network->named_buffers();
+  auto linear = [&](const std::string& name, const torch::Tensor& x) {
+    const auto* bias = parameters.find(name + ".bias");
+    return F::linear(x, parameters[name + ".weight"], bias != nullptr ? *bias : torch::Tensor());
+  };
+  auto film = [&](const torch::Tensor& features, const torch::Tensor& film_parameters) {
+    const auto halves = film_parameters.chunk(2, -1);
+    return torch::relu(features * (1 + halves[0]) + halves[1]);
+  };
+  const auto embed = [&](const torch::Tensor& ids) {
+    return F::embedding(ids, parameters["embedding.weight"], F::EmbeddingFuncOptions().padding_idx(0));
+  };
+
+  // Encoder
+  const torch::Tensor embedded = embed(tokens);
+  torch::Tensor coded = embedded;
+  if (config.colour_free_code) coded = embed(buffers["code_token_map"].index_select(0, tokens.flatten()).view_as(tokens));
+  const torch::Tensor padded = torch::constant_pad_nd(coded, {0, 0, 0, kTokens - tokens.size(1)}, 0);
+  const torch::Tensor codes = torch::relu(linear("flat", padded.flatten(1)));
+
+  // Head
+  const int64_t batch = observations.size(0), n = kBlocks;
+  const torch::Tensor x = observations * buffers["observation_scale"];
+  const torch::Tensor slots = x.narrow(1, 0, n * kFloatsPerBlock).view({batch, n, kFloatsPerBlock});
+  const torch::Tensor positions = slots.narrow(2, 0, 2);
+  const torch::Tensor colours = slots.narrow(2, 2, kNumColors);
+  const torch::Tensor pusher = x.narrow(1, n * kFloatsPerBlock, 2).unsqueeze(1);
+  torch::Tensor own = torch::cat({slots, pusher - positions}, 2);
+  torch::Tensor sender_input = slots;
+  if (config.slot_attention) {
+    const torch::Tensor placed = embedded + parameters["token_positions"].narrow(0, 0, tokens.size(1)).unsqueeze(0);
+    const torch::Tensor keys = linear("key", placed), values = linear("value_token", placed);
+    const torch::Tensor queries = linear("query", colours);
+    torch::Tensor scores = torch::matmul(queries, keys.transpose(1, 2)) / std::sqrt(static_cast<double>(keys.size(2)));
+    scores = scores.masked_fill(tokens.eq(0).unsqueeze(1), -1e9);
+    const torch::Tensor context = torch::matmul(torch::softmax(scores, 2), values);
+    own = torch::cat({own, context}, 2);
+    sender_input = torch::cat({slots, context}, 2);
+  }
+  const torch::Tensor film_codes = codes.unsqueeze(1);
+  torch::Tensor messages = film(linear("pair_receiver", own).unsqueeze(2) + linear("pair_sender", sender_input).unsqueeze(1),
+                                linear("film_pair", film_codes).unsqueeze(1));
+  const torch::Tensor others = (1 - torch::eye(n)).view({1, n, n, 1});
+  messages = (messages * others).sum(2) / static_cast<double>(n - 1);
+  torch::Tensor h = torch::cat({own, messages, film_codes.expand({batch, n, codes.size(1)})}, 2);
+  h = film(linear("layer1", h), linear("film1", film_codes));
+  h = film(linear("layer2", h), linear("film2", film_codes));
+  const torch::Tensor advantage = linear("advantage", h).flatten(1);
+  const torch::Tensor value = linear("value", std::get<0>(h.max(1)));
+  return value + advantage - advantage.mean(-1, true);
+}
+
+// Random world-like observations, and instructions of 3 to 7 tokens padded with 0 to the
+// batch's longest (as the learner trims them).
+void RandomInputs(int rows, torch::Tensor* observations, torch::Tensor* tokens, torch::Tensor* lengths) {
+  torch::manual_seed(7);
+  *observations = torch::rand({rows, ObservationSize(kBlocks)}) - 0.5;
+  // Colour floats one-hot, as the world writes them.
+  for (int slot = 0; slot < kBlocks; ++slot) {
+    const torch::Tensor colour = torch::randint(0, kNumColors, {rows}, torch::kInt64);
+    observations->narrow(1, slot * kFloatsPerBlock + 2, kNumColors).copy_(F::one_hot(colour, kNumColors));
+  }
+  *lengths = torch::randint(3, 8, {rows}, torch::kInt64);
+  *tokens = torch::randint(1, kVocab, {rows, 7}, torch::kInt64);
+  *tokens = tokens->masked_fill(torch::arange(7).unsqueeze(0) >= lengths->unsqueeze(1), 0);
+}
+
+TEST(QNetwork, RewrittenBlocksGiveTheFirstFormulationsValuesAndGradients) {
+  for (const bool slot_attention : {true, false}) {
+    SCOPED_TRACE(slot_attention ? "slot attention, colour-free code" : "no attention");
+    AgentConfig config;
+    config.slot_attention = slot_attention;
+    config.colour_free_code = slot_attention;
+    QNetwork network(config, BlocksShape());
+    torch::Tensor observations, tokens, lengths;
+    RandomInputs(32, &observations, &tokens, &lengths);
+
+    const torch::Tensor q = network->forward(observations, tokens, lengths);
+    const torch::Tensor reference = FirstFormulation(network, config, observations, tokens);
+    ASSERT_EQ(q.sizes(), reference.sizes());
+    EXPECT_TRUE(torch::allclose(q, reference, 1e-4, 1e-5)) << (q - reference).abs().max().item<float>();
+
+    // Gradients of one random mix of the outputs, parameter by parameter.
+    const torch::Tensor mix = torch::randn(q.sizes());
+    auto gradients = [&](const torch::Tensor& output) {
+      network->zero_grad();
+      (output * mix).sum().backward();
+      std::vector<torch::Tensor> out;
+      for (const auto& parameter : network->parameters()) {
+        out.push_back(parameter.grad().defined() ? parameter.grad().clone() : torch::zeros_like(parameter));
+      }
+      return out;
+    };
+    const std::vector<torch::Tensor> rewritten = gradients(q), first = gradients(reference);
+    const auto names = network->named_parameters().keys();
+    for (size_t i = 0; i < first.size(); ++i) {
+      EXPECT_TRUE(torch::allclose(rewritten[i], first[i], 1e-4, 1e-5))
+          << names[i] << ": " << (rewritten[i] - first[i]).abs().max().item<float>();
+    }
+  }
+}
+
+}  // namespace
+}  // namespace higher
