@@ -66,8 +66,10 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
   const torch::Tensor left = torch::rand({kPeakSide, kPeakSide}), right = torch::rand({kPeakSide, kPeakSide});
   const double peak_flops = 2.0 * kPeakSide * kPeakSide * kPeakSide;
 
-  // Alternating rounds, so that machine noise hits the four loops alike.
-  std::vector<double> update, raw_step, raw_dqn, peak;
+  // Alternating rounds, so that machine noise hits the five loops alike.
+  std::vector<double> update, raw_step, raw_dqn, peak, act;
+  const int acting_rows = std::min(config.num_envs, n);
+  std::vector<int> greedy(acting_rows);
   for (int round = 0; round <= rounds; ++round) {
     auto start = Clock::now();
     for (int i = 0; i < updates_per_round; ++i) learner.Update(batch);
@@ -81,16 +83,24 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
     start = Clock::now();
     for (int i = 0; i < updates_per_round; ++i) torch::mm(left, right);
     const double p = std::chrono::duration<double>(Clock::now() - start).count() / updates_per_round;
+    start = Clock::now();
+    for (int i = 0; i < updates_per_round; ++i) {
+      learner.GreedyActions(batch.observations.data(), batch.tokens.data(), batch.lengths.data(), acting_rows,
+                            token_length, greedy.data());
+    }
+    const double a = std::chrono::duration<double>(Clock::now() - start).count() / updates_per_round;
     if (round == 0) continue;  // warm-up
     update.push_back(u);
     raw_step.push_back(s);
     raw_dqn.push_back(d);
     peak.push_back(peak_flops / p);
+    act.push_back(a);
   }
   LearnerTiming timing{Median(update), Median(raw_step), Median(raw_dqn)};
   const double forward = online->ForwardMatmulFlops(n, tokens.size(1));
   timing.update_flops = 3 * forward + 2 * forward;  // forward and backward, then the two no-grad forwards
   timing.peak_flops_per_s = Median(peak);
+  timing.act_s = Median(act);
   return timing;
 }
 

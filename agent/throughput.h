@@ -20,6 +20,9 @@ struct LearnerTiming {
   // on a bare 512x512 matrix product, measured in the same rounds.
   double update_flops = 0;
   double peak_flops_per_s = 0;
+  // Acting: one greedy forward of the online network for config.num_envs observations (what
+  // the actor computes per step of its worlds).
+  double act_s = 0;
 };
 
 LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,

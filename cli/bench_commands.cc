@@ -376,7 +376,10 @@ int RunBenchAll(const BenchAllOptions& options) {
                     {"matmul_flops_per_update", learner.update_flops},
                     {"peak_gflops", learner.peak_flops_per_s / 1e9},
                     {"achieved_gflops", learner.update_flops / learner.update_s / 1e9},
-                    {"share_of_peak", learner.update_flops / learner.update_s / learner.peak_flops_per_s}};
+                    {"share_of_peak", learner.update_flops / learner.update_s / learner.peak_flops_per_s},
+                    {"act_s", learner.act_s},
+                    {"act_rows", std::min(agent.num_envs, agent.batch_size)},
+                    {"act_s_per_env_step", learner.act_s / std::min(agent.num_envs, agent.batch_size)}};
 
   // End to end: `higher train --relabel oracle` on one thread and with the actor thread, in
   // alternating runs (a 2-episode evaluation at the end only).
