@@ -31,6 +31,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("describe_from", &c.describe_from);
   f.Read("label_successes", &c.label_successes);
   f.Read("balance_label_kinds", &c.balance_label_kinds);
+  f.Read("redraw_goal_state", &c.redraw_goal_state);
   f.Read("candidates", &c.candidates);
   f.Read("num_candidates", &c.num_candidates);
   f.Read("min_probability", &c.min_probability);
@@ -110,6 +111,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"describe_from", c.describe_from},
           {"label_successes", c.label_successes},
           {"balance_label_kinds", c.balance_label_kinds},
+          {"redraw_goal_state", c.redraw_goal_state},
           {"candidates", c.candidates},
           {"num_candidates", c.num_candidates},
           {"min_probability", c.min_probability},

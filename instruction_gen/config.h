@@ -83,6 +83,10 @@ struct GeneratorConfig {
   // A relabel draws a goal kind first (uniformly among those its labels have, from the grammar's
   // parse), then a label of it, as oracle hindsight does (agent.balance_relabel_kinds).
   bool balance_label_kinds = false;
+  // A relabel whose goal state the generator described as "nothing achieved" (or with only
+  // goals that held already) takes another later state of the episode that it did describe,
+  // instead of keeping the agent's own instruction.
+  bool redraw_goal_state = false;
   // Candidates per described state: "argmax" (greedy), "sample" (num_candidates draws from the
   // decoder) or "beam" (the num_candidates best beams); a relabel draws one of its goal state's
   // candidates that does not hold where the transition starts. The default keeps every goal the

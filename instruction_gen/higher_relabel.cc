@@ -387,11 +387,10 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   if (entry == nullptr) return false;
   // With final-state labels every relabel describes the last state.
   const int T = entry->length;
-  const int s = config_.label_states == "final" ? T : goal_state;
+  int s = config_.label_states == "final" ? T : goal_state;
   if (s <= from_state || s > T) return false;
   // The labels of the transition's own start, or of the episode's.
   const int from = config_.describe_from == "transition_start" ? from_state : 0;
-  const int p = entry->pair(from, s);
 
   // A goal that already holds where the transition starts teaches nothing (as with the oracle).
   // Described from the transition's start, none does; from the episode's, those the reward says
@@ -399,12 +398,26 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   // the sampling loop.)
   std::array<int, kMaxNumCandidates> open;
   int num_open = 0;
-  for (uint32_t m = entry->first[p]; m < entry->first[p + 1]; ++m) {
-    const int j = entry->label[m];
-    const bool held = config_.checker_reward      ? entry->reached[static_cast<size_t>(j) * (T + 1) + from_state] != 0
-                      : config_.consistent_reward ? entry->Has(from, from_state, j)
-                                                  : false;
-    if (!held) open[num_open++] = j;
+  auto find_open = [&](int state) {
+    const int p = entry->pair(from, state);
+    num_open = 0;
+    for (uint32_t m = entry->first[p]; m < entry->first[p + 1]; ++m) {
+      const int j = entry->label[m];
+      const bool held = config_.checker_reward      ? entry->reached[static_cast<size_t>(j) * (T + 1) + from_state] != 0
+                        : config_.consistent_reward ? entry->Has(from, from_state, j)
+                                                    : false;
+      if (!held) open[num_open++] = j;
+    }
+  };
+  find_open(s);
+  // redraw_goal_state: where the generator said nothing for the goal state, the next later
+  // state (cyclically, from a random one) that it did describe.
+  if (num_open == 0 && config_.redraw_goal_state && config_.label_states != "final") {
+    const int later = T - from_state, offset = std::uniform_int_distribution<int>(0, later - 1)(rng);
+    for (int k = 0; k < later && num_open == 0; ++k) {
+      s = from_state + 1 + (offset + k) % later;
+      find_open(s);
+    }
   }
   if (num_open == 0) return false;
   // A label, or (balance_label_kinds) a goal kind first, uniformly among the open labels', then
