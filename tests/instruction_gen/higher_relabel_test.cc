@@ -12,6 +12,7 @@
 #include "envs/goal.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
+#include "instruction_gen/offline.h"
 #include "tests/agent/quick_train.h"
 
 namespace higher {
@@ -321,6 +322,53 @@ TEST(HigherRelabel, LabelSuccessesDescribesSuccessfulEpisodesButNotWithTheirOwnI
       EXPECT_EQ(Parse(GrammarTokenizer().Decode(goal.tokens, goal.token_count)).goal, Parse(text).goal);
     }
     EXPECT_FALSE(source.Choose(replay.Episode(told_text), 0, 2, rng, &goal)) << "its own instruction";
+  }
+}
+
+// redraw_goal_state: a relabel whose goal state the generator describes as "nothing achieved"
+// takes a later state it did describe; without it the transition keeps its own instruction.
+// The shipped relation generator describes a 3-step episode whose blocks rest until the last
+// push moves the red block far to the left of the blue one.
+TEST(HigherRelabel, RedrawnGoalStatesSkipWhatTheGeneratorCallsNothing) {
+  const GeneratorDir dir = LoadGeneratorDir(std::string(HIGHER_SOURCE_DIR) + "/models/relation_generator");
+  const Tokenizer tokenizer = Tokenizer::FromBytes(dir.tokenizer_bytes, TokenizerConfig{}.max_length);
+  WorldState rest;
+  rest.num_blocks = kBlocks;
+  rest.colors = {Color::kRed, Color::kBlue, Color::kGreen};
+  rest.positions = {Eigen::Vector2d(0.05, 0.2), Eigen::Vector2d(0.1, 0.0), Eigen::Vector2d(-0.2, -0.25)};
+  rest.pusher = Eigen::Vector2d(0.3, 0.3);
+  WorldState moved = rest;
+  moved.positions[0] = Eigen::Vector2d(-0.15, 0.0);  // red left of blue, 25 cm away
+  const int obs = ObservationSize(kBlocks);
+  std::vector<float> states(4 * obs);
+  for (int t = 0; t < 4; ++t) EncodeObservation(t < 3 ? rest : moved, states.data() + t * obs);
+  std::vector<int> actions(3, 0);
+  std::vector<float> rewards(3, 0.0f);
+  std::vector<int32_t> tokens(tokenizer.max_length());
+  const int count = tokenizer.EncodePadded("push the green block to the front", tokens.data());
+
+  for (const bool redraw : {false, true}) {
+    SCOPED_TRACE(redraw);
+    GeneratorConfig config;
+    CopyNetworkShape(dir.config, &config);
+    config.redraw_goal_state = redraw;
+    ReplayBuffer replay(100, obs, tokenizer.max_length());
+    HigherRelabel source(config, tokenizer, replay, 0);
+    source.LoadGenerator(dir.network_bytes);
+    const int64_t id = replay.Add(states.data(), 3, actions.data(), rewards.data(), false, tokens.data(), count);
+    source.OnEpisodeStored(replay.Episode(id));
+    source.Publish();
+    std::mt19937_64 rng(0);
+    HindsightGoal goal;
+    ASSERT_TRUE(source.Choose(replay.Episode(id), 1, 3, rng, &goal)) << "the move is described";
+    // From state 1, state 2 looks the same: "nothing achieved".
+    EXPECT_EQ(source.Choose(replay.Episode(id), 1, 2, rng, &goal), redraw);
+    if (redraw) {
+      EXPECT_EQ(goal.goal_state, 3);
+      EXPECT_TRUE(Parse(tokenizer.Decode(goal.tokens, goal.token_count)).ok);
+      EXPECT_FALSE(source.Reached(replay.Episode(id), goal, 2));
+      EXPECT_TRUE(source.Reached(replay.Episode(id), goal, 3));
+    }
   }
 }
 
