@@ -197,15 +197,13 @@ const std::map<std::string, Variant>& Variants() {
         {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
          "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
          "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
-         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
-         "generator.redraw_goal_state=false"}}},
+         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false"}}},
       // Session 6's labelling: failures only, each state described from the episode's start.
       {"higher-episode-start",
-       {RelabelKind::kHigher,
-        {"generator.describe_from=\"episode_start\"", "generator.label_successes=false", "generator.redraw_goal_state=false"}}},
+       {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
       {"higher-failures-only", {RelabelKind::kHigher, {"generator.label_successes=false"}}},
-      // Session 7's default: a goal state described as "nothing achieved" keeps the instruction.
-      {"higher-keep-goal", {RelabelKind::kHigher, {"generator.redraw_goal_state=false"}}},
+      // A goal state described as "nothing achieved" gives way to a later state that was described.
+      {"higher-redraw", {RelabelKind::kHigher, {"generator.redraw_goal_state=true"}}},
       {"higher-balance-labels", {RelabelKind::kHigher, {"generator.balance_label_kinds=true"}}},
       {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
       {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},

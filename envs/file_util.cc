@@ -1,6 +1,7 @@
 #include "envs/file_util.h"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -84,6 +85,40 @@ void WriteFileAtomically(const std::string& path, const std::string& content) {
   AtomicFile file(path);
   file.Write(content);
   file.Commit();
+}
+
+}  // namespace higher
+
+namespace higher {
+
+DirectoryLock::DirectoryLock(const std::string& directory) {
+  const std::string path = directory + "/.lock";
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd_ < 0) throw FileError(path + ": cannot open the run's lock file: " + std::strerror(errno));
+  if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
+    const int error = errno;
+    // The holder wrote its PID when it took the lock.
+    char pid[32] = {};
+    const ssize_t n = ::pread(fd_, pid, sizeof(pid) - 1, 0);
+    ::close(fd_);
+    fd_ = -1;
+    if (error == EWOULDBLOCK) {
+      const std::string holder = n > 0 ? std::string(pid, static_cast<size_t>(n)) : "unknown";
+      throw FileError(directory + " is in use by another higher process (PID " + holder +
+                      "); wait for it to end or pick another directory");
+    }
+    throw FileError(path + ": cannot lock: " + std::strerror(error));
+  }
+  const std::string mine = std::to_string(::getpid());
+  if (::ftruncate(fd_, 0) != 0 || ::pwrite(fd_, mine.data(), mine.size(), 0) != static_cast<ssize_t>(mine.size())) {
+    ::close(fd_);
+    fd_ = -1;
+    throw FileError(path + ": cannot write the lock file: " + std::strerror(errno));
+  }
+}
+
+DirectoryLock::~DirectoryLock() {
+  if (fd_ >= 0) ::close(fd_);  // releases the lock
 }
 
 }  // namespace higher

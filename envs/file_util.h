@@ -43,3 +43,22 @@ class AtomicFile {
 };
 
 }  // namespace higher
+
+namespace higher {
+
+// An advisory lock (flock) on a directory, held for the object's life, so that two processes
+// never write one run: the lock file is `.lock` inside it and holds the holder's PID. A second
+// holder, in this process or another, gets a FileError naming the directory and that PID. The
+// operating system releases the lock when the process ends, killed or not.
+class DirectoryLock {
+ public:
+  explicit DirectoryLock(const std::string& directory);  // the directory must exist
+  ~DirectoryLock();
+  DirectoryLock(const DirectoryLock&) = delete;
+  DirectoryLock& operator=(const DirectoryLock&) = delete;
+
+ private:
+  int fd_ = -1;
+};
+
+}  // namespace higher

@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "agent/checkpoint.h"
+#include "envs/file_util.h"
 #include "tests/agent/quick_train.h"
 
 namespace higher {
@@ -60,6 +61,27 @@ TEST(Train, ResumeContinuesFromTheCheckpoint) {
   EXPECT_EQ(metrics[1]["env_steps"], 2000);
   EXPECT_EQ(metrics[2]["env_steps"], 3000);
   EXPECT_GT(metrics[2]["updates"].get<int64_t>(), metrics[1]["updates"].get<int64_t>());
+}
+
+// A run directory another process is writing is refused before anything in it is touched,
+// fresh start or resume (issue #19: two trainings into one --out overwrote each other).
+TEST(Train, ARunDirectoryInUseIsRefused) {
+  const std::string run = TempRun("locked");
+  std::filesystem::create_directories(run);
+  const DirectoryLock holder(run);  // as another process would hold it
+  TrainOptions options = QuickOptions(run);
+  options.steps = 100;
+  for (const bool resume : {false, true}) {
+    options.resume = resume;
+    try {
+      Train(options);
+      FAIL() << "trained into a directory in use";
+    } catch (const FileError& e) {
+      EXPECT_NE(std::string(e.what()).find("in use by another higher process"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_FALSE(std::filesystem::exists(run + "/metrics.jsonl"));
+  EXPECT_FALSE(std::filesystem::exists(run + "/config.json"));
 }
 
 TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {

@@ -1,6 +1,7 @@
 #include "envs/file_util.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <filesystem>
 #include <fstream>
@@ -38,6 +39,27 @@ TEST(WriteFileAtomically, FailureNamesThePathAndKeepsTheOldFile) {
   } catch (const FileError& e) {
     EXPECT_NE(std::string(e.what()).find(dir + "/missing/x.json"), std::string::npos);
   }
+}
+
+// Two holders of one directory's lock: the second is refused with the first's PID, and the lock
+// is free again once the first is gone.
+TEST(DirectoryLock, ASecondHolderIsRefusedWithTheFirstsPid) {
+  const std::string dir = testing::TempDir() + "/lock_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  {
+    const DirectoryLock first(dir);
+    try {
+      const DirectoryLock second(dir);
+      FAIL() << "a second lock was given";
+    } catch (const FileError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find(dir), std::string::npos) << what;
+      EXPECT_NE(what.find("PID " + std::to_string(::getpid())), std::string::npos) << what;
+    }
+  }
+  EXPECT_NO_THROW(DirectoryLock again(dir));
+  EXPECT_THROW(DirectoryLock(dir + "/missing"), FileError);
 }
 
 }  // namespace
