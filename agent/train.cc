@@ -207,6 +207,8 @@ nlohmann::json Train(const TrainOptions& options) {
   std::filesystem::create_directories(options.out);
   // One process per run directory: a second one is refused before it reads or writes anything.
   const DirectoryLock lock(options.out);
+  // Temporaries of writes a killed process never finished (their targets are intact).
+  RemoveStaleTemporaries(options.out);
   const std::string checkpoint_path = options.out + "/checkpoint.bin";
   const std::string metrics_path = options.out + "/metrics.jsonl";
   const bool resuming = options.resume && std::filesystem::exists(checkpoint_path);

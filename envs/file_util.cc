@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
 
@@ -115,6 +116,20 @@ DirectoryLock::DirectoryLock(const std::string& directory) {
     fd_ = -1;
     throw FileError(path + ": cannot write the lock file: " + std::strerror(errno));
   }
+}
+
+int RemoveStaleTemporaries(const std::string& directory) {
+  static constexpr char kMarker[] = ".tmp.";
+  static constexpr size_t kSuffix = 6;  // mkstemp's XXXXXX
+  int removed = 0;
+  std::error_code error;
+  for (const auto& entry : std::filesystem::directory_iterator(directory, error)) {
+    const std::string name = entry.path().filename().string();
+    const size_t at = name.rfind(kMarker);
+    if (at == std::string::npos || at == 0 || name.size() != at + sizeof(kMarker) - 1 + kSuffix) continue;
+    if (entry.is_regular_file() && std::filesystem::remove(entry.path(), error)) ++removed;
+  }
+  return removed;
 }
 
 DirectoryLock::~DirectoryLock() {

@@ -54,7 +54,10 @@ TEST(Train, ResumeContinuesFromTheCheckpoint) {
   EXPECT_THROW(Train(options), std::runtime_error);  // the run exists: --resume or another --out
   options.resume = true;
   options.steps = 3000;
+  // A checkpoint write killed half-way left its temporary; the resumed run removes it.
+  std::ofstream(run + "/checkpoint.bin.tmp.k1lled") << "half";
   const nlohmann::json last = Train(options);
+  EXPECT_FALSE(std::filesystem::exists(run + "/checkpoint.bin.tmp.k1lled"));
   const std::vector<nlohmann::json> metrics = Metrics(run);
   ASSERT_EQ(metrics.size(), 3u);
   EXPECT_EQ(metrics[0]["env_steps"], 1000);

@@ -5,6 +5,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <sstream>
 
 namespace higher {
@@ -60,6 +61,22 @@ TEST(DirectoryLock, ASecondHolderIsRefusedWithTheFirstsPid) {
   }
   EXPECT_NO_THROW(DirectoryLock again(dir));
   EXPECT_THROW(DirectoryLock(dir + "/missing"), FileError);
+}
+
+// What a killed AtomicFile leaves is removed; every other file stays.
+TEST(RemoveStaleTemporaries, RemovesOnlyAtomicFilesLeftovers) {
+  const std::string dir = testing::TempDir() + "/stale_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  for (const std::string name : {"checkpoint.bin.tmp.Ab12Cd", "metrics.jsonl.tmp.zzzzzz", "metrics.jsonl", "notes.tmp.1",
+                                 ".tmp.abcdef", "checkpoint.bin"}) {
+    std::ofstream(dir + "/" + name) << "x";
+  }
+  EXPECT_EQ(RemoveStaleTemporaries(dir), 2);
+  std::set<std::string> left;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) left.insert(entry.path().filename().string());
+  EXPECT_EQ(left, (std::set<std::string>{"metrics.jsonl", "notes.tmp.1", ".tmp.abcdef", "checkpoint.bin"}));
+  EXPECT_EQ(RemoveStaleTemporaries(dir + "/missing"), 0);
 }
 
 }  // namespace
