@@ -118,6 +118,10 @@ DirectoryLock::DirectoryLock(const std::string& directory) {
   }
 }
 
+DirectoryLock::~DirectoryLock() {
+  if (fd_ >= 0) ::close(fd_);  // releases the lock
+}
+
 int RemoveStaleTemporaries(const std::string& directory) {
   static constexpr char kMarker[] = ".tmp.";
   static constexpr size_t kSuffix = 6;  // mkstemp's XXXXXX
@@ -130,10 +134,6 @@ int RemoveStaleTemporaries(const std::string& directory) {
     if (entry.is_regular_file() && std::filesystem::remove(entry.path(), error)) ++removed;
   }
   return removed;
-}
-
-DirectoryLock::~DirectoryLock() {
-  if (fd_ >= 0) ::close(fd_);  // releases the lock
 }
 
 }  // namespace higher
