@@ -22,6 +22,23 @@ void AddOverrides(CLI::App* command, std::vector<std::string>* overrides) {
   command->add_option("--set", *overrides, "Override a config value: section.key=value (repeatable)");
 }
 
+// For a word where a command was expected ("higher frobnicate", "higher bench frob"): that word
+// and the commands known there, instead of CLI11's "A subcommand is required". Empty when the
+// parse failed otherwise.
+std::string UnknownCommandMessage(CLI::App& app) {
+  CLI::App* at = &app;
+  for (std::vector<CLI::App*> used = at->get_subcommands(); !used.empty(); used = at->get_subcommands()) {
+    at = used.front();
+  }
+  const std::vector<CLI::App*> known = at->get_subcommands([](CLI::App*) { return true; });
+  const std::vector<std::string> rest = at->remaining();
+  if (known.empty() || rest.empty() || rest.front().rfind("-", 0) == 0) return "";
+  std::string names;
+  for (const CLI::App* command : known) names += (names.empty() ? "" : ", ") + command->get_name();
+  const std::string where = at == &app ? "" : at->get_name() + " ";
+  return "unknown command \"" + where + rest.front() + "\" (known: " + names + ")";
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -310,7 +327,8 @@ int main(int argc, char** argv) {
     std::cout << app.help("", CLI::AppFormatMode::All);
     return 0;
   } catch (const CLI::ParseError& e) {
-    std::cerr << "higher: " << e.what() << " (see --help)\n";
+    const std::string unknown = UnknownCommandMessage(app);
+    std::cerr << "higher: " << (unknown.empty() ? e.what() : unknown) << " (see --help)\n";
     return 2;
   } catch (const ConfigError& e) {
     std::cerr << "higher: config error: " << e.what() << "\n";

@@ -87,6 +87,22 @@ TEST(Cli, BadValuesGiveOneLineAndNonZeroExit) {
   }
 }
 
+// A word where a command was expected is named, with the commands known there (issue #19).
+TEST(Cli, AnUnknownCommandIsNamedWithTheKnownOnes) {
+  Output out = RunHigher("frobnicate");
+  EXPECT_EQ(out.exit_code, 2);
+  EXPECT_NE(out.text.find("unknown command \"frobnicate\""), std::string::npos) << out.text;
+  EXPECT_NE(out.text.find("train"), std::string::npos) << out.text;
+  out = RunHigher("bench frob");
+  EXPECT_EQ(out.exit_code, 2);
+  EXPECT_NE(out.text.find("unknown command \"bench frob\""), std::string::npos) << out.text;
+  EXPECT_NE(out.text.find("compare"), std::string::npos) << out.text;
+  // A missing command keeps CLI11's message.
+  out = RunHigher("");
+  EXPECT_EQ(out.exit_code, 2);
+  EXPECT_NE(out.text.find("A subcommand is required"), std::string::npos) << out.text;
+}
+
 TEST(Cli, ConfigErrorsNameTheKey) {
   const std::string path = testing::TempDir() + "/cli_bad.json";
   std::ofstream(path) << R"({"env": {"num_blocks": 9}})";
