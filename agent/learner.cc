@@ -64,12 +64,12 @@ std::string ParameterKey(const torch::Tensor& parameter) {
 }
 
 // Adam's state for the flat parameter vector, read from a checkpoint's optimizer archive, or
-// null before the first update. Checkpoints written before the parameters were flat hold one
-// state per parameter of `network`: those are joined in the same order.
+// null before the first update. `parameters` are the checkpoint's network's, `flat` the same as
+// one tensor (Flattened). Checkpoints written before the parameters were flat hold one state per
+// parameter: those are joined in the same order.
 std::unique_ptr<torch::optim::OptimizerParamState> ReadAdamState(torch::serialize::InputArchive& archive,
-                                                                 const QNetwork& network) {
-  const std::vector<torch::Tensor> parameters = network->parameters();
-  const torch::Tensor flat = Flattened(parameters);
+                                                                 const std::vector<torch::Tensor>& parameters,
+                                                                 const torch::Tensor& flat) {
   try {
     torch::optim::Adam flat_adam(std::vector<torch::Tensor>{flat});
     flat_adam.load(archive);
@@ -107,18 +107,6 @@ struct Learner::Impl {
   torch::Tensor online_flat, online_grads, target_flat;
   std::unique_ptr<torch::optim::Adam> optimizer;  // over online_flat
   int64_t updates = 0;
-
-  // Batch rows as tensors; tokens trimmed to the longest instruction in the batch.
-  torch::Tensor Tokens(const int32_t* tokens, const int32_t* lengths, int n, int token_length,
-                       torch::Tensor* length_tensor) const {
-    int longest = 1;
-    for (int i = 0; i < n; ++i) longest = std::max(longest, static_cast<int>(lengths[i]));
-    longest = std::min(longest, token_length);
-    *length_tensor = torch::from_blob(const_cast<int32_t*>(lengths), {n}, torch::kInt32).to(torch::kInt64);
-    return torch::from_blob(const_cast<int32_t*>(tokens), {n, token_length}, torch::kInt32)
-        .narrow(1, 0, longest)
-        .to(torch::kInt64);
-  }
 };
 
 Learner::Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
@@ -155,7 +143,7 @@ void Learner::QValues(const float* observations, const int32_t* tokens, const in
   torch::NoGradGuard no_grad;
   Impl& m = *impl_;  // forward() is not const in torch, though it changes nothing here
   torch::Tensor length_tensor;
-  const torch::Tensor token_tensor = m.Tokens(tokens, lengths, n, token_length, &length_tensor);
+  const torch::Tensor token_tensor = InstructionTokens(tokens, lengths, n, token_length, &length_tensor);
   const torch::Tensor obs =
       torch::from_blob(const_cast<float*>(observations), {n, m.shape.observation_size}, torch::kFloat32);
   const torch::Tensor values = m.online->forward(obs, token_tensor, length_tensor).contiguous();
@@ -177,7 +165,7 @@ UpdateStats Learner::Update(const Batch& batch) {
   const AgentConfig& c = m.config;
   const int n = batch.size;
   torch::Tensor lengths;
-  const torch::Tensor tokens = m.Tokens(batch.tokens.data(), batch.lengths.data(), n, batch.token_length, &lengths);
+  const torch::Tensor tokens = InstructionTokens(batch.tokens.data(), batch.lengths.data(), n, batch.token_length, &lengths);
   auto rows = [&](const std::vector<float>& data) {
     return torch::from_blob(const_cast<float*>(data.data()), {n, batch.observation_size}, torch::kFloat32);
   };
@@ -290,11 +278,13 @@ void Learner::Deserialize(const std::string& bytes) {
                                  std::to_string(i) + ")");
       }
     }
-    std::unique_ptr<torch::optim::OptimizerParamState> adam_state = ReadAdamState(optimizer_archive, online);
+    const torch::Tensor online_flat = Flattened(online_parameters);
+    std::unique_ptr<torch::optim::OptimizerParamState> adam_state =
+        ReadAdamState(optimizer_archive, online_parameters, online_flat);
 
     // Take it all.
     torch::NoGradGuard no_grad;
-    m.online_flat.copy_(Flattened(online_parameters));
+    m.online_flat.copy_(online_flat);
     m.target_flat.copy_(Flattened(target_parameters));
     m.optimizer->state().clear();
     if (adam_state) m.optimizer->state()[ParameterKey(m.online_flat)] = std::move(adam_state);

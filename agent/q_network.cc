@@ -85,6 +85,17 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
   advantage_ = register_module("advantage", torch::nn::Linear(h, head_outputs));
 }
 
+torch::Tensor InstructionTokens(const int32_t* tokens, const int32_t* lengths, int n, int token_length,
+                                torch::Tensor* length_tensor) {
+  int longest = 1;
+  for (int i = 0; i < n; ++i) longest = std::max(longest, static_cast<int>(lengths[i]));
+  longest = std::min(longest, token_length);
+  *length_tensor = torch::from_blob(const_cast<int32_t*>(lengths), {n}, torch::kInt32).to(torch::kInt64);
+  return torch::from_blob(const_cast<int32_t*>(tokens), {n, token_length}, torch::kInt32)
+      .narrow(1, 0, longest)
+      .to(torch::kInt64);
+}
+
 double QNetworkImpl::ForwardMatmulFlops(int64_t rows, int64_t tokens) const {
   // Each layer's multiply-adds per row it is applied to, times those rows.
   auto layer = [](const torch::nn::Linear& linear, double applied_rows, int64_t inputs = -1) {

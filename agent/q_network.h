@@ -30,6 +30,11 @@ struct InstructionCode {
   InstructionCode Detached() const;
 };
 
+// A batch's instruction rows [n, token_length] (padded with 0) as the network reads them:
+// int64 ids trimmed to the batch's longest instruction, and (into *length_tensor) the lengths.
+torch::Tensor InstructionTokens(const int32_t* tokens, const int32_t* lengths, int n, int token_length,
+                                torch::Tensor* length_tensor);
+
 class QNetworkImpl : public torch::nn::Module {
  public:
   QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape);

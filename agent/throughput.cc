@@ -35,13 +35,8 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
       torch::from_blob(const_cast<float*>(batch.observations.data()), {n, observation_size}).clone();
   const torch::Tensor next_obs =
       torch::from_blob(const_cast<float*>(batch.next_observations.data()), {n, observation_size}).clone();
-  // Tokens trimmed to the batch's longest instruction, as the learner does.
-  const int longest = std::max(1, *std::max_element(batch.lengths.begin(), batch.lengths.end()));
-  const torch::Tensor tokens = torch::from_blob(const_cast<int32_t*>(batch.tokens.data()), {n, token_length}, torch::kInt32)
-                                   .narrow(1, 0, std::min(longest, token_length))
-                                   .to(torch::kInt64);
-  const torch::Tensor lengths =
-      torch::from_blob(const_cast<int32_t*>(batch.lengths.data()), {n}, torch::kInt32).to(torch::kInt64);
+  torch::Tensor lengths;
+  const torch::Tensor tokens = InstructionTokens(batch.tokens.data(), batch.lengths.data(), n, token_length, &lengths);
   const torch::Tensor actions = torch::from_blob(const_cast<int64_t*>(batch.actions.data()), {n, 1}, torch::kInt64).clone();
   const torch::Tensor returns = torch::from_blob(const_cast<float*>(batch.returns.data()), {n}).clone();
 
@@ -101,6 +96,7 @@ LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int n
   timing.update_flops = 3 * forward + 2 * forward;  // forward and backward, then the two no-grad forwards
   timing.peak_flops_per_s = Median(peak);
   timing.act_s = Median(act);
+  timing.act_rows = acting_rows;
   return timing;
 }
 

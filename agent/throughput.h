@@ -23,6 +23,7 @@ struct LearnerTiming {
   // Acting: one greedy forward of the online network for config.num_envs observations (what
   // the actor computes per step of its worlds).
   double act_s = 0;
+  int act_rows = 0;  // min(num_envs, batch size)
 };
 
 LearnerTiming TimeLearner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,

@@ -378,8 +378,8 @@ int RunBenchAll(const BenchAllOptions& options) {
                     {"achieved_gflops", learner.update_flops / learner.update_s / 1e9},
                     {"share_of_peak", learner.update_flops / learner.update_s / learner.peak_flops_per_s},
                     {"act_s", learner.act_s},
-                    {"act_rows", std::min(agent.num_envs, agent.batch_size)},
-                    {"act_s_per_env_step", learner.act_s / std::min(agent.num_envs, agent.batch_size)}};
+                    {"act_rows", learner.act_rows},
+                    {"act_s_per_env_step", learner.act_s / learner.act_rows}};
 
   // End to end: `higher train --relabel oracle` on one thread and with the actor thread, in
   // alternating runs (a 2-episode evaluation at the end only).

@@ -17,6 +17,9 @@ namespace higher {
 namespace {
 
 constexpr size_t kFlushBytes = 1 << 16;
+// What AtomicFile appends to its target's name for the temporary (mkstemp fills the Xs).
+constexpr char kTemporarySuffix[] = ".tmp.XXXXXX";
+constexpr size_t kTemporaryMarker = 5;  // ".tmp.", then mkstemp's six characters
 
 // Writes everything or returns errno.
 int WriteAll(int fd, const char* data, size_t size) {
@@ -34,7 +37,7 @@ int WriteAll(int fd, const char* data, size_t size) {
 
 AtomicFile::AtomicFile(std::string path) : path_(std::move(path)) {
   // A unique temporary beside the target, so the rename stays within one file system.
-  temporary_ = path_ + ".tmp.XXXXXX";
+  temporary_ = path_ + kTemporarySuffix;
   fd_ = mkstemp(temporary_.data());
   if (fd_ < 0) throw FileError(path_ + ": cannot create a temporary file: " + std::strerror(errno));
   fchmod(fd_, 0644);
@@ -123,14 +126,14 @@ DirectoryLock::~DirectoryLock() {
 }
 
 int RemoveStaleTemporaries(const std::string& directory) {
-  static constexpr char kMarker[] = ".tmp.";
-  static constexpr size_t kSuffix = 6;  // mkstemp's XXXXXX
+  const std::string marker(kTemporarySuffix, kTemporaryMarker);
+  const size_t suffix_length = sizeof(kTemporarySuffix) - 1;
   int removed = 0;
   std::error_code error;
   for (const auto& entry : std::filesystem::directory_iterator(directory, error)) {
     const std::string name = entry.path().filename().string();
-    const size_t at = name.rfind(kMarker);
-    if (at == std::string::npos || at == 0 || name.size() != at + sizeof(kMarker) - 1 + kSuffix) continue;
+    const size_t at = name.rfind(marker);
+    if (at == std::string::npos || at == 0 || name.size() != at + suffix_length) continue;
     if (entry.is_regular_file() && std::filesystem::remove(entry.path(), error)) ++removed;
   }
   return removed;
