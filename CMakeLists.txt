@@ -39,6 +39,7 @@ pkg_check_modules(OSMESA REQUIRED IMPORTED_TARGET osmesa)
 pkg_check_modules(SENTENCEPIECE REQUIRED IMPORTED_TARGET sentencepiece)
 if(NOT HIGHER_SANITIZE)
   find_package(Torch REQUIRED)  # imported at the top so every directory sees its targets
+  find_package(BLAS REQUIRED)   # cblas for agent/blocks_kernel.cc: the same OpenBLAS torch runs on
 endif()
 
 # Modules, each using only those before it.

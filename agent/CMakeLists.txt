@@ -1,14 +1,19 @@
-# The learning core, in three libraries so that each program links only what it uses:
+# The learning core, in libraries so that each program links only what it uses:
 #   agent_core:    config and the replay buffer with hindsight (plain C++)
-#   agent_torch:   the Q-network and learner; torch stays in these two files, behind a
+#   agent_kernel:  the default Q-network's forward and backward as BLAS products (plain C++)
+#   agent_torch:   the Q-network and learner; torch stays in these files, behind a
 #                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)
 #   agent_relabel: the oracle relabel source and its instruction token tables (SentencePiece)
 add_library(agent_core STATIC config.cc replay.cc)
 target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
 
+add_library(agent_kernel STATIC blocks_kernel.cc)
+target_include_directories(agent_kernel PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(agent_kernel PUBLIC envs BLAS::BLAS)
+
 add_library(agent_torch STATIC q_network.cc learner.cc bit_flip_her.cc throughput.cc)
-target_link_libraries(agent_torch PUBLIC agent_core ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})
+target_link_libraries(agent_torch PUBLIC agent_core agent_kernel ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})
 target_compile_options(agent_torch PRIVATE ${TORCH_CXX_FLAGS})
 target_precompile_headers(agent_torch PRIVATE <torch/torch.h>)
 

@@ -3,7 +3,10 @@
 #include <dlfcn.h>
 #include <malloc.h>
 
+#include <algorithm>
+#include <cmath>
 #include <sstream>
+#include <stdexcept>
 
 #include "agent/q_network.h"
 
@@ -107,6 +110,25 @@ struct Learner::Impl {
   torch::Tensor online_flat, online_grads, target_flat;
   std::unique_ptr<torch::optim::Adam> optimizer;  // over online_flat
   int64_t updates = 0;
+  // Networks the blocks kernel covers compute the update's loss and gradients with it; its
+  // buffers are kept between updates.
+  bool use_kernel = false;
+  BlocksLayout layout;
+  BlocksCode online_code, target_code;
+  BlocksHead head, next_head, target_head;
+  BlocksScratch scratch;
+  std::vector<float> d_q;
+
+  // The batch's double-DQN loss; its gradient into online_grads (which it zeroes first).
+  UpdateStats TorchLossAndGradients(const Batch& batch);
+  UpdateStats KernelLossAndGradients(const Batch& batch);
+  // The target clip: the returns the rewards allow, [min(0, r)/(1-gamma), max(0, r)/(1-gamma)].
+  double TargetLow() const {
+    return std::min({0.0, config.success_reward, config.step_reward}) / (1.0 - config.gamma);
+  }
+  double TargetHigh() const {
+    return std::max({0.0, config.success_reward, config.step_reward}) / (1.0 - config.gamma);
+  }
 };
 
 Learner::Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
@@ -130,6 +152,7 @@ Learner::Learner(const AgentConfig& config, int observation_size, int num_action
   for (auto& parameter : m.target->parameters()) parameter.set_requires_grad(false);
   m.optimizer = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.online_flat},
                                                      torch::optim::AdamOptions(config.learning_rate));
+  m.use_kernel = m.online->KernelLayout(&m.layout);
 }
 
 Learner::~Learner() = default;
@@ -163,6 +186,24 @@ void Learner::GreedyActions(const float* observations, const int32_t* tokens, co
 UpdateStats Learner::Update(const Batch& batch) {
   Impl& m = *impl_;
   const AgentConfig& c = m.config;
+  const UpdateStats stats = m.use_kernel ? m.KernelLossAndGradients(batch) : m.TorchLossAndGradients(batch);
+  if (!stats.finite) return stats;  // skipped: a non-finite step would poison every weight
+  torch::nn::utils::clip_grad_norm_(m.online_flat, c.grad_clip);
+  m.optimizer->step();
+  ++m.updates;
+
+  // Target network: Polyak average every update, or a hard copy every target_every.
+  torch::NoGradGuard no_grad;
+  if (c.target_update == TargetUpdate::kPolyak) {
+    m.target_flat.mul_(1 - c.tau).add_(m.online_flat, c.tau);
+  } else if (m.updates % c.target_every == 0) {
+    m.target_flat.copy_(m.online_flat);
+  }
+  return stats;
+}
+
+UpdateStats Learner::Impl::TorchLossAndGradients(const Batch& batch) {
+  const AgentConfig& c = config;
   const int n = batch.size;
   torch::Tensor lengths;
   const torch::Tensor tokens = InstructionTokens(batch.tokens.data(), batch.lengths.data(), n, batch.token_length, &lengths);
@@ -176,50 +217,87 @@ UpdateStats Learner::Update(const Batch& batch) {
   const torch::Tensor discounts = torch::from_blob(const_cast<float*>(batch.discounts.data()), {n}, torch::kFloat32);
 
   // Target: r + discount * Q_target(s', argmax_a Q_online(s', a)) (double DQN), clipped to the
-  // returns the rewards allow, [min(0, r)/(1-gamma), max(0, r)/(1-gamma)], so Q stays bounded.
-  torch::Tensor target;
-  const InstructionCode codes = m.online->EncodeInstruction(tokens, lengths);
+  // returns the rewards allow, so Q stays bounded.
+  torch::Tensor target_q;
+  const InstructionCode codes = online->EncodeInstruction(tokens, lengths);
   {
     torch::NoGradGuard no_grad;
-    const torch::Tensor next_target = m.target->forward(next_obs, tokens, lengths);
+    const torch::Tensor next_target = target->forward(next_obs, tokens, lengths);
     torch::Tensor next_action;
     if (c.double_dqn) {
-      next_action = m.online->Head(next_obs, codes.Detached()).argmax(1, true);
+      next_action = online->Head(next_obs, codes.Detached()).argmax(1, true);
     } else {
       next_action = next_target.argmax(1, true);
     }
-    target = returns + discounts * next_target.gather(1, next_action).squeeze(1);
-    if (c.clip_target) {
-      const double low = std::min({0.0, c.success_reward, c.step_reward}) / (1.0 - c.gamma);
-      const double high = std::max({0.0, c.success_reward, c.step_reward}) / (1.0 - c.gamma);
-      target = target.clamp(low, high);
-    }
+    target_q = returns + discounts * next_target.gather(1, next_action).squeeze(1);
+    if (c.clip_target) target_q = target_q.clamp(TargetLow(), TargetHigh());
   }
-  const torch::Tensor q = m.online->Head(obs, codes).gather(1, actions).squeeze(1);
+  const torch::Tensor q = online->Head(obs, codes).gather(1, actions).squeeze(1);
   const torch::Tensor loss = torch::nn::functional::huber_loss(
-      q, target, torch::nn::functional::HuberLossFuncOptions().delta(c.huber_delta));
+      q, target_q, torch::nn::functional::HuberLossFuncOptions().delta(c.huber_delta));
 
   UpdateStats stats;
   stats.loss = loss.item<float>();
   stats.mean_q = q.mean().item<float>();
-  if (!std::isfinite(stats.loss) || !std::isfinite(stats.mean_q)) {
-    stats.finite = false;  // skip: a non-finite step would poison every weight
-    return stats;
-  }
+  stats.finite = std::isfinite(stats.loss) && std::isfinite(stats.mean_q);
+  if (!stats.finite) return stats;
   // The parameters' gradients accumulate into online_grads, in place.
-  m.online_grads.zero_();
+  online_grads.zero_();
   loss.backward();
-  torch::nn::utils::clip_grad_norm_(m.online_flat, c.grad_clip);
-  m.optimizer->step();
-  ++m.updates;
+  return stats;
+}
 
-  // Target network: Polyak average every update, or a hard copy every target_every.
-  torch::NoGradGuard no_grad;
-  if (c.target_update == TargetUpdate::kPolyak) {
-    m.target_flat.mul_(1 - c.tau).add_(m.online_flat, c.tau);
-  } else if (m.updates % c.target_every == 0) {
-    m.target_flat.copy_(m.online_flat);
+UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
+  const AgentConfig& c = config;
+  const int n = batch.size, num_actions = layout.num_actions();
+  const BlocksInput now{n, batch.observations.data(), batch.tokens.data(), batch.lengths.data(), batch.token_length};
+  BlocksInput next = now;
+  next.observations = batch.next_observations.data();
+  const float* online_weights = online_flat.data_ptr<float>();
+  const float* target_weights = target_flat.data_ptr<float>();
+
+  // Target: as TorchLossAndGradients. The online network encodes the instructions once for
+  // both of its forwards.
+  BlocksEncode(layout, target_weights, next, &target_code);
+  BlocksForward(layout, target_weights, next, target_code, &target_head);
+  BlocksEncode(layout, online_weights, now, &online_code);
+  const BlocksHead* chooser = &target_head;
+  if (c.double_dqn) {
+    BlocksForward(layout, online_weights, next, online_code, &next_head);
+    chooser = &next_head;
   }
+  BlocksForward(layout, online_weights, now, online_code, &head);
+
+  // Huber loss of Q(s, a) against the target, and its gradient per row.
+  d_q.assign(static_cast<size_t>(n) * num_actions, 0.0f);
+  const float delta = static_cast<float>(c.huber_delta);
+  double loss = 0, sum_q = 0;
+  for (int b = 0; b < n; ++b) {
+    const int64_t action = batch.actions[b];
+    if (action < 0 || action >= num_actions) {
+      throw std::out_of_range("batch row " + std::to_string(b) + ": action " + std::to_string(action) +
+                              " is outside 0.." + std::to_string(num_actions - 1));
+    }
+    const float* choice = chooser->q.data() + static_cast<size_t>(b) * num_actions;
+    const int64_t next_action = std::max_element(choice, choice + num_actions) - choice;
+    float target_q = batch.returns[b] + batch.discounts[b] * target_head.q[static_cast<size_t>(b) * num_actions + next_action];
+    if (c.clip_target) {
+      target_q = std::clamp(target_q, static_cast<float>(TargetLow()), static_cast<float>(TargetHigh()));
+    }
+    const float q = head.q[static_cast<size_t>(b) * num_actions + action];
+    const float error = q - target_q;
+    const float size = std::fabs(error);
+    loss += size <= delta ? 0.5 * error * error : delta * (size - 0.5 * delta);
+    sum_q += q;
+    d_q[static_cast<size_t>(b) * num_actions + action] = (size <= delta ? error : std::copysign(delta, error)) / n;
+  }
+  UpdateStats stats;
+  stats.loss = static_cast<float>(loss / n);
+  stats.mean_q = static_cast<float>(sum_q / n);
+  stats.finite = std::isfinite(stats.loss) && std::isfinite(stats.mean_q);
+  if (!stats.finite) return stats;
+  online_grads.zero_();
+  BlocksBackward(layout, online_weights, now, online_code, head, d_q.data(), &scratch, online_grads.data_ptr<float>());
   return stats;
 }
 

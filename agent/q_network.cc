@@ -1,5 +1,6 @@
 #include "agent/q_network.h"
 
+#include <algorithm>
 #include <stdexcept>
 #include <string>
 
@@ -123,6 +124,52 @@ double QNetworkImpl::ForwardMatmulFlops(int64_t rows, int64_t tokens) const {
     flops += 2.0 * slots * t * (kNumColors + kAttentionWidth);  // scores and the weighted values
   }
   return flops;
+}
+
+bool QNetworkImpl::KernelLayout(BlocksLayout* layout) const {
+  if (!blocks_ || !slot_attention_ || !flat_ || !film_ || !dueling_) return false;
+  // Parameter names in BlocksTensor order.
+  static const char* const kNames[kNumBlocksTensors] = {
+      "embedding.weight", "flat.weight",       "flat.bias",        "pair_receiver.weight", "pair_receiver.bias",
+      "pair_sender.weight", "token_positions", "query.weight",     "query.bias",           "key.weight",
+      "key.bias",         "value_token.weight", "value_token.bias", "film_pair.weight",     "film_pair.bias",
+      "layer1.weight",    "layer1.bias",       "layer2.weight",    "layer2.bias",          "film1.weight",
+      "film1.bias",       "film2.weight",      "film2.bias",       "value.weight",         "value.bias",
+      "advantage.weight", "advantage.bias"};
+  BlocksLayout out;
+  out.num_blocks = num_blocks_;
+  out.vocab_size = static_cast<int>(embedding_->weight.size(0));
+  out.embedding = static_cast<int>(embedding_->weight.size(1));
+  out.token_length = static_cast<int>(token_positions_.size(0));
+  out.code = static_cast<int>(flat_layer_->weight.size(0));
+  out.hidden = static_cast<int>(layer2_->weight.size(0));
+  out.directions = static_cast<int>(advantage_->weight.size(0));
+  out.attention = static_cast<int>(key_->weight.size(0));
+  const torch::Tensor scale = observation_scale_.contiguous();
+  out.observation_scale.assign(scale.data_ptr<float>(), scale.data_ptr<float>() + scale.numel());
+  out.code_tokens.resize(out.vocab_size);
+  for (int id = 0; id < out.vocab_size; ++id) {
+    out.code_tokens[id] = code_token_map_.defined() ? static_cast<int32_t>(code_token_map_[id].item<int64_t>()) : id;
+  }
+  const auto sizes = out.Sizes();
+  std::array<bool, kNumBlocksTensors> found{};
+  for (const auto& item : named_parameters()) {
+    const auto name = std::find_if(std::begin(kNames), std::end(kNames), [&](const char* n) { return item.key() == n; });
+    if (name == std::end(kNames)) throw std::logic_error("blocks kernel: no place for parameter " + item.key());
+    const int index = static_cast<int>(name - std::begin(kNames));
+    if (item.value().numel() != sizes[index]) {
+      throw std::logic_error("blocks kernel: parameter " + item.key() + " has " + std::to_string(item.value().numel()) +
+                             " elements, the kernel expects " + std::to_string(sizes[index]));
+    }
+    out.offset[index] = out.size;
+    out.size += item.value().numel();
+    found[index] = true;
+  }
+  if (std::find(found.begin(), found.end(), false) != found.end()) {
+    throw std::logic_error("blocks kernel: the network lacks a parameter the kernel reads");
+  }
+  *layout = std::move(out);
+  return true;
 }
 
 InstructionCode InstructionCode::Detached() const {

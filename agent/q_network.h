@@ -8,6 +8,7 @@
 
 #include <torch/torch.h>
 
+#include "agent/blocks_kernel.h"
 #include "agent/config.h"
 
 namespace higher {
@@ -51,6 +52,10 @@ class QNetworkImpl : public torch::nn::Module {
   // `rows` observations with instructions of `tokens` tokens: the arithmetic the speed figures
   // are measured against (the element-wise work is left out: it is a few percent).
   double ForwardMatmulFlops(int64_t rows, int64_t tokens) const;
+  // This network as blocks_kernel.h computes it, with each parameter's offset in the order of
+  // parameters() (the learner's flat vector); false when the kernel does not cover its shape
+  // (it covers the blocks network with slot attention, flat encoder, FiLM and dueling head).
+  bool KernelLayout(BlocksLayout* layout) const;
 
  private:
   // The state network's two variants; both give Q [B, A].

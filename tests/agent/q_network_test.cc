@@ -5,18 +5,12 @@
 #include <gtest/gtest.h>
 
 #include "envs/goal.h"
+#include "tests/agent/network_inputs.h"
 
 namespace higher {
 namespace {
 
 namespace F = torch::nn::functional;
-
-constexpr int kBlocks = 3, kDirections = 8, kTokens = 10, kVocab = 16;
-const std::vector<int32_t> kColourTokens = {3, 4, 5, 6, 7};  // stand-ins for the colour words' ids
-
-QNetworkShape BlocksShape() {
-  return {ObservationSize(kBlocks), kBlocks * kDirections, kVocab, kTokens, kColourTokens};
-}
 
 // The network as first written: tokens padded to the full length before the flat layer,
 // attention through batched matmuls, messages averaged through a mask over pairs, and layer1
@@ -74,21 +68,6 @@ torch::Tensor FirstFormulation(QNetwork& network, const AgentConfig& config, con
   const torch::Tensor advantage = linear("advantage", h).flatten(1);
   const torch::Tensor value = linear("value", std::get<0>(h.max(1)));
   return value + advantage - advantage.mean(-1, true);
-}
-
-// Random world-like observations, and instructions of 3 to 7 tokens padded with 0 to the
-// batch's longest (as the learner trims them).
-void RandomInputs(int rows, torch::Tensor* observations, torch::Tensor* tokens, torch::Tensor* lengths) {
-  torch::manual_seed(7);
-  *observations = torch::rand({rows, ObservationSize(kBlocks)}) - 0.5;
-  // Colour floats one-hot, as the world writes them.
-  for (int slot = 0; slot < kBlocks; ++slot) {
-    const torch::Tensor colour = torch::randint(0, kNumColors, {rows}, torch::kInt64);
-    observations->narrow(1, slot * kFloatsPerBlock + 2, kNumColors).copy_(F::one_hot(colour, kNumColors));
-  }
-  *lengths = torch::randint(3, 8, {rows}, torch::kInt64);
-  *tokens = torch::randint(1, kVocab, {rows, 7}, torch::kInt64);
-  *tokens = tokens->masked_fill(torch::arange(7).unsqueeze(0) >= lengths->unsqueeze(1), 0);
 }
 
 TEST(QNetwork, RewrittenBlocksGiveTheFirstFormulationsValuesAndGradients) {

@@ -1,0 +1,553 @@
+#include "agent/blocks_kernel.h"
+
+#include <cblas.h>
+
+#include <algorithm>
+#include <cmath>
+#include <stdexcept>
+#include <string>
+
+#include "envs/goal.h"
+
+namespace higher {
+
+namespace {
+
+// Per-slot inputs: position and colour (kFloatsPerBlock), and the pusher relative to the block.
+constexpr int kOwnFeatures = kFloatsPerBlock + 2;
+// What a masked score is set to before the softmax (QNetworkImpl's masked_fill value).
+constexpr float kMaskedScore = -1e9f;
+
+// A buffer of at least n floats (contents unspecified).
+template <typename T>
+T* Sized(std::vector<T>& buffer, size_t n) {
+  if (buffer.size() < n) buffer.resize(n);
+  return buffer.data();
+}
+template <typename T>
+T* Zeroed(std::vector<T>& buffer, size_t n) {
+  T* data = Sized(buffer, n);
+  std::fill_n(data, n, T{});
+  return data;
+}
+
+// y[m, n] = x[m, k] w[n, k]^T + beta y: a linear layer's product, w a weight (or a range of a
+// wider weight's columns, ldw its row stride).
+void Product(int m, int n, int k, const float* x, int ldx, const float* w, int ldw, float* y, int ldy, float beta) {
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, m, n, k, 1.0f, x, ldx, w, ldw, beta, y, ldy);
+}
+// dw[n, k] += dy[m, n]^T x[m, k]: a weight's gradient.
+void WeightGradient(int m, int n, int k, const float* dy, int lddy, const float* x, int ldx, float* dw, int lddw) {
+  cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, n, k, m, 1.0f, dy, lddy, x, ldx, 1.0f, dw, lddw);
+}
+// dx[m, k] = dy[m, n] w[n, k] + beta dx: the input's gradient.
+void InputGradient(int m, int n, int k, const float* dy, int lddy, const float* w, int ldw, float* dx, int lddx,
+                   float beta) {
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, m, k, n, 1.0f, dy, lddy, w, ldw, beta, dx, lddx);
+}
+void AddBias(int m, int n, const float* bias, float* y) {
+  for (int r = 0; r < m; ++r) {
+    for (int c = 0; c < n; ++c) y[r * n + c] += bias[c];
+  }
+}
+void BiasGradient(int m, int n, const float* dy, float* db) {
+  for (int r = 0; r < m; ++r) {
+    for (int c = 0; c < n; ++c) db[c] += dy[r * n + c];
+  }
+}
+
+// FiLM: out = relu(z (1 + gamma) + beta), with each row's (gamma, beta) [rows, 2h] shared by
+// its `slots` vectors of z [rows, slots, h].
+void Film(int rows, int slots, int h, const float* __restrict film, const float* __restrict z, float* __restrict out) {
+  for (int b = 0; b < rows; ++b) {
+    const float* gamma = film + static_cast<size_t>(b) * 2 * h;
+    const float* beta = gamma + h;
+    for (int i = 0; i < slots; ++i) {
+      const size_t at = (static_cast<size_t>(b) * slots + i) * h;
+      for (int k = 0; k < h; ++k) out[at + k] = std::max(0.0f, z[at + k] * (1.0f + gamma[k]) + beta[k]);
+    }
+  }
+}
+// FiLM's backward: d_z, and d_film [rows, 2h] (set, not added). `active` is positive where the
+// relu passed (its output, or its input).
+void FilmBackward(int rows, int slots, int h, const float* __restrict film, const float* __restrict z,
+                  const float* __restrict active, const float* __restrict d_out, float* __restrict d_z,
+                  float* __restrict d_film) {
+  for (int b = 0; b < rows; ++b) {
+    const float* gamma = film + static_cast<size_t>(b) * 2 * h;
+    float* d_gamma = d_film + static_cast<size_t>(b) * 2 * h;
+    float* d_beta = d_gamma + h;
+    std::fill_n(d_gamma, 2 * h, 0.0f);
+    for (int i = 0; i < slots; ++i) {
+      const size_t at = (static_cast<size_t>(b) * slots + i) * h;
+      for (int k = 0; k < h; ++k) {
+        const float passed = d_out[at + k];  // loaded unconditionally, so that the loop vectorizes
+        const float d = active[at + k] > 0.0f ? passed : 0.0f;
+        d_z[at + k] = d * (1.0f + gamma[k]);
+        d_gamma[k] += d * z[at + k];
+        d_beta[k] += d;
+      }
+    }
+  }
+}
+
+}  // namespace
+
+int BlocksLayout::observation_size() const { return ObservationSize(num_blocks); }
+
+std::array<int64_t, kNumBlocksTensors> BlocksLayout::Sizes() const {
+  const int64_t own = kOwnFeatures + attention, sender = kFloatsPerBlock + attention;
+  const int64_t h = hidden, g = code, e = embedding, d = attention;
+  std::array<int64_t, kNumBlocksTensors> sizes{};
+  sizes[kEmbedding] = vocab_size * e;
+  sizes[kFlatWeight] = g * token_length * e;
+  sizes[kFlatBias] = g;
+  sizes[kReceiverWeight] = h * own;
+  sizes[kReceiverBias] = h;
+  sizes[kSenderWeight] = h * sender;
+  sizes[kTokenPositions] = token_length * e;
+  sizes[kQueryWeight] = d * kNumColors;
+  sizes[kQueryBias] = d;
+  sizes[kKeyWeight] = d * e;
+  sizes[kKeyBias] = d;
+  sizes[kValueWeight] = d * e;
+  sizes[kValueBias] = d;
+  sizes[kFilmPairWeight] = 2 * h * g;
+  sizes[kFilmPairBias] = 2 * h;
+  sizes[kLayer1Weight] = h * (own + h + g);
+  sizes[kLayer1Bias] = h;
+  sizes[kLayer2Weight] = h * h;
+  sizes[kLayer2Bias] = h;
+  sizes[kFilm1Weight] = 2 * h * g;
+  sizes[kFilm1Bias] = 2 * h;
+  sizes[kFilm2Weight] = 2 * h * g;
+  sizes[kFilm2Bias] = 2 * h;
+  sizes[kValueHeadWeight] = h;
+  sizes[kValueHeadBias] = 1;
+  sizes[kAdvantageWeight] = static_cast<int64_t>(directions) * h;
+  sizes[kAdvantageBias] = directions;
+  return sizes;
+}
+
+void BlocksEncode(const BlocksLayout& layout, const float* weights, const BlocksInput& input, BlocksCode* code) {
+  const int rows = input.rows, e = layout.embedding, g = layout.code, d = layout.attention, v = layout.vocab_size;
+  const int h = layout.hidden, own_h = kOwnFeatures + d + h;
+  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
+
+  // The batch's longest instruction: positions after it are padding in every row.
+  int length = 1;
+  for (int b = 0; b < rows; ++b) length = std::max(length, static_cast<int>(input.lengths[b]));
+  length = std::min(length, layout.token_length);
+  code->rows = rows;
+  code->length = length;
+  int32_t* tokens = Sized(code->tokens, static_cast<size_t>(rows) * length);
+  int32_t* code_tokens = Sized(code->code_tokens, static_cast<size_t>(rows) * length);
+  for (int b = 0; b < rows; ++b) {
+    for (int l = 0; l < length; ++l) {
+      const int32_t id = input.tokens[static_cast<size_t>(b) * input.token_stride + l];
+      if (id < 0 || id >= v) {
+        throw std::out_of_range("instruction token id " + std::to_string(id) + " in row " + std::to_string(b) +
+                                " is outside the vocabulary (0.." + std::to_string(v - 1) + ")");
+      }
+      tokens[b * length + l] = id;
+      code_tokens[b * length + l] = layout.code_tokens[id];
+    }
+  }
+
+  // The code: every position's embedding (colour words as <unk> with colour_free_code) through
+  // one layer and a relu.
+  const float* embedding = w(kEmbedding);
+  float* flat = Sized(code->flat_input, static_cast<size_t>(rows) * length * e);
+  for (int t = 0; t < rows * length; ++t) std::copy_n(embedding + static_cast<size_t>(code_tokens[t]) * e, e, flat + t * e);
+  float* codes = Sized(code->code, static_cast<size_t>(rows) * g);
+  Product(rows, g, length * e, flat, length * e, w(kFlatWeight), layout.token_length * e, codes, g, 0.0f);
+  AddBias(rows, g, w(kFlatBias), codes);
+  for (int i = 0; i < rows * g; ++i) codes[i] = std::max(0.0f, codes[i]);
+
+  // Keys and values: the vocabulary's and the positions' projections, summed per token.
+  auto project = [&](BlocksTensor weight, BlocksTensor bias, std::vector<float>& table, std::vector<float>& place,
+                     std::vector<float>& out) {
+    float* table_data = Sized(table, static_cast<size_t>(v) * d);
+    float* place_data = Sized(place, static_cast<size_t>(length) * d);
+    Product(v, d, e, embedding, e, w(weight), e, table_data, d, 0.0f);
+    Product(length, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
+    AddBias(length, d, w(bias), place_data);
+    float* out_data = Sized(out, static_cast<size_t>(rows) * length * d);
+    for (int b = 0; b < rows; ++b) {
+      for (int l = 0; l < length; ++l) {
+        const float* from_table = table_data + static_cast<size_t>(tokens[b * length + l]) * d;
+        const float* from_place = place_data + static_cast<size_t>(l) * d;
+        float* to = out_data + (static_cast<size_t>(b) * length + l) * d;
+        for (int k = 0; k < d; ++k) to[k] = from_table[k] + from_place[k];
+      }
+    }
+  };
+  project(kKeyWeight, kKeyBias, code->key_table, code->key_place, code->keys);
+  project(kValueWeight, kValueBias, code->value_table, code->value_place, code->values);
+
+  // What the scores need from the keys: their products with the query's colour weights and
+  // bias (the query is linear in a slot's colour).
+  float* colour_scores = Sized(code->colour_scores, static_cast<size_t>(rows) * length * kNumColors);
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows * length, kNumColors, d, 1.0f, code->keys.data(), d,
+              w(kQueryWeight), kNumColors, 0.0f, colour_scores, kNumColors);
+  float* bias_scores = Sized(code->bias_scores, static_cast<size_t>(rows) * length);
+  const float* query_bias = w(kQueryBias);
+  for (int t = 0; t < rows * length; ++t) {
+    const float* key = code->keys.data() + static_cast<size_t>(t) * d;
+    float sum = 0.0f;
+    for (int k = 0; k < d; ++k) sum += key[k] * query_bias[k];
+    bias_scores[t] = sum;
+  }
+
+  // The code's FiLM parameters and its share of layer1, the same for every slot of a row.
+  auto linear = [&](BlocksTensor weight, BlocksTensor bias, std::vector<float>& out) {
+    float* out_data = Sized(out, static_cast<size_t>(rows) * 2 * h);
+    Product(rows, 2 * h, g, codes, g, w(weight), g, out_data, 2 * h, 0.0f);
+    AddBias(rows, 2 * h, w(bias), out_data);
+  };
+  linear(kFilmPairWeight, kFilmPairBias, code->film_pair);
+  linear(kFilm1Weight, kFilm1Bias, code->film1);
+  linear(kFilm2Weight, kFilm2Bias, code->film2);
+  Product(rows, h, g, codes, g, w(kLayer1Weight) + (own_h), own_h + g, Sized(code->layer1_code, static_cast<size_t>(rows) * h),
+          h, 0.0f);
+}
+
+void BlocksForward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
+                   BlocksHead* head) {
+  const int rows = input.rows, n = layout.num_blocks, d = layout.attention, h = layout.hidden;
+  const int length = code.length, dirs = layout.directions, actions = n * dirs, obs = layout.observation_size();
+  const int own_w = kOwnFeatures + d, sender_w = kFloatsPerBlock + d, in1 = own_w + h;
+  const size_t slots = static_cast<size_t>(rows) * n;
+  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
+  const float* scale = layout.observation_scale.data();
+
+  // Each slot's own features (position, colour, pusher relative to it) and what it sends.
+  float* colours = Sized(head->colours, slots * kNumColors);
+  float* own = Sized(head->own, slots * own_w);
+  float* sender = Sized(head->sender, slots * sender_w);
+  for (int b = 0; b < rows; ++b) {
+    const float* x = input.observations + static_cast<size_t>(b) * obs;
+    const float pusher_x = x[n * kFloatsPerBlock] * scale[n * kFloatsPerBlock];
+    const float pusher_y = x[n * kFloatsPerBlock + 1] * scale[n * kFloatsPerBlock + 1];
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      float* o = own + slot * own_w;
+      float* s = sender + slot * sender_w;
+      for (int k = 0; k < kFloatsPerBlock; ++k) o[k] = s[k] = x[i * kFloatsPerBlock + k] * scale[i * kFloatsPerBlock + k];
+      o[kFloatsPerBlock] = pusher_x - o[0];
+      o[kFloatsPerBlock + 1] = pusher_y - o[1];
+      std::copy_n(o + 2, kNumColors, colours + slot * kNumColors);
+    }
+  }
+
+  // Slot attention: each slot's colour scores the tokens, and the softmax-weighted values are
+  // what it reads (into its own features and what it sends).
+  float* attention = Sized(head->attention, slots * length);
+  const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      const float* colour = colours + slot * kNumColors;
+      float* a = attention + slot * length;
+      float top = kMaskedScore;
+      for (int l = 0; l < length; ++l) {
+        const size_t t = static_cast<size_t>(b) * length + l;
+        float score = code.bias_scores[t];
+        for (int c = 0; c < kNumColors; ++c) score += colour[c] * code.colour_scores[t * kNumColors + c];
+        a[l] = code.tokens[t] == 0 ? kMaskedScore : score * inverse_sqrt_width;
+        top = std::max(top, a[l]);
+      }
+      float sum = 0.0f;
+      for (int l = 0; l < length; ++l) sum += (a[l] = std::exp(a[l] - top));
+      for (int l = 0; l < length; ++l) a[l] /= sum;
+      float* context = own + slot * own_w + kOwnFeatures;
+      std::fill_n(context, d, 0.0f);
+      for (int l = 0; l < length; ++l) {
+        const float* value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
+        for (int k = 0; k < d; ++k) context[k] += a[l] * value[k];
+      }
+      std::copy_n(context, d, sender + slot * sender_w + kFloatsPerBlock);
+    }
+  }
+
+  // Messages: receiver i and sender j through one layer (its two parts computed per slot),
+  // FiLM, and the mean over j != i.
+  float* receiver = Sized(head->receiver, slots * h);
+  float* sent = Sized(head->sent, slots * h);
+  Product(static_cast<int>(slots), h, own_w, own, own_w, w(kReceiverWeight), own_w, receiver, h, 0.0f);
+  AddBias(static_cast<int>(slots), h, w(kReceiverBias), receiver);
+  Product(static_cast<int>(slots), h, sender_w, sender, sender_w, w(kSenderWeight), sender_w, sent, h, 0.0f);
+  float* pair_input = Sized(head->pair_input, slots * n * h);
+  float* pair_output = Sized(head->pair_output, slots * n * h);
+  float* layer1_input = Sized(head->layer1_input, slots * in1);
+  const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
+  for (int b = 0; b < rows; ++b) {
+    const float* gamma = code.film_pair.data() + static_cast<size_t>(b) * 2 * h;
+    const float* beta = gamma + h;
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      float* __restrict message = layer1_input + slot * in1 + own_w;
+      std::copy_n(own + slot * own_w, own_w, layer1_input + slot * in1);
+      std::fill_n(message, h, 0.0f);
+      const float* __restrict to = receiver + slot * h;
+      for (int j = 0; j < n; ++j) {
+        const float* __restrict from = sent + (static_cast<size_t>(b) * n + j) * h;
+        float* __restrict in = pair_input + (slot * n + j) * h;
+        float* __restrict out = pair_output + (slot * n + j) * h;  // before the relu
+        for (int k = 0; k < h; ++k) {
+          in[k] = to[k] + from[k];
+          out[k] = in[k] * (1.0f + gamma[k]) + beta[k];
+        }
+        if (j == i) continue;
+        for (int k = 0; k < h; ++k) message[k] += std::max(0.0f, out[k]);
+      }
+      for (int k = 0; k < h; ++k) message[k] *= share;
+    }
+  }
+
+  // Block codes: layer1 over (own, messages) plus the code's share, then layer2, each with FiLM.
+  float* layer1_output = Sized(head->layer1_output, slots * h);
+  Product(static_cast<int>(slots), h, in1, layer1_input, in1, w(kLayer1Weight), in1 + layout.code, layer1_output, h, 0.0f);
+  const float* bias1 = w(kLayer1Bias);
+  for (size_t slot = 0; slot < slots; ++slot) {
+    const float* from_code = code.layer1_code.data() + (slot / n) * h;
+    for (int k = 0; k < h; ++k) layer1_output[slot * h + k] += bias1[k] + from_code[k];
+  }
+  float* hidden1 = Sized(head->hidden1, slots * h);
+  Film(rows, n, h, code.film1.data(), layer1_output, hidden1);
+  float* layer2_output = Sized(head->layer2_output, slots * h);
+  Product(static_cast<int>(slots), h, h, hidden1, h, w(kLayer2Weight), h, layer2_output, h, 0.0f);
+  AddBias(static_cast<int>(slots), h, w(kLayer2Bias), layer2_output);
+  float* hidden2 = Sized(head->hidden2, slots * h);
+  Film(rows, n, h, code.film2.data(), layer2_output, hidden2);
+
+  // Dueling head: each slot's pushes from its code, the value from their maximum.
+  float* q = Sized(head->q, static_cast<size_t>(rows) * actions);
+  Product(static_cast<int>(slots), dirs, h, hidden2, h, w(kAdvantageWeight), h, q, dirs, 0.0f);
+  AddBias(static_cast<int>(slots), dirs, w(kAdvantageBias), q);
+  float* pooled = Sized(head->pooled, static_cast<size_t>(rows) * h);
+  int32_t* pooled_slot = Sized(head->pooled_slot, static_cast<size_t>(rows) * h);
+  const float* value_weight = w(kValueHeadWeight);
+  const float value_bias = *w(kValueHeadBias);
+  for (int b = 0; b < rows; ++b) {
+    float value = value_bias;
+    for (int k = 0; k < h; ++k) {
+      int best = 0;
+      for (int i = 1; i < n; ++i) {
+        if (hidden2[(static_cast<size_t>(b) * n + i) * h + k] > hidden2[(static_cast<size_t>(b) * n + best) * h + k]) best = i;
+      }
+      pooled_slot[b * h + k] = best;
+      pooled[b * h + k] = hidden2[(static_cast<size_t>(b) * n + best) * h + k];
+      value += pooled[b * h + k] * value_weight[k];
+    }
+    float* row = q + static_cast<size_t>(b) * actions;
+    float mean = 0.0f;
+    for (int a = 0; a < actions; ++a) mean += row[a];
+    mean /= static_cast<float>(actions);
+    for (int a = 0; a < actions; ++a) row[a] += value - mean;
+  }
+}
+
+void BlocksBackward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
+                    const BlocksHead& head, const float* d_q, BlocksScratch* scratch, float* grads) {
+  const int rows = input.rows, n = layout.num_blocks, d = layout.attention, h = layout.hidden, g = layout.code;
+  const int e = layout.embedding, v = layout.vocab_size, length = code.length, dirs = layout.directions;
+  const int actions = n * dirs, own_w = kOwnFeatures + d, sender_w = kFloatsPerBlock + d, in1 = own_w + h;
+  const int slots = rows * n, tokens = rows * length;
+  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
+  auto dw = [&](BlocksTensor t) { return grads + layout.offset[t]; };
+  BlocksScratch& s = *scratch;
+
+  // Dueling head: Q = V + A - mean(A).
+  float* d_advantage = Sized(s.d_advantage, static_cast<size_t>(rows) * actions);
+  float* d_hidden2 = Zeroed(s.d_hidden2, static_cast<size_t>(slots) * h);
+  const float* value_weight = w(kValueHeadWeight);
+  float* d_value_weight = dw(kValueHeadWeight);
+  for (int b = 0; b < rows; ++b) {
+    const float* row = d_q + static_cast<size_t>(b) * actions;
+    float d_value = 0.0f;
+    for (int a = 0; a < actions; ++a) d_value += row[a];
+    for (int a = 0; a < actions; ++a) d_advantage[b * actions + a] = row[a] - d_value / static_cast<float>(actions);
+    *dw(kValueHeadBias) += d_value;
+    for (int k = 0; k < h; ++k) {
+      d_value_weight[k] += d_value * head.pooled[b * h + k];
+      d_hidden2[(static_cast<size_t>(b) * n + head.pooled_slot[b * h + k]) * h + k] += d_value * value_weight[k];
+    }
+  }
+  WeightGradient(slots, dirs, h, d_advantage, dirs, head.hidden2.data(), h, dw(kAdvantageWeight), h);
+  BiasGradient(slots, dirs, d_advantage, dw(kAdvantageBias));
+  InputGradient(slots, dirs, h, d_advantage, dirs, w(kAdvantageWeight), h, d_hidden2, h, 1.0f);
+
+  // Layer 2 and its FiLM.
+  float* d_layer2 = Sized(s.d_layer2, static_cast<size_t>(slots) * h);
+  float* d_film2 = Sized(s.d_film2, static_cast<size_t>(rows) * 2 * h);
+  FilmBackward(rows, n, h, code.film2.data(), head.layer2_output.data(), head.hidden2.data(), d_hidden2, d_layer2, d_film2);
+  WeightGradient(slots, h, h, d_layer2, h, head.hidden1.data(), h, dw(kLayer2Weight), h);
+  BiasGradient(slots, h, d_layer2, dw(kLayer2Bias));
+  float* d_hidden1 = Sized(s.d_hidden1, static_cast<size_t>(slots) * h);
+  InputGradient(slots, h, h, d_layer2, h, w(kLayer2Weight), h, d_hidden1, h, 0.0f);
+
+  // Layer 1 and its FiLM; the code's share of layer1 collects each row's slots.
+  float* d_layer1 = Sized(s.d_layer1, static_cast<size_t>(slots) * h);
+  float* d_film1 = Sized(s.d_film1, static_cast<size_t>(rows) * 2 * h);
+  FilmBackward(rows, n, h, code.film1.data(), head.layer1_output.data(), head.hidden1.data(), d_hidden1, d_layer1, d_film1);
+  const int ld1 = in1 + g;
+  WeightGradient(slots, h, in1, d_layer1, h, head.layer1_input.data(), in1, dw(kLayer1Weight), ld1);
+  BiasGradient(slots, h, d_layer1, dw(kLayer1Bias));
+  float* d_layer1_rows = Zeroed(s.d_layer1_rows, static_cast<size_t>(rows) * h);
+  for (int slot = 0; slot < slots; ++slot) {
+    for (int k = 0; k < h; ++k) d_layer1_rows[(slot / n) * h + k] += d_layer1[slot * h + k];
+  }
+  WeightGradient(rows, h, g, d_layer1_rows, h, code.code.data(), g, dw(kLayer1Weight) + in1, ld1);
+  float* d_code = Sized(s.d_code, static_cast<size_t>(rows) * g);
+  InputGradient(rows, h, g, d_layer1_rows, h, w(kLayer1Weight) + in1, ld1, d_code, g, 0.0f);
+  float* d_layer1_input = Sized(s.d_layer1_input, static_cast<size_t>(slots) * in1);
+  InputGradient(slots, h, in1, d_layer1, h, w(kLayer1Weight), ld1, d_layer1_input, in1, 0.0f);
+
+  // Messages: each message is the mean over senders j != i of FiLM(receiver_i + sender_j).
+  float* d_pair = Zeroed(s.d_pair, static_cast<size_t>(slots) * n * h);
+  const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
+  for (int slot = 0; slot < slots; ++slot) {
+    const float* d_message = d_layer1_input + static_cast<size_t>(slot) * in1 + own_w;
+    for (int j = 0; j < n; ++j) {
+      if (j == slot % n) continue;
+      float* to = d_pair + (static_cast<size_t>(slot) * n + j) * h;
+      for (int k = 0; k < h; ++k) to[k] = d_message[k] * share;
+    }
+  }
+  float* d_film_pair = Sized(s.d_film_pair, static_cast<size_t>(rows) * 2 * h);
+  float* d_pair_input = Sized(s.d_pair_input, static_cast<size_t>(slots) * n * h);
+  FilmBackward(rows, n * n, h, code.film_pair.data(), head.pair_input.data(), head.pair_output.data(), d_pair,
+               d_pair_input, d_film_pair);
+  float* d_receiver = Zeroed(s.d_receiver, static_cast<size_t>(slots) * h);
+  float* d_sender = Zeroed(s.d_sender, static_cast<size_t>(slots) * h);
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) {
+        const float* __restrict from = d_pair_input + ((static_cast<size_t>(b) * n + i) * n + j) * h;
+        float* __restrict to_receiver = d_receiver + (static_cast<size_t>(b) * n + i) * h;
+        float* __restrict to_sender = d_sender + (static_cast<size_t>(b) * n + j) * h;
+        for (int k = 0; k < h; ++k) {
+          to_receiver[k] += from[k];
+          to_sender[k] += from[k];
+        }
+      }
+    }
+  }
+  WeightGradient(slots, h, own_w, d_receiver, h, head.own.data(), own_w, dw(kReceiverWeight), own_w);
+  BiasGradient(slots, h, d_receiver, dw(kReceiverBias));
+  WeightGradient(slots, h, sender_w, d_sender, h, head.sender.data(), sender_w, dw(kSenderWeight), sender_w);
+  float* d_own = Sized(s.d_own, static_cast<size_t>(slots) * own_w);
+  InputGradient(slots, h, own_w, d_receiver, h, w(kReceiverWeight), own_w, d_own, own_w, 0.0f);
+  for (int slot = 0; slot < slots; ++slot) {  // layer1 reads a slot's own features too
+    const float* from = d_layer1_input + static_cast<size_t>(slot) * in1;
+    float* to = d_own + static_cast<size_t>(slot) * own_w;
+    for (int k = 0; k < own_w; ++k) to[k] += from[k];
+  }
+  float* d_sender_input = Sized(s.d_sender_input, static_cast<size_t>(slots) * sender_w);
+  InputGradient(slots, h, sender_w, d_sender, h, w(kSenderWeight), sender_w, d_sender_input, sender_w, 0.0f);
+
+  // The code's FiLM parameters.
+  auto film_backward = [&](const float* d_film, BlocksTensor weight, BlocksTensor bias) {
+    WeightGradient(rows, 2 * h, g, d_film, 2 * h, code.code.data(), g, dw(weight), g);
+    BiasGradient(rows, 2 * h, d_film, dw(bias));
+    InputGradient(rows, 2 * h, g, d_film, 2 * h, w(weight), g, d_code, g, 1.0f);
+  };
+  film_backward(d_film_pair, kFilmPairWeight, kFilmPairBias);
+  film_backward(d_film1, kFilm1Weight, kFilm1Bias);
+  film_backward(d_film2, kFilm2Weight, kFilm2Bias);
+
+  // Slot attention: the read's gradient reaches the values and, through the softmax, the
+  // scores; the scores' reaches the keys' products with the query.
+  float* d_values = Zeroed(s.d_values, static_cast<size_t>(tokens) * d);
+  float* d_colour_scores = Zeroed(s.d_colour_scores, static_cast<size_t>(tokens) * kNumColors);
+  float* d_bias_scores = Zeroed(s.d_bias_scores, static_cast<size_t>(tokens));
+  float* d_scores = Sized(s.d_scores, static_cast<size_t>(length));
+  const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      const float* a = head.attention.data() + slot * length;
+      const float* own_context = d_own + slot * own_w + kOwnFeatures;
+      const float* sent_context = d_sender_input + slot * sender_w + kFloatsPerBlock;
+      float d_context[256];
+      if (d > 256) throw std::logic_error("blocks kernel: attention width above 256");
+      for (int k = 0; k < d; ++k) d_context[k] = own_context[k] + sent_context[k];
+      float weighted = 0.0f;
+      for (int l = 0; l < length; ++l) {
+        const size_t t = static_cast<size_t>(b) * length + l;
+        const float* value = code.values.data() + t * d;
+        float* d_value = d_values + t * d;
+        float dot = 0.0f;
+        for (int k = 0; k < d; ++k) {
+          dot += d_context[k] * value[k];
+          d_value[k] += a[l] * d_context[k];
+        }
+        d_scores[l] = dot;
+        weighted += a[l] * dot;
+      }
+      const float* colour = head.colours.data() + slot * kNumColors;
+      for (int l = 0; l < length; ++l) {
+        const size_t t = static_cast<size_t>(b) * length + l;
+        if (code.tokens[t] == 0) continue;  // masked: the score was replaced
+        const float d_score = a[l] * (d_scores[l] - weighted) * inverse_sqrt_width;
+        for (int c = 0; c < kNumColors; ++c) d_colour_scores[t * kNumColors + c] += d_score * colour[c];
+        d_bias_scores[t] += d_score;
+      }
+    }
+  }
+  float* d_keys = Sized(s.d_keys, static_cast<size_t>(tokens) * d);
+  Product(tokens, d, kNumColors, d_colour_scores, kNumColors, w(kQueryWeight), kNumColors, d_keys, d, 0.0f);
+  WeightGradient(tokens, d, kNumColors, code.keys.data(), d, d_colour_scores, kNumColors, dw(kQueryWeight), kNumColors);
+  const float* query_bias = w(kQueryBias);
+  float* d_query_bias = dw(kQueryBias);
+  for (int t = 0; t < tokens; ++t) {
+    const float* key = code.keys.data() + static_cast<size_t>(t) * d;
+    for (int k = 0; k < d; ++k) {
+      d_keys[static_cast<size_t>(t) * d + k] += d_bias_scores[t] * query_bias[k];
+      d_query_bias[k] += d_bias_scores[t] * key[k];
+    }
+  }
+
+  // Keys and values back to their vocabulary and position tables, and those to the embedding,
+  // the positions and the projections.
+  const float* embedding = w(kEmbedding);
+  auto project_backward = [&](const float* d_out, BlocksTensor weight, BlocksTensor bias, std::vector<float>& table,
+                              std::vector<float>& place) {
+    float* d_table = Zeroed(table, static_cast<size_t>(v) * d);
+    float* d_place = Zeroed(place, static_cast<size_t>(length) * d);
+    for (int t = 0; t < tokens; ++t) {
+      const float* from = d_out + static_cast<size_t>(t) * d;
+      float* to_table = d_table + static_cast<size_t>(code.tokens[t]) * d;
+      float* to_place = d_place + static_cast<size_t>(t % length) * d;
+      for (int k = 0; k < d; ++k) {
+        to_table[k] += from[k];
+        to_place[k] += from[k];
+      }
+    }
+    WeightGradient(v, d, e, d_table, d, embedding, e, dw(weight), e);
+    WeightGradient(length, d, e, d_place, d, w(kTokenPositions), e, dw(weight), e);
+    BiasGradient(length, d, d_place, dw(bias));
+    InputGradient(v, d, e, d_table, d, w(weight), e, dw(kEmbedding), e, 1.0f);
+    InputGradient(length, d, e, d_place, d, w(weight), e, dw(kTokenPositions), e, 1.0f);
+  };
+  project_backward(d_keys, kKeyWeight, kKeyBias, s.d_key_table, s.d_key_place);
+  project_backward(d_values, kValueWeight, kValueBias, s.d_value_table, s.d_value_place);
+
+  // The flat encoder; the padding id's embedding gets no gradient (torch's padding_idx).
+  float* d_code_pre = Sized(s.d_code_pre, static_cast<size_t>(rows) * g);
+  for (int i = 0; i < rows * g; ++i) d_code_pre[i] = code.code[i] > 0.0f ? d_code[i] : 0.0f;
+  const int flat_w = length * e;
+  WeightGradient(rows, g, flat_w, d_code_pre, g, code.flat_input.data(), flat_w, dw(kFlatWeight), layout.token_length * e);
+  BiasGradient(rows, g, d_code_pre, dw(kFlatBias));
+  float* d_flat = Sized(s.d_flat_input, static_cast<size_t>(rows) * flat_w);
+  InputGradient(rows, g, flat_w, d_code_pre, g, w(kFlatWeight), layout.token_length * e, d_flat, flat_w, 0.0f);
+  float* d_embedding = dw(kEmbedding);
+  for (int t = 0; t < tokens; ++t) {
+    const int32_t id = code.code_tokens[t];
+    if (id == 0) continue;
+    for (int k = 0; k < e; ++k) d_embedding[static_cast<size_t>(id) * e + k] += d_flat[static_cast<size_t>(t) * e + k];
+  }
+}
+
+}  // namespace higher

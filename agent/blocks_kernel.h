@@ -1,0 +1,131 @@
+// The default Q-network (q_network.h: blocks state network with slot attention, flat
+// instruction encoder, FiLM and a dueling head) as BLAS products and plain loops, forward and
+// backward, for the learner's update. libtorch spent four fifths of an update of this small
+// network on per-operation work rather than arithmetic (docs/performance.md); here an update is
+// a few dozen matrix products on buffers that are reused. The arithmetic is QNetworkImpl's,
+// checked against it (tests/agent/blocks_kernel_test.cc). No torch in this file: the learner
+// hands it pointers into its flat parameter and gradient tensors.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+namespace higher {
+
+// The network's parameters, in the order the learner finds them by name.
+enum BlocksTensor {
+  kEmbedding,        // [V, E]
+  kFlatWeight,       // [G, token_length * E]
+  kFlatBias,         // [G]
+  kReceiverWeight,   // [h, own]
+  kReceiverBias,     // [h]
+  kSenderWeight,     // [h, sender]
+  kTokenPositions,   // [token_length, E]
+  kQueryWeight,      // [d, colours]
+  kQueryBias,        // [d]
+  kKeyWeight,        // [d, E]
+  kKeyBias,          // [d]
+  kValueWeight,      // [d, E]
+  kValueBias,        // [d]
+  kFilmPairWeight,   // [2h, G]
+  kFilmPairBias,     // [2h]
+  kLayer1Weight,     // [h, own + h + G]
+  kLayer1Bias,       // [h]
+  kLayer2Weight,     // [h, h]
+  kLayer2Bias,       // [h]
+  kFilm1Weight,      // [2h, G]
+  kFilm1Bias,        // [2h]
+  kFilm2Weight,      // [2h, G]
+  kFilm2Bias,        // [2h]
+  kValueHeadWeight,  // [1, h]
+  kValueHeadBias,    // [1]
+  kAdvantageWeight,  // [directions, h]
+  kAdvantageBias,    // [directions]
+  kNumBlocksTensors
+};
+
+// The network's sizes, and where each parameter starts in a flat parameter vector (the same
+// offsets hold for its gradient vector and for the target network's parameters).
+struct BlocksLayout {
+  int num_blocks = 0;    // n block slots in an observation
+  int vocab_size = 0;    // V
+  int token_length = 0;  // padded instruction length (rows of the positions table)
+  int embedding = 0;     // E
+  int code = 0;          // G, the instruction code's width
+  int hidden = 0;        // h
+  int directions = 0;    // pushes per slot
+  int attention = 0;     // d, width of queries, keys and values
+  std::vector<float> observation_scale;  // [D], AgentConfig::position_scale
+  std::vector<int32_t> code_tokens;      // [V]: the id the code reads per token id (colour_free_code)
+  std::array<int64_t, kNumBlocksTensors> offset{};
+  int64_t size = 0;      // floats in all parameters
+
+  int observation_size() const;
+  int num_actions() const { return num_blocks * directions; }
+  // The numbers of elements each parameter must have, for the learner to check its network.
+  std::array<int64_t, kNumBlocksTensors> Sizes() const;
+};
+
+// A batch's inputs: rows of observations and of instruction ids (padded with 0).
+struct BlocksInput {
+  int rows = 0;
+  const float* observations = nullptr;  // [rows, D]
+  const int32_t* tokens = nullptr;      // [rows, token_stride]
+  const int32_t* lengths = nullptr;     // [rows]
+  int token_stride = 0;
+};
+
+// An encoded instruction batch and what its backward needs. Buffers keep their capacity between
+// calls.
+struct BlocksCode {
+  int rows = 0, length = 0;  // the batch's longest instruction, at most token_length
+  std::vector<int32_t> tokens, code_tokens;  // [rows, length]
+  std::vector<float> flat_input;     // [rows, length * E]: embeddings the code reads
+  std::vector<float> code;           // [rows, G], after relu
+  std::vector<float> key_table, value_table;  // [V, d]: the vocabulary's keys and values
+  std::vector<float> key_place, value_place;  // [length, d]: the positions', with the biases
+  std::vector<float> keys, values;   // [rows, length, d]
+  std::vector<float> colour_scores;  // [rows, length, colours]: keys onto the query's colour weights
+  std::vector<float> bias_scores;    // [rows, length]: keys onto the query's bias
+  std::vector<float> film_pair, film1, film2;  // [rows, 2h]: (gamma, beta) per FiLM
+  std::vector<float> layer1_code;    // [rows, h]: the code's share of layer1
+};
+
+// One forward of the state network and head, kept for the backward.
+struct BlocksHead {
+  std::vector<float> colours;         // [rows, n, colours]
+  std::vector<float> attention;       // [rows, n, length]: softmax weights
+  std::vector<float> own, sender;     // [rows, n, own] and [rows, n, sender] inputs
+  std::vector<float> receiver, sent;  // [rows, n, h]: the message layer's two parts
+  std::vector<float> pair_input, pair_output;  // [rows, n, n, h]: receiver + sender, after FiLM
+  std::vector<float> layer1_input;    // [rows, n, own + h]
+  std::vector<float> layer1_output, hidden1;  // [rows, n, h]: before FiLM, after FiLM and relu
+  std::vector<float> layer2_output, hidden2;  // [rows, n, h]
+  std::vector<float> pooled;          // [rows, h]: max over slots
+  std::vector<int32_t> pooled_slot;   // [rows, h]: which slot gave it
+  std::vector<float> q;               // [rows, A]
+};
+
+// Scratch for the backward (kept between calls).
+struct BlocksScratch {
+  std::vector<float> d_hidden2, d_layer2, d_hidden1, d_layer1, d_layer1_input, d_pair, d_pair_input;
+  std::vector<float> d_receiver, d_sender;
+  std::vector<float> d_own, d_sender_input, d_context, d_scores, d_colour_scores, d_bias_scores;
+  std::vector<float> d_keys, d_values, d_key_table, d_value_table, d_key_place, d_value_place;
+  std::vector<float> d_code, d_code_pre, d_flat_input, d_film_pair, d_film1, d_film2, d_layer1_rows, d_advantage;
+};
+
+// Encodes the input's instructions with the parameters at `weights` (layout.offset applies).
+void BlocksEncode(const BlocksLayout& layout, const float* weights, const BlocksInput& input, BlocksCode* code);
+
+// Q-values [rows, A] into head->q, for the input's observations and an encoding of its rows.
+void BlocksForward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
+                   BlocksHead* head);
+
+// Adds to `grads` (same layout) the gradient of sum(d_q * Q) over the parameters, for the
+// forward that filled `code` and `head`.
+void BlocksBackward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
+                    const BlocksHead& head, const float* d_q, BlocksScratch* scratch, float* grads);
+
+}  // namespace higher
