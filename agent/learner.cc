@@ -163,8 +163,18 @@ int Learner::observation_size() const { return impl_->shape.observation_size; }
 
 void Learner::QValues(const float* observations, const int32_t* tokens, const int32_t* lengths,
                       int n, int token_length, float* q) const {
-  torch::NoGradGuard no_grad;
   Impl& m = *impl_;  // forward() is not const in torch, though it changes nothing here
+  if (m.use_kernel) {
+    // Buffers of this call's own: evaluation may ask from several threads.
+    BlocksCode code;
+    BlocksHead head;
+    const BlocksInput input{n, observations, tokens, lengths, token_length};
+    BlocksEncode(m.layout, m.online_flat.data_ptr<float>(), input, &code);
+    BlocksForward(m.layout, m.online_flat.data_ptr<float>(), input, code, &head);
+    std::copy_n(head.q.data(), static_cast<size_t>(n) * m.shape.num_actions, q);
+    return;
+  }
+  torch::NoGradGuard no_grad;
   torch::Tensor length_tensor;
   const torch::Tensor token_tensor = InstructionTokens(tokens, lengths, n, token_length, &length_tensor);
   const torch::Tensor obs =
