@@ -204,6 +204,9 @@ nlohmann::json Train(const TrainOptions& options) {
   const auto start_time = Clock::now();
   UseOneComputeThread();
   const AgentConfig& c = options.agent;
+  if (options.resume && !std::filesystem::is_directory(options.out)) {
+    throw std::runtime_error("--resume: " + options.out + " does not exist (start without --resume for a new run)");
+  }
   std::filesystem::create_directories(options.out);
   // One process per run directory: a second one is refused before it reads or writes anything.
   const DirectoryLock lock(options.out);
@@ -211,9 +214,13 @@ nlohmann::json Train(const TrainOptions& options) {
   RemoveStaleTemporaries(options.out);
   const std::string checkpoint_path = options.out + "/checkpoint.bin";
   const std::string metrics_path = options.out + "/metrics.jsonl";
-  const bool resuming = options.resume && std::filesystem::exists(checkpoint_path);
+  const bool resuming = options.resume;
   if (!options.resume && std::filesystem::exists(checkpoint_path)) {
     throw std::runtime_error(options.out + " already holds a run; pass --resume to continue it or pick another --out");
+  }
+  if (options.resume && !std::filesystem::exists(checkpoint_path)) {
+    throw std::runtime_error("--resume: " + checkpoint_path +
+                             " does not exist, so there is nothing to continue (start without --resume for a new run)");
   }
 
   // The world, the tokenizer (trained from the grammar, or the checkpoint's), the learner.
@@ -308,8 +315,23 @@ nlohmann::json Train(const TrainOptions& options) {
     first_relabel_step = meta.value("first_relabel_env_steps", int64_t{-1});
     if (source != nullptr && sections.count("relabel") > 0) source->Deserialize(sections.at("relabel"));
     if (source != nullptr) source->Publish();
+    if (options.steps <= env_steps) {
+      throw std::runtime_error("--resume --steps " + std::to_string(options.steps) + ": " + options.out +
+                               " is already at " + std::to_string(env_steps) + " env steps; give more steps to continue");
+    }
+    // Evaluations after the checkpoint (a killed run wrote them) are done again, so their lines go.
+    int dropped = 0;
     for (const nlohmann::json& line : ReadMetricsLines(options.out)) {
-      if (line.at("env_steps").get<int64_t>() <= env_steps) metric_lines.push_back(line.dump());
+      if (line.value("env_steps", int64_t{0}) <= env_steps) {
+        metric_lines.push_back(line.dump());
+      } else {
+        ++dropped;
+      }
+    }
+    if (dropped > 0 && options.on_message) {
+      options.on_message(std::to_string(dropped) + " line" + (dropped == 1 ? "" : "s") + " of " + metrics_path +
+                         " came after the checkpoint (at " + std::to_string(env_steps) +
+                         " env steps) and are dropped: those evaluations run again");
     }
     sections.clear();  // restored: the replay section alone can be hundreds of MB
   } else {

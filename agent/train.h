@@ -44,6 +44,8 @@ struct TrainOptions {
   std::function<void(int64_t, double)> on_step;
   // Called after every evaluation with its metrics line; may be empty.
   std::function<void(const nlohmann::json&)> on_eval;
+  // Called with a one-line note the user should see (e.g. what a resume dropped); may be empty.
+  std::function<void(const std::string&)> on_message;
   // Checked after every collection step; when it becomes true (e.g. on SIGINT) training writes
   // a checkpoint at once (no evaluation) and returns {"interrupted": true, "env_steps": ...}.
   // --resume continues from there. May be null.

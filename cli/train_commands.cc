@@ -48,6 +48,7 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
                   line["success_heldout_phrasings"].get<double>(), line["mean_q"].get<double>());
     std::cerr << text << "\n";
   };
+  options.on_message = [&](const std::string& message) { std::cerr << label << ": " << message << "\n"; };
   const nlohmann::json last = Train(options);
   char status[64];
   std::snprintf(status, sizeof(status), "recent success %.2f", last_success);

@@ -66,6 +66,57 @@ TEST(Train, ResumeContinuesFromTheCheckpoint) {
   EXPECT_GT(metrics[2]["updates"].get<int64_t>(), metrics[1]["updates"].get<int64_t>());
 }
 
+// --resume needs a checkpoint to continue from and steps beyond it (issue #19: an empty or
+// missing directory started a fresh run; fewer steps ended in a raw JSON error).
+TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {
+  const std::string run = TempRun("resume_checks");
+  TrainOptions options = QuickOptions(run);
+  options.agent.eval_every = 1000;
+  options.agent.eval_episodes = 10;
+  options.steps = 1000;
+  options.resume = true;
+  auto expect_error = [&](const std::string& expected) {
+    try {
+      Train(options);
+      FAIL() << "no error; expected " << expected;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  };
+  expect_error("does not exist (start without --resume");  // no directory
+  std::filesystem::create_directories(run);
+  expect_error("checkpoint.bin does not exist");  // a directory without a checkpoint
+  EXPECT_FALSE(std::filesystem::exists(run + "/metrics.jsonl"));
+  options.resume = false;
+  Train(options);
+  options.resume = true;
+  expect_error("is already at 1000 env steps");
+}
+
+// After a kill, metrics.jsonl may hold evaluations newer than the checkpoint: the resumed run
+// drops them, says how many, and writes its own.
+TEST(Train, ResumeDropsMetricsLinesPastTheCheckpointAndSaysSo) {
+  const std::string run = TempRun("resume_ahead");
+  TrainOptions options = QuickOptions(run);
+  options.agent.eval_every = 1000;
+  options.agent.eval_episodes = 10;
+  options.steps = 1000;
+  Train(options);
+  std::ofstream(run + "/metrics.jsonl", std::ios::app) << R"({"env_steps": 2000, "written_before_a_kill": true})" << "\n";
+  options.resume = true;
+  options.steps = 2000;
+  std::vector<std::string> messages;
+  options.on_message = [&](const std::string& message) { messages.push_back(message); };
+  Train(options);
+  ASSERT_EQ(messages.size(), 1u);
+  EXPECT_NE(messages[0].find("1 line of"), std::string::npos) << messages[0];
+  EXPECT_NE(messages[0].find("at 1000 env steps"), std::string::npos) << messages[0];
+  const std::vector<nlohmann::json> metrics = Metrics(run);
+  ASSERT_EQ(metrics.size(), 2u);
+  EXPECT_EQ(metrics[1]["env_steps"], 2000);
+  EXPECT_FALSE(metrics[1].contains("written_before_a_kill"));
+}
+
 // A run directory another process is writing is refused before anything in it is touched,
 // fresh start or resume (issue #19: two trainings into one --out overwrote each other).
 TEST(Train, ARunDirectoryInUseIsRefused) {
