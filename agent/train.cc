@@ -331,7 +331,7 @@ nlohmann::json Train(const TrainOptions& options) {
     if (dropped > 0 && options.on_message) {
       options.on_message(std::to_string(dropped) + " line" + (dropped == 1 ? "" : "s") + " of " + metrics_path +
                          " came after the checkpoint (at " + std::to_string(env_steps) +
-                         " env steps) and are dropped: those evaluations run again");
+                         " env steps) and " + (dropped == 1 ? "is" : "are") + " dropped: evaluations run again");
     }
     sections.clear();  // restored: the replay section alone can be hundreds of MB
   } else {
