@@ -3,6 +3,8 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "envs/text_util.h"
+
 namespace higher {
 namespace {
 
@@ -106,7 +108,7 @@ EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldMod
       const auto& [text, goal] = spec.instructions[episode % spec.instructions.size()];
       for (int attempt = 0;; ++attempt) {
         if (attempt == kSceneAttempts) {
-          throw std::runtime_error("\"" + text + "\": no scene among " + std::to_string(kSceneAttempts) +
+          throw std::runtime_error(Quoted(text) + ": no scene among " + std::to_string(kSceneAttempts) +
                                    " leaves it open (its blocks present and the goal not yet true)");
         }
         record.seed = spec.seed_base + static_cast<uint64_t>(episode) * kSceneAttempts + attempt;

@@ -17,6 +17,7 @@
 #include "envs/file_util.h"
 #include "envs/language.h"
 #include "envs/render.h"
+#include "envs/text_util.h"
 #include "instruction_gen/offline.h"
 
 namespace higher {
@@ -148,7 +149,7 @@ void PrintStep(int t, const ActedStep& step) {
 bool ParseOrReport(const std::string& text, Goal* goal, std::ostream& report) {
   const ParseResult parsed = Parse(text);
   if (!parsed.ok) {
-    report << "higher: cannot parse \"" << text << "\": " << parsed.error.message << "\n";
+    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message << "\n";
     return false;
   }
   *goal = parsed.goal;
@@ -263,10 +264,10 @@ int RunShell(const ShellOptions& options) {
     } else if (command == "reset") {
       if (rest.empty()) {
         reset(seed + 1);
-      } else if (rest.find_first_not_of("0123456789") == std::string::npos && rest.size() < 19) {
-        reset(std::stoull(rest));
+      } else if (uint64_t new_seed = 0; ParseSeed(rest, &new_seed)) {
+        reset(new_seed);
       } else {
-        std::cout << "reset: expected a seed (digits), got \"" << rest << "\"\n";
+        std::cout << "reset: expected a seed (a whole number from 0 to 2^64 - 1), got " << Quoted(rest) << "\n";
       }
     } else if (command == "render") {
       // The file name keeps its case: take it from the raw line.

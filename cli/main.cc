@@ -8,6 +8,7 @@
 #include "envs/file_util.h"
 #include "envs/json_fields.h"
 #include "envs/render.h"
+#include "envs/text_util.h"
 
 namespace {
 
@@ -36,7 +37,19 @@ std::string UnknownCommandMessage(CLI::App& app) {
   std::string names;
   for (const CLI::App* command : known) names += (names.empty() ? "" : ", ") + command->get_name();
   const std::string where = at == &app ? "" : at->get_name() + " ";
-  return "unknown command \"" + where + rest.front() + "\" (known: " + names + ")";
+  return "unknown command " + higher::Quoted(where + rest.front()) + " (known: " + names + ")";
+}
+
+// Seeds as written: CLI11 alone read "-1" as 2^64 - 1 and clamped "1e23".
+const CLI::Validator& SeedText() {
+  static const CLI::Validator validator(
+      [](std::string& text) {
+        uint64_t seed = 0;
+        return higher::ParseSeed(text, &seed) ? std::string()
+                                              : "expected a whole number from 0 to 2^64 - 1, got " + higher::Quoted(text);
+      },
+      "SEED");
+  return validator;
 }
 
 }  // namespace
@@ -56,7 +69,7 @@ int main(int argc, char** argv) {
   RenderOptions render;
   CLI::App* render_command = app.add_subcommand("render", "Render a scene headless to a PNG");
   AddConfig(render_command, &render.config);
-  render_command->add_option("--seed", render.seed, "Scene seed")->required();
+  render_command->add_option("--seed", render.seed, "Scene seed")->check(SeedText())->required();
   render_command->add_option("--out", render.out, "Output PNG path")->required();
   render_command->add_option("--instruction", render.instruction,
                              "Text drawn over the scene (default: the scene's sampled task)");
@@ -69,13 +82,13 @@ int main(int argc, char** argv) {
   oracle_command->require_subcommand(1);
   CLI::App* describe = oracle_command->add_subcommand("describe", "List every true statement of a scene");
   AddConfig(describe, &oracle.config);
-  describe->add_option("--seed", oracle.seed, "Scene seed")->required();
+  describe->add_option("--seed", oracle.seed, "Scene seed")->check(SeedText())->required();
   describe->add_flag("--json", oracle.json, "Print JSON");
   describe->callback([&] { exit_code = RunOracleDescribe(oracle); });
   CLI::App* check = oracle_command->add_subcommand(
       "check", "Whether an instruction holds in a scene (exit 0 true, 1 false, 2 unparseable)");
   AddConfig(check, &oracle.config);
-  check->add_option("--seed", oracle.seed, "Scene seed")->required();
+  check->add_option("--seed", oracle.seed, "Scene seed")->check(SeedText())->required();
   check->add_option("instruction", oracle.instruction, "e.g. \"push the red block left of the blue block\"")
       ->required();
   check->callback([&] { exit_code = RunOracleCheck(oracle); });
@@ -87,14 +100,14 @@ int main(int argc, char** argv) {
       "random", "Success of a uniformly random policy per goal kind (the difficulty guard)");
   AddConfig(random, &bench.config);
   random->add_option("--episodes", bench.episodes, "Episodes per goal kind")->check(CLI::Range(2, 10000000));
-  random->add_option("--seed", bench.seed, "Seed");
+  random->add_option("--seed", bench.seed, "Seed")->check(SeedText());
   random->add_flag("--json", bench.json, "One-line JSON");
   random->callback([&] { exit_code = RunBenchRandom(bench); });
   CLI::App* env = bench_command->add_subcommand("env", "Environment throughput against a bare mj_step loop");
   AddConfig(env, &bench.config);
   env->add_option("--seconds", bench.seconds, "Seconds per measured round")->check(CLI::Range(0.05, 600.0));
   env->add_option("--rounds", bench.rounds, "Alternating rounds (medians are reported)")->check(CLI::Range(1, 1000));
-  env->add_option("--seed", bench.seed, "Seed");
+  env->add_option("--seed", bench.seed, "Seed")->check(SeedText());
   env->add_flag("--json", bench.json, "One-line JSON");
   env->callback([&] { exit_code = RunBenchEnv(bench); });
 
@@ -132,7 +145,7 @@ int main(int argc, char** argv) {
   AddConfig(generate, &data.config);
   generate->add_option("--episodes", data.episodes, "Episodes to roll out")->check(CLI::Range(1, 100000000));
   generate->add_option("--policy", data.policy, "random or expert")->check(CLI::IsMember({"random", "expert"}));
-  generate->add_option("--seed", data.seed, "Seed");
+  generate->add_option("--seed", data.seed, "Seed")->check(SeedText());
   generate->add_option("--split", data.split, "Goals: train or heldout")->check(CLI::IsMember({"train", "heldout"}));
   generate->add_option("--phrasing", data.phrasing, "Phrasings: train or heldout")
       ->check(CLI::IsMember({"train", "heldout"}));
@@ -159,7 +172,7 @@ int main(int argc, char** argv) {
   train_command->add_option("--relabel", train.relabel, "Hindsight relabelling: none, oracle or higher")
       ->check(CLI::IsMember({"none", "oracle", "higher"}));
   train_command->add_option("--steps", train.steps, "Environment steps")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
-  train_command->add_option("--seed", train.seed, "Seed");
+  train_command->add_option("--seed", train.seed, "Seed")->check(SeedText());
   train_command->add_option("--out", train.out, "Run directory")->required();
   train_command->add_flag("--resume", train.resume, "Continue the run in --out from its last checkpoint");
   train_command->add_option("--instructions", train.instructions, "Train on these instructions, one a line")
@@ -185,7 +198,7 @@ int main(int argc, char** argv) {
   all_command->add_option("--train-steps", all.train_steps, "End to end: env steps per training run")
       ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
   all_command->add_option("--train-rounds", all.train_rounds, "End to end: runs per mode")->check(CLI::Range(1, 100));
-  all_command->add_option("--seed", all.seed, "Seed");
+  all_command->add_option("--seed", all.seed, "Seed")->check(SeedText());
   all_command->add_flag("--json", all.json, "One-line JSON");
   all_command->callback([&] { exit_code = RunBenchAll(all); });
 
@@ -193,7 +206,7 @@ int main(int argc, char** argv) {
       "learn", "Oracle hindsight against no relabelling, same seed and budget (long: minutes)");
   AddConfig(learn_command, &learn.config);
   learn_command->add_option("--steps", learn.steps, "Environment steps per run")->check(CLI::Range(int64_t{100}, int64_t{100000000}));
-  learn_command->add_option("--seed", learn.seed, "Seed");
+  learn_command->add_option("--seed", learn.seed, "Seed")->check(SeedText());
   learn_command->add_option("--out", learn.out, "Folder for the two runs");
   learn_command->add_flag("--json", learn.json, "One-line JSON");
   learn_command->callback([&] { exit_code = RunBenchLearn(learn); });
@@ -220,7 +233,7 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   generator_command->add_option("--beam", generator.beam, "Report on the best of this many beams (1: greedy)")
       ->check(CLI::Range(1, 16));
-  generator_command->add_option("--seed", generator.seed, "Seed");
+  generator_command->add_option("--seed", generator.seed, "Seed")->check(SeedText());
   generator_command->add_option("--out", generator.out, "Generator directory to write")->required();
   generator_command->add_flag("--json", generator.json, "Print the report as one-line JSON");
   generator_command->callback([&] { exit_code = RunTrainGenerator(generator); });
@@ -232,7 +245,7 @@ int main(int argc, char** argv) {
   describe_command->add_option("--run", describe_options.run, "A run directory (with generator/) or a generator directory")
       ->required()
       ->check(CLI::ExistingDirectory);
-  describe_command->add_option("--seed", describe_options.seed, "Scene and policy seed");
+  describe_command->add_option("--seed", describe_options.seed, "Scene and policy seed")->check(SeedText());
   describe_command->add_option("--top", describe_options.top, "Descriptions shown (beam width)")->check(CLI::Range(1, 16));
   describe_command->add_flag("--json", describe_options.json, "Print JSON");
   describe_command->callback([&] { exit_code = RunDescribe(describe_options); });
@@ -244,7 +257,7 @@ int main(int argc, char** argv) {
   AddOverrides(compare_command, &compare.overrides);
   compare_command->add_option("--steps", compare.steps, "Environment steps per run")
       ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
-  compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->delimiter(',');
+  compare_command->add_option("--seeds", compare.seeds, "Seeds (comma-separated)")->check(SeedText())->delimiter(',');
   compare_command->add_option("--variants", compare.variants,
                               BenchCompareVariantNames() + " (comma-separated)")
       ->delimiter(',');
@@ -261,7 +274,8 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingPath);
   run_command->add_option("instruction", run_options.instruction, "The instruction, in quotes")->required();
-  run_command->add_option("--seed", run_options.seed, "First scene tried (scenes where the instruction holds are skipped)");
+  run_command->add_option("--seed", run_options.seed, "First scene tried (scenes where the instruction holds are skipped)")
+      ->check(SeedText());
   run_command->add_option("--max-steps", run_options.max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
   run_command->add_option("--render", run_options.render, "Write the episode as a GIF");
@@ -273,7 +287,7 @@ int main(int argc, char** argv) {
   shell_command->add_option("--run", shell_options.run, "A run or model directory, or a checkpoint")
       ->required()
       ->check(CLI::ExistingPath);
-  shell_command->add_option("--seed", shell_options.seed, "The first scene");
+  shell_command->add_option("--seed", shell_options.seed, "The first scene")->check(SeedText());
   shell_command->callback([&] { exit_code = RunShell(shell_options); });
 
   EvalOptions eval_options;

@@ -8,6 +8,7 @@
 #include "envs/block_world.h"
 #include "envs/language.h"
 #include "envs/render.h"
+#include "envs/text_util.h"
 
 namespace higher {
 namespace {
@@ -121,7 +122,7 @@ int RunOracleDescribe(const OracleOptions& options) {
 int RunOracleCheck(const OracleOptions& options) {
   const ParseResult parsed = Parse(options.instruction);
   if (!parsed.ok) {
-    std::cerr << "higher: cannot parse \"" << options.instruction << "\": " << parsed.error.message
+    std::cerr << "higher: cannot parse " << Quoted(options.instruction) << ": " << parsed.error.message
               << "\n";
     return 2;
   }

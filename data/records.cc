@@ -5,6 +5,7 @@
 #include <set>
 
 #include "envs/language.h"
+#include "envs/text_util.h"
 
 namespace higher {
 namespace {
@@ -44,7 +45,7 @@ std::string OnlyKeys(const nlohmann::json& object, const std::set<std::string>& 
     if (keys.count(it.key()) == 0) {
       std::string valid;
       for (const std::string& key : keys) valid += (valid.empty() ? "" : ", ") + key;
-      return where + "unknown key \"" + it.key() + "\" (expected " + valid + ")";
+      return where + "unknown key " + Quoted(it.key()) + " (expected " + valid + ")";
     }
   }
   return "";
@@ -311,7 +312,7 @@ std::string GoalFromJson(const nlohmann::json& json, Goal* goal) {
   };
   const std::string kind = text("kind");
   Color subject, reference = Color::kRed;
-  if (!ColorFromName(text("subject"), &subject)) return "unknown subject colour \"" + text("subject") + "\"";
+  if (!ColorFromName(text("subject"), &subject)) return "unknown subject colour " + Quoted(text("subject"));
   if (kind == "region") {
     for (int r = 0; r < kNumRegions; ++r) {
       if (text("region") == RegionName(static_cast<Region>(r))) {
@@ -319,21 +320,21 @@ std::string GoalFromJson(const nlohmann::json& json, Goal* goal) {
         return OnlyKeys(json, {"kind", "subject", "region"}, "");
       }
     }
-    return "unknown region \"" + text("region") + "\"";
+    return "unknown region " + Quoted(text("region"));
   }
-  if (!ColorFromName(text("reference"), &reference)) return "unknown reference colour \"" + text("reference") + "\"";
+  if (!ColorFromName(text("reference"), &reference)) return "unknown reference colour " + Quoted(text("reference"));
   if (kind == "near") {
     *goal = Goal::MakeNear(subject, reference);
     return OnlyKeys(json, {"kind", "subject", "reference"}, "");
   }
-  if (kind != "relation") return "unknown kind \"" + kind + "\" (expected relation, region or near)";
+  if (kind != "relation") return "unknown kind " + Quoted(kind) + " (expected relation, region or near)";
   for (int r = 0; r < kNumRelations; ++r) {
     if (text("relation") == RelationName(static_cast<Relation>(r))) {
       *goal = Goal::MakeRelation(subject, static_cast<Relation>(r), reference);
       return OnlyKeys(json, {"kind", "subject", "relation", "reference"}, "");
     }
   }
-  return "unknown relation \"" + text("relation") + "\" (expected left_of, right_of, in_front_of or behind)";
+  return "unknown relation " + Quoted(text("relation")) + " (expected left_of, right_of, in_front_of or behind)";
 }
 
 std::string EpisodeToJson(const EpisodeRecord& episode, StateForm form) {

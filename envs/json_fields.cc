@@ -56,7 +56,7 @@ void JsonFields::RejectUnknownKeys() const {
   const std::vector<std::string> known(known_.begin(), known_.end());
   for (auto it = object_.begin(); it != object_.end(); ++it) {
     if (known_.count(it.key())) continue;
-    std::string message = where_ + ": unknown key \"" + it.key() + "\"";
+    std::string message = where_ + ": unknown key " + Quoted(it.key());
     const std::string closest = ClosestWord(it.key(), known);
     if (!closest.empty()) message += " (did you mean \"" + closest + "\"?)";
     message += "; valid keys: " + Join(known, ", ");

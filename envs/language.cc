@@ -187,16 +187,16 @@ ParseResult Failure(const std::vector<Word>& words, size_t position, std::string
     error.column = words[position].column;
     error.word = words[position].text;
     error.suggestion = ClosestWord(error.word, candidates);
-    error.message = "word " + std::to_string(error.word_index) + " \"" + error.word +
-                    "\" (column " + std::to_string(error.column + 1) + "): expected " +
+    error.message = "word " + std::to_string(error.word_index) + " " + Quoted(error.word) +
+                    " (column " + std::to_string(error.column + 1) + "): expected " +
                     error.expected;
     if (!error.suggestion.empty()) error.message += "; did you mean \"" + error.suggestion + "\"?";
   } else if (words.empty()) {
     error.message = "empty instruction: expected " + error.expected;
   } else {
     error.column = words.back().column + static_cast<int>(words.back().text.size());
-    error.message = "the instruction ends after word " + std::to_string(words.size()) + " \"" +
-                    words.back().text + "\": expected " + error.expected;
+    error.message = "the instruction ends after word " + std::to_string(words.size()) + " " +
+                    Quoted(words.back().text) + ": expected " + error.expected;
   }
   return result;
 }

@@ -1,6 +1,8 @@
 #include "envs/text_util.h"
 
 #include <algorithm>
+#include <cstdio>
+#include <limits>
 
 namespace higher {
 
@@ -45,6 +47,49 @@ std::string Join(const std::vector<std::string>& parts, std::string_view separat
     out += parts[i];
   }
   return out;
+}
+
+std::string Quoted(std::string_view text, size_t max_bytes) {
+  // Where to cut: not inside a UTF-8 sequence (continuation bytes are 10xxxxxx).
+  size_t shown = std::min(text.size(), max_bytes);
+  while (shown > 0 && shown < text.size() && (static_cast<unsigned char>(text[shown]) & 0xC0) == 0x80) --shown;
+  std::string out = "\"";
+  auto escape = [&](unsigned char byte) {
+    char code[5];
+    std::snprintf(code, sizeof(code), "\\x%02x", byte);
+    out += code;
+  };
+  for (size_t i = 0; i < shown; ++i) {
+    const auto byte = static_cast<unsigned char>(text[i]);
+    const bool c1 = byte == 0xC2 && i + 1 < shown && static_cast<unsigned char>(text[i + 1]) >= 0x80 &&
+                    static_cast<unsigned char>(text[i + 1]) <= 0x9F;  // U+0080..U+009F
+    if (byte < 0x20 || byte == 0x7F) {
+      escape(byte);
+    } else if (c1) {
+      escape(byte);
+      escape(static_cast<unsigned char>(text[++i]));
+    } else if (byte == '"' || byte == '\\') {
+      out += '\\';
+      out += static_cast<char>(byte);
+    } else {
+      out += static_cast<char>(byte);
+    }
+  }
+  out += '"';
+  if (shown < text.size()) out += " (and " + std::to_string(text.size() - shown) + " more bytes)";
+  return out;
+}
+
+bool ParseSeed(std::string_view text, uint64_t* seed) {
+  if (text.empty() || text.size() > 20 || text.find_first_not_of("0123456789") != std::string_view::npos) return false;
+  uint64_t value = 0;
+  for (const char digit : text) {
+    const uint64_t d = static_cast<uint64_t>(digit - '0');
+    if (value > (std::numeric_limits<uint64_t>::max() - d) / 10) return false;  // past 2^64 - 1
+    value = value * 10 + d;
+  }
+  *seed = value;
+  return true;
 }
 
 }  // namespace higher

@@ -1,6 +1,7 @@
 // Small text helpers shared by the instruction parser and the config readers.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -13,6 +14,15 @@ int EditDistance(std::string_view a, std::string_view b);
 // The candidate closest to `word` by edit distance, or "" when none is within
 // max(1, |word| / 3) edits — far-off suggestions confuse more than they help.
 std::string ClosestWord(std::string_view word, const std::vector<std::string>& candidates);
+
+// `text` as an error message shows input: in double quotes, with control bytes, DEL and the
+// C1 controls shown as \xHH (so a message stays one line and cannot drive the terminal), and cut
+// after `max_bytes` (at a character boundary) with the number of bytes left out.
+std::string Quoted(std::string_view text, size_t max_bytes = 80);
+
+// A seed as written: a decimal whole number from 0 to 2^64 - 1, digits only (so "-1", "1e23"
+// and "12abc" are not seeds). False when `text` is none.
+bool ParseSeed(std::string_view text, uint64_t* seed);
 
 // Joins with a separator: Join({"a","b"}, ", ") == "a, b".
 std::string Join(const std::vector<std::string>& parts, std::string_view separator);

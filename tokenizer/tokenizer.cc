@@ -14,6 +14,7 @@
 #include "envs/json_fields.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
+#include "envs/text_util.h"
 #include "tokenizer/spm_bridge.h"
 
 namespace higher {
@@ -244,7 +245,7 @@ int Tokenizer::EncodePadded(std::string_view text, int32_t* out) const {
   const std::vector<int> ids = Ids(text);
   const int length = static_cast<int>(ids.size()) + 2;
   if (length > max_length_) {
-    throw TokenizerError("tokenizer: \"" + std::string(text) + "\" needs " + std::to_string(length) +
+    throw TokenizerError("tokenizer: " + Quoted(text) + " needs " + std::to_string(length) +
                          " ids, more than max_length " + std::to_string(max_length_));
   }
   out[0] = kBosId;

@@ -87,6 +87,27 @@ TEST(Cli, BadValuesGiveOneLineAndNonZeroExit) {
   }
 }
 
+// Seeds are whole numbers as written; an instruction's bad word is shown escaped and cut
+// (issue #19: "--seed -1" became 2^64 - 1, "1e23" was clamped, ESC reached the terminal).
+TEST(Cli, SeedsAndEchoedInputAreChecked) {
+  for (const char* seed : {"-1", "1e23", "18446744073709551616"}) {
+    const Output out = RunHigher(std::string("oracle describe --seed ") + seed);
+    EXPECT_EQ(out.exit_code, 2) << seed;
+    EXPECT_NE(out.text.find("--seed"), std::string::npos) << out.text;
+    EXPECT_NE(out.text.find("expected a whole number"), std::string::npos) << out.text;
+  }
+  EXPECT_EQ(RunHigher("oracle describe --seed 18446744073709551615").exit_code, 0);
+  const Output escaped = RunHigher("oracle check --seed 1 \"$(printf 'push the red \\033[2Jblok near the yellow block')\"");
+  EXPECT_EQ(escaped.exit_code, 2);
+  EXPECT_EQ(escaped.text.find('\x1b'), std::string::npos) << escaped.text;
+  EXPECT_NE(escaped.text.find("\\x1b[2Jblok"), std::string::npos) << escaped.text;
+  const Output cut = RunHigher("oracle check --seed 1 \"push the red " + std::string(5000, 'q') + "\"");
+  EXPECT_EQ(cut.exit_code, 2);
+  EXPECT_EQ(Lines(cut.text), 1) << cut.text.size();
+  EXPECT_LT(cut.text.size(), 400u) << cut.text;
+  EXPECT_NE(cut.text.find("(and 4920 more bytes)"), std::string::npos) << cut.text;
+}
+
 // A word where a command was expected is named, with the commands known there (issue #19).
 TEST(Cli, AnUnknownCommandIsNamedWithTheKnownOnes) {
   Output out = RunHigher("frobnicate");

@@ -22,5 +22,30 @@ TEST(TextUtil, ClosestWordOnlySuggestsNearMisses) {
   EXPECT_EQ(Join({"a", "b", "c"}, ", "), "a, b, c");
 }
 
+// Input shown in an error stays one short line that cannot drive a terminal (issue #19).
+TEST(TextUtil, QuotedEscapesControlBytesAndCutsLongText) {
+  EXPECT_EQ(Quoted("blok"), "\"blok\"");
+  EXPECT_EQ(Quoted("red\x1b[31m\a\r\nblue"), "\"red\\x1b[31m\\x07\\x0d\\x0ablue\"");
+  EXPECT_EQ(Quoted(std::string("a\0b", 3)), "\"a\\x00b\"");
+  EXPECT_EQ(Quoted("say \"hi\" \\"), "\"say \\\"hi\\\" \\\\\"");
+  EXPECT_EQ(Quoted("\xc2\x9b" "2J"), "\"\\xc2\\x9b2J\"");  // U+009B, the one-byte CSI
+  EXPECT_EQ(Quoted("caf\xc3\xa9"), "\"caf\xc3\xa9\"");  // other UTF-8 passes
+  const std::string long_text(100000, 'x');
+  EXPECT_EQ(Quoted(long_text), "\"" + std::string(80, 'x') + "\" (and 99920 more bytes)");
+  // A cut never splits a character.
+  EXPECT_EQ(Quoted("ab\xc3\xa9" "cd", 3), "\"ab\" (and 4 more bytes)");
+}
+
+TEST(TextUtil, ParseSeedTakesWholeNumbersOfSixtyFourBits) {
+  uint64_t seed = 7;
+  EXPECT_TRUE(ParseSeed("0", &seed));
+  EXPECT_EQ(seed, 0u);
+  EXPECT_TRUE(ParseSeed("18446744073709551615", &seed));
+  EXPECT_EQ(seed, 18446744073709551615ULL);
+  for (const char* bad : {"-1", "1e23", "18446744073709551616", "99999999999999999999", "", "12abc", " 1", "+1"}) {
+    EXPECT_FALSE(ParseSeed(bad, &seed)) << bad;
+  }
+}
+
 }  // namespace
 }  // namespace higher
