@@ -65,24 +65,27 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
   f.Read("eval_episodes", &c.eval_episodes);
   f.RejectUnknownKeys();
 
-  // Ranges.
-  auto at_least = [&](int value, int low, const char* key) {
-    Require(value >= low, f.Name(key), "expected at least " + std::to_string(low) + ", got " + std::to_string(value));
+  // Ranges. The upper bounds keep a typo from allocating the machine's memory or running
+  // without end (docs/config.md lists them).
+  auto within = [&](int value, int low, int high, const char* key) {
+    Require(value >= low && value <= high, f.Name(key),
+            "expected a whole number from " + std::to_string(low) + " to " + std::to_string(high) + ", got " +
+                std::to_string(value));
   };
-  at_least(c.embedding_dim, 1, "embedding_dim");
-  at_least(c.gru_hidden, 1, "gru_hidden");
-  at_least(c.hidden, 1, "hidden");
-  at_least(c.batch_size, 1, "batch_size");
-  at_least(c.target_every, 1, "target_every");
-  at_least(c.n_step, 1, "n_step");
-  at_least(c.epsilon_steps, 1, "epsilon_steps");
-  at_least(c.replay_capacity, 100, "replay_capacity");
-  at_least(c.relabel_k, 0, "relabel_k");
-  at_least(c.learning_starts, 1, "learning_starts");
-  at_least(c.num_envs, 1, "num_envs");
-  at_least(c.env_threads, 0, "env_threads");
-  at_least(c.eval_every, 1, "eval_every");
-  at_least(c.eval_episodes, 1, "eval_episodes");
+  within(c.embedding_dim, 1, 1024, "embedding_dim");
+  within(c.gru_hidden, 1, 4096, "gru_hidden");
+  within(c.hidden, 1, 4096, "hidden");
+  within(c.batch_size, 1, 65536, "batch_size");
+  within(c.target_every, 1, 1000000000, "target_every");
+  within(c.n_step, 1, 100, "n_step");
+  within(c.epsilon_steps, 1, 1000000000, "epsilon_steps");
+  within(c.replay_capacity, 100, 50000000, "replay_capacity");  // 168 bytes a state: 8.4 GB at most
+  within(c.relabel_k, 0, 64, "relabel_k");
+  within(c.learning_starts, 1, 1000000000, "learning_starts");
+  within(c.num_envs, 1, 1024, "num_envs");
+  within(c.env_threads, 0, 256, "env_threads");
+  within(c.eval_every, 1, 1000000000, "eval_every");
+  within(c.eval_episodes, 1, 100000, "eval_episodes");
   auto in_range = [&](double value, double low, double high, const char* key) {
     Require(std::isfinite(value) && value >= low && value <= high, f.Name(key),
             "expected a number from " + std::to_string(low) + " to " + std::to_string(high));

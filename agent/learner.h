@@ -1,6 +1,7 @@
-// The double-DQN learner: online and target Q-networks, Adam, target updates. The header has
-// no torch in it (torch stays in learner.cc and q_network.cc), so the training loop, the CLI
-// and most tests compile fast.
+// The double-DQN learner: online and target Q-networks, Adam, target updates. For the default
+// network the update's loss and gradients come from blocks_kernel.h, other shapes use torch's
+// autograd. The header has no torch in it (torch stays in learner.cc, q_network.cc and
+// throughput.cc), so the training loop, the CLI and most tests compile fast.
 #pragma once
 
 #include <cstdint>

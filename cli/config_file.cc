@@ -1,5 +1,7 @@
 #include "cli/config_file.h"
 
+#include "envs/text_util.h"
+
 namespace higher {
 
 ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::string>& overrides) {
@@ -11,7 +13,7 @@ ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::
   for (const std::string& item : overrides) {
     const size_t dot = item.find('.'), equals = item.find('=');
     if (dot == std::string::npos || equals == std::string::npos || dot > equals || dot == 0 || equals == dot + 1) {
-      throw ConfigError("--set " + item + ": expected section.key=value, e.g. agent.gamma=0.8");
+      throw ConfigError("--set " + Quoted(item) + ": expected section.key=value, e.g. agent.gamma=0.8");
     }
     const std::string section = item.substr(0, dot), key = item.substr(dot + 1, equals - dot - 1);
     const std::string text = item.substr(equals + 1);

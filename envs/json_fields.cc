@@ -1,5 +1,6 @@
 #include "envs/json_fields.h"
 
+#include <algorithm>
 #include <vector>
 
 #include "envs/file_util.h"
@@ -90,6 +91,20 @@ nlohmann::json ReadJsonFile(const std::string& path) {
     throw ConfigError(path + ":" + std::to_string(line) + ":" + std::to_string(column) +
                       ": invalid JSON" +
                       (detail == std::string::npos ? "" : ": " + what.substr(detail)));
+  } catch (const nlohmann::json::out_of_range& e) {
+    // A number past a double's range ("1e999"): nlohmann names the number, not where it is.
+    const std::string what = e.what();
+    const size_t open = what.find('\''), close = what.rfind('\'');
+    const std::string number = open != std::string::npos && close > open ? what.substr(open + 1, close - open - 1) : "";
+    const size_t at = number.empty() ? std::string::npos : content.find(number);
+    std::string where = path;
+    if (at != std::string::npos) {
+      const size_t line_start = content.rfind('\n', at);
+      const int line = 1 + static_cast<int>(std::count(content.begin(), content.begin() + static_cast<std::ptrdiff_t>(at), '\n'));
+      const size_t column = at - (line_start == std::string::npos ? 0 : line_start + 1) + 1;
+      where += ":" + std::to_string(line) + ":" + std::to_string(column);
+    }
+    throw ConfigError(where + ": number " + Quoted(number) + " is out of range (JSON numbers here must fit a double)");
   }
 }
 

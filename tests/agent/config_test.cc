@@ -27,7 +27,15 @@ TEST(AgentConfig, BadValuesNameTheKey) {
   };
   EXPECT_NE(error(R"({"gamma": 1.5})").find("agent.gamma"), std::string::npos);
   EXPECT_NE(error(R"({"strategy": "past"})").find("agent.strategy"), std::string::npos);
-  EXPECT_NE(error(R"({"batch_size": 0})").find("agent.batch_size: expected at least 1"), std::string::npos);
+  EXPECT_NE(error(R"({"batch_size": 0})").find("agent.batch_size: expected a whole number from 1 to 65536, got 0"),
+            std::string::npos);
+  // Sizes that would allocate the machine's memory are refused before anything is allocated
+  // (issue #19: a libtorch allocator trace, std::bad_alloc).
+  EXPECT_NE(error(R"({"hidden": 100000000})").find("agent.hidden: expected a whole number from 1 to 4096"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"replay_capacity": 2000000000})").find("agent.replay_capacity: expected a whole number from 100"),
+            std::string::npos);
+  EXPECT_NE(error(R"({"num_envs": 100000})").find("agent.num_envs"), std::string::npos);
   EXPECT_NE(error(R"({"learning_rat": 0.1})").find("did you mean \"learning_rate\""), std::string::npos);
   EXPECT_NE(error(R"({"encoder": "lstm"})").find("agent.encoder"), std::string::npos);
   EXPECT_NE(error(R"({"state_net": "cnn"})").find("agent.state_net"), std::string::npos);

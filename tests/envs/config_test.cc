@@ -54,6 +54,16 @@ TEST(EnvConfig, NegativeThresholds) {
             std::string::npos);
 }
 
+// An episode stays finite in time: evaluation cannot be stopped inside one (issue #19:
+// max_steps 10^8 made `train --steps 64` run until killed).
+TEST(EnvConfig, EpisodeAndPushLengthsAreBounded) {
+  EXPECT_NE(ErrorFor(R"({"max_steps": 100000000})").find("env.max_steps: expected a whole number from 1 to 10000"),
+            std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"push_steps": 100000000})").find("env.push_steps"), std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"settle_steps": 100000000})").find("env.settle_steps"), std::string::npos);
+  EXPECT_EQ(ErrorFor(R"({"max_steps": 10000})"), "");
+}
+
 TEST(EnvConfig, UnknownKeysNameTheNearestValidOne) {
   const std::string error = ErrorFor(R"({"num_block": 3})");
   EXPECT_NE(error.find("unknown key \"num_block\""), std::string::npos) << error;
@@ -82,6 +92,20 @@ TEST(ReadJsonFile, SyntaxErrorsNameFileLineAndColumn) {
     EXPECT_NE(std::string(e.what()).find(path + ":3:"), std::string::npos) << e.what();
   }
   EXPECT_THROW(ReadJsonFile(path + ".missing"), ConfigError);
+}
+
+// A number past a double's range is named with its file, line and column (issue #19: a raw
+// "json.exception.out_of_range.406 number overflow").
+TEST(ReadJsonFile, NumbersOutOfRangeNameFileLineAndColumn) {
+  const std::string path = testing::TempDir() + "/overflow_config.json";
+  std::ofstream(path) << "{\n  \"agent\": {\n    \"gamma\": 1e999\n  }\n}\n";
+  try {
+    ReadJsonFile(path);
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ":3:14: number \"1e999\" is out of range"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace
