@@ -45,6 +45,7 @@ Interval Wilson95(int successes, int trials) {
 }
 
 void EvalResult::Add(const EvalResult& other) {
+  interrupted = interrupted || other.interrupted;
   episodes += other.episodes;
   successes += other.successes;
   for (int k = 0; k < kNumGoalKinds; ++k) {
@@ -127,6 +128,10 @@ EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldMod
   EvalResult result;
   for (int i = 0; i < num_envs; ++i) start(i);
   while (finished < spec.episodes) {
+    if (spec.stop != nullptr && spec.stop->load()) {
+      result.interrupted = true;
+      return result;
+    }
     learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), num_envs, token_length, actions.data());
     for (int i = 0; i < num_envs; ++i) {
       if (episode_of[i] < 0) continue;

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -29,6 +30,9 @@ struct EvalSpec {
   // (by seed) where it is open; their own text is the instruction.
   std::vector<std::pair<std::string, Goal>> instructions;
   uint64_t seed_base = kEvalSeedBase;
+  // Checked after every step of the environments; when it becomes true (e.g. on SIGINT) the
+  // evaluation stops at once and its result says `interrupted`. May be null.
+  const std::atomic<bool>* stop = nullptr;
 };
 
 // One evaluation episode, enough to replay it: Reset(seed), SetGoal(goal), Step(actions...).
@@ -54,6 +58,7 @@ struct EvalResult {
   std::array<int, kNumGoalKinds> episodes_by_kind{}, successes_by_kind{};
   std::array<int, kNumRelations> episodes_by_relation{}, successes_by_relation{};
   int64_t steps_of_successes = 0;  // summed over successful episodes
+  bool interrupted = false;         // spec.stop ended it early: the counts are partial
 
   // Adds another evaluation's counts (e.g. the other half of the same episodes).
   void Add(const EvalResult& other);

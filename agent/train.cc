@@ -294,6 +294,7 @@ nlohmann::json Train(const TrainOptions& options) {
   int64_t env_steps = 0, episodes = 0, nonfinite = 0, nonfinite_in_a_row = 0;
   double owed_updates = 0, wall_before = 0;
   int64_t first_relabel_step = -1;  // env steps at the first batch with a relabelled row
+  bool evaluation_due = false;      // a stop cut the evaluation at env_steps short: it runs first on resume
   std::vector<std::string> metric_lines;
   if (resuming) {
     const nlohmann::json meta = nlohmann::json::parse(RequireSection(sections, "meta", checkpoint_path));
@@ -313,9 +314,10 @@ nlohmann::json Train(const TrainOptions& options) {
     owed_updates = meta.at("owed_updates");
     wall_before = meta.at("wall_s");
     first_relabel_step = meta.value("first_relabel_env_steps", int64_t{-1});
+    evaluation_due = meta.value("evaluation_due", false);
     if (source != nullptr && sections.count("relabel") > 0) source->Deserialize(sections.at("relabel"));
     if (source != nullptr) source->Publish();
-    if (options.steps <= env_steps) {
+    if (options.steps <= env_steps && !evaluation_due) {
       throw std::runtime_error("--resume --steps " + std::to_string(options.steps) + ": " + options.out +
                                " is already at " + std::to_string(env_steps) + " env steps; give more steps to continue");
     }
@@ -457,6 +459,7 @@ nlohmann::json Train(const TrainOptions& options) {
                                  {"rng", RngState(learner_rng)},
                                  {"actor_rng", RngState(actor_rng)},
                                  {"stored_ids", stored_ids},
+                                 {"evaluation_due", evaluation_due},
                                  {"config", run_config}};
     CheckpointSections checkpoint = {{"meta", meta.dump()},
                                      {"tokenizer", tokenizer.bytes()},
@@ -477,6 +480,7 @@ nlohmann::json Train(const TrainOptions& options) {
       EvalSpec first, second;
       first.goals = second.goals = goals;
       first.phrasings = second.phrasings = phrasings;
+      first.stop = second.stop = options.stop;
       first.episodes = c.eval_episodes / 2;
       second.episodes = c.eval_episodes - first.episodes;
       second.seed_base = first.seed_base + first.episodes;
@@ -494,6 +498,8 @@ nlohmann::json Train(const TrainOptions& options) {
       heldout = evaluate(GoalSplit::kHeldout, PhrasingSplit::kTrain);
       phrasings = evaluate(GoalSplit::kTrain, PhrasingSplit::kHeldout);
     }
+    // Stopped part-way (Ctrl-C): no line; the caller checkpoints a run that owes this evaluation.
+    if (train.interrupted || heldout.interrupted || phrasings.interrupted) return nlohmann::json{{"interrupted", true}};
     const double wall = wall_before + std::chrono::duration<double>(Clock::now() - start_time).count();
     const nlohmann::json heldout_json = heldout.ToJson();
     nlohmann::json line = {
@@ -541,6 +547,7 @@ nlohmann::json Train(const TrainOptions& options) {
     }
     loss_sum = q_sum = 0;
     update_count = relabelled = sampled = 0;
+    evaluation_due = false;
     metric_lines.push_back(line.dump());
     std::string metrics;
     for (const std::string& l : metric_lines) metrics += l + "\n";
@@ -587,6 +594,21 @@ nlohmann::json Train(const TrainOptions& options) {
   // The loop: the actor's step beside the learner's updates, then the two meet: finished
   // episodes enter the buffer, new labels are published, the actor's network is refreshed.
   nlohmann::json last;
+  auto wall_now = [&] { return wall_before + std::chrono::duration<double>(Clock::now() - start_time).count(); };
+  // An evaluation with its metrics line and checkpoint; false when a stop cut it short, after
+  // a checkpoint that owes it (the resumed run evaluates first).
+  auto run_evaluation = [&] {
+    const nlohmann::json line = evaluate_and_save();
+    if (line.contains("interrupted")) {
+      evaluation_due = true;
+      save_checkpoint(wall_now());
+      return false;
+    }
+    last = line;
+    if (options.on_eval) options.on_eval(line);
+    return true;
+  };
+  if (evaluation_due && !run_evaluation()) return {{"interrupted", true}, {"env_steps", env_steps}};
   int64_t next_eval = (env_steps / c.eval_every + 1) * c.eval_every;
   while (env_steps < options.steps) {
     const double updates = static_cast<double>(n) * c.updates_per_step;
@@ -606,13 +628,12 @@ nlohmann::json Train(const TrainOptions& options) {
     }
     env_steps += n;
     if (env_steps >= next_eval || env_steps >= options.steps) {
-      last = evaluate_and_save();
+      if (!run_evaluation()) return {{"interrupted", true}, {"env_steps", env_steps}};
       next_eval += c.eval_every;
-      if (options.on_eval) options.on_eval(last);
     }
     if (options.on_step) options.on_step(env_steps, recent_success());
     if (options.stop != nullptr && options.stop->load()) {
-      save_checkpoint(wall_before + std::chrono::duration<double>(Clock::now() - start_time).count());
+      save_checkpoint(wall_now());
       return {{"interrupted", true}, {"env_steps", env_steps}};
     }
   }

@@ -2,9 +2,12 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <thread>
 
 #include "agent/checkpoint.h"
 #include "envs/file_util.h"
@@ -115,6 +118,40 @@ TEST(Train, ResumeDropsMetricsLinesPastTheCheckpointAndSaysSo) {
   ASSERT_EQ(metrics.size(), 2u);
   EXPECT_EQ(metrics[1]["env_steps"], 2000);
   EXPECT_FALSE(metrics[1].contains("written_before_a_kill"));
+}
+
+// A stop (Ctrl-C) during an evaluation ends it at once, with a checkpoint that owes it; the
+// resumed run evaluates first (issue #19: the evaluation ran to its end, 5-33 s, or for ever).
+TEST(Train, AStopDuringAnEvaluationReturnsAtOnceAndTheResumeEvaluatesFirst) {
+  const std::string run = TempRun("stop_in_eval");
+  TrainOptions options = QuickOptions(run);
+  options.steps = 64;
+  options.agent.eval_every = 64;
+  options.agent.eval_episodes = 100000;  // minutes of evaluation
+  std::atomic<bool> stop{false};
+  options.stop = &stop;
+  nlohmann::json result;
+  std::thread trainer([&] { result = Train(options); });
+  std::this_thread::sleep_for(std::chrono::seconds(4));  // 64 env steps take well under a second
+  const auto stopped_at = std::chrono::steady_clock::now();
+  stop = true;
+  trainer.join();
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - stopped_at).count(), 1.0);
+  EXPECT_TRUE(result.value("interrupted", false)) << result.dump();
+  EXPECT_EQ(result["env_steps"], 64);  // it was evaluating
+  EXPECT_FALSE(std::filesystem::exists(run + "/metrics.jsonl"));
+  const nlohmann::json meta = nlohmann::json::parse(ReadCheckpoint(run + "/checkpoint.bin").at("meta"));
+  EXPECT_TRUE(meta.value("evaluation_due", false));
+
+  // Resumed with the same steps, the owed evaluation runs, and the run ends.
+  options.stop = nullptr;
+  options.resume = true;
+  options.agent.eval_episodes = 10;
+  const nlohmann::json last = Train(options);
+  EXPECT_EQ(last["env_steps"], 64);
+  const std::vector<nlohmann::json> metrics = Metrics(run);
+  ASSERT_EQ(metrics.size(), 1u);
+  EXPECT_EQ(metrics[0]["env_steps"], 64);
 }
 
 // A run directory another process is writing is refused before anything in it is touched,
