@@ -126,6 +126,7 @@ struct GeneratorCommandOptions {
   std::vector<std::string> data;        // pair or episode JSONL files
   std::vector<std::string> validation;  // held-out records (default: every tenth pair of data)
   int max_pairs = 0;                    // train on the first N pairs only (0: all)
+  int rehearsal_pairs = 0;              // pairs.bin keeps N training pairs, evenly spread (0: all)
   std::string from;                     // start from this generator directory's network
   int epochs = 30;                      // 0 with `from`: only the report
   int beam = 1;                         // report: greedy (1) or the best of this many beams

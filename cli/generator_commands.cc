@@ -84,7 +84,17 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
   out["heldout_goal_records_dropped"] = heldout_dropped;
   out["epochs"] = command.epochs;
   out["train_s"] = seconds;
-  SaveGeneratorDir(command.out, generator_config, config.env, tokenizer, generator, out, &train);
+  // What online rehearsal draws from: every pair, or N spread evenly over them (a smaller
+  // generator directory to ship).
+  PairSet rehearsal(train.observation_size, train.token_length);
+  const bool thinned = command.rehearsal_pairs > 0 && command.rehearsal_pairs < train.size();
+  if (thinned) {
+    for (int64_t i = 0; i < command.rehearsal_pairs; ++i) {
+      rehearsal.AddRow(train, static_cast<int>(i * train.size() / command.rehearsal_pairs));
+    }
+  }
+  out["rehearsal_pairs"] = thinned ? rehearsal.size() : train.size();
+  SaveGeneratorDir(command.out, generator_config, config.env, tokenizer, generator, out, thinned ? &rehearsal : &train);
   if (command.json) {
     std::cout << out.dump() << "\n";
   } else {

@@ -241,6 +241,19 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   EXPECT_TRUE(std::filesystem::exists(dir + "/generator.bin"));
   EXPECT_TRUE(std::filesystem::exists(dir + "/tokenizer.model"));
   EXPECT_TRUE(std::filesystem::exists(dir + "/pairs.bin")) << "the training pairs, for rehearsal";
+  EXPECT_EQ(report["rehearsal_pairs"], report["training_pairs"]);
+  {
+    // --rehearsal-pairs keeps fewer of them, for a smaller directory to ship.
+    const std::string thin = dir + "_thin";
+    std::filesystem::remove_all(thin);
+    const Output thinned = RunHigher("train-generator --data " + data + " --max-pairs 100 --epochs 1 --json --out " +
+                                     thin + " --rehearsal-pairs 10");
+    ASSERT_EQ(thinned.exit_code, 0) << thinned.text;
+    const nlohmann::json thin_report = nlohmann::json::parse(thinned.text.substr(thinned.text.find('{')));
+    EXPECT_EQ(thin_report["rehearsal_pairs"], 10);
+    EXPECT_EQ(thin_report["training_pairs"], report["training_pairs"]);
+    EXPECT_LT(std::filesystem::file_size(thin + "/pairs.bin") * 5, std::filesystem::file_size(dir + "/pairs.bin"));
+  }
   const Output described = RunHigher("describe --run " + dir + " --seed 3 --top 2");
   EXPECT_EQ(described.exit_code, 0) << described.text;
   EXPECT_NE(described.text.find("generator's descriptions"), std::string::npos);
