@@ -22,6 +22,15 @@ std::string TempRun(const std::string& name) {
   return path;
 }
 
+// A quick run with an evaluation and a checkpoint every 1000 env steps.
+TrainOptions CheckpointedOptions(const std::string& run, int64_t steps) {
+  TrainOptions options = QuickOptions(run);
+  options.agent.eval_every = 1000;
+  options.agent.eval_episodes = 10;
+  options.steps = steps;
+  return options;
+}
+
 std::vector<nlohmann::json> Metrics(const std::string& run) {
   std::ifstream in(run + "/metrics.jsonl");
   std::vector<nlohmann::json> lines;
@@ -49,10 +58,7 @@ TEST(Train, AShortRunOnTwoBlocksBeatsTheRandomPolicy) {
 
 TEST(Train, ResumeContinuesFromTheCheckpoint) {
   const std::string run = TempRun("resume");
-  TrainOptions options = QuickOptions(run);
-  options.agent.eval_every = 1000;
-  options.agent.eval_episodes = 10;
-  options.steps = 2000;
+  TrainOptions options = CheckpointedOptions(run, 2000);
   Train(options);
   EXPECT_THROW(Train(options), std::runtime_error);  // the run exists: --resume or another --out
   options.resume = true;
@@ -73,10 +79,7 @@ TEST(Train, ResumeContinuesFromTheCheckpoint) {
 // missing directory started a fresh run; fewer steps ended in a raw JSON error).
 TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {
   const std::string run = TempRun("resume_checks");
-  TrainOptions options = QuickOptions(run);
-  options.agent.eval_every = 1000;
-  options.agent.eval_episodes = 10;
-  options.steps = 1000;
+  TrainOptions options = CheckpointedOptions(run, 1000);
   options.resume = true;
   auto expect_error = [&](const std::string& expected) {
     try {
@@ -100,10 +103,7 @@ TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {
 // drops them, says how many, and writes its own.
 TEST(Train, ResumeDropsMetricsLinesPastTheCheckpointAndSaysSo) {
   const std::string run = TempRun("resume_ahead");
-  TrainOptions options = QuickOptions(run);
-  options.agent.eval_every = 1000;
-  options.agent.eval_episodes = 10;
-  options.steps = 1000;
+  TrainOptions options = CheckpointedOptions(run, 1000);
   Train(options);
   std::ofstream(run + "/metrics.jsonl", std::ios::app) << R"({"env_steps": 2000, "written_before_a_kill": true})" << "\n";
   options.resume = true;
@@ -177,10 +177,7 @@ TEST(Train, ARunDirectoryInUseIsRefused) {
 
 TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
   const std::string run = TempRun("corrupt");
-  TrainOptions options = QuickOptions(run);
-  options.agent.eval_every = 1000;
-  options.agent.eval_episodes = 10;
-  options.steps = 1000;
+  TrainOptions options = CheckpointedOptions(run, 1000);
   Train(options);
   options.resume = true;
   options.steps = 2000;
