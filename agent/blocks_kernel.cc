@@ -17,6 +17,8 @@ namespace {
 constexpr int kOwnFeatures = kFloatsPerBlock + 2;
 // What a masked score is set to before the softmax (QNetworkImpl's masked_fill value).
 constexpr float kMaskedScore = -1e9f;
+// Widest attention the backward's per-slot buffer holds (the network's is 32).
+constexpr int kMaxAttention = 256;
 
 // A buffer of at least n floats (contents unspecified).
 template <typename T>
@@ -463,6 +465,7 @@ void BlocksBackward(const BlocksLayout& layout, const float* weights, const Bloc
   float* d_colour_scores = Zeroed(s.d_colour_scores, static_cast<size_t>(tokens) * kNumColors);
   float* d_bias_scores = Zeroed(s.d_bias_scores, static_cast<size_t>(tokens));
   float* d_scores = Sized(s.d_scores, static_cast<size_t>(length));
+  if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
   const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
   for (int b = 0; b < rows; ++b) {
     for (int i = 0; i < n; ++i) {
@@ -470,8 +473,7 @@ void BlocksBackward(const BlocksLayout& layout, const float* weights, const Bloc
       const float* a = head.attention.data() + slot * length;
       const float* own_context = d_own + slot * own_w + kOwnFeatures;
       const float* sent_context = d_sender_input + slot * sender_w + kFloatsPerBlock;
-      float d_context[256];
-      if (d > 256) throw std::logic_error("blocks kernel: attention width above 256");
+      float d_context[kMaxAttention];
       for (int k = 0; k < d; ++k) d_context[k] = own_context[k] + sent_context[k];
       float weighted = 0.0f;
       for (int l = 0; l < length; ++l) {
