@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <set>
 
 #include "envs/language.h"
@@ -9,6 +10,9 @@
 
 namespace higher {
 namespace {
+
+// Largest |x| or |y| a state's block or pusher may have: well past any table a config makes.
+constexpr double kMaxPositionMetres = 10.0;
 
 // A float as the double with its shortest decimal form, so 0.1f is written "0.1" and reads
 // back as exactly 0.1f.
@@ -143,6 +147,18 @@ std::string ReadState(const nlohmann::json& json, const std::string& where, int*
   WorldState decoded;
   if (std::string error = DecodeObservation(observation.data(), *num_blocks, &decoded); !error.empty()) {
     return where + ": " + error;
+  }
+  // Positions on a table: a block 10^6 m away is a unit or writer error, not a scene.
+  for (int slot = 0; slot <= *num_blocks; ++slot) {
+    const bool pusher = slot == *num_blocks;
+    const Eigen::Vector2d p = pusher ? decoded.pusher : decoded.positions[slot];
+    if (std::abs(p.x()) > kMaxPositionMetres || std::abs(p.y()) > kMaxPositionMetres) {
+      char position[96];
+      std::snprintf(position, sizeof(position), "(%g, %g) m", p.x(), p.y());
+      return where + ": " + (pusher ? std::string("the pusher") : "block " + std::to_string(slot)) + " is at " +
+             position + ", off any table (expected |x| and |y| of at most " +
+             std::to_string(static_cast<int>(kMaxPositionMetres)) + " m)";
+    }
   }
   if (colors->empty()) {
     colors->assign(decoded.colors.begin(), decoded.colors.begin() + *num_blocks);

@@ -138,6 +138,11 @@ TEST(Records, MalformedLinesSayWhatIsWrong) {
   std::string infinite = good;
   infinite.replace(infinite.find("\"states\":[[") + 11, 0, "1e999,");
   EXPECT_FALSE(ErrorOf(infinite).empty());
+  // A block a million metres away is refused (issue #19: it was accepted).
+  nlohmann::json far = nlohmann::json::parse(good);
+  far["states"][0][0] = 1e6;
+  EXPECT_NE(ErrorOf(far.dump()).find("states[0]: block 0 is at (1e+06, "), std::string::npos) << ErrorOf(far.dump());
+  EXPECT_NE(ErrorOf(far.dump()).find("off any table"), std::string::npos);
 
   const std::string instruction = ErrorOf(EpisodeWith("instruction", "push the red blok left of the blue block"));
   EXPECT_NE(instruction.find("instruction: word 4 \"blok\""), std::string::npos) << instruction;
