@@ -11,8 +11,14 @@ instruction=${INSTRUCTION:-"move the red block into the centre"}
 bash scripts/install-deps.sh
 bash scripts/build.sh
 if [ -f "$run/checkpoint.bin" ]; then
-  echo "demo: $run already holds a run; continuing it to $steps steps"
-  ./build/higher train --relabel higher --steps "$steps" --out "$run" --resume
+  # The env steps of its last evaluation (0 when it has none yet).
+  trained=$(grep -o '"env_steps":[0-9]*' "$run/metrics.jsonl" 2>/dev/null | tail -1 | cut -d: -f2)
+  if [ "${trained:-0}" -ge "$steps" ]; then
+    echo "demo: $run is already trained to $trained env steps"
+  else
+    echo "demo: $run already holds a run; continuing it to $steps steps"
+    ./build/higher train --relabel higher --steps "$steps" --out "$run" --resume
+  fi
 else
   ./build/higher train --relabel higher --steps "$steps" --out "$run"
 fi

@@ -7,6 +7,7 @@ packages=(
   build-essential cmake ninja-build pkg-config
   libtorch-dev          # agent and instruction generator
   libopenblas0-pthread  # without it libtorch falls back to the reference BLAS (3x slower)
+  libblas-dev           # cblas.h: agent/blocks_kernel.cc calls the same OpenBLAS directly
   libmujoco-dev         # the block world's physics and renderer
   libqhull-dev          # MuJoCo's CMake target names libqhull_r's include folder
   libeigen3-dev         # geometry
