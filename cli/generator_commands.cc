@@ -13,6 +13,7 @@
 #include "cli/config_file.h"
 #include "cli/progress.h"
 #include "envs/block_world.h"
+#include "envs/file_util.h"
 #include "envs/language.h"
 #include "instruction_gen/offline.h"
 
@@ -29,6 +30,12 @@ Tokenizer GrammarTokenizer(const ProjectConfig& config) { return Tokenizer::Trai
 int RunTrainGenerator(const GeneratorCommandOptions& command) {
   UseOneComputeThread();
   const ProjectConfig config = LoadProjectConfig(command.config, command.overrides);
+  // --out is checked before the training whose result it keeps: a probe file, created and
+  // dropped uncommitted (issue #19: a bad --out was found only after training).
+  std::error_code made;
+  std::filesystem::create_directories(command.out, made);
+  if (made) throw FileError(command.out + ": cannot make the --out directory (" + made.message() + ")");
+  { const AtomicFile probe(command.out + "/generator.json"); }
   const Tokenizer tokenizer = GrammarTokenizer(config);
   int heldout_dropped = 0;
   PairSet train = ReadPairs(command.data, tokenizer, config.env.num_blocks, 0, &heldout_dropped);

@@ -50,11 +50,6 @@ namespace higher {
 // never write one run: the lock file is `.lock` inside it and holds the holder's PID. A second
 // holder, in this process or another, gets a FileError naming the directory and that PID. The
 // operating system releases the lock when the process ends, killed or not.
-// Removes what AtomicFile leaves in `directory` when its process is killed mid-write (files named
-// `NAME.tmp.XXXXXX`); only for a directory whose DirectoryLock the caller holds, so that no
-// other process is writing one of them. Returns how many were removed.
-int RemoveStaleTemporaries(const std::string& directory);
-
 class DirectoryLock {
  public:
   explicit DirectoryLock(const std::string& directory);  // the directory must exist
@@ -65,5 +60,10 @@ class DirectoryLock {
  private:
   int fd_ = -1;
 };
+
+// Removes what AtomicFile leaves in `directory` when its process is killed mid-write (files named
+// `NAME.tmp.XXXXXX`); only for a directory whose DirectoryLock the caller holds, so that no
+// other process is writing one of them. Returns how many were removed.
+int RemoveStaleTemporaries(const std::string& directory);
 
 }  // namespace higher

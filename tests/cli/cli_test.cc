@@ -254,6 +254,15 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
     EXPECT_EQ(thin_report["training_pairs"], report["training_pairs"]);
     EXPECT_LT(std::filesystem::file_size(thin + "/pairs.bin") * 5, std::filesystem::file_size(dir + "/pairs.bin"));
   }
+  {
+    // An --out that cannot be written is refused before any training (issue #19).
+    const std::string file = testing::TempDir() + "/cli_generator_not_a_directory";
+    std::ofstream(file) << "x";
+    const Output refused = RunHigher("train-generator --data " + data + " --epochs 30 --out " + file + "/g");
+    EXPECT_NE(refused.exit_code, 0);
+    EXPECT_EQ(Lines(refused.text), 1) << refused.text;
+    EXPECT_NE(refused.text.find(file + "/g: cannot make the --out directory"), std::string::npos) << refused.text;
+  }
   const Output described = RunHigher("describe --run " + dir + " --seed 3 --top 2");
   EXPECT_EQ(described.exit_code, 0) << described.text;
   EXPECT_NE(described.text.find("generator's descriptions"), std::string::npos);
