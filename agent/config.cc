@@ -67,11 +67,7 @@ AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& w
 
   // Ranges. The upper bounds keep a typo from allocating the machine's memory or running
   // without end (docs/config.md lists them).
-  auto within = [&](int value, int low, int high, const char* key) {
-    Require(value >= low && value <= high, f.Name(key),
-            "expected a whole number from " + std::to_string(low) + " to " + std::to_string(high) + ", got " +
-                std::to_string(value));
-  };
+  auto within = [&](int value, int low, int high, const char* key) { RequireWithin(value, low, high, f.Name(key)); };
   within(c.embedding_dim, 1, 1024, "embedding_dim");
   within(c.gru_hidden, 1, 4096, "gru_hidden");
   within(c.hidden, 1, 4096, "hidden");

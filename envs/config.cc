@@ -90,12 +90,10 @@ void ValidateEnvConfig(const EnvConfig& c, const std::string& where) {
   positive(c.near_distance, "near_distance");
   // Upper bounds keep one episode or push finite in time (an evaluation cannot be stopped
   // inside an episode).
-  Require(c.max_steps >= 1 && c.max_steps <= 10000, name("max_steps"), "expected a whole number from 1 to 10000");
-  Require(c.push_steps >= 1 && c.push_steps <= 10000, name("push_steps"), "expected a whole number from 1 to 10000");
-  Require(c.settle_steps <= 10000, name("settle_steps"), "expected at most 10000");
-  Require(c.control_steps <= 10000, name("control_steps"), "expected at most 10000");
-  Require(c.settle_steps >= 0, name("settle_steps"), "expected 0 or more");
-  Require(c.control_steps >= 1, name("control_steps"), "expected at least 1");
+  RequireWithin(c.max_steps, 1, 10000, name("max_steps"));
+  RequireWithin(c.push_steps, 1, 10000, name("push_steps"));
+  RequireWithin(c.settle_steps, 0, 10000, name("settle_steps"));
+  RequireWithin(c.control_steps, 1, 10000, name("control_steps"));
   Require(c.timestep <= 0.05, name("timestep"), "expected at most 0.05 s (the contacts go unstable)");
   Require(c.block_size < c.table_size / 4, name("block_size"),
           "expected less than a quarter of table_size");

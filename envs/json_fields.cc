@@ -69,6 +69,12 @@ void Require(bool ok, const std::string& name, const std::string& what) {
   if (!ok) throw ConfigError(name + ": " + what);
 }
 
+void RequireWithin(int64_t value, int64_t low, int64_t high, const std::string& name) {
+  Require(value >= low && value <= high, name,
+          "expected a whole number from " + std::to_string(low) + " to " + std::to_string(high) + ", got " +
+              std::to_string(value));
+}
+
 nlohmann::json ReadJsonFile(const std::string& path) {
   std::string content;
   if (!ReadFile(path, &content)) throw ConfigError(path + ": cannot open file");

@@ -2,6 +2,7 @@
 // errors that name the key (and, for a misspelt key, the nearest valid one).
 #pragma once
 
+#include <cstdint>
 #include <set>
 #include <stdexcept>
 #include <string>
@@ -45,6 +46,9 @@ class JsonFields {
 
 // Throws ConfigError("<name>: <what>") unless ok.
 void Require(bool ok, const std::string& name, const std::string& what);
+// A whole-number key's range: ConfigError("<name>: expected a whole number from LOW to HIGH,
+// got VALUE") outside it. The config readers bound every size and count this way.
+void RequireWithin(int64_t value, int64_t low, int64_t high, const std::string& name);
 
 // Parses a whole JSON file; a syntax error names the file, line and column.
 nlohmann::json ReadJsonFile(const std::string& path);

@@ -44,25 +44,22 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("checker_steps", &c.checker_steps);
   f.RejectUnknownKeys();
 
-  // Ranges.
-  // Sizes and counts have upper bounds too, so that a typo cannot take the machine's memory
+  // Ranges. Sizes and counts have upper bounds too, so that a typo cannot take the machine's memory
   // or stall a run (docs/config.md lists them).
-  Require(c.embedding_dim > 0 && c.embedding_dim <= 1024, f.Name("embedding_dim"), "must be from 1 to 1024");
-  Require(c.hidden > 0 && c.hidden <= 4096, f.Name("hidden"), "must be from 1 to 4096");
+  RequireWithin(c.embedding_dim, 1, 1024, f.Name("embedding_dim"));
+  RequireWithin(c.hidden, 1, 4096, f.Name("hidden"));
   Require(c.learning_rate > 0, f.Name("learning_rate"), "must be positive");
-  Require(c.batch_size > 0 && c.batch_size <= 65536, f.Name("batch_size"), "must be from 1 to 65536");
+  RequireWithin(c.batch_size, 1, 65536, f.Name("batch_size"));
   Require(c.decoder == "goal" || c.decoder == "text", f.Name("decoder"),
           "expected \"goal\" or \"text\", got \"" + c.decoder + "\"");
   Require(c.rehearsal_share >= 0 && c.rehearsal_share <= 1, f.Name("rehearsal_share"), "must be in [0, 1]");
-  Require(c.min_pairs >= 0 && c.min_pairs <= 10000000, f.Name("min_pairs"), "must be from 0 to 10000000");
-  Require(c.retrain_every > 0 && c.retrain_every <= 10000000, f.Name("retrain_every"), "must be from 1 to 10000000");
+  RequireWithin(c.min_pairs, 0, 10000000, f.Name("min_pairs"));
+  RequireWithin(c.retrain_every, 1, 10000000, f.Name("retrain_every"));
   Require(c.target_accuracy > 0 && c.target_accuracy <= 1, f.Name("target_accuracy"), "must be in (0, 1]");
-  Require(c.max_round_steps >= 0 && c.max_round_steps <= 1000000, f.Name("max_round_steps"),
-          "must be from 0 to 1000000");
-  Require(c.round_steps_per_work >= 0 && c.round_steps_per_work <= 1000000, f.Name("round_steps_per_work"),
-          "must be from 0 to 1000000");
+  RequireWithin(c.max_round_steps, 0, 1000000, f.Name("max_round_steps"));
+  RequireWithin(c.round_steps_per_work, 0, 1000000, f.Name("round_steps_per_work"));
   Require(c.validation_share >= 0 && c.validation_share < 1, f.Name("validation_share"), "must be in [0, 1)");
-  Require(c.max_pairs > 0 && c.max_pairs <= 10000000, f.Name("max_pairs"), "must be from 1 to 10000000");
+  RequireWithin(c.max_pairs, 1, 10000000, f.Name("max_pairs"));
   Require(c.label_states == "final" || c.label_states == "all", f.Name("label_states"),
           "expected \"final\" or \"all\", got \"" + c.label_states + "\"");
   Require(c.describe_from == "episode_start" || c.describe_from == "transition_start", f.Name("describe_from"),
@@ -75,7 +72,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
           "must be in 1.." + std::to_string(kMaxNumCandidates));
   Require(c.min_probability >= 0 && c.min_probability <= 1, f.Name("min_probability"), "must be in [0, 1]");
   Require(c.checker_threshold > 0 && c.checker_threshold < 1, f.Name("checker_threshold"), "must be in (0, 1)");
-  Require(c.checker_steps >= 0 && c.checker_steps <= 1000000, f.Name("checker_steps"), "must be from 0 to 1000000");
+  RequireWithin(c.checker_steps, 0, 1000000, f.Name("checker_steps"));
   return c;
 }
 

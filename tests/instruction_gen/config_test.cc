@@ -25,7 +25,7 @@ TEST(GeneratorConfig, BadValuesNameTheKey) {
   EXPECT_NE(error(R"({"label_states": "some"})").find("generator.label_states"), std::string::npos);
   EXPECT_NE(error(R"({"target_accuracy": 1.5})").find("generator.target_accuracy"), std::string::npos);
   EXPECT_NE(error(R"({"min_pair": 3})").find("did you mean \"min_pairs\""), std::string::npos);
-  EXPECT_NE(error(R"({"hidden": 100000000})").find("generator.hidden: must be from 1 to 4096"), std::string::npos);
+  EXPECT_NE(error(R"({"hidden": 100000000})").find("generator.hidden: expected a whole number from 1 to 4096, got 100000000"), std::string::npos);
   EXPECT_NE(error(R"({"max_pairs": 2000000000})").find("generator.max_pairs"), std::string::npos);
   EXPECT_NE(error(R"({"checker_abstain": "yes"})").find("generator.checker_abstain"), std::string::npos);
   EXPECT_EQ(error(R"({"min_pairs": 0, "candidates": "beam"})"), "");
