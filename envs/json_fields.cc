@@ -75,27 +75,34 @@ void RequireWithin(int64_t value, int64_t low, int64_t high, const std::string& 
               std::to_string(value));
 }
 
+namespace {
+
+// "PATH:LINE:COLUMN" of a byte offset into a file's content: what an editor jumps to.
+std::string Position(const std::string& path, const std::string& content, size_t offset) {
+  offset = std::min(offset, content.size());
+  int line = 1, column = 1;
+  for (size_t i = 0; i < offset; ++i) {
+    if (content[i] == '\n') {
+      ++line;
+      column = 1;
+    } else {
+      ++column;
+    }
+  }
+  return path + ":" + std::to_string(line) + ":" + std::to_string(column);
+}
+
+}  // namespace
+
 nlohmann::json ReadJsonFile(const std::string& path) {
   std::string content;
   if (!ReadFile(path, &content)) throw ConfigError(path + ": cannot open file");
   try {
     return nlohmann::json::parse(content);
   } catch (const nlohmann::json::parse_error& e) {
-    // Turn the byte offset into line:column, which is what an editor jumps to.
-    const size_t offset = std::min(e.byte == 0 ? 0 : e.byte - 1, content.size());
-    int line = 1, column = 1;
-    for (size_t i = 0; i < offset; ++i) {
-      if (content[i] == '\n') {
-        ++line;
-        column = 1;
-      } else {
-        ++column;
-      }
-    }
     const std::string what = e.what();
     const size_t detail = what.find("syntax error");
-    throw ConfigError(path + ":" + std::to_string(line) + ":" + std::to_string(column) +
-                      ": invalid JSON" +
+    throw ConfigError(Position(path, content, e.byte == 0 ? 0 : e.byte - 1) + ": invalid JSON" +
                       (detail == std::string::npos ? "" : ": " + what.substr(detail)));
   } catch (const nlohmann::json::out_of_range& e) {
     // A number past a double's range ("1e999"): nlohmann names the number, not where it is.
@@ -103,14 +110,8 @@ nlohmann::json ReadJsonFile(const std::string& path) {
     const size_t open = what.find('\''), close = what.rfind('\'');
     const std::string number = open != std::string::npos && close > open ? what.substr(open + 1, close - open - 1) : "";
     const size_t at = number.empty() ? std::string::npos : content.find(number);
-    std::string where = path;
-    if (at != std::string::npos) {
-      const size_t line_start = content.rfind('\n', at);
-      const int line = 1 + static_cast<int>(std::count(content.begin(), content.begin() + static_cast<std::ptrdiff_t>(at), '\n'));
-      const size_t column = at - (line_start == std::string::npos ? 0 : line_start + 1) + 1;
-      where += ":" + std::to_string(line) + ":" + std::to_string(column);
-    }
-    throw ConfigError(where + ": number " + Quoted(number) + " is out of range (JSON numbers here must fit a double)");
+    throw ConfigError((at == std::string::npos ? path : Position(path, content, at)) + ": number " + Quoted(number) +
+                      " is out of range (JSON numbers here must fit a double)");
   }
 }
 
