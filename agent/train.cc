@@ -214,7 +214,6 @@ nlohmann::json Train(const TrainOptions& options) {
   RemoveStaleTemporaries(options.out);
   const std::string checkpoint_path = options.out + "/checkpoint.bin";
   const std::string metrics_path = options.out + "/metrics.jsonl";
-  const bool resuming = options.resume;
   if (!options.resume && std::filesystem::exists(checkpoint_path)) {
     throw std::runtime_error(options.out + " already holds a run; pass --resume to continue it or pick another --out");
   }
@@ -226,8 +225,8 @@ nlohmann::json Train(const TrainOptions& options) {
   // The world, the tokenizer (trained from the grammar, or the checkpoint's), the learner.
   auto model = std::make_shared<const WorldModel>(options.env);
   std::map<std::string, std::string> sections;
-  if (resuming) sections = ReadCheckpoint(checkpoint_path);
-  const Tokenizer tokenizer = resuming ? Tokenizer::FromBytes(RequireSection(sections, "tokenizer", checkpoint_path), options.tokenizer.max_length)
+  if (options.resume) sections = ReadCheckpoint(checkpoint_path);
+  const Tokenizer tokenizer = options.resume ? Tokenizer::FromBytes(RequireSection(sections, "tokenizer", checkpoint_path), options.tokenizer.max_length)
                                        : Tokenizer::Train(GrammarCorpus(), options.tokenizer);
   const int token_length = tokenizer.max_length();
   VecEnv envs(model, c.num_envs, GoalSplit::kTrain, c.env_threads);
@@ -296,7 +295,7 @@ nlohmann::json Train(const TrainOptions& options) {
   int64_t first_relabel_step = -1;  // env steps at the first batch with a relabelled row
   bool evaluation_due = false;      // a stop cut the evaluation at env_steps short: it runs first on resume
   std::vector<std::string> metric_lines;
-  if (resuming) {
+  if (options.resume) {
     const nlohmann::json meta = nlohmann::json::parse(RequireSection(sections, "meta", checkpoint_path));
     if (!meta.contains("actor_rng") || !meta.contains("stored_ids")) {
       throw std::runtime_error(checkpoint_path + ": made before training had an actor thread (no actor_rng); "
@@ -595,20 +594,24 @@ nlohmann::json Train(const TrainOptions& options) {
   // episodes enter the buffer, new labels are published, the actor's network is refreshed.
   nlohmann::json last;
   auto wall_now = [&] { return wall_before + std::chrono::duration<double>(Clock::now() - start_time).count(); };
-  // An evaluation with its metrics line and checkpoint; false when a stop cut it short, after
-  // a checkpoint that owes it (the resumed run evaluates first).
+  // A stop (Ctrl-C): a checkpoint at once, from which --resume continues.
+  auto interrupted = [&] {
+    save_checkpoint(wall_now());
+    return nlohmann::json{{"interrupted", true}, {"env_steps", env_steps}};
+  };
+  // An evaluation with its metrics line and checkpoint; false when a stop cut it short, which
+  // leaves it owed (the resumed run evaluates first).
   auto run_evaluation = [&] {
     const nlohmann::json line = evaluate_and_save();
     if (line.contains("interrupted")) {
       evaluation_due = true;
-      save_checkpoint(wall_now());
       return false;
     }
     last = line;
     if (options.on_eval) options.on_eval(line);
     return true;
   };
-  if (evaluation_due && !run_evaluation()) return {{"interrupted", true}, {"env_steps", env_steps}};
+  if (evaluation_due && !run_evaluation()) return interrupted();
   int64_t next_eval = (env_steps / c.eval_every + 1) * c.eval_every;
   while (env_steps < options.steps) {
     const double updates = static_cast<double>(n) * c.updates_per_step;
@@ -628,14 +631,11 @@ nlohmann::json Train(const TrainOptions& options) {
     }
     env_steps += n;
     if (env_steps >= next_eval || env_steps >= options.steps) {
-      if (!run_evaluation()) return {{"interrupted", true}, {"env_steps", env_steps}};
+      if (!run_evaluation()) return interrupted();
       next_eval += c.eval_every;
     }
     if (options.on_step) options.on_step(env_steps, recent_success());
-    if (options.stop != nullptr && options.stop->load()) {
-      save_checkpoint(wall_now());
-      return {{"interrupted", true}, {"env_steps", env_steps}};
-    }
+    if (options.stop != nullptr && options.stop->load()) return interrupted();
   }
   return last;
 }
