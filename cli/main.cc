@@ -52,6 +52,11 @@ const CLI::Validator& SeedText() {
   return validator;
 }
 
+// A --seed option: every command's seed goes through SeedText.
+CLI::Option* AddSeed(CLI::App* command, uint64_t* seed, const std::string& description) {
+  return command->add_option("--seed", *seed, description)->check(SeedText());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -69,7 +74,7 @@ int main(int argc, char** argv) {
   RenderOptions render;
   CLI::App* render_command = app.add_subcommand("render", "Render a scene headless to a PNG");
   AddConfig(render_command, &render.config);
-  render_command->add_option("--seed", render.seed, "Scene seed")->check(SeedText())->required();
+  AddSeed(render_command, &render.seed, "Scene seed")->required();
   render_command->add_option("--out", render.out, "Output PNG path")->required();
   render_command->add_option("--instruction", render.instruction,
                              "Text drawn over the scene (default: the scene's sampled task)");
@@ -82,13 +87,13 @@ int main(int argc, char** argv) {
   oracle_command->require_subcommand(1);
   CLI::App* describe = oracle_command->add_subcommand("describe", "List every true statement of a scene");
   AddConfig(describe, &oracle.config);
-  describe->add_option("--seed", oracle.seed, "Scene seed")->check(SeedText())->required();
+  AddSeed(describe, &oracle.seed, "Scene seed")->required();
   describe->add_flag("--json", oracle.json, "Print JSON");
   describe->callback([&] { exit_code = RunOracleDescribe(oracle); });
   CLI::App* check = oracle_command->add_subcommand(
       "check", "Whether an instruction holds in a scene (exit 0 true, 1 false, 2 unparseable)");
   AddConfig(check, &oracle.config);
-  check->add_option("--seed", oracle.seed, "Scene seed")->check(SeedText())->required();
+  AddSeed(check, &oracle.seed, "Scene seed")->required();
   check->add_option("instruction", oracle.instruction, "e.g. \"push the red block left of the blue block\"")
       ->required();
   check->callback([&] { exit_code = RunOracleCheck(oracle); });
@@ -100,14 +105,14 @@ int main(int argc, char** argv) {
       "random", "Success of a uniformly random policy per goal kind (the difficulty guard)");
   AddConfig(random, &bench.config);
   random->add_option("--episodes", bench.episodes, "Episodes per goal kind")->check(CLI::Range(2, 10000000));
-  random->add_option("--seed", bench.seed, "Seed")->check(SeedText());
+  AddSeed(random, &bench.seed, "Seed");
   random->add_flag("--json", bench.json, "One-line JSON");
   random->callback([&] { exit_code = RunBenchRandom(bench); });
   CLI::App* env = bench_command->add_subcommand("env", "Environment throughput against a bare mj_step loop");
   AddConfig(env, &bench.config);
   env->add_option("--seconds", bench.seconds, "Seconds per measured round")->check(CLI::Range(0.05, 600.0));
   env->add_option("--rounds", bench.rounds, "Alternating rounds (medians are reported)")->check(CLI::Range(1, 1000));
-  env->add_option("--seed", bench.seed, "Seed")->check(SeedText());
+  AddSeed(env, &bench.seed, "Seed");
   env->add_flag("--json", bench.json, "One-line JSON");
   env->callback([&] { exit_code = RunBenchEnv(bench); });
 
@@ -145,7 +150,7 @@ int main(int argc, char** argv) {
   AddConfig(generate, &data.config);
   generate->add_option("--episodes", data.episodes, "Episodes to roll out")->check(CLI::Range(1, 100000000));
   generate->add_option("--policy", data.policy, "random or expert")->check(CLI::IsMember({"random", "expert"}));
-  generate->add_option("--seed", data.seed, "Seed")->check(SeedText());
+  AddSeed(generate, &data.seed, "Seed");
   generate->add_option("--split", data.split, "Goals: train or heldout")->check(CLI::IsMember({"train", "heldout"}));
   generate->add_option("--phrasing", data.phrasing, "Phrasings: train or heldout")
       ->check(CLI::IsMember({"train", "heldout"}));
@@ -172,7 +177,7 @@ int main(int argc, char** argv) {
   train_command->add_option("--relabel", train.relabel, "Hindsight relabelling: none, oracle or higher")
       ->check(CLI::IsMember({"none", "oracle", "higher"}));
   train_command->add_option("--steps", train.steps, "Environment steps")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
-  train_command->add_option("--seed", train.seed, "Seed")->check(SeedText());
+  AddSeed(train_command, &train.seed, "Seed");
   train_command->add_option("--out", train.out, "Run directory")->required();
   train_command->add_flag("--resume", train.resume, "Continue the run in --out from its last checkpoint");
   train_command->add_option("--instructions", train.instructions, "Train on these instructions, one a line")
@@ -198,7 +203,7 @@ int main(int argc, char** argv) {
   all_command->add_option("--train-steps", all.train_steps, "End to end: env steps per training run")
       ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
   all_command->add_option("--train-rounds", all.train_rounds, "End to end: runs per mode")->check(CLI::Range(1, 100));
-  all_command->add_option("--seed", all.seed, "Seed")->check(SeedText());
+  AddSeed(all_command, &all.seed, "Seed");
   all_command->add_flag("--json", all.json, "One-line JSON");
   all_command->callback([&] { exit_code = RunBenchAll(all); });
 
@@ -206,7 +211,7 @@ int main(int argc, char** argv) {
       "learn", "Oracle hindsight against no relabelling, same seed and budget (long: minutes)");
   AddConfig(learn_command, &learn.config);
   learn_command->add_option("--steps", learn.steps, "Environment steps per run")->check(CLI::Range(int64_t{100}, int64_t{100000000}));
-  learn_command->add_option("--seed", learn.seed, "Seed")->check(SeedText());
+  AddSeed(learn_command, &learn.seed, "Seed");
   learn_command->add_option("--out", learn.out, "Folder for the two runs");
   learn_command->add_flag("--json", learn.json, "One-line JSON");
   learn_command->callback([&] { exit_code = RunBenchLearn(learn); });
@@ -236,7 +241,7 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingDirectory);
   generator_command->add_option("--beam", generator.beam, "Report on the best of this many beams (1: greedy)")
       ->check(CLI::Range(1, 16));
-  generator_command->add_option("--seed", generator.seed, "Seed")->check(SeedText());
+  AddSeed(generator_command, &generator.seed, "Seed");
   generator_command->add_option("--out", generator.out, "Generator directory to write")->required();
   generator_command->add_flag("--json", generator.json, "Print the report as one-line JSON");
   generator_command->callback([&] { exit_code = RunTrainGenerator(generator); });
@@ -248,7 +253,7 @@ int main(int argc, char** argv) {
   describe_command->add_option("--run", describe_options.run, "A run directory (with generator/) or a generator directory")
       ->required()
       ->check(CLI::ExistingDirectory);
-  describe_command->add_option("--seed", describe_options.seed, "Scene and policy seed")->check(SeedText());
+  AddSeed(describe_command, &describe_options.seed, "Scene and policy seed");
   describe_command->add_option("--top", describe_options.top, "Descriptions shown (beam width)")->check(CLI::Range(1, 16));
   describe_command->add_flag("--json", describe_options.json, "Print JSON");
   describe_command->callback([&] { exit_code = RunDescribe(describe_options); });
@@ -277,8 +282,7 @@ int main(int argc, char** argv) {
       ->required()
       ->check(CLI::ExistingPath);
   run_command->add_option("instruction", run_options.instruction, "The instruction, in quotes")->required();
-  run_command->add_option("--seed", run_options.seed, "First scene tried (scenes where the instruction holds are skipped)")
-      ->check(SeedText());
+  AddSeed(run_command, &run_options.seed, "First scene tried (scenes where the instruction holds are skipped)");
   run_command->add_option("--max-steps", run_options.max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
   run_command->add_option("--render", run_options.render, "Write the episode as a GIF");
@@ -290,7 +294,7 @@ int main(int argc, char** argv) {
   shell_command->add_option("--run", shell_options.run, "A run or model directory, or a checkpoint")
       ->required()
       ->check(CLI::ExistingPath);
-  shell_command->add_option("--seed", shell_options.seed, "The first scene")->check(SeedText());
+  AddSeed(shell_command, &shell_options.seed, "The first scene");
   shell_command->callback([&] { exit_code = RunShell(shell_options); });
 
   EvalOptions eval_options;

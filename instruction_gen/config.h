@@ -85,8 +85,8 @@ struct GeneratorConfig {
   bool balance_label_kinds = false;
   // A relabel whose goal state the generator described as "nothing achieved" (or with only
   // goals that held already) takes another later state of the episode that it did describe,
-  // instead of keeping the agent's own instruction (which oracle HER keeps). It raised the
-  // relabelled share from 0.55 to 0.68 but not held-out success (docs/higher.md, session 8).
+  // instead of keeping the agent's own instruction (which oracle HER keeps). Off: it did not
+  // lift held-out success (docs/higher.md, session 8, has the figures).
   bool redraw_goal_state = false;
   // Candidates per described state: "argmax" (greedy), "sample" (num_candidates draws from the
   // decoder) or "beam" (the num_candidates best beams); a relabel draws one of its goal state's
