@@ -198,7 +198,8 @@ const std::map<std::string, Variant>& Variants() {
         {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
          "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
          "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
-         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false"}}},
+         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
+         "generator.paraphrase=false"}}},
       // Session 6's labelling: failures only, each state described from the episode's start.
       {"higher-episode-start",
        {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
@@ -207,6 +208,8 @@ const std::map<std::string, Variant>& Variants() {
       {"higher-redraw", {RelabelKind::kHigher, {"generator.redraw_goal_state=true"}}},
       {"higher-balance-labels", {RelabelKind::kHigher, {"generator.balance_label_kinds=true"}}},
       {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
+      // Each relabel in the one text the generator wrote (one phrasing per start state and goal).
+      {"higher-one-text", {RelabelKind::kHigher, {"generator.paraphrase=false"}}},
       {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
       {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
       {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},

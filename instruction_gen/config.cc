@@ -40,6 +40,7 @@ GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::s
   f.Read("checker_abstain", &c.checker_abstain);
   f.Read("checker_reward", &c.checker_reward);
   f.Read("consistent_reward", &c.consistent_reward);
+  f.Read("paraphrase", &c.paraphrase);
   f.Read("checker_threshold", &c.checker_threshold);
   f.Read("checker_steps", &c.checker_steps);
   f.RejectUnknownKeys();
@@ -121,6 +122,7 @@ nlohmann::json GeneratorConfigToJson(const GeneratorConfig& c) {
           {"checker_abstain", c.checker_abstain},
           {"checker_reward", c.checker_reward},
           {"consistent_reward", c.consistent_reward},
+          {"paraphrase", c.paraphrase},
           {"checker_threshold", c.checker_threshold},
           {"checker_steps", c.checker_steps}};
 }

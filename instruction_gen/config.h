@@ -112,6 +112,13 @@ struct GeneratorConfig {
   // wrote the same description for that state (label_states "all"), and a transition whose
   // start already has it is not relabelled; off: reward only at the described state.
   bool consistent_reward = true;
+  // A relabel says its label's goal in a training phrasing of the grammar drawn at random for
+  // each sampled transition, as oracle hindsight does, instead of the one text the generator
+  // wrote (one phrasing per start state and goal). With one text per transition, held-out
+  // relation success at 20k env steps was 0.12 instead of 0.57 (docs/higher.md, session 10).
+  // The reward still compares the generator's own texts. Text the grammar does not parse is
+  // kept as written.
+  bool paraphrase = true;
   double checker_threshold = 0.5;
   int checker_steps = 100;         // checker training steps per round
 };

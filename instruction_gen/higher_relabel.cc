@@ -27,6 +27,7 @@ HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tok
                              uint64_t seed)
     : config_(config),
       tokenizer_(tokenizer),
+      phrasings_(tokenizer, PhrasingSplit::kTrain),
       replay_(replay),
       observation_size_(replay.observation_size()),
       token_length_(replay.token_length()),
@@ -277,6 +278,7 @@ void HigherRelabel::Label(const EpisodeView& episode) {
   struct Candidate {
     int row, k;
     int8_t kind;
+    int16_t goal;
   };
   std::vector<Candidate> kept;
   const ParseResult own_goal = Parse(tokenizer_.Decode(episode.tokens, episode.token_count));
@@ -304,7 +306,8 @@ void HigherRelabel::Label(const EpisodeView& episode) {
         ++abstained_;
         continue;
       }
-      kept.push_back({i, k, static_cast<int8_t>(parsed.ok ? static_cast<int>(parsed.goal.kind) : -1)});
+      kept.push_back({i, k, static_cast<int8_t>(parsed.ok ? static_cast<int>(parsed.goal.kind) : -1),
+                      static_cast<int16_t>(parsed.ok ? GoalIndex(parsed.goal) : -1)});
     }
   }
   if (config_.checker_abstain && !kept.empty()) {
@@ -332,6 +335,7 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       entry.tokens.insert(entry.tokens.end(), ids, ids + L);
       entry.counts.push_back(d.count(c.row, c.k));
       entry.kinds.push_back(c.kind);
+      entry.goals.push_back(c.goal);
     }
     const Pair& pair = described[c.row];
     entry.label.push_back(static_cast<uint8_t>(j));
@@ -440,6 +444,12 @@ bool HigherRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
   const int label = open[std::uniform_int_distribution<int>(0, num_open - 1)(rng)];
   goal->tokens = entry->tokens.data() + static_cast<size_t>(label) * token_length_;
   goal->token_count = entry->counts[label];
+  // paraphrase: the label's goal in a training phrasing drawn for this transition.
+  if (config_.paraphrase && entry->goals[label] >= 0) {
+    const Goal said = GoalFromIndex(entry->goals[label]);
+    const int phrasing = std::uniform_int_distribution<int>(0, phrasings_.phrasings(said) - 1)(rng);
+    goal->tokens = phrasings_.Tokens(said, phrasing, &goal->token_count);
+  }
   goal->goal_state = s;
   goal->label = static_cast<int64_t>(from) << 8 | label;
   return true;

@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "agent/relabel.h"
 #include "agent/replay.h"
 #include "instruction_gen/config.h"
 #include "instruction_gen/models.h"
@@ -72,6 +73,7 @@ class HigherRelabel : public RelabelSource {
     std::vector<int32_t> tokens;   // distinct labels x token_length
     std::vector<int32_t> counts;   // per distinct label
     std::vector<int8_t> kinds;     // per distinct label: its goal kind from the grammar, -1 none
+    std::vector<int16_t> goals;    // per distinct label: its goal's index from the grammar, -1 none
     // The labels of pair (from f, state s) are label[first[p] .. first[p+1]-1], p = f * (length + 1) + s.
     std::vector<uint32_t> first;   // (length + 1)^2 + 1 entries
     std::vector<uint8_t> label;    // indices of distinct labels
@@ -105,6 +107,7 @@ class HigherRelabel : public RelabelSource {
 
   GeneratorConfig config_;
   const Tokenizer& tokenizer_;
+  const InstructionTable phrasings_;  // every training phrasing of every goal, for paraphrase
   const ReplayBuffer& replay_;
   int observation_size_, token_length_;
   InstructionGenerator generator_;

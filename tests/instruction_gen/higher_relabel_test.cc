@@ -390,23 +390,66 @@ TEST(HigherRelabel, BalancedLabelKindsDrawTheKindFirst) {
     std::mt19937_64 rng(0);
     HindsightGoal goal;
     constexpr int kDraws = 4000;
-    std::map<std::string, int> by_text;
+    std::map<int, int> by_goal;  // by goal index: a label's goal comes in several phrasings
     for (int i = 0; i < kDraws; ++i) {
       ASSERT_TRUE(source.Choose(replay.Episode(failure), 0, 3, rng, &goal));
-      by_text[GrammarTokenizer().Decode(goal.tokens, goal.token_count)] += 1;
-    }
-    std::map<GoalKind, int> labels_of_kind, draws_of_kind;
-    for (const auto& [text, draws] : by_text) {
+      const std::string text = GrammarTokenizer().Decode(goal.tokens, goal.token_count);
       const ParseResult parsed = Parse(text);
       ASSERT_TRUE(parsed.ok) << text;
-      labels_of_kind[parsed.goal.kind] += 1;
-      draws_of_kind[parsed.goal.kind] += draws;
+      by_goal[GoalIndex(parsed.goal)] += 1;
+    }
+    std::map<GoalKind, int> labels_of_kind, draws_of_kind;
+    for (const auto& [index, draws] : by_goal) {
+      const GoalKind kind = GoalFromIndex(index).kind;
+      labels_of_kind[kind] += 1;
+      draws_of_kind[kind] += draws;
     }
     ASSERT_GE(labels_of_kind.size(), 2u);
     ASSERT_NE(labels_of_kind.begin()->second, labels_of_kind.rbegin()->second) << "kinds with as many labels";
     for (const auto& [kind, draws] : draws_of_kind) {
-      const double expected = balance ? 1.0 / labels_of_kind.size() : static_cast<double>(labels_of_kind[kind]) / by_text.size();
+      const double expected = balance ? 1.0 / labels_of_kind.size() : static_cast<double>(labels_of_kind[kind]) / by_goal.size();
       EXPECT_NEAR(static_cast<double>(draws) / kDraws, expected, 0.03) << GoalKindName(kind);
+    }
+  }
+}
+
+// With paraphrase a relabel says its label's goal in a training phrasing drawn each time (as
+// oracle hindsight does): every training phrasing comes up, no held-out one, and the reward
+// still follows the generator's label. Without it, the one text the generator wrote.
+TEST(HigherRelabel, ParaphrasedRelabelsSayTheLabelsGoalInEveryTrainingPhrasing) {
+  const std::string text = RegionText(GoalSplit::kTrain);
+  const Goal said = Parse(text).goal;
+  std::set<std::string> training_texts;
+  for (const Phrasing& phrasing : AllPhrasings(GoalKind::kRegion)) {
+    if (SplitOf(phrasing) == PhrasingSplit::kTrain) training_texts.insert(NormalizeText(Realize(said, phrasing)));
+  }
+  ASSERT_GE(training_texts.size(), 3u);
+  ReplayBuffer replay(1000, ObservationSize(kBlocks), GrammarTokenizer().max_length());
+  GeneratorConfig config = MemorisingConfig();
+  config.describe_from = "transition_start";
+  HigherRelabel trained(config, GrammarTokenizer(), replay, 3);
+  TrainOn(&replay, &trained, text);
+  for (bool paraphrase : {true, false}) {
+    SCOPED_TRACE(paraphrase);
+    config.paraphrase = paraphrase;
+    HigherRelabel source(config, GrammarTokenizer(), replay, 3);
+    source.Deserialize(trained.Serialize());
+    const int64_t failure = Store(&replay, &source, false, 0.01f);
+    std::mt19937_64 rng(0);
+    HindsightGoal goal;
+    std::set<std::string> texts;
+    for (int i = 0; i < 400; ++i) {
+      ASSERT_TRUE(source.Choose(replay.Episode(failure), 1, 3, rng, &goal));
+      const std::string chosen = GrammarTokenizer().Decode(goal.tokens, goal.token_count);
+      EXPECT_EQ(Parse(chosen).goal, said) << chosen;
+      EXPECT_TRUE(source.Reached(replay.Episode(failure), goal, 2)) << "written for (1, 2) too";
+      texts.insert(chosen);
+    }
+    if (paraphrase) {
+      EXPECT_EQ(texts, training_texts);
+    } else {
+      EXPECT_EQ(texts.size(), 1u);
+      EXPECT_EQ(training_texts.count(*texts.begin()), 1u);
     }
   }
 }
