@@ -1,0 +1,628 @@
+#include "agent/training_run.h"
+
+#include <sys/resource.h>
+
+#include <condition_variable>
+#include <filesystem>
+#include <functional>
+#include <mutex>
+#include <sstream>
+#include <thread>
+#include <utility>
+
+#include "agent/checkpoint.h"
+#include "data/records.h"
+#include "envs/language.h"
+
+namespace higher {
+
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+constexpr int kRecentEpisodes = 200;  // window of the training success shown
+
+std::string RngState(const std::mt19937_64& rng) {
+  std::ostringstream out;
+  out << rng;
+  return out.str();
+}
+
+void SetRngState(const std::string& state, std::mt19937_64* rng) {
+  std::istringstream in(state);
+  in >> *rng;
+}
+
+double Epsilon(const AgentConfig& c, int64_t env_steps) {
+  const double progress = std::min(1.0, static_cast<double>(env_steps) / c.epsilon_steps);
+  return c.epsilon_start + (c.epsilon_end - c.epsilon_start) * progress;
+}
+
+// The process's peak resident memory so far.
+double PeakResidentMegabytes() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_maxrss / 1024.0;  // kilobytes on Linux
+}
+
+// Adds the seconds since construction to a counter when it goes out of scope.
+class AddTime {
+ public:
+  explicit AddTime(double* total) : total_(total), start_(Clock::now()) {}
+  ~AddTime() { *total_ += std::chrono::duration<double>(Clock::now() - start_).count(); }
+
+ private:
+  double* total_;
+  Clock::time_point start_;
+};
+
+// Draws a user-given goal that is open in the world's scene; false when none is.
+bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions, BlockWorld* world,
+                   std::mt19937_64& rng, std::string* text) {
+  const WorldState state = world->State();
+  std::vector<size_t> open;
+  for (size_t i = 0; i < instructions.size(); ++i) {
+    if (GoalOpen(world->oracle(), instructions[i].second, state)) open.push_back(i);
+  }
+  if (open.empty()) return false;
+  const size_t chosen = open[std::uniform_int_distribution<size_t>(0, open.size() - 1)(rng)];
+  world->SetGoal(instructions[chosen].second);
+  *text = instructions[chosen].first;
+  return true;
+}
+
+// The run directory before its lock: it must exist on --resume, and is made otherwise.
+bool PrepareRunDirectory(const TrainOptions& options) {
+  UseOneComputeThread();
+  if (options.resume && !std::filesystem::is_directory(options.out)) {
+    throw std::runtime_error("--resume: " + options.out + " does not exist (start without --resume for a new run)");
+  }
+  std::filesystem::create_directories(options.out);
+  return true;
+}
+
+// Under the lock: stale temporaries go, the run's state is checked against --resume, and the
+// checkpoint's sections are read when resuming.
+std::map<std::string, std::string> OpenCheckpoint(const TrainOptions& options, const std::string& checkpoint_path) {
+  // Temporaries of writes a killed process never finished (their targets are intact).
+  RemoveStaleTemporaries(options.out);
+  if (!options.resume && std::filesystem::exists(checkpoint_path)) {
+    throw std::runtime_error(options.out + " already holds a run; pass --resume to continue it or pick another --out");
+  }
+  if (options.resume && !std::filesystem::exists(checkpoint_path)) {
+    throw std::runtime_error("--resume: " + checkpoint_path +
+                             " does not exist, so there is nothing to continue (start without --resume for a new run)");
+  }
+  if (!options.resume) return {};
+  return ReadCheckpoint(checkpoint_path);
+}
+
+Tokenizer RunTokenizer(const TrainOptions& options, const std::map<std::string, std::string>& sections,
+                       const std::string& checkpoint_path) {
+  if (!options.resume) return Tokenizer::Train(GrammarCorpus(), options.tokenizer);
+  return Tokenizer::FromBytes(RequireSection(sections, "tokenizer", checkpoint_path), options.tokenizer.max_length);
+}
+
+const char* RelabelName(RelabelKind kind) {
+  return kind == RelabelKind::kNone ? "none" : kind == RelabelKind::kOracle ? "oracle" : "higher";
+}
+
+}  // namespace
+
+// One helper thread that runs a job while the caller does other work; Wait() rethrows what the
+// job threw. It runs with one compute thread, as the caller does.
+class Helper {
+ public:
+  Helper()
+      : thread_([this] {
+          UseOneComputeThread();
+          std::unique_lock<std::mutex> lock(mutex_);
+          for (;;) {
+            wake_.wait(lock, [this] { return job_ != nullptr || stop_; });
+            if (stop_) return;
+            lock.unlock();
+            std::exception_ptr error;
+            try {
+              job_();
+            } catch (...) {
+              error = std::current_exception();
+            }
+            lock.lock();
+            error_ = error;
+            job_ = nullptr;
+            done_.notify_all();
+          }
+        }) {}
+  ~Helper() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  void Start(std::function<void()> job) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    job_ = std::move(job);
+    wake_.notify_all();
+  }
+  // Waits for the job; rethrows its exception unless `quiet` (an unwinding caller).
+  void Wait(bool quiet = false) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    done_.wait(lock, [this] { return job_ == nullptr; });
+    if (error_ && !quiet) std::rethrow_exception(std::exchange(error_, nullptr));
+    error_ = nullptr;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable wake_, done_;
+  std::function<void()> job_;
+  std::exception_ptr error_;
+  bool stop_ = false;
+  std::thread thread_;  // last: starts once the rest exists
+};
+
+namespace {
+
+// Runs a and b, on two threads when `helper` is given (b on it), else one after the other.
+void RunBoth(Helper* helper, const std::function<void()>& a, const std::function<void()>& b) {
+  if (helper == nullptr) {
+    b();
+    a();
+    return;
+  }
+  helper->Start(b);
+  try {
+    a();
+  } catch (...) {
+    helper->Wait(/*quiet=*/true);
+    throw;
+  }
+  helper->Wait();
+}
+
+}  // namespace
+
+nlohmann::json PartTimes::ToJson() const {
+  return {{"collect", collect}, {"learn", learn}, {"meet", meet}, {"evaluate", evaluate}, {"checkpoint", checkpoint}};
+}
+
+TrainingRun::TrainingRun(const TrainOptions& options)
+    : options_(options),
+      c_(options.agent),
+      start_time_(Clock::now()),
+      checkpoint_path_(options.out + "/checkpoint.bin"),
+      metrics_path_(options.out + "/metrics.jsonl"),
+      directory_ready_(PrepareRunDirectory(options)),
+      lock_(options.out),
+      sections_(OpenCheckpoint(options, checkpoint_path_)),
+      model_(std::make_shared<const WorldModel>(options.env)),
+      tokenizer_(RunTokenizer(options, sections_, checkpoint_path_)),
+      token_length_(tokenizer_.max_length()),
+      envs_(model_, c_.num_envs, GoalSplit::kTrain, c_.env_threads),
+      obs_size_(envs_.observation_size()),
+      num_envs_(c_.num_envs),
+      learner_(c_, obs_size_, envs_.num_actions(), tokenizer_.vocab_size(), token_length_, options.seed,
+               ColourTokenIds(tokenizer_)),
+      helper_(c_.actor_thread ? std::make_unique<Helper>() : nullptr),
+      actor_copy_(c_.actor_thread ? std::make_unique<Learner>(c_, obs_size_, envs_.num_actions(), tokenizer_.vocab_size(),
+                                                              token_length_, options.seed, ColourTokenIds(tokenizer_))
+                                  : nullptr),
+      actor_(actor_copy_ ? actor_copy_.get() : &learner_),
+      replay_(c_.replay_capacity, obs_size_, token_length_),
+      table_(tokenizer_, PhrasingSplit::kTrain),
+      oracle_relabel_(options.env, table_, c_.balance_relabel_kinds),
+      relabel_name_(RelabelName(options.relabel)),
+      sample_(SampleOptionsFor(c_)),
+      run_config_({{"env", EnvConfigToJson(options.env)},
+                   {"agent", AgentConfigToJson(c_)},
+                   {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}),
+      learner_rng_(options.seed * 0x9E3779B97F4A7C15ULL + 17),
+      actor_rng_(options.seed * 0x9E3779B97F4A7C15ULL + 29),
+      observations_(static_cast<size_t>(num_envs_) * obs_size_),
+      next_observations_(observations_.size()),
+      states_(num_envs_),
+      rewards_(num_envs_),
+      actions_(num_envs_),
+      tokens_(static_cast<size_t>(num_envs_) * token_length_),
+      lengths_(num_envs_),
+      chosen_(num_envs_),
+      results_(num_envs_),
+      judge_(options.env) {
+  if (options.relabel == RelabelKind::kOracle) source_ = &oracle_relabel_;
+  if (options.relabel == RelabelKind::kHigher) {
+    if (!options.make_learned_source) throw std::logic_error("--relabel higher: no learned relabel source was given");
+    learned_source_ = options.make_learned_source(tokenizer_, replay_, options.seed);
+    source_ = learned_source_.get();
+  }
+}
+
+TrainingRun::~TrainingRun() = default;
+
+nlohmann::json TrainingRun::Run() {
+  // Where the run starts: its checkpoint, or the datasets and nothing else.
+  if (options_.resume) {
+    Restore();
+  } else {
+    Begin();
+  }
+  if (options_.offline && replay_.transitions() == 0) {
+    throw std::runtime_error("--offline needs --dataset with at least one episode");
+  }
+  if (!options_.offline) BeginEpisodes();
+
+  // The loop: rounds of collecting and learning, an evaluation every eval_every env steps and at
+  // the end; a stop (Ctrl-C) checkpoints at once.
+  if (evaluation_due_ && !Evaluate()) return Interrupted();
+  int64_t next_eval = (env_steps_ / c_.eval_every + 1) * c_.eval_every;
+  while (env_steps_ < options_.steps) {
+    Step();
+    if (env_steps_ >= next_eval || env_steps_ >= options_.steps) {
+      if (!Evaluate()) return Interrupted();
+      next_eval += c_.eval_every;
+    }
+    if (options_.on_step) options_.on_step(env_steps_, RecentSuccess());
+    if (options_.stop != nullptr && options_.stop->load()) return Interrupted();
+  }
+  return last_;
+}
+
+void TrainingRun::Restore() {
+  const nlohmann::json meta = nlohmann::json::parse(RequireSection(sections_, "meta", checkpoint_path_));
+  if (!meta.contains("actor_rng") || !meta.contains("stored_ids")) {
+    throw std::runtime_error(checkpoint_path_ + ": made before training had an actor thread (no actor_rng); "
+                                                "it cannot be resumed: start a new run");
+  }
+  // Networks, buffer and source.
+  learner_.Deserialize(RequireSection(sections_, "learner", checkpoint_path_));
+  if (actor_ != &learner_) actor_->CopyOnlineFrom(learner_);
+  replay_.Deserialize(RequireSection(sections_, "replay", checkpoint_path_));
+  // Counters and random streams.
+  SetRngState(meta.at("rng"), &learner_rng_);
+  SetRngState(meta.at("actor_rng"), &actor_rng_);
+  stored_ids_ = meta.at("stored_ids").get<std::vector<int64_t>>();
+  env_steps_ = meta.at("env_steps");
+  episodes_ = meta.at("episodes");
+  nonfinite_ = meta.at("nonfinite_updates");
+  owed_updates_ = meta.at("owed_updates");
+  wall_before_ = meta.at("wall_s");
+  first_relabel_step_ = meta.value("first_relabel_env_steps", int64_t{-1});
+  evaluation_due_ = meta.value("evaluation_due", false);
+  if (source_ != nullptr && sections_.count("relabel") > 0) source_->Deserialize(sections_.at("relabel"));
+  if (source_ != nullptr) source_->Publish();
+  if (options_.steps <= env_steps_ && !evaluation_due_) {
+    throw std::runtime_error("--resume --steps " + std::to_string(options_.steps) + ": " + options_.out +
+                             " is already at " + std::to_string(env_steps_) + " env steps; give more steps to continue");
+  }
+
+  // Evaluations after the checkpoint (a killed run wrote them) are done again, so their lines go.
+  int dropped = 0;
+  for (const nlohmann::json& line : ReadMetricsLines(options_.out)) {
+    if (line.value("env_steps", int64_t{0}) <= env_steps_) {
+      metric_lines_.push_back(line.dump());
+    } else {
+      ++dropped;
+    }
+  }
+  if (dropped > 0 && options_.on_message) {
+    options_.on_message(std::to_string(dropped) + " line" + (dropped == 1 ? "" : "s") + " of " + metrics_path_ +
+                        " came after the checkpoint (at " + std::to_string(env_steps_) + " env steps) and " +
+                        (dropped == 1 ? "is" : "are") + " dropped: evaluations run again");
+  }
+  sections_.clear();  // restored: the replay section alone can be hundreds of MB
+}
+
+void TrainingRun::Begin() {
+  LoadDatasets();
+  if (source_ != nullptr) source_->Publish();
+  nlohmann::json config = run_config_;
+  config.update(options_.extra_config);
+  WriteFileAtomically(options_.out + "/config.json", config.dump(2) + "\n");
+  tokenizer_.Save(options_.out + "/tokenizer.model");
+}
+
+void TrainingRun::LoadDatasets() {
+  // Episode records go into the replay buffer before the first step (pair records are skipped).
+  for (const std::string& path : options_.datasets) {
+    RecordReader reader(path, false);
+    Record record;
+    std::vector<int32_t> tokens(token_length_);
+    while (reader.Next(&record)) {
+      if (record.kind != Record::Kind::kEpisode || record.episode.steps() == 0) continue;
+      const EpisodeRecord& e = record.episode;
+      if (e.num_blocks != options_.env.num_blocks) {
+        throw std::runtime_error(path + ":" + std::to_string(reader.line()) + ": episode has " +
+                                 std::to_string(e.num_blocks) + " blocks, the config " +
+                                 std::to_string(options_.env.num_blocks));
+      }
+      const int count = tokenizer_.EncodePadded(e.instruction, tokens.data());
+      std::vector<float> rewards(e.steps(), 0.0f);
+      if (e.success) rewards.back() = 1.0f;
+      DescribeStored(replay_.Add(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success,
+                                 tokens.data(), count));
+    }
+  }
+}
+
+void TrainingRun::BeginEpisodes() {
+  for (int i = 0; i < num_envs_; ++i) BeginEpisode(i);
+}
+
+void TrainingRun::BeginEpisode(int i) {
+  // New scene and task (or a given instruction) from a seed derived from the episode count.
+  BlockWorld& world = envs_.env(i);
+  std::string text;
+  for (int attempt = 0;; ++attempt) {
+    world.Reset(options_.seed * 1000003ULL + static_cast<uint64_t>(episodes_++) * 7919ULL + attempt,
+                observations_.data() + i * obs_size_);
+    if (options_.instructions.empty()) {
+      text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, actor_rng_);
+      break;
+    }
+    if (PickGivenGoal(options_.instructions, &world, actor_rng_, &text)) break;
+    if (attempt > 1000) throw std::runtime_error("no scene leaves any of the given instructions open");
+  }
+  lengths_[i] = tokenizer_.EncodePadded(text, tokens_.data() + i * token_length_);
+  states_[i].assign(observations_.begin() + i * obs_size_, observations_.begin() + (i + 1) * obs_size_);
+  actions_[i].clear();
+  rewards_[i].clear();
+}
+
+// (On the actor's thread: it reads the buffer while the learner samples it; neither writes.)
+void TrainingRun::DescribeStored(int64_t id) {
+  if (source_ == nullptr || !replay_.Valid(id)) return;
+  source_->OnEpisodeStored(replay_.Episode(id));
+  issued_.clear();
+  source_->TakeIssued(&issued_);
+  // The oracle's verdict: achieved at the described state, not at the state described from.
+  for (const IssuedLabel& label : issued_) {
+    if (!replay_.Valid(label.episode)) continue;
+    const EpisodeView episode = replay_.Episode(label.episode);
+    const DescriptionVerdict verdict =
+        JudgeDescription(judge_, tokenizer_.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())),
+                         episode.state(label.from_state), episode.state(label.state), options_.env.num_blocks);
+    judged_[verdict.kind] += 1;
+    correct_[verdict.kind] += verdict.achieved;
+  }
+}
+
+void TrainingRun::Step() {
+  const double updates = static_cast<double>(num_envs_) * c_.updates_per_step;
+  if (options_.offline) {
+    Learn(updates);
+  } else {
+    RunBoth(helper_.get(), [&] { Learn(updates); }, [&] { Collect(); });
+    Meet();
+  }
+  env_steps_ += num_envs_;
+}
+
+void TrainingRun::Collect() {
+  AddTime timed(&times_.collect);
+  // The source's own work, and the labels of what the last meeting stored.
+  if (source_ != nullptr) source_->Work();
+  for (const int64_t id : stored_ids_) DescribeStored(id);
+  stored_ids_.clear();
+
+  // Act: greedy on the actor's network, or at random.
+  const double epsilon = Epsilon(c_, env_steps_);
+  std::uniform_real_distribution<double> unit(0, 1);
+  std::uniform_int_distribution<int> random_action(0, envs_.num_actions() - 1);
+  actor_->GreedyActions(observations_.data(), tokens_.data(), lengths_.data(), num_envs_, token_length_, chosen_.data());
+  for (int i = 0; i < num_envs_; ++i) {
+    if (unit(actor_rng_) < epsilon) chosen_[i] = random_action(actor_rng_);
+  }
+
+  // Step the envs, record, and stage the finished episodes for the meeting.
+  envs_.Step(chosen_.data(), next_observations_.data(), results_.data());
+  for (int i = 0; i < num_envs_; ++i) {
+    const float* next = next_observations_.data() + i * obs_size_;
+    states_[i].insert(states_[i].end(), next, next + obs_size_);
+    actions_[i].push_back(chosen_[i]);
+    rewards_[i].push_back(results_[i].reward);
+    std::copy(next, next + obs_size_, observations_.data() + i * obs_size_);
+    if (!results_[i].terminated && !results_[i].truncated) continue;
+    finished_.push_back({std::move(states_[i]), std::move(rewards_[i]), std::move(actions_[i]),
+                         std::vector<int32_t>(tokens_.begin() + i * token_length_,
+                                              tokens_.begin() + i * token_length_ + lengths_[i]),
+                         results_[i].terminated});
+    recent_.push_back(results_[i].terminated ? 1 : 0);
+    if (recent_.size() > kRecentEpisodes) recent_.pop_front();
+    BeginEpisode(i);
+  }
+}
+
+void TrainingRun::Learn(double updates) {
+  AddTime timed(&times_.learn);
+  owed_updates_ += updates;
+  if (replay_.transitions() < c_.learning_starts) return;
+  while (owed_updates_ >= 1) {
+    owed_updates_ -= 1;
+    replay_.Sample(sample_, source_, learner_rng_, &batch_);
+    const UpdateStats stats = learner_.Update(batch_);
+    // A non-finite update is skipped; too many in a row stop the run.
+    if (!stats.finite) {
+      ++nonfinite_;
+      if (++nonfinite_in_a_row_ >= c_.max_nonfinite_in_a_row) {
+        throw std::runtime_error(std::to_string(nonfinite_in_a_row_) + " updates in a row had a non-finite loss or Q (at " +
+                                 std::to_string(env_steps_) + " env steps; agent.max_nonfinite_in_a_row is " +
+                                 std::to_string(c_.max_nonfinite_in_a_row) +
+                                 "): lower agent.learning_rate or check the rewards; the last checkpoint is intact");
+      }
+      continue;
+    }
+    nonfinite_in_a_row_ = 0;
+    loss_sum_ += stats.loss;
+    q_sum_ += stats.mean_q;
+    ++update_count_;
+    relabelled_ += batch_.relabelled;
+    if (batch_.relabelled > 0 && first_relabel_step_ < 0) first_relabel_step_ = env_steps_;
+    sampled_ += batch_.size;
+  }
+}
+
+void TrainingRun::Meet() {
+  AddTime timed(&times_.meet);
+  for (const Finished& e : finished_) {
+    stored_ids_.push_back(replay_.Add(e.states.data(), static_cast<int>(e.actions.size()), e.actions.data(),
+                                      e.rewards.data(), e.terminated, e.tokens.data(), static_cast<int>(e.tokens.size())));
+  }
+  finished_.clear();
+  if (source_ != nullptr) source_->Publish();
+  if (actor_ != &learner_) actor_->CopyOnlineFrom(learner_);
+}
+
+bool TrainingRun::Evaluate() {
+  Evaluation evaluation;
+  {
+    AddTime timed(&times_.evaluate);
+    evaluation = EvaluateSplits();
+  }
+  // Stopped part-way (Ctrl-C): no line, and the checkpoint says the evaluation is owed.
+  if (evaluation.interrupted()) {
+    evaluation_due_ = true;
+    return false;
+  }
+  const double wall = WallSeconds();
+  nlohmann::json line = MetricsLine(evaluation, wall);
+  if (learned_source_ != nullptr) line.update(GeneratorTelemetry());
+  loss_sum_ = q_sum_ = 0;
+  update_count_ = relabelled_ = sampled_ = 0;
+  evaluation_due_ = false;
+  AppendMetricsLine(line);
+  {
+    AddTime timed(&times_.checkpoint);
+    Checkpoint(wall);
+  }
+  last_ = line;
+  if (options_.on_eval) options_.on_eval(line);
+  return true;
+}
+
+// Each split in two halves of its episodes: the second on the helper with the actor's copy of
+// the network (the same weights by now).
+EvalResult TrainingRun::EvaluateSplit(GoalSplit goals, PhrasingSplit phrasings) {
+  EvalSpec first, second;
+  first.goals = second.goals = goals;
+  first.phrasings = second.phrasings = phrasings;
+  first.stop = second.stop = options_.stop;
+  first.episodes = c_.eval_episodes / 2;
+  second.episodes = c_.eval_episodes - first.episodes;
+  second.seed_base = first.seed_base + first.episodes;
+  EvalResult result, other;
+  RunBoth(
+      helper_.get(), [&] { if (first.episodes > 0) result = higher::Evaluate(learner_, model_, tokenizer_, first); },
+      [&] { other = higher::Evaluate(*actor_, model_, tokenizer_, second); });
+  result.Add(other);
+  return result;
+}
+
+TrainingRun::Evaluation TrainingRun::EvaluateSplits() {
+  Evaluation evaluation;
+  evaluation.train = EvaluateSplit(GoalSplit::kTrain, PhrasingSplit::kTrain);
+  evaluation.heldout = EvaluateSplit(GoalSplit::kHeldout, PhrasingSplit::kTrain);
+  evaluation.phrasings = EvaluateSplit(GoalSplit::kTrain, PhrasingSplit::kHeldout);
+  return evaluation;
+}
+
+nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wall) const {
+  const nlohmann::json heldout_json = evaluation.heldout.ToJson();
+  return {
+      {"env_steps", env_steps_},
+      {"updates", learner_.updates()},
+      {"episodes", episodes_},
+      {"wall_s", wall},
+      {"success_train", evaluation.train.success()},
+      {"success_train_by_kind", evaluation.train.ToJson()["by_kind"]},
+      {"success_heldout", evaluation.heldout.success()},
+      {"success_heldout_by_kind", heldout_json["by_kind"]},
+      {"success_heldout_by_relation", heldout_json["by_relation"]},
+      {"success_heldout_phrasings", evaluation.phrasings.success()},
+      {"success_heldout_phrasings_by_kind", evaluation.phrasings.ToJson()["by_kind"]},
+      {"training_success_recent", RecentSuccess()},
+      {"loss", update_count_ > 0 ? loss_sum_ / update_count_ : 0.0},
+      {"mean_q", update_count_ > 0 ? q_sum_ / update_count_ : 0.0},
+      {"epsilon", Epsilon(c_, env_steps_)},
+      {"relabel", relabel_name_},
+      {"relabel_share", sampled_ > 0 ? static_cast<double>(relabelled_) / sampled_ : 0.0},
+      {"first_relabel_env_steps", first_relabel_step_},
+      {"nonfinite_updates", nonfinite_},
+      {"replay_transitions", replay_.transitions()},
+      {"time_s", times_.ToJson()},
+      {"peak_rss_mb", PeakResidentMegabytes()},
+  };
+}
+
+nlohmann::json TrainingRun::GeneratorTelemetry() {
+  // The source's own figures, and the oracle's judgement of what it issued since the last line.
+  nlohmann::json telemetry = learned_source_->Stats();
+  int64_t all_judged = 0, all_correct = 0;
+  nlohmann::json precision_by_kind = nlohmann::json::object(), labels_by_kind = nlohmann::json::object();
+  for (int k = 0; k < kNumVerdictKinds; ++k) {
+    all_judged += judged_[k];
+    all_correct += correct_[k];
+    if (judged_[k] == 0) continue;
+    precision_by_kind[VerdictKindName(k)] = static_cast<double>(correct_[k]) / judged_[k];
+    labels_by_kind[VerdictKindName(k)] = judged_[k];
+  }
+  telemetry["generator_labels"] = all_judged;
+  telemetry["generator_precision"] = all_judged > 0 ? static_cast<double>(all_correct) / all_judged : 0.0;
+  telemetry["generator_precision_by_kind"] = precision_by_kind;
+  telemetry["generator_labels_by_kind"] = labels_by_kind;
+  judged_.fill(0);
+  correct_.fill(0);
+  return telemetry;
+}
+
+void TrainingRun::AppendMetricsLine(const nlohmann::json& line) {
+  metric_lines_.push_back(line.dump());
+  std::string metrics;
+  for (const std::string& l : metric_lines_) metrics += l + "\n";
+  WriteFileAtomically(metrics_path_, metrics);
+}
+
+// Everything needed to resume or to act, in one file with a checksum.
+void TrainingRun::Checkpoint(double wall) {
+  const nlohmann::json meta = {{"format", "higher.checkpoint/1"},
+                               {"env_steps", env_steps_},
+                               {"episodes", episodes_},
+                               {"nonfinite_updates", nonfinite_},
+                               {"owed_updates", owed_updates_},
+                               {"wall_s", wall},
+                               {"seed", options_.seed},
+                               {"relabel", relabel_name_},
+                               {"first_relabel_env_steps", first_relabel_step_},
+                               {"rng", RngState(learner_rng_)},
+                               {"actor_rng", RngState(actor_rng_)},
+                               {"stored_ids", stored_ids_},
+                               {"evaluation_due", evaluation_due_},
+                               {"config", run_config_}};
+  CheckpointSections checkpoint = {{"meta", meta.dump()},
+                                   {"tokenizer", tokenizer_.bytes()},
+                                   {"learner", learner_.Serialize()},
+                                   {"replay", replay_.Serialize()}};
+  if (source_ != nullptr) {
+    std::string relabel_state = source_->Serialize();
+    if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
+  }
+  WriteCheckpoint(checkpoint_path_, checkpoint);
+  if (source_ != nullptr) source_->Export(options_.out);
+}
+
+nlohmann::json TrainingRun::Interrupted() {
+  Checkpoint(WallSeconds());
+  return nlohmann::json{{"interrupted", true}, {"env_steps", env_steps_}};
+}
+
+double TrainingRun::WallSeconds() const {
+  return wall_before_ + std::chrono::duration<double>(Clock::now() - start_time_).count();
+}
+
+double TrainingRun::RecentSuccess() const {
+  double sum = 0;
+  for (int success : recent_) sum += success;
+  return recent_.empty() ? 0.0 : sum / recent_.size();
+}
+
+}  // namespace higher

@@ -1,0 +1,167 @@
+// One training run in phases. The constructor opens the run directory (lock, checks) and builds
+// the world, the tokenizer, the learner and the relabel source; then Restore (from the
+// checkpoint) or Begin (datasets, config.json), then rounds of Step (Collect beside Learn, then
+// Meet) with Evaluate and Checkpoint on schedule. Run() is that loop; Train() (train.h) calls it,
+// and tests run the phases one at a time.
+#pragma once
+
+#include <array>
+#include <chrono>
+#include <cstdint>
+#include <deque>
+#include <map>
+#include <memory>
+#include <random>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "agent/batch.h"
+#include "agent/evaluate.h"
+#include "agent/learner.h"
+#include "agent/relabel.h"
+#include "agent/replay.h"
+#include "agent/train.h"
+#include "envs/file_util.h"
+#include "envs/oracle.h"
+#include "envs/vec_env.h"
+#include "tokenizer/tokenizer.h"
+
+namespace higher {
+
+class Helper;  // the actor's thread (training_run.cc)
+
+// Seconds spent in each part of the loop by this process (the parts overlap with an actor
+// thread): where the time goes, for docs/performance.md.
+struct PartTimes {
+  double collect = 0, learn = 0, meet = 0, evaluate = 0, checkpoint = 0;
+  nlohmann::json ToJson() const;
+};
+
+class TrainingRun {
+ public:
+  // Refuses a run directory that is locked, missing on --resume, or already holding a run
+  // without it (std::runtime_error, one line).
+  explicit TrainingRun(const TrainOptions& options);
+  ~TrainingRun();
+  TrainingRun(const TrainingRun&) = delete;
+  TrainingRun& operator=(const TrainingRun&) = delete;
+
+  // The whole run: Restore or Begin, then Step until options.steps, evaluating every
+  // agent.eval_every env steps and at the end. Returns the last metrics line, or
+  // {"interrupted": true, "env_steps": N} after a stop.
+  nlohmann::json Run();
+
+  // The phases, in the order Run() calls them.
+  void Restore();  // counters, networks, buffer, random streams and source from the checkpoint
+  void Begin();    // a fresh run: datasets into the buffer, config.json and tokenizer.model
+  void BeginEpisodes();  // a new episode in every env
+  // One round. The actor thread's rules: Collect runs on the helper thread while Learn runs on
+  // this one. Collect reads the buffer and writes only the actor's state (its network copy,
+  // actor_rng_, the envs, the episodes under way, finished_, recent_) and the source's pending
+  // labels; Learn samples the buffer and writes the learner, learner_rng_ and the update
+  // counters. Nothing else runs until Meet, which alone writes the buffer and publishes labels.
+  void Step();
+  void Collect();               // describe what the last Meet stored, act, step the envs
+  void Learn(double updates);   // owed updates, once the buffer has learning_starts transitions
+  void Meet();                  // finished episodes into the buffer, labels published, network copied
+  // Greedy evaluation of the three splits, its metrics line and a checkpoint; false when a stop
+  // cut it short (the run then owes it: a resumed run evaluates first).
+  bool Evaluate();
+  void Checkpoint(double wall);
+  nlohmann::json Interrupted();  // a checkpoint at once, from which --resume continues
+
+  int64_t env_steps() const { return env_steps_; }
+  int64_t episodes() const { return episodes_; }
+  double owed_updates() const { return owed_updates_; }
+  int64_t updates() const { return learner_.updates(); }
+  const ReplayBuffer& replay() const { return replay_; }
+  int finished_episodes() const { return static_cast<int>(finished_.size()); }
+
+ private:
+  // An episode the actor finished since the last meeting, added to the buffer there.
+  struct Finished {
+    std::vector<float> states, rewards;
+    std::vector<int> actions;
+    std::vector<int32_t> tokens;
+    bool terminated = false;
+  };
+  // The three splits' results of one evaluation.
+  struct Evaluation {
+    EvalResult train, heldout, phrasings;
+    bool interrupted() const { return train.interrupted || heldout.interrupted || phrasings.interrupted; }
+  };
+
+  void LoadDatasets();
+  void BeginEpisode(int i);
+  void DescribeStored(int64_t id);  // the source labels a stored episode; the oracle judges the labels
+  EvalResult EvaluateSplit(GoalSplit goals, PhrasingSplit phrasings);
+  Evaluation EvaluateSplits();
+  nlohmann::json MetricsLine(const Evaluation& evaluation, double wall) const;
+  nlohmann::json GeneratorTelemetry();  // the oracle's verdicts on the labels since the last line
+  void AppendMetricsLine(const nlohmann::json& line);
+  double WallSeconds() const;
+  double RecentSuccess() const;
+
+  // What the run is: options and the files it owns.
+  const TrainOptions& options_;
+  const AgentConfig& c_;
+  const std::chrono::steady_clock::time_point start_time_;
+  const std::string checkpoint_path_, metrics_path_;
+  const bool directory_ready_;           // made (or checked) before the lock is taken
+  const DirectoryLock lock_;             // one process per run directory
+  std::map<std::string, std::string> sections_;  // the checkpoint's, on --resume, until restored
+
+  // The world, the language and the networks.
+  const std::shared_ptr<const WorldModel> model_;
+  const Tokenizer tokenizer_;
+  const int token_length_;
+  VecEnv envs_;
+  const int obs_size_, num_envs_;
+  Learner learner_;
+  std::unique_ptr<Helper> helper_;       // with an actor thread: the thread ...
+  std::unique_ptr<Learner> actor_copy_;  // ... and its copy of the network
+  Learner* const actor_;                 // the network the actor acts with
+  ReplayBuffer replay_;
+  const InstructionTable table_;
+  OracleRelabel oracle_relabel_;
+  std::unique_ptr<RelabelSource> learned_source_;
+  RelabelSource* source_ = nullptr;      // none, the oracle or the learned source
+  const char* relabel_name_;
+  const SampleOptions sample_;
+  const nlohmann::json run_config_;      // the sections config.json and every checkpoint carry
+
+  // Counters and random streams, fresh or restored. The actor and the learner draw from streams
+  // of their own, so that running them on two threads changes nothing.
+  std::mt19937_64 learner_rng_, actor_rng_;
+  int64_t env_steps_ = 0, episodes_ = 0, nonfinite_ = 0, nonfinite_in_a_row_ = 0;
+  double owed_updates_ = 0, wall_before_ = 0;
+  int64_t first_relabel_step_ = -1;  // env steps at the first batch with a relabelled row
+  bool evaluation_due_ = false;      // a stop cut the evaluation at env_steps_ short
+  std::vector<std::string> metric_lines_;
+  nlohmann::json last_;              // the last metrics line
+
+  // The episodes under way, one per env, and what the actor hands over at the next meeting.
+  std::vector<float> observations_, next_observations_;
+  std::vector<std::vector<float>> states_, rewards_;
+  std::vector<std::vector<int>> actions_;
+  std::vector<int32_t> tokens_, lengths_;
+  std::vector<int> chosen_;
+  std::vector<StepResult> results_;
+  std::vector<Finished> finished_;
+  std::vector<int64_t> stored_ids_;  // episodes added at the last meeting, to be described
+  std::deque<int> recent_;           // outcomes of the last collected episodes
+
+  // Metrics accumulated between evaluations.
+  Batch batch_;
+  PartTimes times_;
+  double loss_sum_ = 0, q_sum_ = 0;
+  int64_t update_count_ = 0, relabelled_ = 0, sampled_ = 0;
+  // The oracle judges each label a learned source issued (only measured, never fed back).
+  const Oracle judge_;
+  std::array<int64_t, kNumVerdictKinds> judged_{}, correct_{};  // by verdict kind of the text
+  std::vector<IssuedLabel> issued_;
+};
+
+}  // namespace higher
