@@ -43,6 +43,7 @@ if(NOT HIGHER_SANITIZE)
 endif()
 
 # Modules, each using only those before it.
+add_subdirectory(base)
 add_subdirectory(envs)
 add_subdirectory(tokenizer)
 add_subdirectory(data)

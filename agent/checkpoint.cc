@@ -4,7 +4,7 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 namespace higher {
 namespace {

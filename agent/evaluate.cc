@@ -3,7 +3,7 @@
 #include <cmath>
 #include <stdexcept>
 
-#include "envs/text_util.h"
+#include "base/text_util.h"
 
 namespace higher {
 namespace {

@@ -37,6 +37,16 @@ const int32_t* InstructionTable::Tokens(const Goal& goal, int p, int* count) con
   return ids_.data() + row * token_length_;
 }
 
+std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer) {
+  std::vector<int32_t> ids;
+  for (int c = 0; c < kNumColors; ++c) {
+    const std::vector<int> pieces = tokenizer.Ids(ColorName(static_cast<Color>(c)));
+    if (pieces.size() != 1 || pieces[0] == kUnkId) return {};
+    ids.push_back(pieces[0]);
+  }
+  return ids;
+}
+
 OracleRelabel::OracleRelabel(const EnvConfig& config, const InstructionTable& table, bool balance_kinds)
     : oracle_(config), num_blocks_(config.num_blocks), balance_kinds_(balance_kinds), table_(table) {}
 

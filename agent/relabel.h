@@ -29,6 +29,10 @@ class InstructionTable {
   std::array<int32_t, kNumGoalIndices> count_{};
 };
 
+// The token id of each colour word (one piece each in the grammar's tokenizer), in Color order;
+// empty when some colour word is not a single piece.
+std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer);
+
 // Oracle hindsight: the new goal is drawn from the training-split goals the oracle says hold at
 // the goal state and not at the transition's start, realized with a random training phrasing; the
 // reward of every relabelled transition is the oracle's verdict on the state it reaches.

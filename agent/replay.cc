@@ -3,7 +3,7 @@
 #include <cstring>
 #include <stdexcept>
 
-#include "agent/bytes.h"
+#include "base/bytes.h"
 
 namespace higher {
 namespace {

@@ -6,8 +6,9 @@
 #include <vector>
 
 #include "agent/checkpoint.h"
+#include "agent/relabel.h"
 #include "envs/block_world.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 namespace higher {
 namespace {

@@ -23,7 +23,7 @@
 #include "agent/relabel.h"
 #include "agent/replay.h"
 #include "agent/train.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 #include "envs/oracle.h"
 #include "envs/vec_env.h"
 #include "tokenizer/tokenizer.h"

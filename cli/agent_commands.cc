@@ -14,10 +14,10 @@
 #include "agent/trained_agent.h"
 #include "agent/train.h"
 #include "cli/commands.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 #include "envs/language.h"
 #include "envs/render.h"
-#include "envs/text_util.h"
+#include "base/text_util.h"
 #include "instruction_gen/offline.h"
 
 namespace higher {

@@ -1,6 +1,6 @@
 #include "cli/config_file.h"
 
-#include "envs/text_util.h"
+#include "base/text_util.h"
 
 namespace higher {
 

@@ -6,7 +6,7 @@
 
 #include "agent/config.h"
 #include "envs/config.h"
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 #include "instruction_gen/config.h"
 #include "tokenizer/tokenizer.h"
 

@@ -13,7 +13,7 @@
 #include "cli/config_file.h"
 #include "cli/progress.h"
 #include "envs/block_world.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 #include "envs/language.h"
 #include "instruction_gen/offline.h"
 

@@ -5,10 +5,10 @@
 #include <CLI/CLI.hpp>
 
 #include "cli/commands.h"
-#include "envs/file_util.h"
-#include "envs/json_fields.h"
+#include "base/file_util.h"
+#include "base/json_fields.h"
 #include "envs/render.h"
-#include "envs/text_util.h"
+#include "base/text_util.h"
 
 namespace {
 

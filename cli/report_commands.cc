@@ -12,7 +12,7 @@
 
 #include "agent/train.h"
 #include "cli/commands.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 namespace higher {
 namespace {

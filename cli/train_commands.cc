@@ -12,7 +12,7 @@
 #include "cli/config_file.h"
 #include "cli/progress.h"
 #include "instruction_gen/higher_relabel.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 #include "instruction_gen/offline.h"
 
 namespace higher {

@@ -8,7 +8,7 @@
 #include "envs/block_world.h"
 #include "envs/language.h"
 #include "envs/render.h"
-#include "envs/text_util.h"
+#include "base/text_util.h"
 
 namespace higher {
 namespace {

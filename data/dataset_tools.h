@@ -12,7 +12,7 @@
 
 #include "data/records.h"
 #include "envs/config.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
 

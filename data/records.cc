@@ -6,7 +6,7 @@
 #include <set>
 
 #include "envs/language.h"
-#include "envs/text_util.h"
+#include "base/text_util.h"
 
 namespace higher {
 namespace {

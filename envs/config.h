@@ -6,7 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 
 namespace higher {
 

@@ -5,7 +5,8 @@
 #include <cctype>
 #include <set>
 
-#include "envs/text_util.h"
+#include "base/text_util.h"
+#include "envs/oracle.h"  // AllGoals, for the grammar corpus
 
 namespace higher {
 namespace {
@@ -37,33 +38,7 @@ const std::vector<Slot> kTemplates[kNumGoalKinds][kNumTemplates] = {
     {{kVerb, kThe, kSubject, kNoun, kNearPhrase, kThe, kReference, kNoun},
      {kNearPhrase, kThe, kReference, kNoun, kVerb, kThe, kSubject, kNoun}}};
 
-// A word of the input: lower-cased text and where it starts.
-struct Word {
-  std::string text;
-  int column;
-};
-
-std::vector<Word> SplitWords(std::string_view text) {
-  // Word characters: ASCII letters and digits, and any non-ASCII byte (so an unknown
-  // non-ASCII word is reported, not silently dropped). All else separates words.
-  std::vector<Word> words;
-  for (size_t i = 0; i < text.size();) {
-    const unsigned char ch = static_cast<unsigned char>(text[i]);
-    if (!(std::isalnum(ch) || ch >= 0x80)) {
-      ++i;
-      continue;
-    }
-    Word word{"", static_cast<int>(i)};
-    while (i < text.size()) {
-      const unsigned char c = static_cast<unsigned char>(text[i]);
-      if (!(std::isalnum(c) || c >= 0x80)) break;
-      word.text += static_cast<char>(c < 0x80 ? std::tolower(c) : c);
-      ++i;
-    }
-    words.push_back(std::move(word));
-  }
-  return words;
-}
+using Word = TextWord;
 
 std::vector<std::string> SplitSpaces(const std::string& phrase) {
   std::vector<std::string> words;
@@ -309,15 +284,6 @@ ParseResult Parse(std::string_view text) {
                  matcher.expected_words);
 }
 
-std::string NormalizeText(std::string_view text) {
-  std::string normalized;
-  for (const Word& word : SplitWords(text)) {
-    if (!normalized.empty()) normalized += ' ';
-    normalized += word.text;
-  }
-  return normalized;
-}
-
 std::vector<std::string> Vocabulary() {
   std::set<std::string> words;
   for (const Category& category : Categories()) {
@@ -326,6 +292,21 @@ std::vector<std::string> Vocabulary() {
     }
   }
   return {words.begin(), words.end()};
+}
+
+std::vector<std::string> GrammarCorpus() {
+  std::vector<std::string> corpus;
+  for (const Goal& goal : AllGoals()) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+      if (SplitOf(phrasing) == PhrasingSplit::kTrain) corpus.push_back(NormalizeText(Realize(goal, phrasing)));
+    }
+  }
+  return corpus;
+}
+
+int KindOfText(const std::string& text) {
+  const ParseResult parsed = Parse(text);
+  return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
 }
 
 }  // namespace higher

@@ -7,6 +7,7 @@
 #include <string_view>
 #include <vector>
 
+#include "base/text_util.h"  // NormalizeText: the form the parser reads
 #include "envs/goal.h"
 
 namespace higher {
@@ -53,9 +54,11 @@ struct ParseResult {
 // Case- and punctuation-tolerant; hyphens separate words ("front-left" = "front left").
 ParseResult Parse(std::string_view text);
 
-// Lower case, words separated by single spaces, punctuation dropped: the form the parser
-// reads and the tokenizer sees.
-std::string NormalizeText(std::string_view text);
+// Every training-split phrasing of every goal: the corpus of `tokenizer train --from-grammar`.
+std::vector<std::string> GrammarCorpus();
+
+// The goal kind a text names, from the grammar alone; -1 when it does not parse.
+int KindOfText(const std::string& text);
 
 // Every word the grammar knows, sorted.
 std::vector<std::string> Vocabulary();

@@ -4,7 +4,7 @@
 #include <gif_lib.h>
 #include <png.h>
 
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 namespace higher {
 namespace {

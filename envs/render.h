@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "envs/block_world.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 namespace higher {
 

@@ -1,6 +1,6 @@
 #include "instruction_gen/config.h"
 
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 
 namespace higher {
 

@@ -7,7 +7,7 @@
 #include <limits>
 #include <numeric>
 
-#include "agent/bytes.h"
+#include "base/bytes.h"
 #include "envs/language.h"
 #include "instruction_gen/offline.h"
 

@@ -8,8 +8,8 @@
 #include <random>
 
 #include "data/records.h"
-#include "envs/file_util.h"
-#include "envs/json_fields.h"
+#include "base/file_util.h"
+#include "base/json_fields.h"
 #include "envs/language.h"
 #include "envs/oracle.h"
 
@@ -22,11 +22,6 @@ constexpr char kPairsMagic[] = "HIGHER-PAIRS/1";
 constexpr size_t kErrorExamples = 12;  // wrong relation descriptions quoted in the report
 
 }  // namespace
-
-int KindOfText(const std::string& text) {
-  const ParseResult parsed = Parse(text);
-  return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
-}
 
 PairSet PairsFromBytes(const std::string& bytes, int observation_size, int token_length, const std::string& what) {
   PairSet pairs(observation_size, token_length);

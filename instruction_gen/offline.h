@@ -10,16 +10,13 @@
 #include <nlohmann/json.hpp>
 
 #include "envs/config.h"
-#include "agent/bytes.h"
+#include "base/bytes.h"
 #include "envs/goal.h"
 #include "instruction_gen/config.h"
 #include "instruction_gen/models.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
-
-// The goal kind a text names, from the grammar alone (the pairs' `kinds`); -1 when it does not parse.
-int KindOfText(const std::string& text);
 
 // Pairs from pair records and from successful episode records (start, end, instruction), and
 // from episode records' "achieved" lists. Throws DataError (FILE:LINE) on a bad line or one

@@ -9,20 +9,19 @@ function(higher_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
+higher_test(base_test LIBRARIES base SOURCES base/file_util_test.cc base/text_util_test.cc)
 higher_test(envs_test LIBRARIES envs GIF::GIF SOURCES
   envs/block_world_test.cc
   envs/config_test.cc
   envs/expert_test.cc
-  envs/file_util_test.cc
   envs/goal_test.cc
   envs/language_test.cc
   envs/oracle_test.cc
   envs/render_test.cc
-  envs/text_util_test.cc
   envs/vec_env_test.cc
 )
 
-higher_test(tokenizer_test LIBRARIES tokenizer SOURCES tokenizer/tokenizer_test.cc)
+higher_test(tokenizer_test LIBRARIES tokenizer envs SOURCES tokenizer/tokenizer_test.cc)
 higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_tools_test.cc)
 if(HIGHER_SANITIZE)
   return()  # the torch modules are not in the sanitizer build

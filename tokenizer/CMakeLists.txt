@@ -8,7 +8,7 @@ set_target_properties(higher_spm PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BIN
 
 add_library(tokenizer tokenizer.cc)
 target_include_directories(tokenizer PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(tokenizer PUBLIC envs ${CMAKE_DL_LIBS})
+target_link_libraries(tokenizer PUBLIC base ${CMAKE_DL_LIBS})
 target_compile_definitions(tokenizer PRIVATE HIGHER_SPM_BUILD_PATH="$<TARGET_FILE:higher_spm>")
 # Anything that uses the tokenizer needs the bridge built beside it.
 add_dependencies(tokenizer higher_spm)

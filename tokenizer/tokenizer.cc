@@ -9,12 +9,9 @@
 #include <unordered_map>
 #include <utility>
 
-#include "envs/file_util.h"
-#include "envs/goal.h"
-#include "envs/json_fields.h"
-#include "envs/language.h"
-#include "envs/oracle.h"
-#include "envs/text_util.h"
+#include "base/file_util.h"
+#include "base/json_fields.h"
+#include "base/text_util.h"
 #include "tokenizer/spm_bridge.h"
 
 namespace higher {
@@ -283,26 +280,6 @@ int Tokenizer::CountUnknown(std::string_view text) const {
 std::string Tokenizer::IdToPiece(int id) const {
   if (id < 0 || id >= vocab_size()) return "<invalid>";
   return LoadBridge().id_to_piece(processor_, id);
-}
-
-std::vector<std::string> GrammarCorpus() {
-  std::vector<std::string> corpus;
-  for (const Goal& goal : AllGoals()) {
-    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
-      if (SplitOf(phrasing) == PhrasingSplit::kTrain) corpus.push_back(NormalizeText(Realize(goal, phrasing)));
-    }
-  }
-  return corpus;
-}
-
-std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer) {
-  std::vector<int32_t> ids;
-  for (int c = 0; c < kNumColors; ++c) {
-    const std::vector<int> pieces = tokenizer.Ids(ColorName(static_cast<Color>(c)));
-    if (pieces.size() != 1 || pieces[0] == kUnkId) return {};
-    ids.push_back(pieces[0]);
-  }
-  return ids;
 }
 
 }  // namespace higher

@@ -71,11 +71,4 @@ class Tokenizer {
   void* processor_ = nullptr;  // a SentencePieceProcessor inside libhigher_spm.so (spm_bridge.h)
 };
 
-// Every training-split phrasing of every goal: the corpus of `tokenizer train --from-grammar`.
-std::vector<std::string> GrammarCorpus();
-
-// The token id of each colour word (one piece each in the grammar's tokenizer), in Color order;
-// empty when some colour word is not a single piece.
-std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer);
-
 }  // namespace higher

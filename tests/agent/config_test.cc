@@ -3,7 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "envs/config.h"
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {

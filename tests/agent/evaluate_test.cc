@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include "agent/relabel.h"
 #include "envs/language.h"
 
 namespace higher {

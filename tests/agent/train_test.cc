@@ -10,7 +10,7 @@
 #include <thread>
 
 #include "agent/checkpoint.h"
-#include "envs/file_util.h"
+#include "base/file_util.h"
 #include "tests/agent/quick_train.h"
 
 namespace higher {

@@ -8,7 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "envs/config.h"
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const nlohmann::json json = nlohmann::json::parse(data, data + size, nullptr, false);

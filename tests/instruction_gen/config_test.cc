@@ -2,7 +2,7 @@
 
 #include <gtest/gtest.h>
 
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 
 namespace higher {
 namespace {

@@ -1,10 +1,10 @@
-#include "envs/json_fields.h"
+#include "base/json_fields.h"
 
 #include <algorithm>
 #include <vector>
 
-#include "envs/file_util.h"
-#include "envs/text_util.h"
+#include "base/file_util.h"
+#include "base/text_util.h"
 
 namespace higher {
 

@@ -1,4 +1,4 @@
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 #include <fcntl.h>
 #include <sys/file.h>

@@ -24,6 +24,19 @@ std::string Quoted(std::string_view text, size_t max_bytes = 80);
 // and "12abc" are not seeds). False when `text` is none.
 bool ParseSeed(std::string_view text, uint64_t* seed);
 
+// A word of a text: lower-cased, and the byte offset where it starts.
+struct TextWord {
+  std::string text;
+  int column;
+};
+// The words of a text. Word characters are ASCII letters and digits and any non-ASCII byte (so
+// an unknown non-ASCII word is reported, not silently dropped); all else separates words.
+std::vector<TextWord> SplitWords(std::string_view text);
+
+// Lower case, words separated by single spaces, punctuation dropped: the form the parser
+// reads and the tokenizer sees.
+std::string NormalizeText(std::string_view text);
+
 // Joins with a separator: Join({"a","b"}, ", ") == "a, b".
 std::string Join(const std::vector<std::string>& parts, std::string_view separator);
 

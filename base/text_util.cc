@@ -1,6 +1,7 @@
-#include "envs/text_util.h"
+#include "base/text_util.h"
 
 #include <algorithm>
+#include <cctype>
 #include <cstdio>
 #include <limits>
 
@@ -90,6 +91,35 @@ bool ParseSeed(std::string_view text, uint64_t* seed) {
   }
   *seed = value;
   return true;
+}
+
+std::vector<TextWord> SplitWords(std::string_view text) {
+  std::vector<TextWord> words;
+  for (size_t i = 0; i < text.size();) {
+    const unsigned char ch = static_cast<unsigned char>(text[i]);
+    if (!(std::isalnum(ch) || ch >= 0x80)) {
+      ++i;
+      continue;
+    }
+    TextWord word{"", static_cast<int>(i)};
+    while (i < text.size()) {
+      const unsigned char c = static_cast<unsigned char>(text[i]);
+      if (!(std::isalnum(c) || c >= 0x80)) break;
+      word.text += static_cast<char>(c < 0x80 ? std::tolower(c) : c);
+      ++i;
+    }
+    words.push_back(std::move(word));
+  }
+  return words;
+}
+
+std::string NormalizeText(std::string_view text) {
+  std::string normalized;
+  for (const TextWord& word : SplitWords(text)) {
+    if (!normalized.empty()) normalized += ' ';
+    normalized += word.text;
+  }
+  return normalized;
 }
 
 }  // namespace higher

@@ -1,4 +1,4 @@
-#include "envs/file_util.h"
+#include "base/file_util.h"
 
 #include <gtest/gtest.h>
 #include <unistd.h>
