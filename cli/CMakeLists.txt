@@ -1,6 +1,8 @@
-# The `higher` executable: CLI11 parsing in main.cc, one file per command family.
+# The `higher` executable: one file per command family, each registering its subcommands
+# (command_line.h); main.cc parses and maps errors to exit codes.
 add_executable(higher
   main.cc
+  command_line.cc
   config_file.cc
   world_commands.cc
   bench_commands.cc

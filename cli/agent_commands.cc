@@ -8,11 +8,13 @@
 #include <functional>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <sstream>
 
 #include "agent/evaluate.h"
 #include "agent/trained_agent.h"
 #include "agent/train.h"
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "base/file_util.h"
 #include "envs/language.h"
@@ -451,6 +453,53 @@ int RunExport(const ExportOptions& options) {
   std::cout << "wrote " << options.out << "/agent.bin (" << std::filesystem::file_size(options.out + "/agent.bin")
             << " bytes, " << check.meta.value("env_steps", 0) << " env steps)\n";
   return 0;
+}
+
+void AddAgentCommands(CLI::App* app, int* exit_code) {
+  const auto run_options = std::make_shared<AgentRunOptions>();
+  CLI::App* run_command = app->add_subcommand("run", "Give a trained agent a text instruction and watch it act");
+  run_command->add_option("--run", run_options->run, "A run directory, a model directory (models/default) or a checkpoint")
+      ->required()
+      ->check(CLI::ExistingPath);
+  run_command->add_option("instruction", run_options->instruction, "The instruction, in quotes")->required();
+  AddSeed(run_command, &run_options->seed, "First scene tried (scenes where the instruction holds are skipped)");
+  run_command->add_option("--max-steps", run_options->max_steps, "Pushes allowed (default: the run's env.max_steps)")
+      ->check(CLI::Range(1, 1000));
+  run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
+  run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
+  run_command->callback([=] { *exit_code = RunAgentCommand(*run_options); });
+
+  const auto shell_options = std::make_shared<ShellOptions>();
+  CLI::App* shell_command = app->add_subcommand("shell", "An interactive session with a trained agent in one scene (reads stdin)");
+  shell_command->add_option("--run", shell_options->run, "A run or model directory, or a checkpoint")
+      ->required()
+      ->check(CLI::ExistingPath);
+  AddSeed(shell_command, &shell_options->seed, "The first scene");
+  shell_command->callback([=] { *exit_code = RunShell(*shell_options); });
+
+  const auto eval_options = std::make_shared<EvalOptions>();
+  CLI::App* eval_command = app->add_subcommand("eval", "Greedy success of a trained agent with Wilson 95% intervals; writes eval.json and eval.md");
+  eval_command->add_option("--run", eval_options->run, "A run or model directory, or a checkpoint")
+      ->required()
+      ->check(CLI::ExistingPath);
+  eval_command->add_option("--episodes", eval_options->episodes, "Episodes per split")->check(CLI::Range(1, 1000000));
+  eval_command->add_option("--split", eval_options->split, "train, heldout-goals, heldout-phrasings or all")
+      ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "all"}));
+  eval_command->add_option("--instructions", eval_options->instructions, "Evaluate these instruction lines instead")
+      ->check(CLI::ExistingFile);
+  eval_command->add_option("--out", eval_options->out, "Folder for eval.json and eval.md (default: the run's)");
+  eval_command->add_option("--render-failures", eval_options->render_failures, "Folder for GIFs of failed episodes");
+  eval_command->add_option("--max-failures", eval_options->max_failures, "At most this many failure GIFs")
+      ->check(CLI::Range(0, 10000));
+  eval_command->add_flag("--json", eval_options->json, "Print the report as one line of JSON");
+  eval_command->callback([=] { *exit_code = RunEval(*eval_options); });
+
+  const auto export_options = std::make_shared<ExportOptions>();
+  CLI::App* export_command = app->add_subcommand("export", "Write a run's agent without its replay buffer (a model to ship)");
+  export_command->add_option("--run", export_options->run, "A run directory")->required()->check(CLI::ExistingDirectory);
+  export_command->add_option("--out", export_options->out, "The model directory (agent.bin, config, metrics, generator/)")
+      ->required();
+  export_command->callback([=] { *exit_code = RunExport(*export_options); });
 }
 
 }  // namespace higher

@@ -1,10 +1,12 @@
-// higher bench random | env | all: figures printed as JSON, measured in one run.
+// higher bench: random, env, all (figures printed as JSON, measured in one run), learn and
+// compare (training runs over relabel sources, variants and seeds).
 #include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
 #include <filesystem>
 #include <iostream>
+#include <memory>
 #include <thread>
 #include <vector>
 
@@ -13,8 +15,11 @@
 #include "agent/replay.h"
 #include "agent/throughput.h"
 #include "agent/train.h"
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
+#include "cli/train_options.h"
+#include "base/file_util.h"
 #include "envs/block_world.h"
 #include "envs/vec_env.h"
 #include "instruction_gen/higher_relabel.h"
@@ -424,6 +429,254 @@ int RunBenchAll(const BenchAllOptions& options) {
   out["rounds"] = options.rounds;
   std::cout << (options.json ? out.dump() : out.dump(2)) << "\n";
   return 0;
+}
+
+int RunBenchLearn(const BenchLearnOptions& command) {
+  const ProjectConfig config = LoadProjectConfig(command.config);
+  nlohmann::json out = {{"env_steps", command.steps}, {"seed", command.seed}};
+  for (const char* relabel : {"oracle", "none"}) {
+    TrainOptions options = OptionsFromConfig(config, ParseRelabel(relabel));
+    options.steps = command.steps;
+    options.seed = command.seed;
+    options.out = command.out + "/" + relabel;
+    std::filesystem::remove_all(options.out);  // a benchmark starts afresh
+    const nlohmann::json last = TrainWithProgress(options, relabel);
+    out[relabel] = {{"success_heldout_relation", last["success_heldout_by_kind"].value("relation", 0.0)},
+                    {"success_heldout", last["success_heldout"]},
+                    {"success_heldout_phrasings", last["success_heldout_phrasings"]},
+                    {"success_train", last["success_train"]},
+                    {"success_train_by_kind", last["success_train_by_kind"]},
+                    {"wall_s", last["wall_s"]},
+                    {"updates", last["updates"]},
+                    {"mean_q", last["mean_q"]},
+                    {"run", options.out}};
+  }
+  std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
+  return 0;
+}
+
+namespace {
+
+// The variants bench compare knows: a relabel source and config overrides on top of --config.
+// The `higher` ones start from generator.start_from (the shipped relation generator, or
+// --generator DIR) unless they say otherwise.
+struct Variant {
+  RelabelKind relabel;
+  std::vector<std::string> overrides;
+};
+
+const std::map<std::string, Variant>& Variants() {
+  static const std::map<std::string, Variant> variants = {
+      {"none", {RelabelKind::kNone, {}}},
+      {"oracle", {RelabelKind::kOracle, {}}},
+      {"higher", {RelabelKind::kHigher, {}}},
+      // The HIGhER paper's pure variant: the generator learns from the agent's successes alone,
+      // no dataset: what the dataset adds is the difference to `higher`.
+      {"higher-scratch", {RelabelKind::kHigher, {"generator.start_from=\"\""}}},
+      // Retrained on the agent's successes alone, without the dataset's pairs beside them.
+      {"higher-no-rehearsal", {RelabelKind::kHigher, {"generator.rehearsal_share=0"}}},
+      // The pretrained generator as it is: never retrained.
+      {"higher-frozen", {RelabelKind::kHigher, {"generator.retrain_every=1000000000"}}},
+      // The HIGhER paper's own recipe: from scratch, the final state, the argmax description,
+      // nothing else.
+      {"higher-plain",
+       {RelabelKind::kHigher,
+        {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
+         "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
+         "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
+         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
+         "generator.paraphrase=false"}}},
+      // Session 6's labelling: failures only, each state described from the episode's start.
+      {"higher-episode-start",
+       {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
+      {"higher-failures-only", {RelabelKind::kHigher, {"generator.label_successes=false"}}},
+      // A goal state described as "nothing achieved" gives way to a later state that was described.
+      {"higher-redraw", {RelabelKind::kHigher, {"generator.redraw_goal_state=true"}}},
+      {"higher-balance-labels", {RelabelKind::kHigher, {"generator.balance_label_kinds=true"}}},
+      {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
+      // Each relabel in the one text the generator wrote (one phrasing per start state and goal).
+      {"higher-one-text", {RelabelKind::kHigher, {"generator.paraphrase=false"}}},
+      {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
+      {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
+      {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},
+      {"higher-abstain-reward",
+       {RelabelKind::kHigher, {"generator.checker_abstain=true", "generator.checker_reward=true"}}},
+      {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
+      {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
+      // One label per described state, the generator's best goal.
+      {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
+  };
+  return variants;
+}
+
+// Mean and the half-width of its 95% interval (Student's t) over the values.
+std::pair<double, double> MeanInterval(const std::vector<double>& values) {
+  const double n = static_cast<double>(values.size());
+  if (values.empty()) return {0, 0};
+  double mean = 0;
+  for (double v : values) mean += v / n;
+  if (values.size() < 2) return {mean, 0};
+  double variance = 0;
+  for (double v : values) variance += (v - mean) * (v - mean) / (n - 1);
+  // t quantiles 0.975 for 1..9 degrees of freedom; the normal's beyond.
+  static const double kT[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262};
+  const double t = values.size() - 1 <= 9 ? kT[values.size() - 2] : 1.96;
+  return {mean, t * std::sqrt(variance / n)};
+}
+
+}  // namespace
+
+std::string BenchCompareVariantNames() {
+  std::string names;
+  for (const auto& [name, variant] : Variants()) names += (names.empty() ? "" : ", ") + name;
+  return names;
+}
+
+int RunBenchCompare(const BenchCompareOptions& command) {
+  for (const std::string& name : command.variants) {
+    if (Variants().count(name) == 0) {
+      throw std::runtime_error("bench compare: unknown variant \"" + name + "\" (known: " + BenchCompareVariantNames() + ")");
+    }
+  }
+  nlohmann::json out = {{"env_steps", command.steps}, {"seeds", command.seeds}, {"variants", nlohmann::json::object()}};
+  for (const std::string& name : command.variants) {
+    const Variant& variant = Variants().at(name);
+    std::vector<std::string> overrides = command.overrides;
+    overrides.insert(overrides.end(), variant.overrides.begin(), variant.overrides.end());
+    const ProjectConfig config = LoadProjectConfig(command.config, overrides);
+    std::vector<double> relation, heldout, wall, first_relabel;
+    nlohmann::json runs = nlohmann::json::array();
+    std::map<std::string, std::pair<double, double>> precision_by_kind;  // kind -> (correct, labels)
+    double correct_all = 0, labels_all = 0;
+    for (uint64_t seed : command.seeds) {
+      // Each (variant, seed) runs once: a finished run in --out is reused, so two processes
+      // may share the work and a later call only gathers.
+      const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
+      std::vector<nlohmann::json> lines = ReadMetricsLines(run);
+      if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
+        std::filesystem::remove_all(run);
+        // --generator replaces the start the config gives, not a start from scratch.
+        const bool from_scratch = config.generator.start_from.empty();
+        TrainOptions options = OptionsFromConfig(config, variant.relabel, from_scratch ? "" : command.generator);
+        options.steps = command.steps;
+        options.seed = seed;
+        options.out = run;
+        TrainWithProgress(options, name + " seed " + std::to_string(seed));
+        lines = ReadMetricsLines(run);
+      }
+      const nlohmann::json& last = lines.back();
+      relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
+      heldout.push_back(last["success_heldout"].get<double>());
+      wall.push_back(last["wall_s"].get<double>());
+      first_relabel.push_back(last.value("first_relabel_env_steps", -1.0));
+      // Precision pooled over the whole run (every evaluation window's labels).
+      for (const nlohmann::json& line : lines) {
+        if (!line.contains("generator_precision_by_kind")) continue;
+        for (const auto& [kind, value] : line["generator_precision_by_kind"].items()) {
+          const double labels = line["generator_labels_by_kind"].value(kind, 0.0);
+          precision_by_kind[kind].first += value.get<double>() * labels;
+          precision_by_kind[kind].second += labels;
+          correct_all += value.get<double>() * labels;
+          labels_all += labels;
+        }
+      }
+      runs.push_back({{"seed", seed},
+                      {"run", run},
+                      {"success_heldout_relation", relation.back()},
+                      {"success_heldout", heldout.back()},
+                      {"wall_s", wall.back()},
+                      {"first_relabel_env_steps", first_relabel.back()}});
+    }
+    const auto [relation_mean, relation_half] = MeanInterval(relation);
+    const auto [heldout_mean, heldout_half] = MeanInterval(heldout);
+    nlohmann::json entry = {
+        {"success_heldout_relation", {{"mean", relation_mean}, {"ci95", {relation_mean - relation_half, relation_mean + relation_half}}}},
+        {"success_heldout", {{"mean", heldout_mean}, {"ci95", {heldout_mean - heldout_half, heldout_mean + heldout_half}}}},
+        {"wall_s", MeanInterval(wall).first},
+        {"first_relabel_env_steps", MeanInterval(first_relabel).first},
+        {"runs", runs}};
+    if (labels_all > 0) {
+      entry["relabel_precision"] = correct_all / labels_all;
+      for (const auto& [kind, figures] : precision_by_kind) {
+        entry["relabel_precision_by_kind"][kind] = {{"precision", figures.first / std::max(1.0, figures.second)},
+                                                    {"labels", figures.second}};
+      }
+    }
+    out["variants"][name] = entry;
+  }
+  // The headline: each variant's held-out relation success against oracle's.
+  if (out["variants"].contains("oracle")) {
+    const double oracle = out["variants"]["oracle"]["success_heldout_relation"]["mean"];
+    for (auto& [name, entry] : out["variants"].items()) {
+      entry["ratio_to_oracle"] = oracle > 0 ? entry["success_heldout_relation"]["mean"].get<double>() / oracle : 0.0;
+    }
+  }
+  std::filesystem::create_directories(command.out);
+  WriteFileAtomically(command.report.empty() ? command.out + "/compare.json" : command.report, out.dump(2) + "\n");
+  std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
+  return 0;
+}
+
+void AddBenchCommands(CLI::App* app, int* exit_code) {
+  const auto bench = std::make_shared<BenchOptions>();
+  CLI::App* bench_command = app->add_subcommand("bench", "Benchmarks that print JSON");
+  bench_command->require_subcommand(1);
+  CLI::App* random = bench_command->add_subcommand(
+      "random", "Success of a uniformly random policy per goal kind (the difficulty guard)");
+  AddConfig(random, &bench->config);
+  random->add_option("--episodes", bench->episodes, "Episodes per goal kind")->check(CLI::Range(2, 10000000));
+  AddSeed(random, &bench->seed, "Seed");
+  random->add_flag("--json", bench->json, "One-line JSON");
+  random->callback([=] { *exit_code = RunBenchRandom(*bench); });
+  CLI::App* env = bench_command->add_subcommand("env", "Environment throughput against a bare mj_step loop");
+  AddConfig(env, &bench->config);
+  env->add_option("--seconds", bench->seconds, "Seconds per measured round")->check(CLI::Range(0.05, 600.0));
+  env->add_option("--rounds", bench->rounds, "Alternating rounds (medians are reported)")->check(CLI::Range(1, 1000));
+  AddSeed(env, &bench->seed, "Seed");
+  env->add_flag("--json", bench->json, "One-line JSON");
+  env->callback([=] { *exit_code = RunBenchEnv(*bench); });
+
+  const auto learn = std::make_shared<BenchLearnOptions>();
+  const auto all = std::make_shared<BenchAllOptions>();
+  CLI::App* all_command = bench_command->add_subcommand(
+      "all", "Throughput of each part against its raw limit, and of training serial and with the actor thread");
+  AddConfig(all_command, &all->config);
+  AddOverrides(all_command, &all->overrides);
+  all_command->add_option("--seconds", all->seconds, "Seconds per round of the env loops")->check(CLI::Range(0.05, 600.0));
+  all_command->add_option("--rounds", all->rounds, "Alternating rounds (medians are reported)")->check(CLI::Range(1, 1000));
+  all_command->add_option("--train-steps", all->train_steps, "End to end: env steps per training run")
+      ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
+  all_command->add_option("--train-rounds", all->train_rounds, "End to end: runs per mode")->check(CLI::Range(1, 100));
+  AddSeed(all_command, &all->seed, "Seed");
+  all_command->add_flag("--json", all->json, "One-line JSON");
+  all_command->callback([=] { *exit_code = RunBenchAll(*all); });
+
+  CLI::App* learn_command = bench_command->add_subcommand(
+      "learn", "Oracle hindsight against no relabelling, same seed and budget (long: minutes)");
+  AddConfig(learn_command, &learn->config);
+  learn_command->add_option("--steps", learn->steps, "Environment steps per run")->check(CLI::Range(int64_t{100}, int64_t{100000000}));
+  AddSeed(learn_command, &learn->seed, "Seed");
+  learn_command->add_option("--out", learn->out, "Folder for the two runs");
+  learn_command->add_flag("--json", learn->json, "One-line JSON");
+  learn_command->callback([=] { *exit_code = RunBenchLearn(*learn); });
+
+  const auto compare = std::make_shared<BenchCompareOptions>();
+  CLI::App* compare_command = bench_command->add_subcommand(
+      "compare", "Relabel sources and HIGhER variants over seeds at one budget (long); writes OUT/compare.json");
+  AddConfig(compare_command, &compare->config);
+  AddOverrides(compare_command, &compare->overrides);
+  compare_command->add_option("--steps", compare->steps, "Environment steps per run")
+      ->check(CLI::Range(int64_t{100}, int64_t{100000000}));
+  compare_command->add_option("--seeds", compare->seeds, "Seeds (comma-separated)")->check(SeedText())->delimiter(',');
+  compare_command->add_option("--variants", compare->variants,
+                              BenchCompareVariantNames() + " (comma-separated)")
+      ->delimiter(',');
+  compare_command->add_option("--generator", compare->generator, "Start the higher variants from this generator directory instead of generator.start_from")
+      ->check(CLI::ExistingDirectory);
+  compare_command->add_option("--out", compare->out, "Folder of the runs and compare.json");
+  compare_command->add_option("--report", compare->report, "Where the JSON report goes (default: OUT/compare.json)");
+  compare_command->add_flag("--json", compare->json, "One-line JSON");
+  compare_command->callback([=] { *exit_code = RunBenchCompare(*compare); });
 }
 
 }  // namespace higher

@@ -1,7 +1,9 @@
 // higher tokenizer train | encode, higher data generate | check
 #include <fstream>
 #include <iostream>
+#include <memory>
 
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
 #include "cli/progress.h"
@@ -101,6 +103,63 @@ int RunDataCheck(const DataOptions& options) {
     std::cout << stats.ToText();
   }
   return stats.skipped > 0 ? 1 : 0;
+}
+
+void AddDataCommands(CLI::App* app, int* exit_code) {
+  const auto tokenizer = std::make_shared<TokenizerOptions>();
+  CLI::App* tokenizer_command = app->add_subcommand("tokenizer", "Train and inspect SentencePiece tokenizers");
+  tokenizer_command->require_subcommand(1);
+  CLI::App* train_tokenizer = tokenizer_command->add_subcommand("train", "Train a tokenizer model");
+  auto* corpus = train_tokenizer->add_option("--corpus", tokenizer->corpus, "Text file, one sentence a line")
+                     ->check(CLI::ExistingFile);
+  auto* grammar = train_tokenizer->add_flag("--from-grammar", tokenizer->from_grammar,
+                                            "Train on every training phrasing of every goal");
+  corpus->excludes(grammar);
+  train_tokenizer->add_option("--vocab", tokenizer->vocab_size, "Vocabulary size (an upper bound)")
+      ->check(CLI::Range(8, 100000));
+  train_tokenizer->add_option("--model-type", tokenizer->model_type, "SentencePiece model type")
+      ->check(CLI::IsMember({"bpe", "unigram", "word", "char"}));
+  train_tokenizer->add_option("--out", tokenizer->out, "Model file to write")->required();
+  train_tokenizer->callback([=] {
+    if (tokenizer->corpus.empty() && !tokenizer->from_grammar) {
+      throw CLI::ValidationError("tokenizer train", "give --corpus FILE or --from-grammar");
+    }
+    *exit_code = RunTokenizerTrain(*tokenizer);
+  });
+  CLI::App* encode = tokenizer_command->add_subcommand("encode", "Print the pieces and ids of a text");
+  encode->add_option("model", tokenizer->model, "Tokenizer model file")->required()->check(CLI::ExistingFile);
+  encode->add_option("text", tokenizer->text, "Text to encode")->required();
+  encode->add_option("--max-length", tokenizer->max_length, "Ids per instruction, BOS and EOS included")
+      ->check(CLI::Range(3, 512));
+  encode->callback([=] { *exit_code = RunTokenizerEncode(*tokenizer); });
+
+  const auto data = std::make_shared<DataOptions>();
+  CLI::App* data_command = app->add_subcommand("data", "Make and check instruction datasets (JSONL)");
+  data_command->require_subcommand(1);
+  CLI::App* generate = data_command->add_subcommand("generate", "Roll out a policy and write oracle-labelled records");
+  AddConfig(generate, &data->config);
+  generate->add_option("--episodes", data->episodes, "Episodes to roll out")->check(CLI::Range(1, 100000000));
+  generate->add_option("--policy", data->policy, "random or expert")->check(CLI::IsMember({"random", "expert"}));
+  AddSeed(generate, &data->seed, "Seed");
+  generate->add_option("--split", data->split, "Goals: train or heldout")->check(CLI::IsMember({"train", "heldout"}));
+  generate->add_option("--phrasing", data->phrasing, "Phrasings: train or heldout")
+      ->check(CLI::IsMember({"train", "heldout"}));
+  generate->add_option("--out", data->out, "JSONL file to write")->required();
+  generate->add_flag("--pairs", data->pairs, "Write pair records (start, end, instruction) instead of episodes");
+  generate->add_option("--prefer", data->prefer,
+                       "With --pairs: goal kinds to describe first, in order (e.g. relation,near)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"relation", "region", "near"}));
+  generate->add_flag("--spans", data->spans,
+                     "With --pairs: each pair from a random span of its episode (a state and a later one), not start to end");
+  generate->add_flag("--named-states", data->named_states, "Write states as named objects instead of vectors");
+  generate->add_flag("--json", data->json, "Print the summary as JSON");
+  generate->callback([=] { *exit_code = RunDataGenerate(*data); });
+  CLI::App* check_data = data_command->add_subcommand("check", "Validate every line and print statistics");
+  check_data->add_option("file", data->file, "JSONL dataset")->required()->check(CLI::ExistingFile);
+  check_data->add_flag("--skip-bad", data->skip_bad, "Count and report bad lines instead of stopping at the first");
+  check_data->add_flag("--json", data->json, "Print JSON");
+  check_data->callback([=] { *exit_code = RunDataCheck(*data); });
 }
 
 }  // namespace higher

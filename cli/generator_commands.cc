@@ -1,14 +1,16 @@
-// higher train-generator | describe | bench compare
+// higher train-generator | describe
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <random>
 
 #include "agent/learner.h"
 #include "agent/train.h"
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
 #include "cli/progress.h"
@@ -157,6 +159,50 @@ int RunDescribe(const DescribeOptions& command) {
               achieved.empty() ? "nothing" : "");
   for (const Goal& goal : achieved) std::printf("  %s\n", Describe(goal).c_str());
   return 0;
+}
+
+void AddGeneratorCommands(CLI::App* app, int* exit_code) {
+  const auto generator = std::make_shared<GeneratorCommandOptions>();
+  CLI::App* generator_command =
+      app->add_subcommand("train-generator", "Train the instruction generator from pair or episode datasets");
+  AddConfig(generator_command, &generator->config);
+  AddOverrides(generator_command, &generator->overrides);
+  generator_command->add_option("--data", generator->data, "Pair or episode JSONL files (comma-separated)")
+      ->required()
+      ->delimiter(',')
+      ->check(CLI::ExistingFile);
+  generator_command->add_option("--validation", generator->validation,
+                                "Held-out JSONL files for the report (default: every tenth pair of --data)")
+      ->delimiter(',')
+      ->check(CLI::ExistingFile);
+  generator_command->add_option("--rehearsal-pairs", generator->rehearsal_pairs,
+                                "DIR/pairs.bin (online rehearsal) keeps N of the training pairs, evenly spread (default: all)")
+      ->check(CLI::Range(1, 100000000));
+  generator_command->add_option("--max-pairs", generator->max_pairs, "Train on the first N pairs only")
+      ->check(CLI::Range(0, 100000000));
+  generator_command->add_option("--epochs", generator->epochs, "Passes over the pairs (0 with --from: report only)")
+      ->check(CLI::Range(0, 100000));
+  generator_command->add_option("--from", generator->from,
+                                "Start from this generator directory (its network's shape replaces the config's)")
+      ->check(CLI::ExistingDirectory);
+  generator_command->add_option("--beam", generator->beam, "Report on the best of this many beams (1: greedy)")
+      ->check(CLI::Range(1, 16));
+  AddSeed(generator_command, &generator->seed, "Seed");
+  generator_command->add_option("--out", generator->out, "Generator directory to write")->required();
+  generator_command->add_flag("--json", generator->json, "Print the report as one-line JSON");
+  generator_command->callback([=] { *exit_code = RunTrainGenerator(*generator); });
+
+  const auto describe_options = std::make_shared<DescribeOptions>();
+  CLI::App* describe_command = app->add_subcommand(
+      "describe", "A random episode, the generator's best descriptions of it and the oracle's achieved goals");
+  AddConfig(describe_command, &describe_options->config);
+  describe_command->add_option("--run", describe_options->run, "A run directory (with generator/) or a generator directory")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  AddSeed(describe_command, &describe_options->seed, "Scene and policy seed");
+  describe_command->add_option("--top", describe_options->top, "Descriptions shown (beam width)")->check(CLI::Range(1, 16));
+  describe_command->add_flag("--json", describe_options->json, "Print JSON");
+  describe_command->callback([=] { *exit_code = RunDescribe(*describe_options); });
 }
 
 }  // namespace higher

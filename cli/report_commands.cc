@@ -6,11 +6,13 @@
 #include <filesystem>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 
 #include "agent/train.h"
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "base/file_util.h"
 
@@ -199,6 +201,24 @@ int RunPlot(const PlotOptions& options) {
   std::cout << "wrote " << options.out << " (" << groups.size() << (groups.size() == 1 ? " curve, " : " curves, ")
             << options.metric << ")\n";
   return 0;
+}
+
+void AddReportCommands(CLI::App* app, int* exit_code) {
+  const auto compare_runs = std::make_shared<CompareRunsOptions>();
+  CLI::App* compare_runs_command = app->add_subcommand("compare", "Runs side by side: final and best success, env steps, wall time");
+  compare_runs_command->add_option("runs", compare_runs->runs, "Run directories")->required()->check(CLI::ExistingDirectory);
+  compare_runs_command->add_option("--metric", compare_runs->metric, "The figure compared, a dotted path into metrics.jsonl");
+  compare_runs_command->add_flag("--json", compare_runs->json, "Print JSON");
+  compare_runs_command->callback([=] { *exit_code = RunCompareRuns(*compare_runs); });
+
+  const auto plot_options = std::make_shared<PlotOptions>();
+  CLI::App* plot_command = app->add_subcommand(
+      "plot", "Success against env steps as a PNG (gnuplot): one curve per config, mean and min-max band over seeds");
+  plot_command->add_option("runs", plot_options->runs, "Run directories")->required()->check(CLI::ExistingDirectory);
+  plot_command->add_option("--out", plot_options->out, "The PNG written");
+  plot_command->add_option("--metric", plot_options->metric, "The figure plotted, a dotted path into metrics.jsonl");
+  plot_command->add_option("--title", plot_options->title, "Plot title (default: the metric)");
+  plot_command->callback([=] { *exit_code = RunPlot(*plot_options); });
 }
 
 }  // namespace higher

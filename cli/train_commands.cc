@@ -1,4 +1,4 @@
-// higher train | bench learn
+// higher train, and what the training benchmarks share with it (train_options.h)
 #include <atomic>
 #include <cmath>
 #include <csignal>
@@ -6,11 +6,14 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 
 #include "agent/train.h"
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
 #include "cli/progress.h"
+#include "cli/train_options.h"
 #include "instruction_gen/higher_relabel.h"
 #include "base/file_util.h"
 #include "instruction_gen/offline.h"
@@ -21,6 +24,8 @@ namespace {
 // Set by SIGINT / SIGTERM: training saves a checkpoint and returns at the next step.
 std::atomic<bool> g_stop_requested{false};
 extern "C" void RequestStop(int) { g_stop_requested.store(true); }
+
+}  // namespace
 
 RelabelKind ParseRelabel(const std::string& name) {
   if (name == "none") return RelabelKind::kNone;
@@ -56,6 +61,8 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   return last;
 }
 
+namespace {
+
 // A generator directory named relative to the working directory or, failing that, to the
 // project's root (the executable is ROOT/build/higher), so the shipped one is found from anywhere.
 std::string ResolveGeneratorDir(const std::string& path) {
@@ -70,9 +77,11 @@ std::string ResolveGeneratorDir(const std::string& path) {
                            "; --set generator.start_from= starts from scratch");
 }
 
+}  // namespace
+
 // The config's sections in fresh TrainOptions. With --relabel higher, the generator's source,
 // started from `pretrained` or else from generator.start_from (empty: from scratch).
-TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel, const std::string& pretrained = "") {
+TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel, const std::string& pretrained) {
   TrainOptions options;
   options.env = config.env;
   options.agent = config.agent;
@@ -117,8 +126,6 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel,
   return options;
 }
 
-}  // namespace
-
 int RunTrain(const TrainCommandOptions& command) {
   TrainOptions options =
       OptionsFromConfig(LoadProjectConfig(command.config, command.overrides), ParseRelabel(command.relabel), command.generator);
@@ -145,190 +152,27 @@ int RunTrain(const TrainCommandOptions& command) {
   return 0;
 }
 
-int RunBenchLearn(const BenchLearnOptions& command) {
-  const ProjectConfig config = LoadProjectConfig(command.config);
-  nlohmann::json out = {{"env_steps", command.steps}, {"seed", command.seed}};
-  for (const char* relabel : {"oracle", "none"}) {
-    TrainOptions options = OptionsFromConfig(config, ParseRelabel(relabel));
-    options.steps = command.steps;
-    options.seed = command.seed;
-    options.out = command.out + "/" + relabel;
-    std::filesystem::remove_all(options.out);  // a benchmark starts afresh
-    const nlohmann::json last = TrainWithProgress(options, relabel);
-    out[relabel] = {{"success_heldout_relation", last["success_heldout_by_kind"].value("relation", 0.0)},
-                    {"success_heldout", last["success_heldout"]},
-                    {"success_heldout_phrasings", last["success_heldout_phrasings"]},
-                    {"success_train", last["success_train"]},
-                    {"success_train_by_kind", last["success_train_by_kind"]},
-                    {"wall_s", last["wall_s"]},
-                    {"updates", last["updates"]},
-                    {"mean_q", last["mean_q"]},
-                    {"run", options.out}};
-  }
-  std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
-  return 0;
-}
-
-namespace {
-
-// The variants bench compare knows: a relabel source and config overrides on top of --config.
-// The `higher` ones start from generator.start_from (the shipped relation generator, or
-// --generator DIR) unless they say otherwise.
-struct Variant {
-  RelabelKind relabel;
-  std::vector<std::string> overrides;
-};
-
-const std::map<std::string, Variant>& Variants() {
-  static const std::map<std::string, Variant> variants = {
-      {"none", {RelabelKind::kNone, {}}},
-      {"oracle", {RelabelKind::kOracle, {}}},
-      {"higher", {RelabelKind::kHigher, {}}},
-      // The HIGhER paper's pure variant: the generator learns from the agent's successes alone,
-      // no dataset: what the dataset adds is the difference to `higher`.
-      {"higher-scratch", {RelabelKind::kHigher, {"generator.start_from=\"\""}}},
-      // Retrained on the agent's successes alone, without the dataset's pairs beside them.
-      {"higher-no-rehearsal", {RelabelKind::kHigher, {"generator.rehearsal_share=0"}}},
-      // The pretrained generator as it is: never retrained.
-      {"higher-frozen", {RelabelKind::kHigher, {"generator.retrain_every=1000000000"}}},
-      // The HIGhER paper's own recipe: from scratch, the final state, the argmax description,
-      // nothing else.
-      {"higher-plain",
-       {RelabelKind::kHigher,
-        {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
-         "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
-         "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
-         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
-         "generator.paraphrase=false"}}},
-      // Session 6's labelling: failures only, each state described from the episode's start.
-      {"higher-episode-start",
-       {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
-      {"higher-failures-only", {RelabelKind::kHigher, {"generator.label_successes=false"}}},
-      // A goal state described as "nothing achieved" gives way to a later state that was described.
-      {"higher-redraw", {RelabelKind::kHigher, {"generator.redraw_goal_state=true"}}},
-      {"higher-balance-labels", {RelabelKind::kHigher, {"generator.balance_label_kinds=true"}}},
-      {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
-      // Each relabel in the one text the generator wrote (one phrasing per start state and goal).
-      {"higher-one-text", {RelabelKind::kHigher, {"generator.paraphrase=false"}}},
-      {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
-      {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
-      {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},
-      {"higher-abstain-reward",
-       {RelabelKind::kHigher, {"generator.checker_abstain=true", "generator.checker_reward=true"}}},
-      {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
-      {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
-      // One label per described state, the generator's best goal.
-      {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
-  };
-  return variants;
-}
-
-// Mean and the half-width of its 95% interval (Student's t) over the values.
-std::pair<double, double> MeanInterval(const std::vector<double>& values) {
-  const double n = static_cast<double>(values.size());
-  if (values.empty()) return {0, 0};
-  double mean = 0;
-  for (double v : values) mean += v / n;
-  if (values.size() < 2) return {mean, 0};
-  double variance = 0;
-  for (double v : values) variance += (v - mean) * (v - mean) / (n - 1);
-  // t quantiles 0.975 for 1..9 degrees of freedom; the normal's beyond.
-  static const double kT[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262};
-  const double t = values.size() - 1 <= 9 ? kT[values.size() - 2] : 1.96;
-  return {mean, t * std::sqrt(variance / n)};
-}
-
-}  // namespace
-
-std::string BenchCompareVariantNames() {
-  std::string names;
-  for (const auto& [name, variant] : Variants()) names += (names.empty() ? "" : ", ") + name;
-  return names;
-}
-
-int RunBenchCompare(const BenchCompareOptions& command) {
-  for (const std::string& name : command.variants) {
-    if (Variants().count(name) == 0) {
-      throw std::runtime_error("bench compare: unknown variant \"" + name + "\" (known: " + BenchCompareVariantNames() + ")");
-    }
-  }
-  nlohmann::json out = {{"env_steps", command.steps}, {"seeds", command.seeds}, {"variants", nlohmann::json::object()}};
-  for (const std::string& name : command.variants) {
-    const Variant& variant = Variants().at(name);
-    std::vector<std::string> overrides = command.overrides;
-    overrides.insert(overrides.end(), variant.overrides.begin(), variant.overrides.end());
-    const ProjectConfig config = LoadProjectConfig(command.config, overrides);
-    std::vector<double> relation, heldout, wall, first_relabel;
-    nlohmann::json runs = nlohmann::json::array();
-    std::map<std::string, std::pair<double, double>> precision_by_kind;  // kind -> (correct, labels)
-    double correct_all = 0, labels_all = 0;
-    for (uint64_t seed : command.seeds) {
-      // Each (variant, seed) runs once: a finished run in --out is reused, so two processes
-      // may share the work and a later call only gathers.
-      const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
-      std::vector<nlohmann::json> lines = ReadMetricsLines(run);
-      if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
-        std::filesystem::remove_all(run);
-        // --generator replaces the start the config gives, not a start from scratch.
-        const bool from_scratch = config.generator.start_from.empty();
-        TrainOptions options = OptionsFromConfig(config, variant.relabel, from_scratch ? "" : command.generator);
-        options.steps = command.steps;
-        options.seed = seed;
-        options.out = run;
-        TrainWithProgress(options, name + " seed " + std::to_string(seed));
-        lines = ReadMetricsLines(run);
-      }
-      const nlohmann::json& last = lines.back();
-      relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
-      heldout.push_back(last["success_heldout"].get<double>());
-      wall.push_back(last["wall_s"].get<double>());
-      first_relabel.push_back(last.value("first_relabel_env_steps", -1.0));
-      // Precision pooled over the whole run (every evaluation window's labels).
-      for (const nlohmann::json& line : lines) {
-        if (!line.contains("generator_precision_by_kind")) continue;
-        for (const auto& [kind, value] : line["generator_precision_by_kind"].items()) {
-          const double labels = line["generator_labels_by_kind"].value(kind, 0.0);
-          precision_by_kind[kind].first += value.get<double>() * labels;
-          precision_by_kind[kind].second += labels;
-          correct_all += value.get<double>() * labels;
-          labels_all += labels;
-        }
-      }
-      runs.push_back({{"seed", seed},
-                      {"run", run},
-                      {"success_heldout_relation", relation.back()},
-                      {"success_heldout", heldout.back()},
-                      {"wall_s", wall.back()},
-                      {"first_relabel_env_steps", first_relabel.back()}});
-    }
-    const auto [relation_mean, relation_half] = MeanInterval(relation);
-    const auto [heldout_mean, heldout_half] = MeanInterval(heldout);
-    nlohmann::json entry = {
-        {"success_heldout_relation", {{"mean", relation_mean}, {"ci95", {relation_mean - relation_half, relation_mean + relation_half}}}},
-        {"success_heldout", {{"mean", heldout_mean}, {"ci95", {heldout_mean - heldout_half, heldout_mean + heldout_half}}}},
-        {"wall_s", MeanInterval(wall).first},
-        {"first_relabel_env_steps", MeanInterval(first_relabel).first},
-        {"runs", runs}};
-    if (labels_all > 0) {
-      entry["relabel_precision"] = correct_all / labels_all;
-      for (const auto& [kind, figures] : precision_by_kind) {
-        entry["relabel_precision_by_kind"][kind] = {{"precision", figures.first / std::max(1.0, figures.second)},
-                                                    {"labels", figures.second}};
-      }
-    }
-    out["variants"][name] = entry;
-  }
-  // The headline: each variant's held-out relation success against oracle's.
-  if (out["variants"].contains("oracle")) {
-    const double oracle = out["variants"]["oracle"]["success_heldout_relation"]["mean"];
-    for (auto& [name, entry] : out["variants"].items()) {
-      entry["ratio_to_oracle"] = oracle > 0 ? entry["success_heldout_relation"]["mean"].get<double>() / oracle : 0.0;
-    }
-  }
-  std::filesystem::create_directories(command.out);
-  WriteFileAtomically(command.report.empty() ? command.out + "/compare.json" : command.report, out.dump(2) + "\n");
-  std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
-  return 0;
+void AddTrainCommand(CLI::App* app, int* exit_code) {
+  const auto train = std::make_shared<TrainCommandOptions>();
+  CLI::App* train_command = app->add_subcommand("train", "Train a language-conditioned agent with hindsight replay");
+  AddConfig(train_command, &train->config);
+  train_command->add_option("--relabel", train->relabel, "Hindsight relabelling: none, oracle or higher")
+      ->check(CLI::IsMember({"none", "oracle", "higher"}));
+  train_command->add_option("--steps", train->steps, "Environment steps")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
+  AddSeed(train_command, &train->seed, "Seed");
+  train_command->add_option("--out", train->out, "Run directory")->required();
+  train_command->add_flag("--resume", train->resume, "Continue the run in --out from its last checkpoint");
+  train_command->add_option("--instructions", train->instructions, "Train on these instructions, one a line")
+      ->check(CLI::ExistingFile);
+  train_command->add_option("--dataset", train->datasets, "Episode JSONL files for the replay buffer (comma-separated)")
+      ->delimiter(',')
+      ->check(CLI::ExistingFile);
+  train_command->add_flag("--offline", train->offline, "Learn from the datasets alone (the env only evaluates)");
+  AddOverrides(train_command, &train->overrides);
+  train_command->add_option("--generator", train->generator,
+                            "With --relabel higher: start from this generator directory instead of generator.start_from")
+      ->check(CLI::ExistingDirectory);
+  train_command->callback([=] { *exit_code = RunTrain(*train); });
 }
 
 }  // namespace higher

@@ -1,8 +1,10 @@
 // higher scene | render | oracle describe | oracle check
 #include <cstdio>
 #include <iostream>
+#include <memory>
 #include <vector>
 
+#include "cli/command_line.h"
 #include "cli/commands.h"
 #include "cli/config_file.h"
 #include "envs/block_world.h"
@@ -132,6 +134,41 @@ int RunOracleCheck(const OracleOptions& options) {
   std::cout << (holds ? "true" : "false") << ": " << Statement(parsed.goal) << " — "
             << Explain(parsed.goal, state, scene.world->config()) << "\n";
   return holds ? 0 : 1;
+}
+
+void AddWorldCommands(CLI::App* app, int* exit_code) {
+  const auto scene = std::make_shared<SceneOptions>();
+  CLI::App* scene_command = app->add_subcommand("scene", "Describe the block world's model; --xml prints its MJCF");
+  AddConfig(scene_command, &scene->config);
+  scene_command->add_flag("--xml", scene->xml, "Print the generated MJCF (open it in MuJoCo's simulate)");
+  scene_command->callback([=] { *exit_code = RunScene(*scene); });
+
+  const auto render = std::make_shared<RenderOptions>();
+  CLI::App* render_command = app->add_subcommand("render", "Render a scene headless to a PNG");
+  AddConfig(render_command, &render->config);
+  AddSeed(render_command, &render->seed, "Scene seed")->required();
+  render_command->add_option("--out", render->out, "Output PNG path")->required();
+  render_command->add_option("--instruction", render->instruction,
+                             "Text drawn over the scene (default: the scene's sampled task)");
+  render_command->add_option("--width", render->width, "Image width")->check(CLI::Range(16, 1280));
+  render_command->add_option("--height", render->height, "Image height")->check(CLI::Range(16, 960));
+  render_command->callback([=] { *exit_code = RunRender(*render); });
+
+  const auto oracle = std::make_shared<OracleOptions>();
+  CLI::App* oracle_command = app->add_subcommand("oracle", "Ask the oracle about a scene");
+  oracle_command->require_subcommand(1);
+  CLI::App* describe = oracle_command->add_subcommand("describe", "List every true statement of a scene");
+  AddConfig(describe, &oracle->config);
+  AddSeed(describe, &oracle->seed, "Scene seed")->required();
+  describe->add_flag("--json", oracle->json, "Print JSON");
+  describe->callback([=] { *exit_code = RunOracleDescribe(*oracle); });
+  CLI::App* check = oracle_command->add_subcommand(
+      "check", "Whether an instruction holds in a scene (exit 0 true, 1 false, 2 unparseable)");
+  AddConfig(check, &oracle->config);
+  AddSeed(check, &oracle->seed, "Scene seed")->required();
+  check->add_option("instruction", oracle->instruction, "e.g. \"push the red block left of the blue block\"")
+      ->required();
+  check->callback([=] { *exit_code = RunOracleCheck(*oracle); });
 }
 
 }  // namespace higher
