@@ -237,19 +237,22 @@ void HigherRelabel::LabelBacklog() {
 }
 
 void HigherRelabel::Label(const EpisodeView& episode) {
-  EpisodeLabels entry;
   // HIGhER relabels failures (a success already carries a true instruction); label_successes
   // describes the states successes passed through as well.
   if ((episode.terminated && !config_.label_successes) || episode.length == 0) return;
-  const int T = episode.length, L = token_length_;
+  const std::vector<DescribedPair> described = PairsToDescribe(episode.length);
+  Descriptions descriptions = DescribePairs(episode, described);
+  const std::vector<LabelCandidate> kept = KeptCandidates(episode, described, &descriptions);
+  EpisodeLabels entry;
   entry.id = episode.id;
-  entry.length = T;
+  entry.length = episode.length;
+  StoreLabels(episode, described, descriptions, kept, &entry);
+  pending_.push_back(std::move(entry));  // visible to sampling at Publish()
+}
 
+std::vector<HigherRelabel::DescribedPair> HigherRelabel::PairsToDescribe(int T) const {
   // The (from, state) pairs to describe: from the episode's start, or from every transition's.
-  struct Pair {
-    int from, state;
-  };
-  std::vector<Pair> described;
+  std::vector<DescribedPair> described;
   const int last_from = config_.describe_from == "transition_start" ? T - 1 : 0;
   for (int f = 0; f <= last_from; ++f) {
     if (config_.label_states == "final") {
@@ -258,51 +261,55 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       for (int s = f + 1; s <= T; ++s) described.push_back({f, s});
     }
   }
+  return described;
+}
+
+Descriptions HigherRelabel::DescribePairs(const EpisodeView& episode, const std::vector<DescribedPair>& described) {
   const int n = static_cast<int>(described.size());
   std::vector<float> starts(static_cast<size_t>(n) * observation_size_), states(starts.size());
   for (int i = 0; i < n; ++i) {
     std::copy_n(episode.state(described[i].from), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
     std::copy_n(episode.state(described[i].state), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
   }
-  Descriptions d = config_.candidates == "beam"
-                             ? generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates)
-                         : config_.candidates == "sample"
-                             ? generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_())
-                             : generator_.Greedy(starts.data(), states.data(), n);
+  if (config_.candidates == "beam") {
+    return generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates);
+  }
+  if (config_.candidates == "sample") return generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_());
+  return generator_.Greedy(starts.data(), states.data(), n);
+}
 
+std::vector<HigherRelabel::LabelCandidate> HigherRelabel::KeptCandidates(const EpisodeView& episode,
+                                                                         const std::vector<DescribedPair>& described,
+                                                                         Descriptions* d) {
+  const int n = static_cast<int>(described.size()), L = token_length_;
   // Candidates that pass: a goal (not the empty "nothing achieved"), probable enough, not the
   // episode's own instruction's goal in any phrasing (it held at no described state of a
   // failure; at a success's end its own transition says it), not repeated,
   // not a held-out goal, parsed by the grammar (require_parse), and, with abstention, accepted
   // by the checker.
-  struct Candidate {
-    int row, k;
-    int8_t kind;
-    int16_t goal;
-  };
-  std::vector<Candidate> kept;
+  std::vector<LabelCandidate> kept;
   const ParseResult own_goal = Parse(tokenizer_.Decode(episode.tokens, episode.token_count));
   for (int i = 0; i < n; ++i) {
-    for (int k = 0; k < d.per_row; ++k) {
+    for (int k = 0; k < d->per_row; ++k) {
       ++issued_;
-      int32_t* ids = d.tokens.data() + (static_cast<size_t>(i) * d.per_row + k) * L;
-      ParseResult parsed = Parse(tokenizer_.Decode(ids, d.count(i, k)));
+      int32_t* ids = d->tokens.data() + (static_cast<size_t>(i) * d->per_row + k) * L;
+      ParseResult parsed = Parse(tokenizer_.Decode(ids, d->count(i, k)));
       // A held-out goal whose fact is a training goal said the other way round ("B right of A"
       // for a held-out "A left of B") is said that way: the protocol keeps held-out goals out of
       // training, not the facts they share with training goals (oracle hindsight uses them too).
       if (parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain && SplitOf(OtherWayRound(parsed.goal)) == GoalSplit::kTrain) {
         parsed.goal = OtherWayRound(parsed.goal);
-        d.counts[static_cast<size_t>(i) * d.per_row + k] = tokenizer_.EncodePadded(Describe(parsed.goal), ids);
+        d->counts[static_cast<size_t>(i) * d->per_row + k] = tokenizer_.EncodePadded(Describe(parsed.goal), ids);
       }
       const bool own = (parsed.ok && own_goal.ok && parsed.goal == own_goal.goal) ||
-                       (d.count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens));
+                       (d->count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens));
       bool repeated = false;
-      for (int j = 0; j < k; ++j) repeated = repeated || std::equal(ids, ids + L, d.ids(i, j));
+      for (int j = 0; j < k; ++j) repeated = repeated || std::equal(ids, ids + L, d->ids(i, j));
       // Held-out goals stay out of training (the grammar, not the oracle, tells which they are).
       const bool held_out = parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain;
       const bool unparsed = config_.require_parse && !parsed.ok;
-      const bool nothing = d.count(i, k) <= 2;  // BOS EOS: "nothing was achieved" is no goal
-      if (own || repeated || held_out || unparsed || nothing || std::exp(d.log_prob(i, k)) < config_.min_probability) {
+      const bool nothing = d->count(i, k) <= 2;  // BOS EOS: "nothing was achieved" is no goal
+      if (own || repeated || held_out || unparsed || nothing || std::exp(d->log_prob(i, k)) < config_.min_probability) {
         ++abstained_;
         continue;
       }
@@ -312,21 +319,27 @@ void HigherRelabel::Label(const EpisodeView& episode) {
   }
   if (config_.checker_abstain && !kept.empty()) {
     std::vector<CheckerRow> rows;
-    for (const Candidate& c : kept) rows.push_back({described[c.row].from, described[c.row].state, d.ids(c.row, c.k)});
+    for (const LabelCandidate& c : kept) rows.push_back({described[c.row].from, described[c.row].state, d->ids(c.row, c.k)});
     const std::vector<uint8_t> accepts = CheckerAccepts(episode, rows);
-    std::vector<Candidate> accepted;
+    std::vector<LabelCandidate> accepted;
     for (size_t j = 0; j < kept.size(); ++j) {
       if (accepts[j]) accepted.push_back(kept[j]);
     }
     abstained_ += static_cast<int64_t>(kept.size() - accepted.size());
     kept = accepted;
   }
+  return kept;
+}
 
+void HigherRelabel::StoreLabels(const EpisodeView& episode, const std::vector<DescribedPair>& described,
+                                const Descriptions& d, const std::vector<LabelCandidate>& kept, EpisodeLabels* out) {
+  EpisodeLabels& entry = *out;
+  const int T = episode.length, L = token_length_;
   // Store them by pair (rows are in pair order), each text once, and issue them for telemetry.
   // (An episode with more distinct texts than a label index holds keeps the first ones.)
   const int num_pairs = (T + 1) * (T + 1);
   entry.first.assign(num_pairs + 1, 0);
-  for (const Candidate& c : kept) {
+  for (const LabelCandidate& c : kept) {
     const int32_t* ids = d.ids(c.row, c.k);
     int j = 0;
     while (j < static_cast<int>(entry.counts.size()) && !std::equal(ids, ids + L, entry.tokens.data() + static_cast<size_t>(j) * L)) ++j;
@@ -337,7 +350,7 @@ void HigherRelabel::Label(const EpisodeView& episode) {
       entry.kinds.push_back(c.kind);
       entry.goals.push_back(c.goal);
     }
-    const Pair& pair = described[c.row];
+    const DescribedPair& pair = described[c.row];
     entry.label.push_back(static_cast<uint8_t>(j));
     entry.first[entry.pair(pair.from, pair.state) + 1] += 1;
     issued_since_.push_back({episode.id, pair.state, pair.from, std::vector<int32_t>(ids, ids + d.count(c.row, c.k))});
@@ -353,7 +366,6 @@ void HigherRelabel::Label(const EpisodeView& episode) {
     }
     entry.reached = CheckerAccepts(episode, cells);
   }
-  pending_.push_back(std::move(entry));  // visible to sampling at Publish()
 }
 
 bool HigherRelabel::EpisodeLabels::Has(int from, int state, int j) const {

@@ -85,7 +85,24 @@ class HigherRelabel : public RelabelSource {
   void StartRound();
   void TrainRound(int steps);
   void FinishRound();
+  // Labelling a stored episode: the (from, state) pairs to describe, their descriptions in one
+  // batch, the candidates that pass the filters, and the labels stored by pair (and issued).
+  struct DescribedPair {
+    int from, state;
+  };
+  struct LabelCandidate {
+    int row, k;     // description k of described pair `row`
+    int8_t kind;    // its goal kind from the grammar, -1 none
+    int16_t goal;   // its goal index from the grammar, -1 none
+  };
   void Label(const EpisodeView& episode);
+  std::vector<DescribedPair> PairsToDescribe(int T) const;
+  Descriptions DescribePairs(const EpisodeView& episode, const std::vector<DescribedPair>& described);
+  // May rewrite a description: a held-out goal said the other way round is said the training way.
+  std::vector<LabelCandidate> KeptCandidates(const EpisodeView& episode, const std::vector<DescribedPair>& described,
+                                             Descriptions* d);
+  void StoreLabels(const EpisodeView& episode, const std::vector<DescribedPair>& described, const Descriptions& d,
+                   const std::vector<LabelCandidate>& kept, EpisodeLabels* out);
   void LabelBacklog();  // every stored episode, when the generator becomes active or is reloaded
   // Whether the checker accepts each (from state, state, instruction ids) row of the episode.
   struct CheckerRow {
