@@ -45,7 +45,7 @@ struct AgentConfig {
   double position_scale = 4.0;
   // Learner: double DQN, Huber loss, Adam
   double learning_rate = 5e-4;
-  double gamma = 0.5;               // discount; see ../shared/calibration.md (0.5 learnt fastest)
+  double gamma = 0.5;               // discount (0.5 learnt faster than 0.8 in the first prototype)
   int batch_size = 128;
   double grad_clip = 10.0;          // global gradient-norm clip
   double huber_delta = 1.0;

@@ -35,10 +35,11 @@ struct TrainOptions {
   std::vector<std::pair<std::string, Goal>> instructions;
   std::vector<std::string> datasets;  // episode JSONL files loaded into the replay buffer
   bool offline = false;
+  // Further config sections for the run's config.json (e.g. "generator"); the checkpoint keeps
+  // only env, agent and tokenizer.
+  nlohmann::json extra_config = nlohmann::json::object();
   // The learned relabel source of --relabel higher (instruction_gen builds it; the agent only
   // knows the interface). Its type gets the tokenizer and the buffer, never the oracle.
-  // Further config sections for the run's config.json and checkpoint (e.g. "generator").
-  nlohmann::json extra_config = nlohmann::json::object();
   std::function<std::unique_ptr<RelabelSource>(const Tokenizer&, const ReplayBuffer&, uint64_t seed)> make_learned_source;
   // Called after every collection step: (env_steps, recent training success); may be empty.
   std::function<void(int64_t, double)> on_step;

@@ -1,11 +1,21 @@
 // Training options for short test runs: two blocks, region goals only, small and quick.
 #pragma once
 
+#include <filesystem>
 #include <string>
+
+#include <gtest/gtest.h>
 
 #include "agent/train.h"
 
 namespace higher {
+
+// A run directory under the test's temporary folder, emptied.
+inline std::string FreshRunDirectory(const std::string& name) {
+  const std::string path = testing::TempDir() + "/" + name;
+  std::filesystem::remove_all(path);
+  return path;
+}
 
 inline TrainOptions QuickOptions(const std::string& out) {
   TrainOptions options;

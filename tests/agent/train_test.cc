@@ -16,11 +16,7 @@
 namespace higher {
 namespace {
 
-std::string TempRun(const std::string& name) {
-  const std::string path = testing::TempDir() + "/train_test_" + name;
-  std::filesystem::remove_all(path);
-  return path;
-}
+std::string TempRun(const std::string& name) { return FreshRunDirectory("train_test_" + name); }
 
 // A quick run with an evaluation and a checkpoint every 1000 env steps.
 TrainOptions CheckpointedOptions(const std::string& run, int64_t steps) {

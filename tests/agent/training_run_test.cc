@@ -9,11 +9,7 @@
 namespace higher {
 namespace {
 
-std::string FreshRun(const std::string& name) {
-  const std::string path = testing::TempDir() + "/training_run_test_" + name;
-  std::filesystem::remove_all(path);
-  return path;
-}
+std::string FreshRun(const std::string& name) { return FreshRunDirectory("training_run_test_" + name); }
 
 // Before learning_starts transitions the learner only owes its updates; then it pays them,
 // whole ones only, and keeps the fraction.
