@@ -258,43 +258,27 @@ double TimePerCall(int rounds, int calls, const std::function<void()>& work) {
   return Median(per_call);
 }
 
-}  // namespace
-
-int RunBenchAll(const BenchAllOptions& options) {
-  const ProjectConfig project = LoadProjectConfig(options.config, options.overrides);
-  const AgentConfig& agent = project.agent;
-  if (project.env.action_mode != ActionMode::kDiscretePush) {
-    std::cerr << "higher: bench all measures the push mode; set env.action_mode to \"push\"\n";
-    return 2;
-  }
-  UseOneComputeThread();
-  auto model = std::make_shared<const WorldModel>(project.env);
-  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), project.tokenizer);
-  nlohmann::json out = {{"machine", {{"cores", std::thread::hardware_concurrency()}}}};
-  std::cerr << "bench all: env\n";
-
-  // Environment: one world against a bare mj_step loop; a VecEnv of the training's size on 0-2 workers.
-  out["env"] = MeasureEnv(project.env, options.seconds, options.rounds, options.seed);
-  {
-    std::vector<std::vector<double>> rates(3);
-    for (int round = 0; round < options.rounds; ++round) {
-      for (int threads = 0; threads < 3; ++threads) {
-        rates[threads].push_back(VecEnvRate(model, agent.num_envs, threads, options.seconds, options.seed + round));
-      }
+// A VecEnv of the training's size, stepped on the caller's thread and on 1 and 2 workers.
+nlohmann::json MeasureVecEnv(const std::shared_ptr<const WorldModel>& model, int num_envs, const BenchAllOptions& options) {
+  std::vector<std::vector<double>> rates(3);
+  for (int round = 0; round < options.rounds; ++round) {
+    for (int threads = 0; threads < 3; ++threads) {
+      rates[threads].push_back(VecEnvRate(model, num_envs, threads, options.seconds, options.seed + round));
     }
-    out["vec_env"] = {{"num_envs", agent.num_envs},
-                      {"env_steps_per_s_caller", Median(rates[0])},
-                      {"env_steps_per_s_1_thread", Median(rates[1])},
-                      {"env_steps_per_s_2_threads", Median(rates[2])},
-                      {"ratio_2_threads_to_1", Median(rates[2]) / Median(rates[1])}};
   }
+  return {{"num_envs", num_envs},
+          {"env_steps_per_s_caller", Median(rates[0])},
+          {"env_steps_per_s_1_thread", Median(rates[1])},
+          {"env_steps_per_s_2_threads", Median(rates[2])},
+          {"ratio_2_threads_to_1", Median(rates[2]) / Median(rates[1])}};
+}
 
-  // A buffer of random-policy episodes; the generator learns from it and labels it.
-  std::cerr << "bench all: replay and generator\n";
-  const int obs_size = ObservationSize(project.env.num_blocks);
-  const int token_length = tokenizer.max_length();
-  ReplayBuffer replay(agent.replay_capacity, obs_size, token_length);
-  FillWithRandomEpisodes(model, tokenizer, 600, options.seed, &replay);
+// The generator's training steps and decoding, then HIGhER's labelling of the buffer with it;
+// returns the source (active at once) for the replay measurements.
+std::unique_ptr<HigherRelabel> MeasureGenerator(const ProjectConfig& project, const Tokenizer& tokenizer,
+                                                const ReplayBuffer& replay, const BenchAllOptions& options,
+                                                nlohmann::json* out) {
+  const int obs_size = replay.observation_size(), token_length = replay.token_length();
   // Generator: training steps on (start, end, instruction) pairs of those episodes (what the
   // text says is not checked: only time is measured here), then batched greedy decoding.
   GeneratorConfig generator_config = project.generator;
@@ -323,7 +307,8 @@ int RunBenchAll(const BenchAllOptions& options) {
 
   // HIGhER's source with that generator, active at once: it describes every stored failure.
   generator_config.min_pairs = 0;
-  HigherRelabel higher(generator_config, tokenizer, replay, options.seed);
+  auto higher_source = std::make_unique<HigherRelabel>(generator_config, tokenizer, replay, options.seed);
+  HigherRelabel& higher = *higher_source;
   higher.LoadGenerator(generator.Serialize());
   const auto label_start = Clock::now();
   for (int64_t id = 0; id < replay.episodes_stored(); ++id) higher.OnEpisodeStored(replay.Episode(id));
@@ -331,16 +316,23 @@ int RunBenchAll(const BenchAllOptions& options) {
   higher.Publish();
   std::vector<IssuedLabel> labels;
   higher.TakeIssued(&labels);
-  out["generator"] = {{"decode", decode},
-                      {"train_step_s", train_step_s},
-                      {"round_s_at_max_steps", train_step_s * generator_config.max_round_steps},
-                      {"max_round_steps", generator_config.max_round_steps},
-                      {"labelling_s_per_episode", label_seconds / replay.episodes_stored()},
-                      {"episodes_stored", replay.episodes_stored()},
-                      {"labels_kept", labels.size()}};
+  (*out)["generator"] = {{"decode", decode},
+                         {"train_step_s", train_step_s},
+                         {"round_s_at_max_steps", train_step_s * generator_config.max_round_steps},
+                         {"max_round_steps", generator_config.max_round_steps},
+                         {"labelling_s_per_episode", label_seconds / replay.episodes_stored()},
+                         {"episodes_stored", replay.episodes_stored()},
+                         {"labels_kept", labels.size()}};
+  return higher_source;
+}
 
+// Sampling and relabelling a batch (none, the generator's labels, the oracle's) against one
+// learner update, and the learner against bare libtorch.
+void MeasureReplayAndLearner(const ProjectConfig& project, const Tokenizer& tokenizer, const ReplayBuffer& replay,
+                             HigherRelabel* higher, const BenchAllOptions& options, nlohmann::json* out) {
+  const AgentConfig& agent = project.agent;
+  const int obs_size = replay.observation_size(), token_length = replay.token_length();
   // Replay: sampling and relabelling a batch, against one learner update.
-  std::cerr << "bench all: replay and learner\n";
   const SampleOptions sample = SampleOptionsFor(agent);
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
   OracleRelabel oracle(project.env, table, agent.balance_relabel_kinds);
@@ -357,37 +349,40 @@ int RunBenchAll(const BenchAllOptions& options) {
     return s;
   };
   double generator_share = 0, oracle_share = 0;
-  const double sample_none = sample_time(nullptr, nullptr), sample_generator = sample_time(&higher, &generator_share);
+  const double sample_none = sample_time(nullptr, nullptr), sample_generator = sample_time(higher, &generator_share);
   const double sample_oracle = sample_time(&oracle, &oracle_share);  // last: its batch is the learner's below
   const LearnerTiming learner = TimeLearner(agent, obs_size, project.env.num_blocks * kNumDirections,
                                             tokenizer.vocab_size(), token_length, ColourTokenIds(tokenizer), batch,
                                             options.rounds, 50);
-  out["replay"] = {{"batch_size", agent.batch_size},
-                   {"sample_s_no_relabel", sample_none},
-                   {"sample_s_oracle", sample_oracle},
-                   {"sample_s_generator", sample_generator},
-                   {"relabelled_share_oracle", oracle_share},
-                   {"relabelled_share_generator", generator_share},
-                   {"share_of_update_oracle", sample_oracle / learner.update_s},
-                   {"share_of_update_generator", sample_generator / learner.update_s},
-                   {"bytes_per_state", static_cast<double>(replay.bytes()) / replay.capacity()},
-                   {"capacity_states", replay.capacity()}};
-  out["learner"] = {{"update_s", learner.update_s},
-                    {"updates_per_s", 1 / learner.update_s},
-                    {"raw_step_s", learner.raw_step_s},
-                    {"raw_dqn_s", learner.raw_dqn_s},
-                    {"ratio_to_raw_step", learner.raw_step_s / learner.update_s},
-                    {"ratio_to_raw_dqn", learner.raw_dqn_s / learner.update_s},
-                    {"matmul_flops_per_update", learner.update_flops},
-                    {"peak_gflops", learner.peak_flops_per_s / 1e9},
-                    {"achieved_gflops", learner.update_flops / learner.update_s / 1e9},
-                    {"share_of_peak", learner.update_flops / learner.update_s / learner.peak_flops_per_s},
-                    {"act_s", learner.act_s},
-                    {"act_rows", learner.act_rows},
-                    {"act_s_per_env_step", learner.act_s / learner.act_rows}};
+  (*out)["replay"] = {{"batch_size", agent.batch_size},
+                      {"sample_s_no_relabel", sample_none},
+                      {"sample_s_oracle", sample_oracle},
+                      {"sample_s_generator", sample_generator},
+                      {"relabelled_share_oracle", oracle_share},
+                      {"relabelled_share_generator", generator_share},
+                      {"share_of_update_oracle", sample_oracle / learner.update_s},
+                      {"share_of_update_generator", sample_generator / learner.update_s},
+                      {"bytes_per_state", static_cast<double>(replay.bytes()) / replay.capacity()},
+                      {"capacity_states", replay.capacity()}};
+  (*out)["learner"] = {{"update_s", learner.update_s},
+                       {"updates_per_s", 1 / learner.update_s},
+                       {"raw_step_s", learner.raw_step_s},
+                       {"raw_dqn_s", learner.raw_dqn_s},
+                       {"ratio_to_raw_step", learner.raw_step_s / learner.update_s},
+                       {"ratio_to_raw_dqn", learner.raw_dqn_s / learner.update_s},
+                       {"matmul_flops_per_update", learner.update_flops},
+                       {"peak_gflops", learner.peak_flops_per_s / 1e9},
+                       {"achieved_gflops", learner.update_flops / learner.update_s / 1e9},
+                       {"share_of_peak", learner.update_flops / learner.update_s / learner.peak_flops_per_s},
+                       {"act_s", learner.act_s},
+                       {"act_rows", learner.act_rows},
+                       {"act_s_per_env_step", learner.act_s / learner.act_rows}};
+}
 
-  // End to end: `higher train --relabel oracle` on one thread and with the actor thread, in
-  // alternating runs (a 2-episode evaluation at the end only).
+// End to end: `higher train --relabel oracle` on one thread and with the actor thread, in
+// alternating runs (a 2-episode evaluation at the end only).
+nlohmann::json MeasureEndToEnd(const ProjectConfig& project, const BenchAllOptions& options) {
+  const AgentConfig& agent = project.agent;
   std::vector<double> walls[2], updates_per_s[2], env_steps_per_s[2];
   const std::string scratch = (std::filesystem::temp_directory_path() /
                                ("higher-bench-all-" + std::to_string(::getpid()))).string();
@@ -421,11 +416,39 @@ int RunBenchAll(const BenchAllOptions& options) {
                           {"env_steps_per_s", Median(env_steps_per_s[mode])},
                           {"updates_per_s", Median(updates_per_s[mode])}};
   };
-  out["end_to_end"] = {{"env_steps", options.train_steps},
-                       {"runs_per_mode", options.train_rounds},
-                       {"serial", mode_json(0)},
-                       {"actor_thread", mode_json(1)},
-                       {"speedup", Median(walls[0]) / Median(walls[1])}};
+  return {{"env_steps", options.train_steps},
+          {"runs_per_mode", options.train_rounds},
+          {"serial", mode_json(0)},
+          {"actor_thread", mode_json(1)},
+          {"speedup", Median(walls[0]) / Median(walls[1])}};
+}
+
+}  // namespace
+
+int RunBenchAll(const BenchAllOptions& options) {
+  const ProjectConfig project = LoadProjectConfig(options.config, options.overrides);
+  if (project.env.action_mode != ActionMode::kDiscretePush) {
+    std::cerr << "higher: bench all measures the push mode; set env.action_mode to \"push\"\n";
+    return 2;
+  }
+  UseOneComputeThread();
+  auto model = std::make_shared<const WorldModel>(project.env);
+  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), project.tokenizer);
+  nlohmann::json out = {{"machine", {{"cores", std::thread::hardware_concurrency()}}}};
+  std::cerr << "bench all: env\n";
+
+  // Environment: one world against a bare mj_step loop; a VecEnv of the training's size on 0-2 workers.
+  out["env"] = MeasureEnv(project.env, options.seconds, options.rounds, options.seed);
+  out["vec_env"] = MeasureVecEnv(model, project.agent.num_envs, options);
+
+  // A buffer of random-policy episodes; the generator learns from it and labels it.
+  std::cerr << "bench all: replay and generator\n";
+  ReplayBuffer replay(project.agent.replay_capacity, ObservationSize(project.env.num_blocks), tokenizer.max_length());
+  FillWithRandomEpisodes(model, tokenizer, 600, options.seed, &replay);
+  const std::unique_ptr<HigherRelabel> higher = MeasureGenerator(project, tokenizer, replay, options, &out);
+  std::cerr << "bench all: replay and learner\n";
+  MeasureReplayAndLearner(project, tokenizer, replay, higher.get(), options, &out);
+  out["end_to_end"] = MeasureEndToEnd(project, options);
   out["rounds"] = options.rounds;
   std::cout << (options.json ? out.dump() : out.dump(2)) << "\n";
   return 0;
