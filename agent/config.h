@@ -3,9 +3,11 @@
 
 #include <cstdint>
 #include <string>
-
+#include <vector>
 
 #include <nlohmann/json.hpp>
+
+#include "base/config_fields.h"
 
 namespace higher {
 
@@ -82,6 +84,8 @@ struct AgentConfig {
   int eval_episodes = 300;          // per evaluation split
 };
 
+// Every key of the agent section, with its range or choices (base/config_fields.h).
+const std::vector<ConfigField<AgentConfig>>& AgentConfigFields();
 AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& where = "agent");
 nlohmann::json AgentConfigToJson(const AgentConfig& config);
 

@@ -115,4 +115,12 @@ nlohmann::json ReadJsonFile(const std::string& path) {
   }
 }
 
+std::string ChoicesMessage(const std::vector<std::string>& choices, const std::string& got) {
+  std::string expected;
+  for (size_t i = 0; i < choices.size(); ++i) {
+    expected += (i == 0 ? "" : i + 1 == choices.size() ? " or " : ", ") + Quoted(choices[i]);
+  }
+  return "expected " + expected + ", got " + Quoted(got);
+}
+
 }  // namespace higher

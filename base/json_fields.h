@@ -6,6 +6,7 @@
 #include <set>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -49,6 +50,9 @@ void Require(bool ok, const std::string& name, const std::string& what);
 // A whole-number key's range: ConfigError("<name>: expected a whole number from LOW to HIGH,
 // got VALUE") outside it. The config readers bound every size and count this way.
 void RequireWithin(int64_t value, int64_t low, int64_t high, const std::string& name);
+
+// "expected "a", "b" or "c", got "x"": the message for text outside its choices.
+std::string ChoicesMessage(const std::vector<std::string>& choices, const std::string& got);
 
 // Parses a whole JSON file; a syntax error names the file, line and column.
 nlohmann::json ReadJsonFile(const std::string& path);

@@ -1,0 +1,146 @@
+// A config struct's keys declared once, as a table: the JSON key, the member it fills, and its
+// range (numbers) or its choices (text). One table drives reading (types, unknown keys),
+// checking, writing back to JSON, and the test that configs/default.json and docs/config.md
+// agree with the struct's defaults. The default itself is the member's initializer.
+#pragma once
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "base/json_fields.h"
+
+namespace higher {
+
+enum class FieldType { kInt, kNumber, kBool, kText };
+
+template <typename Config>
+struct ConfigField {
+  std::string key;
+  FieldType type = FieldType::kInt;
+  int Config::*int_value = nullptr;
+  double Config::*number_value = nullptr;
+  bool Config::*bool_value = nullptr;
+  std::string Config::*text_value = nullptr;
+  // A text key held as an enum: how to write and read it (instead of text_value).
+  std::string (*get_text)(const Config&) = nullptr;
+  void (*set_text)(Config*, const std::string&) = nullptr;
+  double low = 0, high = 0;          // int and number keys: the range, both ends included
+  std::vector<std::string> choices;  // text keys: the values allowed (empty: any text)
+};
+
+template <typename Config>
+ConfigField<Config> IntKey(const char* key, int Config::*value, int low, int high) {
+  ConfigField<Config> field;
+  field.key = key;
+  field.type = FieldType::kInt;
+  field.int_value = value;
+  field.low = low;
+  field.high = high;
+  return field;
+}
+
+template <typename Config>
+ConfigField<Config> NumberKey(const char* key, double Config::*value, double low, double high) {
+  ConfigField<Config> field;
+  field.key = key;
+  field.type = FieldType::kNumber;
+  field.number_value = value;
+  field.low = low;
+  field.high = high;
+  return field;
+}
+
+template <typename Config>
+ConfigField<Config> BoolKey(const char* key, bool Config::*value) {
+  ConfigField<Config> field;
+  field.key = key;
+  field.type = FieldType::kBool;
+  field.bool_value = value;
+  return field;
+}
+
+template <typename Config>
+ConfigField<Config> TextKey(const char* key, std::string Config::*value, std::vector<std::string> choices = {}) {
+  ConfigField<Config> field;
+  field.key = key;
+  field.type = FieldType::kText;
+  field.text_value = value;
+  field.choices = std::move(choices);
+  return field;
+}
+
+template <typename Config>
+ConfigField<Config> EnumKey(const char* key, std::string (*get)(const Config&), void (*set)(Config*, const std::string&),
+                            std::vector<std::string> choices) {
+  ConfigField<Config> field;
+  field.key = key;
+  field.type = FieldType::kText;
+  field.get_text = get;
+  field.set_text = set;
+  field.choices = std::move(choices);
+  return field;
+}
+
+// The field's value in a config, as JSON.
+template <typename Config>
+nlohmann::json FieldValue(const ConfigField<Config>& field, const Config& config) {
+  switch (field.type) {
+    case FieldType::kInt: return config.*field.int_value;
+    case FieldType::kNumber: return config.*field.number_value;
+    case FieldType::kBool: return config.*field.bool_value;
+    case FieldType::kText: return field.get_text != nullptr ? field.get_text(config) : config.*field.text_value;
+  }
+  return nullptr;
+}
+
+// Reads every field present (the others keep their defaults), refusing wrong types, text
+// outside its choices and unknown keys, then every number outside its range, in table order.
+template <typename Config>
+void ReadFields(const std::vector<ConfigField<Config>>& fields, JsonFields* json, Config* config) {
+  for (const ConfigField<Config>& field : fields) {
+    switch (field.type) {
+      case FieldType::kInt: json->Read(field.key, &(config->*field.int_value)); break;
+      case FieldType::kNumber: json->Read(field.key, &(config->*field.number_value)); break;
+      case FieldType::kBool: json->Read(field.key, &(config->*field.bool_value)); break;
+      case FieldType::kText: {
+        std::string text = FieldValue(field, *config).template get<std::string>();
+        json->Read(field.key, &text);
+        bool allowed = field.choices.empty();
+        for (const std::string& choice : field.choices) allowed = allowed || text == choice;
+        Require(allowed, json->Name(field.key), ChoicesMessage(field.choices, text));
+        if (field.set_text != nullptr) {
+          field.set_text(config, text);
+        } else {
+          config->*field.text_value = text;
+        }
+        break;
+      }
+    }
+  }
+  json->RejectUnknownKeys();
+  // Ranges. The upper bounds keep a typo from allocating the machine's memory or running
+  // without end (docs/config.md lists them).
+  for (const ConfigField<Config>& field : fields) {
+    if (field.type == FieldType::kInt) {
+      RequireWithin(config->*field.int_value, static_cast<int64_t>(field.low), static_cast<int64_t>(field.high),
+                    json->Name(field.key));
+    } else if (field.type == FieldType::kNumber) {
+      const double value = config->*field.number_value;
+      Require(std::isfinite(value) && value >= field.low && value <= field.high, json->Name(field.key),
+              "expected a number from " + std::to_string(field.low) + " to " + std::to_string(field.high));
+    }
+  }
+}
+
+// Every field's value, as the config's JSON object.
+template <typename Config>
+nlohmann::json FieldsToJson(const std::vector<ConfigField<Config>>& fields, const Config& config) {
+  nlohmann::json json = nlohmann::json::object();
+  for (const ConfigField<Config>& field : fields) json[field.key] = FieldValue(field, config);
+  return json;
+}
+
+}  // namespace higher
