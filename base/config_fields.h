@@ -27,7 +27,8 @@ struct ConfigField {
   // A text key held as an enum: how to write and read it (instead of text_value).
   std::string (*get_text)(const Config&) = nullptr;
   void (*set_text)(Config*, const std::string&) = nullptr;
-  double low = 0, high = 0;          // int and number keys: the range, both ends included
+  double low = 0, high = 0;          // int and number keys: the range, both ends included ...
+  bool low_open = false, high_open = false;  // ... unless open (number keys)
   std::vector<std::string> choices;  // text keys: the values allowed (empty: any text)
 };
 
@@ -42,16 +43,22 @@ ConfigField<Config> IntKey(const char* key, int Config::*value, int low, int hig
   return field;
 }
 
+// Which ends of a number key's range are in it.
+enum class Ends { kClosed, kLowOpen, kHighOpen, kOpen };
+
 template <typename Config>
-ConfigField<Config> NumberKey(const char* key, double Config::*value, double low, double high) {
+ConfigField<Config> NumberKey(const char* key, double Config::*value, double low, double high, Ends ends = Ends::kClosed) {
   ConfigField<Config> field;
   field.key = key;
   field.type = FieldType::kNumber;
   field.number_value = value;
   field.low = low;
   field.high = high;
+  field.low_open = ends == Ends::kLowOpen || ends == Ends::kOpen;
+  field.high_open = ends == Ends::kHighOpen || ends == Ends::kOpen;
   return field;
 }
+
 
 template <typename Config>
 ConfigField<Config> BoolKey(const char* key, bool Config::*value) {
@@ -129,8 +136,10 @@ void ReadFields(const std::vector<ConfigField<Config>>& fields, JsonFields* json
                     json->Name(field.key));
     } else if (field.type == FieldType::kNumber) {
       const double value = config->*field.number_value;
-      Require(std::isfinite(value) && value >= field.low && value <= field.high, json->Name(field.key),
-              "expected a number from " + std::to_string(field.low) + " to " + std::to_string(field.high));
+      const bool above = field.low_open ? value > field.low : value >= field.low;
+      const bool below = field.high_open ? value < field.high : value <= field.high;
+      Require(std::isfinite(value) && above && below, json->Name(field.key),
+              RangeMessage(field.low, field.high, field.low_open, field.high_open));
     }
   }
 }

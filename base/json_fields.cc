@@ -1,6 +1,7 @@
 #include "base/json_fields.h"
 
 #include <algorithm>
+#include <cstdio>
 #include <vector>
 
 #include "base/file_util.h"
@@ -121,6 +122,12 @@ std::string ChoicesMessage(const std::vector<std::string>& choices, const std::s
     expected += (i == 0 ? "" : i + 1 == choices.size() ? " or " : ", ") + Quoted(choices[i]);
   }
   return "expected " + expected + ", got " + Quoted(got);
+}
+
+std::string RangeMessage(double low, double high, bool low_open, bool high_open) {
+  char text[96];
+  std::snprintf(text, sizeof(text), "expected a number in %c%g, %g%c", low_open ? '(' : '[', low, high, high_open ? ')' : ']');
+  return text;
 }
 
 }  // namespace higher

@@ -54,6 +54,9 @@ void RequireWithin(int64_t value, int64_t low, int64_t high, const std::string& 
 // "expected "a", "b" or "c", got "x"": the message for text outside its choices.
 std::string ChoicesMessage(const std::vector<std::string>& choices, const std::string& got);
 
+// "expected a number in (0, 1]": the message for a number outside its range.
+std::string RangeMessage(double low, double high, bool low_open, bool high_open);
+
 // Parses a whole JSON file; a syntax error names the file, line and column.
 nlohmann::json ReadJsonFile(const std::string& path);
 

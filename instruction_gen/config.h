@@ -3,8 +3,11 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
+
+#include "base/config_fields.h"
 
 namespace higher {
 
@@ -127,6 +130,8 @@ struct GeneratorConfig {
 // another: a generator directory's network needs its own shape, whatever the run's config says.
 void CopyNetworkShape(const GeneratorConfig& from, GeneratorConfig* to);
 
+// Every key of the generator section, with its range or choices (base/config_fields.h).
+const std::vector<ConfigField<GeneratorConfig>>& GeneratorConfigFields();
 GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::string& where = "generator");
 nlohmann::json GeneratorConfigToJson(const GeneratorConfig& config);
 

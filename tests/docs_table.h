@@ -1,10 +1,19 @@
 // The rows of one table of docs/config.md, for the tests that hold it to a config's field table.
 #pragma once
 
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <map>
+#include <regex>
+#include <set>
 #include <string>
 #include <vector>
+
+#include "base/config_fields.h"
+#include "base/json_fields.h"
 
 namespace higher {
 
@@ -34,6 +43,58 @@ inline std::map<std::string, DocsRow> DocsConfigTable(const std::string& path, c
     rows[key] = {cells[1], cells[2], cells[3]};
   }
   return rows;
+}
+
+// A whole number as docs/config.md writes it: "1024", "50,000,000" or "10^9".
+inline double DocsNumber(std::string text) {
+  text.erase(std::remove(text.begin(), text.end(), ','), text.end());
+  const size_t power = text.find('^');
+  if (power == std::string::npos) return std::stod(text);
+  return std::pow(std::stod(text.substr(0, power)), std::stod(text.substr(power + 1)));
+}
+
+// A config's field table against configs/default.json's `section` (exactly its keys) and the
+// docs/config.md table under `heading`: a row per key with its type, its default and, for whole
+// numbers, its range "LOW..HIGH", and no row for a key that is not there.
+template <typename Config>
+void ExpectFieldTableAgrees(const std::vector<ConfigField<Config>>& fields, const std::string& section,
+                            const std::string& heading) {
+  const nlohmann::json file = ReadJsonFile(std::string(HIGHER_SOURCE_DIR) + "/configs/default.json").at(section);
+  const std::map<std::string, DocsRow> docs = DocsConfigTable(std::string(HIGHER_SOURCE_DIR) + "/docs/config.md", heading);
+  const Config defaults;
+  std::set<std::string> keys;
+  for (const ConfigField<Config>& field : fields) {
+    SCOPED_TRACE(field.key);
+    keys.insert(field.key);
+    EXPECT_TRUE(file.contains(field.key)) << "configs/default.json";
+    if (docs.count(field.key) == 0) {
+      ADD_FAILURE() << "docs/config.md has no row";
+      continue;
+    }
+    const DocsRow& row = docs.at(field.key);
+    const char* type = field.type == FieldType::kInt      ? "int"
+                       : field.type == FieldType::kNumber ? "number"
+                       : field.type == FieldType::kBool   ? "bool"
+                                                          : "string";
+    EXPECT_EQ(row.type, type);
+    const nlohmann::json value = FieldValue(field, defaults), written = nlohmann::json::parse(row.default_text);
+    if (value.is_number()) {
+      EXPECT_DOUBLE_EQ(written.get<double>(), value.get<double>()) << row.default_text;
+    } else {
+      EXPECT_EQ(written, value);
+    }
+    if (field.type == FieldType::kInt) {
+      std::smatch range;
+      if (!std::regex_search(row.meaning, range, std::regex("([0-9][0-9,^]*)\\.\\.([0-9][0-9,^]*)"))) {
+        ADD_FAILURE() << "no range LOW..HIGH in: " << row.meaning;
+        continue;
+      }
+      EXPECT_EQ(DocsNumber(range[1]), field.low);
+      EXPECT_EQ(DocsNumber(range[2]), field.high);
+    }
+  }
+  for (const auto& [key, row] : docs) EXPECT_EQ(keys.count(key), 1u) << key << ": a docs row for no key";
+  EXPECT_EQ(file.size(), keys.size()) << "configs/default.json has keys the table does not";
 }
 
 }  // namespace higher

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "base/json_fields.h"
+#include "tests/docs_table.h"
 
 namespace higher {
 namespace {
@@ -10,6 +11,11 @@ namespace {
 TEST(GeneratorConfig, DefaultConfigFileRepeatsTheBuiltInDefaults) {
   const nlohmann::json file = ReadJsonFile(std::string(HIGHER_SOURCE_DIR) + "/configs/default.json");
   EXPECT_EQ(GeneratorConfigToJson(GeneratorConfigFromJson(file.at("generator"))), GeneratorConfigToJson(GeneratorConfig{}));
+}
+
+// The field table is the one declaration of each key (tests/docs_table.h says what is checked).
+TEST(GeneratorConfig, TheFieldTableAgreesWithDefaultJsonAndTheDocs) {
+  ExpectFieldTableAgrees(GeneratorConfigFields(), "generator", "## generator");
 }
 
 TEST(GeneratorConfig, BadValuesNameTheKey) {
