@@ -71,10 +71,7 @@ const std::vector<ConfigField<AgentConfig>>& AgentConfigFields() {
 }
 
 AgentConfig AgentConfigFromJson(const nlohmann::json& json, const std::string& where) {
-  AgentConfig c;
-  JsonFields f(json, where);
-  ReadFields(AgentConfigFields(), &f, &c);
-  return c;
+  return ConfigFromJson(AgentConfigFields(), json, where);
 }
 
 nlohmann::json AgentConfigToJson(const AgentConfig& c) { return FieldsToJson(AgentConfigFields(), c); }

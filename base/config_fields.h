@@ -33,13 +33,19 @@ struct ConfigField {
 };
 
 template <typename Config>
-ConfigField<Config> IntKey(const char* key, int Config::*value, int low, int high) {
+ConfigField<Config> NewField(const char* key, FieldType type, double low = 0, double high = 0) {
   ConfigField<Config> field;
   field.key = key;
-  field.type = FieldType::kInt;
-  field.int_value = value;
+  field.type = type;
   field.low = low;
   field.high = high;
+  return field;
+}
+
+template <typename Config>
+ConfigField<Config> IntKey(const char* key, int Config::*value, int low, int high) {
+  ConfigField<Config> field = NewField<Config>(key, FieldType::kInt, low, high);
+  field.int_value = value;
   return field;
 }
 
@@ -48,32 +54,23 @@ enum class Ends { kClosed, kLowOpen, kHighOpen, kOpen };
 
 template <typename Config>
 ConfigField<Config> NumberKey(const char* key, double Config::*value, double low, double high, Ends ends = Ends::kClosed) {
-  ConfigField<Config> field;
-  field.key = key;
-  field.type = FieldType::kNumber;
+  ConfigField<Config> field = NewField<Config>(key, FieldType::kNumber, low, high);
   field.number_value = value;
-  field.low = low;
-  field.high = high;
   field.low_open = ends == Ends::kLowOpen || ends == Ends::kOpen;
   field.high_open = ends == Ends::kHighOpen || ends == Ends::kOpen;
   return field;
 }
 
-
 template <typename Config>
 ConfigField<Config> BoolKey(const char* key, bool Config::*value) {
-  ConfigField<Config> field;
-  field.key = key;
-  field.type = FieldType::kBool;
+  ConfigField<Config> field = NewField<Config>(key, FieldType::kBool);
   field.bool_value = value;
   return field;
 }
 
 template <typename Config>
 ConfigField<Config> TextKey(const char* key, std::string Config::*value, std::vector<std::string> choices = {}) {
-  ConfigField<Config> field;
-  field.key = key;
-  field.type = FieldType::kText;
+  ConfigField<Config> field = NewField<Config>(key, FieldType::kText);
   field.text_value = value;
   field.choices = std::move(choices);
   return field;
@@ -82,9 +79,7 @@ ConfigField<Config> TextKey(const char* key, std::string Config::*value, std::ve
 template <typename Config>
 ConfigField<Config> EnumKey(const char* key, std::string (*get)(const Config&), void (*set)(Config*, const std::string&),
                             std::vector<std::string> choices) {
-  ConfigField<Config> field;
-  field.key = key;
-  field.type = FieldType::kText;
+  ConfigField<Config> field = NewField<Config>(key, FieldType::kText);
   field.get_text = get;
   field.set_text = set;
   field.choices = std::move(choices);
@@ -103,8 +98,27 @@ nlohmann::json FieldValue(const ConfigField<Config>& field, const Config& config
   return nullptr;
 }
 
+// Every int and number field within its range, in table order; the first outside throws
+// ConfigError naming "<where>.<key>". The upper bounds keep a typo from allocating the machine's
+// memory or running without end (docs/config.md lists them).
+template <typename Config>
+void CheckFieldRanges(const std::vector<ConfigField<Config>>& fields, const Config& config, const std::string& where) {
+  for (const ConfigField<Config>& field : fields) {
+    const std::string name = where + "." + field.key;
+    if (field.type == FieldType::kInt) {
+      RequireWithin(config.*field.int_value, static_cast<int64_t>(field.low), static_cast<int64_t>(field.high), name);
+    } else if (field.type == FieldType::kNumber) {
+      const double value = config.*field.number_value;
+      const bool above = field.low_open ? value > field.low : value >= field.low;
+      const bool below = field.high_open ? value < field.high : value <= field.high;
+      Require(std::isfinite(value) && above && below, name,
+              RangeMessage(field.low, field.high, field.low_open, field.high_open, value));
+    }
+  }
+}
+
 // Reads every field present (the others keep their defaults), refusing wrong types, text
-// outside its choices and unknown keys, then every number outside its range, in table order.
+// outside its choices and unknown keys, then every number outside its range (CheckFieldRanges).
 template <typename Config>
 void ReadFields(const std::vector<ConfigField<Config>>& fields, JsonFields* json, Config* config) {
   for (const ConfigField<Config>& field : fields) {
@@ -128,20 +142,16 @@ void ReadFields(const std::vector<ConfigField<Config>>& fields, JsonFields* json
     }
   }
   json->RejectUnknownKeys();
-  // Ranges. The upper bounds keep a typo from allocating the machine's memory or running
-  // without end (docs/config.md lists them).
-  for (const ConfigField<Config>& field : fields) {
-    if (field.type == FieldType::kInt) {
-      RequireWithin(config->*field.int_value, static_cast<int64_t>(field.low), static_cast<int64_t>(field.high),
-                    json->Name(field.key));
-    } else if (field.type == FieldType::kNumber) {
-      const double value = config->*field.number_value;
-      const bool above = field.low_open ? value > field.low : value >= field.low;
-      const bool below = field.high_open ? value < field.high : value <= field.high;
-      Require(std::isfinite(value) && above && below, json->Name(field.key),
-              RangeMessage(field.low, field.high, field.low_open, field.high_open));
-    }
-  }
+  CheckFieldRanges(fields, *config, json->where());
+}
+
+// A config read from its JSON section through its table.
+template <typename Config>
+Config ConfigFromJson(const std::vector<ConfigField<Config>>& fields, const nlohmann::json& json, const std::string& where) {
+  Config config;
+  JsonFields reader(json, where);
+  ReadFields(fields, &reader, &config);
+  return config;
 }
 
 // Every field's value, as the config's JSON object.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
 #include <vector>
 
 #include "base/file_util.h"
@@ -124,9 +125,14 @@ std::string ChoicesMessage(const std::vector<std::string>& choices, const std::s
   return "expected " + expected + ", got " + Quoted(got);
 }
 
-std::string RangeMessage(double low, double high, bool low_open, bool high_open) {
-  char text[96];
-  std::snprintf(text, sizeof(text), "expected a number in %c%g, %g%c", low_open ? '(' : '[', low, high, high_open ? ')' : ']');
+std::string RangeMessage(double low, double high, bool low_open, bool high_open, double value) {
+  char text[128];
+  if (low == 0 && low_open && high == std::numeric_limits<double>::max()) {
+    std::snprintf(text, sizeof(text), "expected a positive number, got %g", value);
+  } else {
+    std::snprintf(text, sizeof(text), "expected a number in %c%g, %g%c, got %g", low_open ? '(' : '[', low, high,
+                  high_open ? ')' : ']', value);
+  }
   return text;
 }
 

@@ -35,6 +35,7 @@ class JsonFields {
 
   // A message prefix for a value error at key: "<where>.<key>".
   std::string Name(const std::string& key) const { return where_ + "." + key; }
+  const std::string& where() const { return where_; }
 
  private:
   const nlohmann::json* Find(const std::string& key, const char* expected_type,
@@ -54,8 +55,9 @@ void RequireWithin(int64_t value, int64_t low, int64_t high, const std::string& 
 // "expected "a", "b" or "c", got "x"": the message for text outside its choices.
 std::string ChoicesMessage(const std::vector<std::string>& choices, const std::string& got);
 
-// "expected a number in (0, 1]": the message for a number outside its range.
-std::string RangeMessage(double low, double high, bool low_open, bool high_open);
+// "expected a number in (0, 1], got 2" (or "a positive number" for (0, largest]): the message for
+// a number outside its range.
+std::string RangeMessage(double low, double high, bool low_open, bool high_open, double value);
 
 // Parses a whole JSON file; a syntax error names the file, line and column.
 nlohmann::json ReadJsonFile(const std::string& path);

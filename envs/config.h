@@ -3,9 +3,11 @@
 
 #include <array>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "base/config_fields.h"
 #include "base/json_fields.h"
 
 namespace higher {
@@ -37,6 +39,8 @@ struct EnvConfig {
   std::array<double, 3> task_weights = {1.0, 1.0, 1.0};
 };
 
+// Every key of the env section but task_weights (an object), with its range or choices.
+const std::vector<ConfigField<EnvConfig>>& EnvConfigFields();
 // Reads the "env" section of a config; unknown keys and bad values throw ConfigError.
 EnvConfig EnvConfigFromJson(const nlohmann::json& env, const std::string& where = "env");
 nlohmann::json EnvConfigToJson(const EnvConfig& config);

@@ -49,10 +49,8 @@ const std::vector<ConfigField<GeneratorConfig>>& GeneratorConfigFields() {
 }
 
 GeneratorConfig GeneratorConfigFromJson(const nlohmann::json& json, const std::string& where) {
-  GeneratorConfig c;
-  JsonFields f(json, where);
-  ReadFields(GeneratorConfigFields(), &f, &c);
-  Require(!(c.checker_reward && c.describe_from == "transition_start"), f.Name("checker_reward"),
+  const GeneratorConfig c = ConfigFromJson(GeneratorConfigFields(), json, where);
+  Require(!(c.checker_reward && c.describe_from == "transition_start"), where + ".checker_reward",
           "the checker judges from the episode's start: it needs describe_from \"episode_start\"");
   return c;
 }

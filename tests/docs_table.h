@@ -1,4 +1,5 @@
-// The rows of one table of docs/config.md, for the tests that hold it to a config's field table.
+// For the config tests: the rows of one table of docs/config.md, held to a config's field
+// table, and the error message of reading a section.
 #pragma once
 
 #include <gtest/gtest.h>
@@ -45,6 +46,17 @@ inline std::map<std::string, DocsRow> DocsConfigTable(const std::string& path, c
   return rows;
 }
 
+// The ConfigError message of reading a config section, or "" when it is accepted.
+template <typename Read>
+std::string ConfigErrorFor(const Read& read) {
+  try {
+    read();
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
 // A whole number as docs/config.md writes it: "1024", "50,000,000" or "10^9".
 inline double DocsNumber(std::string text) {
   text.erase(std::remove(text.begin(), text.end(), ','), text.end());
@@ -56,13 +68,14 @@ inline double DocsNumber(std::string text) {
 // A config's field table against configs/default.json's `section` (exactly its keys) and the
 // docs/config.md table under `heading`: a row per key with its type, its default and, for whole
 // numbers, its range "LOW..HIGH", and no row for a key that is not there.
+// `other_keys`: keys of the section read outside the table (e.g. env.task_weights, an object).
 template <typename Config>
 void ExpectFieldTableAgrees(const std::vector<ConfigField<Config>>& fields, const std::string& section,
-                            const std::string& heading) {
+                            const std::string& heading, const std::set<std::string>& other_keys = {}) {
   const nlohmann::json file = ReadJsonFile(std::string(HIGHER_SOURCE_DIR) + "/configs/default.json").at(section);
   const std::map<std::string, DocsRow> docs = DocsConfigTable(std::string(HIGHER_SOURCE_DIR) + "/docs/config.md", heading);
   const Config defaults;
-  std::set<std::string> keys;
+  std::set<std::string> keys = other_keys;
   for (const ConfigField<Config>& field : fields) {
     SCOPED_TRACE(field.key);
     keys.insert(field.key);

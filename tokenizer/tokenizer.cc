@@ -10,6 +10,7 @@
 #include <utility>
 
 #include "base/file_util.h"
+#include "base/config_fields.h"
 #include "base/json_fields.h"
 #include "base/text_util.h"
 #include "tokenizer/spm_bridge.h"
@@ -105,28 +106,21 @@ std::string TakeError(char* error) {
 
 }  // namespace
 
-TokenizerConfig TokenizerConfigFromJson(const nlohmann::json& json, const std::string& where) {
-  TokenizerConfig config;
-  JsonFields fields(json, where);
-  fields.Read("vocab_size", &config.vocab_size);
-  fields.Read("model_type", &config.model_type);
-  fields.Read("max_length", &config.max_length);
-  fields.RejectUnknownKeys();
-  Require(config.vocab_size >= 8 && config.vocab_size <= 100000, fields.Name("vocab_size"),
-          "expected 8 to 100000");
-  static const std::set<std::string> kTypes = {"unigram", "bpe", "word", "char"};
-  Require(kTypes.count(config.model_type) == 1, fields.Name("model_type"),
-          "expected unigram, bpe, word or char, got \"" + config.model_type + "\"");
-  Require(config.max_length >= 3 && config.max_length <= 512, fields.Name("max_length"),
-          "expected 3 to 512");
-  return config;
+const std::vector<ConfigField<TokenizerConfig>>& TokenizerConfigFields() {
+  using C = TokenizerConfig;
+  static const std::vector<ConfigField<C>> fields = {
+      IntKey("vocab_size", &C::vocab_size, 8, 100000),
+      TextKey("model_type", &C::model_type, {"unigram", "bpe", "word", "char"}),
+      IntKey("max_length", &C::max_length, 3, 512),
+  };
+  return fields;
 }
 
-nlohmann::json TokenizerConfigToJson(const TokenizerConfig& config) {
-  return {{"vocab_size", config.vocab_size},
-          {"model_type", config.model_type},
-          {"max_length", config.max_length}};
+TokenizerConfig TokenizerConfigFromJson(const nlohmann::json& json, const std::string& where) {
+  return ConfigFromJson(TokenizerConfigFields(), json, where);
 }
+
+nlohmann::json TokenizerConfigToJson(const TokenizerConfig& config) { return FieldsToJson(TokenizerConfigFields(), config); }
 
 Tokenizer::Tokenizer(std::string bytes, int max_length) : bytes_(std::move(bytes)), max_length_(max_length) {
   if (max_length_ < 3) throw TokenizerError("tokenizer: max_length must be at least 3");

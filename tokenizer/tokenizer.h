@@ -12,6 +12,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "base/config_fields.h"
+
 namespace higher {
 
 struct TokenizerError : std::runtime_error {
@@ -25,6 +27,8 @@ struct TokenizerConfig {
                                    // splitting most words into letters
   int max_length = 24;             // ids per encoded instruction, BOS and EOS included
 };
+// Every key of the tokenizer section, with its range or choices (base/config_fields.h).
+const std::vector<ConfigField<TokenizerConfig>>& TokenizerConfigFields();
 TokenizerConfig TokenizerConfigFromJson(const nlohmann::json& json,
                                         const std::string& where = "tokenizer");
 nlohmann::json TokenizerConfigToJson(const TokenizerConfig& config);

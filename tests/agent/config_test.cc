@@ -23,15 +23,14 @@ TEST(AgentConfig, TheFieldTableAgreesWithDefaultJsonAndTheDocs) {
   ExpectFieldTableAgrees(AgentConfigFields(), "agent", "## agent");
 }
 
+// The env and tokenizer sections are checked here too: this binary knows where the sources are.
+TEST(AgentConfig, TheEnvAndTokenizerFieldTablesAgreeWithDefaultJsonAndTheDocs) {
+  ExpectFieldTableAgrees(EnvConfigFields(), "env", "## env", {"task_weights"});
+  ExpectFieldTableAgrees(TokenizerConfigFields(), "tokenizer", "## tokenizer");
+}
+
 TEST(AgentConfig, BadValuesNameTheKey) {
-  auto error = [](const char* text) -> std::string {
-    try {
-      AgentConfigFromJson(nlohmann::json::parse(text));
-    } catch (const ConfigError& e) {
-      return e.what();
-    }
-    return "";
-  };
+  auto error = [](const char* text) { return ConfigErrorFor([&] { AgentConfigFromJson(nlohmann::json::parse(text)); }); };
   EXPECT_NE(error(R"({"gamma": 1.5})").find("agent.gamma"), std::string::npos);
   EXPECT_NE(error(R"({"strategy": "past"})").find("agent.strategy"), std::string::npos);
   EXPECT_NE(error(R"({"batch_size": 0})").find("agent.batch_size: expected a whole number from 1 to 65536, got 0"),

@@ -36,7 +36,7 @@ TEST(EnvConfig, ReadsValues) {
 }
 
 TEST(EnvConfig, NumBlocksOutOfRange) {
-  EXPECT_NE(ErrorFor(R"({"num_blocks": 0})").find("env.num_blocks: expected an integer from 2 to 5"),
+  EXPECT_NE(ErrorFor(R"({"num_blocks": 0})").find("env.num_blocks: expected a whole number from 2 to 5, got 0"),
             std::string::npos);
   EXPECT_NE(ErrorFor(R"({"num_blocks": 9})").find("env.num_blocks"), std::string::npos);
   EXPECT_EQ(ErrorFor(R"({"num_blocks": 5})"), "");

@@ -19,14 +19,7 @@ TEST(GeneratorConfig, TheFieldTableAgreesWithDefaultJsonAndTheDocs) {
 }
 
 TEST(GeneratorConfig, BadValuesNameTheKey) {
-  auto error = [](const char* text) -> std::string {
-    try {
-      GeneratorConfigFromJson(nlohmann::json::parse(text));
-    } catch (const ConfigError& e) {
-      return e.what();
-    }
-    return "";
-  };
+  auto error = [](const char* text) { return ConfigErrorFor([&] { GeneratorConfigFromJson(nlohmann::json::parse(text)); }); };
   EXPECT_NE(error(R"({"candidates": "best"})").find("generator.candidates: expected \"argmax\""), std::string::npos);
   EXPECT_NE(error(R"({"label_states": "some"})").find("generator.label_states"), std::string::npos);
   EXPECT_NE(error(R"({"target_accuracy": 1.5})").find("generator.target_accuracy"), std::string::npos);
