@@ -555,6 +555,27 @@ std::string BenchCompareVariantNames() {
   return names;
 }
 
+namespace {
+
+// The metrics lines of one (variant, seed) run, trained unless --out holds it finished: each runs
+// once, so two processes may share the work and a later call only gathers.
+std::vector<nlohmann::json> FinishedRun(const BenchCompareOptions& command, const std::string& name, const Variant& variant,
+                                        const ProjectConfig& config, uint64_t seed, const std::string& run) {
+  std::vector<nlohmann::json> lines = ReadMetricsLines(run);
+  if (!lines.empty() && lines.back()["env_steps"].get<int64_t>() >= command.steps) return lines;
+  std::filesystem::remove_all(run);
+  // --generator replaces the start the config gives, not a start from scratch.
+  const bool from_scratch = config.generator.start_from.empty();
+  TrainOptions options = OptionsFromConfig(config, variant.relabel, from_scratch ? "" : command.generator);
+  options.steps = command.steps;
+  options.seed = seed;
+  options.out = run;
+  TrainWithProgress(options, name + " seed " + std::to_string(seed));
+  return ReadMetricsLines(run);
+}
+
+}  // namespace
+
 int RunBenchCompare(const BenchCompareOptions& command) {
   for (const std::string& name : command.variants) {
     if (Variants().count(name) == 0) {
@@ -572,21 +593,8 @@ int RunBenchCompare(const BenchCompareOptions& command) {
     std::map<std::string, std::pair<double, double>> precision_by_kind;  // kind -> (correct, labels)
     double correct_all = 0, labels_all = 0;
     for (uint64_t seed : command.seeds) {
-      // Each (variant, seed) runs once: a finished run in --out is reused, so two processes
-      // may share the work and a later call only gathers.
       const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
-      std::vector<nlohmann::json> lines = ReadMetricsLines(run);
-      if (lines.empty() || lines.back()["env_steps"].get<int64_t>() < command.steps) {
-        std::filesystem::remove_all(run);
-        // --generator replaces the start the config gives, not a start from scratch.
-        const bool from_scratch = config.generator.start_from.empty();
-        TrainOptions options = OptionsFromConfig(config, variant.relabel, from_scratch ? "" : command.generator);
-        options.steps = command.steps;
-        options.seed = seed;
-        options.out = run;
-        TrainWithProgress(options, name + " seed " + std::to_string(seed));
-        lines = ReadMetricsLines(run);
-      }
+      const std::vector<nlohmann::json> lines = FinishedRun(command, name, variant, config, seed, run);
       const nlohmann::json& last = lines.back();
       relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
       heldout.push_back(last["success_heldout"].get<double>());

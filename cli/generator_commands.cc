@@ -27,6 +27,26 @@ constexpr double kHeldOutShare = 0.1;  // of the data's pairs, when no --validat
 // The tokenizer every run of this config trains from the grammar (runs and generators share it).
 Tokenizer GrammarTokenizer(const ProjectConfig& config) { return Tokenizer::Train(GrammarCorpus(), config.tokenizer); }
 
+// The training pairs of --data (the first --max-pairs) and the report's: --validation, or else
+// every tenth pair of --data.
+void ReadTrainingAndReportPairs(const GeneratorCommandOptions& command, const Tokenizer& tokenizer, int num_blocks,
+                                PairSet* train, PairSet* validation, int* heldout_dropped) {
+  *train = ReadPairs(command.data, tokenizer, num_blocks, 0, heldout_dropped);
+  if (!command.validation.empty()) {
+    *validation = ReadPairs(command.validation, tokenizer, num_blocks, 0, heldout_dropped);
+  } else {
+    PairSet kept(train->observation_size, train->token_length);
+    const int every = static_cast<int>(std::lround(1 / kHeldOutShare));
+    for (int i = 0; i < train->size(); ++i) (i % every == every - 1 ? *validation : kept).AddRow(*train, i);
+    *train = std::move(kept);
+  }
+  if (command.max_pairs > 0 && train->size() > command.max_pairs) {
+    PairSet first(train->observation_size, train->token_length);
+    for (int i = 0; i < command.max_pairs; ++i) first.AddRow(*train, i);
+    *train = std::move(first);
+  }
+}
+
 }  // namespace
 
 int RunTrainGenerator(const GeneratorCommandOptions& command) {
@@ -40,24 +60,8 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
   { const AtomicFile probe(command.out + "/generator.json"); }
   const Tokenizer tokenizer = GrammarTokenizer(config);
   int heldout_dropped = 0;
-  PairSet train = ReadPairs(command.data, tokenizer, config.env.num_blocks, 0, &heldout_dropped);
-  PairSet validation(train.observation_size, train.token_length);
-  if (!command.validation.empty()) {
-    validation = ReadPairs(command.validation, tokenizer, config.env.num_blocks, 0, &heldout_dropped);
-  } else {
-    // Every tenth pair is held out.
-    PairSet kept(train.observation_size, train.token_length);
-    const int every = static_cast<int>(std::lround(1 / kHeldOutShare));
-    for (int i = 0; i < train.size(); ++i) {
-      (i % every == every - 1 ? validation : kept).AddRow(train, i);
-    }
-    train = std::move(kept);
-  }
-  if (command.max_pairs > 0 && train.size() > command.max_pairs) {
-    PairSet first(train.observation_size, train.token_length);
-    for (int i = 0; i < command.max_pairs; ++i) first.AddRow(train, i);
-    train = std::move(first);
-  }
+  PairSet train(ObservationSize(config.env.num_blocks), tokenizer.max_length()), validation = train;
+  ReadTrainingAndReportPairs(command, tokenizer, config.env.num_blocks, &train, &validation, &heldout_dropped);
   if (train.size() == 0) throw std::runtime_error("no training pairs in --data");
   if (command.epochs == 0 && command.from.empty()) throw std::runtime_error("--epochs 0 needs --from DIR (a report only)");
 
