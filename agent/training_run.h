@@ -73,7 +73,6 @@ class TrainingRun {
   nlohmann::json Interrupted();  // a checkpoint at once, from which --resume continues
 
   int64_t env_steps() const { return env_steps_; }
-  int64_t episodes() const { return episodes_; }
   double owed_updates() const { return owed_updates_; }
   int64_t updates() const { return learner_.updates(); }
   const ReplayBuffer& replay() const { return replay_; }

@@ -17,6 +17,25 @@ void SetActionMode(EnvConfig* c, const std::string& text) {
   c->action_mode = text == "continuous" ? ActionMode::kContinuous : ActionMode::kDiscretePush;
 }
 
+// The limits that depend on several keys, and the task mix (each key's own range is the table's).
+void CheckEnvRelations(const EnvConfig& c, const std::string& where) {
+  auto name = [&](const char* key) { return where + "." + key; };
+  Require(c.block_size < c.table_size / 4, name("block_size"),
+          "expected less than a quarter of table_size");
+  // Cubes of any yaw stay apart when their centres are a diagonal apart.
+  Require(c.min_separation >= c.block_size * std::sqrt(2.0), name("min_separation"),
+          "expected at least block_size * sqrt(2) so blocks never overlap at reset");
+  Require(c.push_gap > c.block_size / 2, name("push_gap"),
+          "expected more than block_size / 2 so the pusher starts outside the block");
+  double total_weight = 0;
+  for (int kind = 0; kind < 3; ++kind) {
+    Require(std::isfinite(c.task_weights[kind]) && c.task_weights[kind] >= 0,
+            where + ".task_weights." + kGoalKindKeys[kind], "expected a weight >= 0");
+    total_weight += c.task_weights[kind];
+  }
+  Require(total_weight > 0, name("task_weights"), "expected at least one positive weight");
+}
+
 }  // namespace
 
 const std::vector<ConfigField<EnvConfig>>& EnvConfigFields() {
@@ -54,8 +73,8 @@ EnvConfig EnvConfigFromJson(const nlohmann::json& env, const std::string& where)
     for (int kind = 0; kind < 3; ++kind) weights.Read(kGoalKindKeys[kind], &config.task_weights[kind]);
     weights.RejectUnknownKeys();
   }
-  ReadFields(EnvConfigFields(), &fields, &config);
-  ValidateEnvConfig(config, where);
+  ReadFields(EnvConfigFields(), &fields, &config);  // and each key's range
+  CheckEnvRelations(config, where);
   return config;
 }
 
@@ -66,24 +85,10 @@ nlohmann::json EnvConfigToJson(const EnvConfig& config) {
 }
 
 void ValidateEnvConfig(const EnvConfig& c, const std::string& where) {
-  auto name = [&](const char* key) { return where + "." + key; };
-  // Each key's own range (a config built in code has not been read through the table).
+  // Each key's own range (a config built in code has not been read through the table), then
+  // the limits that depend on other keys.
   CheckFieldRanges(EnvConfigFields(), c, where);
-  // Then the limits that depend on other keys.
-  Require(c.block_size < c.table_size / 4, name("block_size"),
-          "expected less than a quarter of table_size");
-  // Cubes of any yaw stay apart when their centres are a diagonal apart.
-  Require(c.min_separation >= c.block_size * std::sqrt(2.0), name("min_separation"),
-          "expected at least block_size * sqrt(2) so blocks never overlap at reset");
-  Require(c.push_gap > c.block_size / 2, name("push_gap"),
-          "expected more than block_size / 2 so the pusher starts outside the block");
-  double total_weight = 0;
-  for (int kind = 0; kind < 3; ++kind) {
-    Require(std::isfinite(c.task_weights[kind]) && c.task_weights[kind] >= 0,
-            where + ".task_weights." + kGoalKindKeys[kind], "expected a weight >= 0");
-    total_weight += c.task_weights[kind];
-  }
-  Require(total_weight > 0, name("task_weights"), "expected at least one positive weight");
+  CheckEnvRelations(c, where);
 }
 
 }  // namespace higher
