@@ -455,6 +455,15 @@ int RunExport(const ExportOptions& options) {
   return 0;
 }
 
+namespace {
+
+// --run for the commands that act with a trained agent (shell, eval).
+void AddTrainedAgentOption(CLI::App* command, std::string* run) {
+  command->add_option("--run", *run, "A run or model directory, or a checkpoint")->required()->check(CLI::ExistingPath);
+}
+
+}  // namespace
+
 void AddAgentCommands(CLI::App* app, int* exit_code) {
   const auto run_options = std::make_shared<AgentRunOptions>();
   CLI::App* run_command = app->add_subcommand("run", "Give a trained agent a text instruction and watch it act");
@@ -471,17 +480,13 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
 
   const auto shell_options = std::make_shared<ShellOptions>();
   CLI::App* shell_command = app->add_subcommand("shell", "An interactive session with a trained agent in one scene (reads stdin)");
-  shell_command->add_option("--run", shell_options->run, "A run or model directory, or a checkpoint")
-      ->required()
-      ->check(CLI::ExistingPath);
+  AddTrainedAgentOption(shell_command, &shell_options->run);
   AddSeed(shell_command, &shell_options->seed, "The first scene");
   shell_command->callback([=] { *exit_code = RunShell(*shell_options); });
 
   const auto eval_options = std::make_shared<EvalOptions>();
   CLI::App* eval_command = app->add_subcommand("eval", "Greedy success of a trained agent with Wilson 95% intervals; writes eval.json and eval.md");
-  eval_command->add_option("--run", eval_options->run, "A run or model directory, or a checkpoint")
-      ->required()
-      ->check(CLI::ExistingPath);
+  AddTrainedAgentOption(eval_command, &eval_options->run);
   eval_command->add_option("--episodes", eval_options->episodes, "Episodes per split")->check(CLI::Range(1, 1000000));
   eval_command->add_option("--split", eval_options->split, "train, heldout-goals, heldout-phrasings or all")
       ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "all"}));
