@@ -48,10 +48,8 @@ struct Rollout {
   std::vector<int32_t> goal;
 };
 
-}  // namespace
-
-BitFlipHerResult TrainBitFlipHer(const BitFlipHerOptions& o) {
-  // The project's network and learner with SB3's settings and the env's -1/0 rewards.
+// The project's network and learner with SB3's settings and the env's -1/0 rewards.
+AgentConfig BitFlipAgentConfig(const BitFlipHerOptions& o) {
   AgentConfig config;
   config.state_net = "mlp";  // bit vectors, not block slots
   config.embedding_dim = 16;
@@ -67,6 +65,34 @@ BitFlipHerResult TrainBitFlipHer(const BitFlipHerOptions& o) {
   config.target_every = o.target_every;
   config.success_reward = 0;
   config.step_reward = -1;
+  return config;
+}
+
+// Greedy success on fresh episodes, seeded apart from training's.
+double GreedySuccess(Learner& learner, int bits) {
+  const int tokens = bits + 2;
+  int wins = 0;
+  for (int e = 0; e < kGreedyEpisodes; ++e) {
+    BitFlipEnv env(bits);
+    std::vector<float> observation(bits);
+    std::vector<int32_t> goal(tokens);
+    env.Reset(kGreedySeeds + e, observation.data());
+    env.GoalTokens(goal.data());
+    StepResult step;
+    do {
+      int action;
+      learner.GreedyActions(observation.data(), goal.data(), &tokens, 1, tokens, &action);
+      env.Step(action, observation.data(), &step);
+    } while (!step.terminated && !step.truncated);
+    wins += step.terminated ? 1 : 0;
+  }
+  return static_cast<double>(wins) / kGreedyEpisodes;
+}
+
+}  // namespace
+
+BitFlipHerResult TrainBitFlipHer(const BitFlipHerOptions& o) {
+  const AgentConfig config = BitFlipAgentConfig(o);
   const int tokens = o.bits + 2;
   Learner learner(config, o.bits, o.bits, BitFlipEnv::kVocabSize, tokens, o.seed);
   ReplayBuffer replay(100000, o.bits, tokens);
@@ -128,26 +154,10 @@ BitFlipHerResult TrainBitFlipHer(const BitFlipHerOptions& o) {
     }
   }
 
-  // Greedy success on fresh episodes.
   BitFlipHerResult result;
   result.episodes = episodes;
   result.training_success = recent.empty() ? 0 : std::accumulate(recent.begin(), recent.end(), 0.0) / recent.size();
-  int wins = 0;
-  for (int e = 0; e < kGreedyEpisodes; ++e) {
-    BitFlipEnv env(o.bits);
-    std::vector<float> observation(o.bits);
-    std::vector<int32_t> goal(tokens);
-    env.Reset(kGreedySeeds + e, observation.data());
-    env.GoalTokens(goal.data());
-    StepResult step;
-    do {
-      int action;
-      learner.GreedyActions(observation.data(), goal.data(), &tokens, 1, tokens, &action);
-      env.Step(action, observation.data(), &step);
-    } while (!step.terminated && !step.truncated);
-    wins += step.terminated ? 1 : 0;
-  }
-  result.greedy_success = static_cast<double>(wins) / kGreedyEpisodes;
+  result.greedy_success = GreedySuccess(learner, o.bits);
   return result;
 }
 

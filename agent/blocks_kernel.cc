@@ -93,6 +93,50 @@ void FilmBackward(int rows, int slots, int h, const float* __restrict film, cons
   }
 }
 
+// The batch's longest instruction: positions after it are padding in every row.
+void ReadTokens(const BlocksLayout& layout, const BlocksInput& input, BlocksCode* code) {
+  const int rows = input.rows, v = layout.vocab_size;
+  int length = 1;
+  for (int b = 0; b < rows; ++b) length = std::max(length, static_cast<int>(input.lengths[b]));
+  length = std::min(length, layout.token_length);
+  code->rows = rows;
+  code->length = length;
+  int32_t* tokens = Sized(code->tokens, static_cast<size_t>(rows) * length);
+  int32_t* code_tokens = Sized(code->code_tokens, static_cast<size_t>(rows) * length);
+  for (int b = 0; b < rows; ++b) {
+    for (int l = 0; l < length; ++l) {
+      const int32_t id = input.tokens[static_cast<size_t>(b) * input.token_stride + l];
+      if (id < 0 || id >= v) {
+        throw std::out_of_range("instruction token id " + std::to_string(id) + " in row " + std::to_string(b) +
+                                " is outside the vocabulary (0.." + std::to_string(v - 1) + ")");
+      }
+      tokens[b * length + l] = id;
+      code_tokens[b * length + l] = layout.code_tokens[id];
+    }
+  }
+}
+
+// One projection of the tokens (keys or values): the vocabulary's and the positions' parts, summed per token.
+void ProjectTokens(const BlocksLayout& layout, const float* weights, BlocksTensor weight, BlocksTensor bias,
+                   const BlocksCode& code, std::vector<float>& table, std::vector<float>& place, std::vector<float>& out) {
+  const int rows = code.rows, length = code.length, e = layout.embedding, d = layout.attention, v = layout.vocab_size;
+  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
+  float* table_data = Sized(table, static_cast<size_t>(v) * d);
+  float* place_data = Sized(place, static_cast<size_t>(length) * d);
+  Product(v, d, e, w(kEmbedding), e, w(weight), e, table_data, d, 0.0f);
+  Product(length, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
+  AddBias(length, d, w(bias), place_data);
+  float* out_data = Sized(out, static_cast<size_t>(rows) * length * d);
+  for (int b = 0; b < rows; ++b) {
+    for (int l = 0; l < length; ++l) {
+      const float* from_table = table_data + static_cast<size_t>(code.tokens[b * length + l]) * d;
+      const float* from_place = place_data + static_cast<size_t>(l) * d;
+      float* to = out_data + (static_cast<size_t>(b) * length + l) * d;
+      for (int k = 0; k < d; ++k) to[k] = from_table[k] + from_place[k];
+    }
+  }
+}
+
 }  // namespace
 
 int BlocksLayout::observation_size() const { return ObservationSize(num_blocks); }
@@ -132,29 +176,14 @@ std::array<int64_t, kNumBlocksTensors> BlocksLayout::Sizes() const {
 }
 
 void BlocksEncode(const BlocksLayout& layout, const float* weights, const BlocksInput& input, BlocksCode* code) {
-  const int rows = input.rows, e = layout.embedding, g = layout.code, d = layout.attention, v = layout.vocab_size;
+  const int rows = input.rows, e = layout.embedding, g = layout.code, d = layout.attention;
   const int h = layout.hidden, own_h = kOwnFeatures + d + h;
   auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
 
-  // The batch's longest instruction: positions after it are padding in every row.
-  int length = 1;
-  for (int b = 0; b < rows; ++b) length = std::max(length, static_cast<int>(input.lengths[b]));
-  length = std::min(length, layout.token_length);
-  code->rows = rows;
-  code->length = length;
-  int32_t* tokens = Sized(code->tokens, static_cast<size_t>(rows) * length);
-  int32_t* code_tokens = Sized(code->code_tokens, static_cast<size_t>(rows) * length);
-  for (int b = 0; b < rows; ++b) {
-    for (int l = 0; l < length; ++l) {
-      const int32_t id = input.tokens[static_cast<size_t>(b) * input.token_stride + l];
-      if (id < 0 || id >= v) {
-        throw std::out_of_range("instruction token id " + std::to_string(id) + " in row " + std::to_string(b) +
-                                " is outside the vocabulary (0.." + std::to_string(v - 1) + ")");
-      }
-      tokens[b * length + l] = id;
-      code_tokens[b * length + l] = layout.code_tokens[id];
-    }
-  }
+  // The batch's tokens up to its longest instruction, each checked against the vocabulary.
+  ReadTokens(layout, input, code);
+  const int length = code->length;
+  const int32_t* code_tokens = code->code_tokens.data();
 
   // The code: every position's embedding (colour words as <unk> with colour_free_code) through
   // one layer and a relu.
@@ -167,25 +196,8 @@ void BlocksEncode(const BlocksLayout& layout, const float* weights, const Blocks
   for (int i = 0; i < rows * g; ++i) codes[i] = std::max(0.0f, codes[i]);
 
   // Keys and values: the vocabulary's and the positions' projections, summed per token.
-  auto project = [&](BlocksTensor weight, BlocksTensor bias, std::vector<float>& table, std::vector<float>& place,
-                     std::vector<float>& out) {
-    float* table_data = Sized(table, static_cast<size_t>(v) * d);
-    float* place_data = Sized(place, static_cast<size_t>(length) * d);
-    Product(v, d, e, embedding, e, w(weight), e, table_data, d, 0.0f);
-    Product(length, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
-    AddBias(length, d, w(bias), place_data);
-    float* out_data = Sized(out, static_cast<size_t>(rows) * length * d);
-    for (int b = 0; b < rows; ++b) {
-      for (int l = 0; l < length; ++l) {
-        const float* from_table = table_data + static_cast<size_t>(tokens[b * length + l]) * d;
-        const float* from_place = place_data + static_cast<size_t>(l) * d;
-        float* to = out_data + (static_cast<size_t>(b) * length + l) * d;
-        for (int k = 0; k < d; ++k) to[k] = from_table[k] + from_place[k];
-      }
-    }
-  };
-  project(kKeyWeight, kKeyBias, code->key_table, code->key_place, code->keys);
-  project(kValueWeight, kValueBias, code->value_table, code->value_place, code->values);
+  ProjectTokens(layout, weights, kKeyWeight, kKeyBias, *code, code->key_table, code->key_place, code->keys);
+  ProjectTokens(layout, weights, kValueWeight, kValueBias, *code, code->value_table, code->value_place, code->values);
 
   // What the scores need from the keys: their products with the query's colour weights and
   // bias (the query is linear in a slot's colour).

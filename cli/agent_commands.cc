@@ -216,48 +216,100 @@ std::pair<std::string, std::string> FirstWord(const std::string& line) {
   return {trimmed.substr(0, space), trimmed.substr(space + 1)};
 }
 
+// What the shell keeps between commands: the scene, its seed and its start for describe.
+struct Shell {
+  Session s;
+  OpenedGenerator generator;
+  uint64_t seed = 0;
+  std::vector<float> start;
+};
+
+// A new scene from `seed`, its blocks printed.
+void ResetShell(Shell* shell, uint64_t seed) {
+  shell->seed = seed;
+  shell->s.world->Reset(seed, shell->s.observation.data());
+  shell->start = shell->s.observation;
+  std::cout << "scene " << seed << ": ";
+  const WorldState state = shell->s.world->State();
+  for (int slot = 0; slot < state.num_blocks; ++slot) {
+    std::printf("%s%s at (%+.2f, %+.2f)", slot > 0 ? ", " : "", ColorName(state.colors[slot]),
+                state.positions[slot].x(), state.positions[slot].y());
+  }
+  std::cout << "\n";
+}
+
+// `render FILE`: the file name keeps its case, so it is taken from the raw line.
+void RenderShell(const Shell& shell, const std::string& line) {
+  const size_t at = line.find_first_not_of(" \t", line.find("render") + 6);
+  if (at == std::string::npos) {
+    std::cout << "render: expected a file name\n";
+    return;
+  }
+  try {
+    Renderer renderer(*shell.s.model, 640, 480);
+    WritePng(line.substr(at), renderer.Render(*shell.s.world, ""));
+    std::cout << "wrote " << line.substr(at) << "\n";
+  } catch (const std::runtime_error& e) {
+    std::cout << "render: " << e.what() << "\n";
+  }
+}
+
+// `describe`: the oracle's truths now, and the generator's words for what changed since the reset.
+void DescribeShell(const Shell& shell) {
+  const WorldState state = shell.s.world->State();
+  std::cout << "true now:\n";
+  for (const Goal& goal : shell.s.world->oracle().Enumerate(state)) std::cout << "  " << Statement(goal) << "\n";
+  if (shell.generator.network == nullptr) return;
+  const Descriptions d = shell.generator.network->Greedy(shell.start.data(), shell.s.observation.data(), 1);
+  std::cout << "the generator says, since the reset: \""
+            << shell.generator.tokenizer->Decode(d.ids(0, 0), d.count(0, 0)) << "\" (p = " << std::exp(d.log_prob(0, 0))
+            << ")\n";
+}
+
+// An instruction: parsed, checked open in this scene, then acted out step by step.
+void InstructShell(Shell* shell, const std::string& line) {
+  Session& s = shell->s;
+  Goal goal;
+  if (!ParseOrReport(line, &goal, std::cout)) return;
+  if (!GoalOpen(s.world->oracle(), goal, s.world->State())) {
+    std::cout << (s.world->oracle().Satisfied(goal, s.world->State()) ? "already true: " : "not in this scene: ")
+              << Statement(goal) << " (try another instruction, or reset)\n";
+    return;
+  }
+  s.world->SetGoal(goal);
+  const std::vector<ActedStep> steps =
+      ActOut(&s, line, s.model->config().max_steps, AgentPushes(&s, line), nullptr, PrintStep);
+  std::cout << (steps.back().done ? "success" : "failure") << ": " << Statement(goal) << "\n";
+}
+
+// The next line: a terminal gets line editing and history (libedit); piped input is read line by line.
+bool ReadShellLine(bool interactive, std::string* line) {
+  if (!interactive) return static_cast<bool>(std::getline(std::cin, *line));
+  char* read = readline("> ");
+  if (read == nullptr) return false;
+  *line = read;
+  if (!line->empty()) add_history(read);
+  free(read);
+  return true;
+}
+
 }  // namespace
 
 int RunShell(const ShellOptions& options) {
-  Session s = OpenSession(options.run, 0);
-  OpenedGenerator generator;
+  Shell shell{OpenSession(options.run, 0), {}, options.seed, {}};
   try {
-    generator = OpenGenerator(options.run, s.agent.env.num_blocks, s.agent.tokenizer->max_length());
+    shell.generator =
+        OpenGenerator(options.run, shell.s.agent.env.num_blocks, shell.s.agent.tokenizer->max_length());
   } catch (const std::runtime_error&) {
     // A run without a generator (--relabel none or oracle): describe gives the oracle's truths only.
   }
-  uint64_t seed = options.seed;
-  std::vector<float> start;
-  auto reset = [&](uint64_t new_seed) {
-    seed = new_seed;
-    s.world->Reset(seed, s.observation.data());
-    start = s.observation;
-    std::cout << "scene " << seed << ": ";
-    const WorldState state = s.world->State();
-    for (int slot = 0; slot < state.num_blocks; ++slot) {
-      std::printf("%s%s at (%+.2f, %+.2f)", slot > 0 ? ", " : "", ColorName(state.colors[slot]),
-                  state.positions[slot].x(), state.positions[slot].y());
-    }
-    std::cout << "\n";
-  };
   const bool interactive = isatty(STDIN_FILENO) != 0;
   if (interactive) std::cout << "higher shell: type an instruction, or help\n";
-  reset(seed);
+  ResetShell(&shell, shell.seed);
 
   // One command a line until quit or the end of input; a bad line is reported, never fatal.
-  // A terminal gets line editing and history (libedit); piped input is read line by line.
-  auto next_line = [&](std::string* line) {
-    if (!interactive) return static_cast<bool>(std::getline(std::cin, *line));
-    char* read = readline("> ");
-    if (read == nullptr) return false;
-    *line = read;
-    if (!line->empty()) add_history(read);
-    free(read);
-    return true;
-  };
   std::string line;
-  while (true) {
-    if (!next_line(&line)) break;
+  while (ReadShellLine(interactive, &line)) {
     const auto [command, rest] = FirstWord(line);
     if (command.empty()) continue;
     if (command == "quit" || command == "exit") break;
@@ -265,48 +317,18 @@ int RunShell(const ShellOptions& options) {
       std::cout << kShellHelp;
     } else if (command == "reset") {
       if (rest.empty()) {
-        reset(seed + 1);
+        ResetShell(&shell, shell.seed + 1);
       } else if (uint64_t new_seed = 0; ParseSeed(rest, &new_seed)) {
-        reset(new_seed);
+        ResetShell(&shell, new_seed);
       } else {
         std::cout << "reset: expected a seed (a whole number from 0 to 2^64 - 1), got " << Quoted(rest) << "\n";
       }
     } else if (command == "render") {
-      // The file name keeps its case: take it from the raw line.
-      const size_t at = line.find_first_not_of(" \t", line.find("render") + 6);
-      if (at == std::string::npos) {
-        std::cout << "render: expected a file name\n";
-        continue;
-      }
-      try {
-        Renderer renderer(*s.model, 640, 480);
-        WritePng(line.substr(at), renderer.Render(*s.world, ""));
-        std::cout << "wrote " << line.substr(at) << "\n";
-      } catch (const std::runtime_error& e) {
-        std::cout << "render: " << e.what() << "\n";
-      }
+      RenderShell(shell, line);
     } else if (command == "describe") {
-      const WorldState state = s.world->State();
-      std::cout << "true now:\n";
-      for (const Goal& goal : s.world->oracle().Enumerate(state)) std::cout << "  " << Statement(goal) << "\n";
-      if (generator.network != nullptr) {
-        const Descriptions d = generator.network->Greedy(start.data(), s.observation.data(), 1);
-        std::cout << "the generator says, since the reset: \""
-                  << generator.tokenizer->Decode(d.ids(0, 0), d.count(0, 0)) << "\" (p = " << std::exp(d.log_prob(0, 0))
-                  << ")\n";
-      }
+      DescribeShell(shell);
     } else {
-      Goal goal;
-      if (!ParseOrReport(line, &goal, std::cout)) continue;
-      if (!GoalOpen(s.world->oracle(), goal, s.world->State())) {
-        std::cout << (s.world->oracle().Satisfied(goal, s.world->State()) ? "already true: " : "not in this scene: ")
-                  << Statement(goal) << " (try another instruction, or reset)\n";
-        continue;
-      }
-      s.world->SetGoal(goal);
-      const std::vector<ActedStep> steps =
-          ActOut(&s, line, s.model->config().max_steps, AgentPushes(&s, line), nullptr, PrintStep);
-      std::cout << (steps.back().done ? "success" : "failure") << ": " << Statement(goal) << "\n";
+      InstructShell(&shell, line);
     }
   }
   return 0;
