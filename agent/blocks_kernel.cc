@@ -116,23 +116,37 @@ void ReadTokens(const BlocksLayout& layout, const BlocksInput& input, BlocksCode
   }
 }
 
-// One projection of the tokens (keys or values): the vocabulary's and the positions' parts, summed per token.
+// The rows of the place table a token reads: its position, or (bag) the code's ids (colour words
+// as <unk>) one and two tokens before it (0 before the start) in the table's halves [0, V) and [V, 2V).
+std::array<int32_t, 2> PlaceRows(const BlocksLayout& layout, const BlocksCode& code, int b, int l) {
+  if (!layout.bag) return {l, -1};
+  const int32_t* row = code.code_tokens.data() + static_cast<size_t>(b) * code.length;
+  return {l >= 1 ? row[l - 1] : 0, layout.vocab_size + (l >= 2 ? row[l - 2] : 0)};
+}
+
+// One projection of the tokens (keys or values): the vocabulary's part and the place's (the
+// positions', or with bag the two tokens before), summed per token; the bias once.
 void ProjectTokens(const BlocksLayout& layout, const float* weights, BlocksTensor weight, BlocksTensor bias,
                    const BlocksCode& code, std::vector<float>& table, std::vector<float>& place, std::vector<float>& out) {
   const int rows = code.rows, length = code.length, e = layout.embedding, d = layout.attention, v = layout.vocab_size;
   auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
+  const int place_rows = layout.bag ? 2 * v : length;
   float* table_data = Sized(table, static_cast<size_t>(v) * d);
-  float* place_data = Sized(place, static_cast<size_t>(length) * d);
+  float* place_data = Sized(place, static_cast<size_t>(place_rows) * d);
   Product(v, d, e, w(kEmbedding), e, w(weight), e, table_data, d, 0.0f);
-  Product(length, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
-  AddBias(length, d, w(bias), place_data);
+  Product(place_rows, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
+  AddBias(layout.bag ? v : length, d, w(bias), layout.bag ? table_data : place_data);
   float* out_data = Sized(out, static_cast<size_t>(rows) * length * d);
   for (int b = 0; b < rows; ++b) {
     for (int l = 0; l < length; ++l) {
       const float* from_table = table_data + static_cast<size_t>(code.tokens[b * length + l]) * d;
-      const float* from_place = place_data + static_cast<size_t>(l) * d;
+      const std::array<int32_t, 2> places = PlaceRows(layout, code, b, l);
+      const float* from_place = place_data + static_cast<size_t>(places[0]) * d;
       float* to = out_data + (static_cast<size_t>(b) * length + l) * d;
       for (int k = 0; k < d; ++k) to[k] = from_table[k] + from_place[k];
+      if (places[1] < 0) continue;
+      const float* from_second = place_data + static_cast<size_t>(places[1]) * d;
+      for (int k = 0; k < d; ++k) to[k] += from_second[k];
     }
   }
 }
@@ -146,12 +160,12 @@ std::array<int64_t, kNumBlocksTensors> BlocksLayout::Sizes() const {
   const int64_t h = hidden, g = code, e = embedding, d = attention;
   std::array<int64_t, kNumBlocksTensors> sizes{};
   sizes[kEmbedding] = vocab_size * e;
-  sizes[kFlatWeight] = g * token_length * e;
+  sizes[kFlatWeight] = g * (bag ? 1 : token_length) * e;
   sizes[kFlatBias] = g;
   sizes[kReceiverWeight] = h * own;
   sizes[kReceiverBias] = h;
   sizes[kSenderWeight] = h * sender;
-  sizes[kTokenPositions] = token_length * e;
+  sizes[kTokenPositions] = (bag ? 2 * vocab_size : token_length) * e;
   sizes[kQueryWeight] = d * kNumColors;
   sizes[kQueryBias] = d;
   sizes[kKeyWeight] = d * e;
@@ -185,13 +199,23 @@ void BlocksEncode(const BlocksLayout& layout, const float* weights, const Blocks
   const int length = code->length;
   const int32_t* code_tokens = code->code_tokens.data();
 
-  // The code: every position's embedding (colour words as <unk> with colour_free_code) through
-  // one layer and a relu.
+  // The code: every position's embedding (colour words as <unk> with colour_free_code), or with
+  // bag their sum, through one layer and a relu.
   const float* embedding = w(kEmbedding);
-  float* flat = Sized(code->flat_input, static_cast<size_t>(rows) * length * e);
-  for (int t = 0; t < rows * length; ++t) std::copy_n(embedding + static_cast<size_t>(code_tokens[t]) * e, e, flat + t * e);
+  const int flat_w = layout.bag ? e : length * e, flat_ld = layout.bag ? e : layout.token_length * e;
+  float* flat = layout.bag ? Zeroed(code->flat_input, static_cast<size_t>(rows) * e)
+                           : Sized(code->flat_input, static_cast<size_t>(rows) * length * e);
+  for (int t = 0; t < rows * length; ++t) {
+    const float* from = embedding + static_cast<size_t>(code_tokens[t]) * e;
+    if (!layout.bag) {
+      std::copy_n(from, e, flat + t * e);
+      continue;
+    }
+    float* to = flat + static_cast<size_t>(t / length) * e;
+    for (int k = 0; k < e; ++k) to[k] += from[k];
+  }
   float* codes = Sized(code->code, static_cast<size_t>(rows) * g);
-  Product(rows, g, length * e, flat, length * e, w(kFlatWeight), layout.token_length * e, codes, g, 0.0f);
+  Product(rows, g, flat_w, flat, flat_w, w(kFlatWeight), flat_ld, codes, g, 0.0f);
   AddBias(rows, g, w(kFlatBias), codes);
   for (int i = 0; i < rows * g; ++i) codes[i] = std::max(0.0f, codes[i]);
 
@@ -523,44 +547,48 @@ void BlocksBackward(const BlocksLayout& layout, const float* weights, const Bloc
     }
   }
 
-  // Keys and values back to their vocabulary and position tables, and those to the embedding,
-  // the positions and the projections.
+  // Keys and values back to their vocabulary and place tables, and those to the embedding,
+  // the positions (or the context table) and the projections.
   const float* embedding = w(kEmbedding);
+  const int place_rows = layout.bag ? 2 * v : length;
   auto project_backward = [&](const float* d_out, BlocksTensor weight, BlocksTensor bias, std::vector<float>& table,
                               std::vector<float>& place) {
     float* d_table = Zeroed(table, static_cast<size_t>(v) * d);
-    float* d_place = Zeroed(place, static_cast<size_t>(length) * d);
+    float* d_place = Zeroed(place, static_cast<size_t>(place_rows) * d);
     for (int t = 0; t < tokens; ++t) {
       const float* from = d_out + static_cast<size_t>(t) * d;
       float* to_table = d_table + static_cast<size_t>(code.tokens[t]) * d;
-      float* to_place = d_place + static_cast<size_t>(t % length) * d;
-      for (int k = 0; k < d; ++k) {
-        to_table[k] += from[k];
-        to_place[k] += from[k];
+      for (int k = 0; k < d; ++k) to_table[k] += from[k];
+      for (int32_t place_row : PlaceRows(layout, code, t / length, t % length)) {
+        if (place_row < 0) continue;
+        float* to_place = d_place + static_cast<size_t>(place_row) * d;
+        for (int k = 0; k < d; ++k) to_place[k] += from[k];
       }
     }
     WeightGradient(v, d, e, d_table, d, embedding, e, dw(weight), e);
-    WeightGradient(length, d, e, d_place, d, w(kTokenPositions), e, dw(weight), e);
-    BiasGradient(length, d, d_place, dw(bias));
+    WeightGradient(place_rows, d, e, d_place, d, w(kTokenPositions), e, dw(weight), e);
+    BiasGradient(layout.bag ? v : length, d, layout.bag ? d_table : d_place, dw(bias));
     InputGradient(v, d, e, d_table, d, w(weight), e, dw(kEmbedding), e, 1.0f);
-    InputGradient(length, d, e, d_place, d, w(weight), e, dw(kTokenPositions), e, 1.0f);
+    InputGradient(place_rows, d, e, d_place, d, w(weight), e, dw(kTokenPositions), e, 1.0f);
   };
   project_backward(d_keys, kKeyWeight, kKeyBias, s.d_key_table, s.d_key_place);
   project_backward(d_values, kValueWeight, kValueBias, s.d_value_table, s.d_value_place);
 
-  // The flat encoder; the padding id's embedding gets no gradient (torch's padding_idx).
+  // The flat (or bag) encoder; the padding id's embedding gets no gradient (torch's padding_idx).
   float* d_code_pre = Sized(s.d_code_pre, static_cast<size_t>(rows) * g);
   for (int i = 0; i < rows * g; ++i) d_code_pre[i] = code.code[i] > 0.0f ? d_code[i] : 0.0f;
-  const int flat_w = length * e;
-  WeightGradient(rows, g, flat_w, d_code_pre, g, code.flat_input.data(), flat_w, dw(kFlatWeight), layout.token_length * e);
+  const int flat_w = layout.bag ? e : length * e, flat_ld = layout.bag ? e : layout.token_length * e;
+  WeightGradient(rows, g, flat_w, d_code_pre, g, code.flat_input.data(), flat_w, dw(kFlatWeight), flat_ld);
   BiasGradient(rows, g, d_code_pre, dw(kFlatBias));
   float* d_flat = Sized(s.d_flat_input, static_cast<size_t>(rows) * flat_w);
-  InputGradient(rows, g, flat_w, d_code_pre, g, w(kFlatWeight), layout.token_length * e, d_flat, flat_w, 0.0f);
+  InputGradient(rows, g, flat_w, d_code_pre, g, w(kFlatWeight), flat_ld, d_flat, flat_w, 0.0f);
   float* d_embedding = dw(kEmbedding);
   for (int t = 0; t < tokens; ++t) {
     const int32_t id = code.code_tokens[t];
     if (id == 0) continue;
-    for (int k = 0; k < e; ++k) d_embedding[static_cast<size_t>(id) * e + k] += d_flat[static_cast<size_t>(t) * e + k];
+    // flat: each position's own slice; bag: the row's one sum, which every token fed.
+    const float* from = d_flat + static_cast<size_t>(layout.bag ? t / length : t) * e;
+    for (int k = 0; k < e; ++k) d_embedding[static_cast<size_t>(id) * e + k] += from[k];
   }
 }
 

@@ -1,4 +1,4 @@
-// The default Q-network (q_network.h: blocks state network with slot attention, flat
+// The default Q-network (q_network.h: blocks state network with slot attention, flat or bag
 // instruction encoder, FiLM and a dueling head) as BLAS products and plain loops, forward and
 // backward, for the learner's update. libtorch spent four fifths of an update of this small
 // network on per-operation work rather than arithmetic (docs/performance.md); here an update is
@@ -16,12 +16,12 @@ namespace higher {
 // The network's parameters, in the order the learner finds them by name.
 enum BlocksTensor {
   kEmbedding,        // [V, E]
-  kFlatWeight,       // [G, token_length * E]
+  kFlatWeight,       // [G, token_length * E], with bag [G, E]
   kFlatBias,         // [G]
   kReceiverWeight,   // [h, own]
   kReceiverBias,     // [h]
   kSenderWeight,     // [h, sender]
-  kTokenPositions,   // [token_length, E]
+  kTokenPositions,   // [token_length, E], with bag the context table [2V, E]
   kQueryWeight,      // [d, colours]
   kQueryBias,        // [d]
   kKeyWeight,        // [d, E]
@@ -56,6 +56,7 @@ struct BlocksLayout {
   int hidden = 0;        // h
   int directions = 0;    // pushes per slot
   int attention = 0;     // d, width of queries, keys and values
+  bool bag = false;      // encoder "bag": the code from the sum of the embeddings, keys from the two tokens before
   std::vector<float> observation_scale;  // [D], AgentConfig::position_scale
   std::vector<int32_t> code_tokens;      // [V]: the id the code reads per token id (colour_free_code)
   std::array<int64_t, kNumBlocksTensors> offset{};
@@ -81,10 +82,10 @@ struct BlocksInput {
 struct BlocksCode {
   int rows = 0, length = 0;  // the batch's longest instruction, at most token_length
   std::vector<int32_t> tokens, code_tokens;  // [rows, length]
-  std::vector<float> flat_input;     // [rows, length * E]: embeddings the code reads
+  std::vector<float> flat_input;     // [rows, length * E]: embeddings the code reads (bag: [rows, E], their sum)
   std::vector<float> code;           // [rows, G], after relu
   std::vector<float> key_table, value_table;  // [V, d]: the vocabulary's keys and values
-  std::vector<float> key_place, value_place;  // [length, d]: the positions', with the biases
+  std::vector<float> key_place, value_place;  // [length, d]: the positions', with the biases (bag: [2V, d], the context's)
   std::vector<float> keys, values;   // [rows, length, d]
   std::vector<float> colour_scores;  // [rows, length, colours]: keys onto the query's colour weights
   std::vector<float> bias_scores;    // [rows, length]: keys onto the query's bias

@@ -30,7 +30,7 @@ const std::vector<ConfigField<AgentConfig>>& AgentConfigFields() {
   static const std::vector<ConfigField<C>> fields = {
       IntKey("embedding_dim", &C::embedding_dim, 1, 1024),
       IntKey("gru_hidden", &C::gru_hidden, 1, 4096),
-      TextKey("encoder", &C::encoder, {"flat", "gru"}),
+      TextKey("encoder", &C::encoder, {"flat", "bag", "gru"}),
       TextKey("state_net", &C::state_net, {"mlp", "blocks"}),
       BoolKey("slot_attention", &C::slot_attention),
       BoolKey("colour_free_code", &C::colour_free_code),

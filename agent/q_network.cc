@@ -23,9 +23,11 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
     : dueling_(config.dueling),
       film_(config.film),
       flat_(config.encoder == "flat"),
+      bag_(config.encoder == "bag"),
       blocks_(config.state_net == "blocks"),
       slot_attention_(blocks_ && config.slot_attention),
-      num_blocks_((shape.observation_size - 2) / kFloatsPerBlock) {
+      num_blocks_((shape.observation_size - 2) / kFloatsPerBlock),
+      token_length_(shape.token_length) {
   // Instruction encoder
   embedding_ = register_module(
       "embedding", torch::nn::Embedding(torch::nn::EmbeddingOptions(shape.vocab_size, config.embedding_dim)
@@ -33,6 +35,8 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
   if (flat_) {
     flat_layer_ = register_module(
         "flat", torch::nn::Linear(shape.token_length * config.embedding_dim, config.gru_hidden));
+  } else if (bag_) {
+    flat_layer_ = register_module("bag", torch::nn::Linear(config.embedding_dim, config.gru_hidden));
   } else {
     gru_ = register_module(
         "gru", torch::nn::GRU(torch::nn::GRUOptions(config.embedding_dim, config.gru_hidden).batch_first(true)));
@@ -69,9 +73,15 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
       for (int32_t id : shape.colour_tokens) map.at(id) = kUnkId;
       code_token_map_ = register_buffer("code_token_map", torch::tensor(map));
     }
-    if (slot_attention_) {
+    if (slot_attention_ && bag_) {
+      // What stands one and two tokens before a token, per vocabulary id: rows [0, V) and [V, 2V).
+      token_context_ = register_parameter(
+          "token_context", 0.1 * torch::randn({2 * shape.vocab_size, config.embedding_dim}));
+    } else if (slot_attention_) {
       token_positions_ = register_parameter(
           "token_positions", 0.1 * torch::randn({shape.token_length, config.embedding_dim}));
+    }
+    if (slot_attention_) {
       query_ = register_module("query", torch::nn::Linear(kNumColors, kAttentionWidth));
       key_ = register_module("key", torch::nn::Linear(config.embedding_dim, kAttentionWidth));
       value_token_ = register_module("value_token", torch::nn::Linear(config.embedding_dim, kAttentionWidth));
@@ -107,7 +117,8 @@ double QNetworkImpl::ForwardMatmulFlops(int64_t rows, int64_t tokens) const {
   const double b = static_cast<double>(rows), t = static_cast<double>(tokens);
   const int64_t code_width = film1_->weight.size(1);
   double flops = flat_ ? layer(flat_layer_, b, tokens * embedding_->weight.size(1)) : 0.0;
-  if (!flat_) {
+  if (bag_) flops += layer(flat_layer_, b);
+  if (!flat_ && !bag_) {
     const double hidden = static_cast<double>(gru_->options.hidden_size());
     flops += 2.0 * b * t * 3 * hidden * (static_cast<double>(gru_->options.input_size()) + hidden);
   }
@@ -118,7 +129,9 @@ double QNetworkImpl::ForwardMatmulFlops(int64_t rows, int64_t tokens) const {
   flops += layer(layer1_, slots, layer1_->weight.size(1) - code_width) + layer(layer1_, b, code_width);
   flops += layer(layer2_, slots) + layer(advantage_, slots);
   if (slot_attention_) {
-    const double table_rows = static_cast<double>(embedding_->weight.size(0)) + t;  // vocabulary and positions
+    // The vocabulary, and the positions or (bag) the vocabulary as a token's two predecessors.
+    const double vocabulary = static_cast<double>(embedding_->weight.size(0));
+    const double table_rows = vocabulary + (bag_ ? 2 * vocabulary : t);
     flops += layer(key_, table_rows) + layer(value_token_, table_rows);
     flops += 2.0 * b * t * kAttentionWidth * kNumColors;  // keys onto the colours
     flops += 2.0 * slots * t * (kNumColors + kAttentionWidth);  // scores and the weighted values
@@ -127,7 +140,7 @@ double QNetworkImpl::ForwardMatmulFlops(int64_t rows, int64_t tokens) const {
 }
 
 bool QNetworkImpl::KernelLayout(BlocksLayout* layout) const {
-  if (!blocks_ || !slot_attention_ || !flat_ || !film_ || !dueling_) return false;
+  if (!blocks_ || !slot_attention_ || !(flat_ || bag_) || !film_ || !dueling_) return false;
   // Parameter names in BlocksTensor order.
   static const char* const kNames[kNumBlocksTensors] = {
       "embedding.weight", "flat.weight",       "flat.bias",        "pair_receiver.weight", "pair_receiver.bias",
@@ -137,10 +150,11 @@ bool QNetworkImpl::KernelLayout(BlocksLayout* layout) const {
       "film1.bias",       "film2.weight",      "film2.bias",       "value.weight",         "value.bias",
       "advantage.weight", "advantage.bias"};
   BlocksLayout out;
+  out.bag = bag_;
   out.num_blocks = num_blocks_;
   out.vocab_size = static_cast<int>(embedding_->weight.size(0));
   out.embedding = static_cast<int>(embedding_->weight.size(1));
-  out.token_length = static_cast<int>(token_positions_.size(0));
+  out.token_length = static_cast<int>(bag_ ? token_length_ : token_positions_.size(0));
   out.code = static_cast<int>(flat_layer_->weight.size(0));
   out.hidden = static_cast<int>(layer2_->weight.size(0));
   out.directions = static_cast<int>(advantage_->weight.size(0));
@@ -154,7 +168,13 @@ bool QNetworkImpl::KernelLayout(BlocksLayout* layout) const {
   const auto sizes = out.Sizes();
   std::array<bool, kNumBlocksTensors> found{};
   for (const auto& item : named_parameters()) {
-    const auto name = std::find_if(std::begin(kNames), std::end(kNames), [&](const char* n) { return item.key() == n; });
+    // bag's layer and context table stand where flat's layer and the positions would.
+    const std::string key = !bag_                              ? item.key()
+                            : item.key() == "bag.weight"       ? "flat.weight"
+                            : item.key() == "bag.bias"         ? "flat.bias"
+                            : item.key() == "token_context"    ? "token_positions"
+                                                               : item.key();
+    const auto name = std::find_if(std::begin(kNames), std::end(kNames), [&](const char* n) { return key == n; });
     if (name == std::end(kNames)) throw std::logic_error("blocks kernel: no place for parameter " + item.key());
     const int index = static_cast<int>(name - std::begin(kNames));
     if (item.value().numel() != sizes[index]) {
@@ -193,13 +213,42 @@ InstructionCode QNetworkImpl::EncodeInstruction(const torch::Tensor& tokens, con
     // instruction would be zeros, so only the weights of the positions present are used.
     const torch::Tensor weight = flat_layer_->weight.narrow(1, 0, tokens.size(1) * coded.size(2));
     out.code = torch::relu(torch::nn::functional::linear(coded.flatten(1), weight, flat_layer_->bias));
+  } else if (bag_) {
+    // The sum of the tokens' embeddings (padding's is zero) through one layer: the same code
+    // for any order of the same words.
+    out.code = torch::relu(flat_layer_->forward(coded.sum(1)));
   } else {
     // The GRU output at each instruction's last real token (padding after it is ignored).
     const torch::Tensor outputs = std::get<0>(gru_->forward(coded));
     const torch::Tensor last = (lengths - 1).clamp_min(0).view({-1, 1, 1}).expand({-1, 1, outputs.size(2)});
     out.code = outputs.gather(1, last).squeeze(1);
   }
-  if (slot_attention_) {
+  if (slot_attention_ && bag_) {
+    // Keys and values of each token with the two tokens before it ("push the red", "of the
+    // blue"): whose a colour word is, read from its neighbours, not from its place. The
+    // neighbours are read as the code reads them (colour words as <unk> with colour_free_code),
+    // so that only a colour word itself says a colour: "blue block push" in the fronted order
+    // must not make "push" a word about blue. Projected per vocabulary id once, then looked up
+    // and summed per token, as below.
+    const int64_t rows = tokens.size(0), length = tokens.size(1), vocabulary = embedding_->weight.size(0);
+    const torch::Tensor neighbours =
+        code_token_map_.defined() ? code_token_map_.index_select(0, tokens.flatten()).view_as(tokens) : tokens;
+    auto before = [&](int64_t k) {  // the id k tokens back, 0 (padding) before the start
+      if (k >= length) return torch::zeros_like(neighbours);
+      return torch::cat({torch::zeros({rows, k}, neighbours.options()), neighbours.narrow(1, 0, length - k)}, 1);
+    };
+    const torch::Tensor previous = before(1).flatten(), second = before(2).flatten() + vocabulary;
+    auto project = [&](const torch::nn::Linear& layer) {
+      const torch::Tensor own = torch::nn::functional::linear(embedding_->weight, layer->weight, layer->bias);
+      const torch::Tensor context = torch::nn::functional::linear(token_context_, layer->weight);  // [2V, d]
+      return (own.index_select(0, tokens.flatten()) + context.index_select(0, previous) +
+              context.index_select(0, second))
+          .view({rows, length, -1});
+    };
+    out.keys = project(key_);
+    out.values = project(value_token_);
+    out.padding = tokens.eq(0);
+  } else if (slot_attention_) {
     // Keys and values of each token, with its position: a colour word's place says whose it is.
     // A key is linear in (embedding + position), so the vocabulary's and the positions' keys
     // are projected once and each token's is looked up and summed: the same values as

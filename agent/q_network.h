@@ -1,4 +1,4 @@
-// The language-conditioned Q-network (torch): token embeddings and an encoder (flat or GRU)
+// The language-conditioned Q-network (torch): token embeddings and an encoder (flat, bag or GRU)
 // encode the instruction, a state network encodes the observation (with the instruction code
 // beside it), FiLM (as in BabyAI) lets the instruction scale and shift each state layer, and a
 // dueling head gives one Q-value per discrete push. The state network is an MLP over the whole
@@ -54,7 +54,7 @@ class QNetworkImpl : public torch::nn::Module {
   double ForwardMatmulFlops(int64_t rows, int64_t tokens) const;
   // This network as blocks_kernel.h computes it, with each parameter's offset in the order of
   // parameters() (the learner's flat vector); false when the kernel does not cover its shape
-  // (it covers the blocks network with slot attention, flat encoder, FiLM and dueling head).
+  // (it covers the blocks network with slot attention, flat or bag encoder, FiLM and dueling head).
   bool KernelLayout(BlocksLayout* layout) const;
 
  private:
@@ -65,9 +65,11 @@ class QNetworkImpl : public torch::nn::Module {
   bool dueling_;
   bool film_;
   bool flat_;
+  bool bag_;  // encoder "bag": nothing the network reads depends on a word's position
   bool blocks_;
   bool slot_attention_;
   int num_blocks_;  // with blocks_: slots in the observation (envs/goal.h layout)
+  int token_length_;  // ids per instruction, padded
   torch::Tensor observation_scale_;  // [D], see AgentConfig::position_scale
   torch::nn::Linear flat_layer_{nullptr};
   torch::nn::Embedding embedding_{nullptr};
@@ -76,6 +78,7 @@ class QNetworkImpl : public torch::nn::Module {
   torch::nn::Linear pair_receiver_{nullptr}, pair_sender_{nullptr}, film_pair_{nullptr};
   // slot_attention_: each slot's colour queries the instruction's tokens (with positions)
   torch::Tensor token_positions_;  // [L, embedding_dim]
+  torch::Tensor token_context_;    // bag_: [2 * vocabulary, embedding_dim], see EncodeInstruction
   torch::nn::Linear query_{nullptr}, key_{nullptr}, value_token_{nullptr};
   // colour_free_code: token id -> id with every colour word mapped to <unk>, for the code
   torch::Tensor code_token_map_;

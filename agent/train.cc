@@ -29,18 +29,30 @@ std::vector<nlohmann::json> ReadMetricsLines(const std::string& run) {
   return lines;
 }
 
-std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path) {
+std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path,
+                                                              std::vector<std::string>* bad_lines) {
   std::ifstream in(path);
   if (!in) throw std::runtime_error(path + ": cannot open instruction file");
   std::vector<std::pair<std::string, Goal>> instructions;
+  std::vector<std::string> bad;
   int line_number = 0;
   for (std::string line; std::getline(in, line);) {
     ++line_number;
     if (NormalizeText(line).empty() || line.find_first_not_of(" \t") == line.find('#')) continue;
     const ParseResult parsed = Parse(line);
-    if (!parsed.ok) throw std::runtime_error(path + ":" + std::to_string(line_number) + ": " + parsed.error.message);
-    instructions.emplace_back(line, parsed.goal);
+    if (parsed.ok) {
+      instructions.emplace_back(line, parsed.goal);
+      continue;
+    }
+    // Every bad line, each with the parser's error and the nearest instruction it takes.
+    bad.push_back(path + ":" + std::to_string(line_number) + ": " + parsed.error.message + "; did you mean: \"" +
+                  ClosestInstruction(line) + "\"?");
   }
+  if (bad_lines != nullptr) {
+    *bad_lines = std::move(bad);
+    return instructions;
+  }
+  if (!bad.empty()) throw std::runtime_error(Join(bad, "\n"));
   if (instructions.empty()) throw std::runtime_error(path + ": no instructions");
   return instructions;
 }

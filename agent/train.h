@@ -63,6 +63,7 @@ std::vector<nlohmann::json> ReadMetricsLines(const std::string& run);
 
 // Reads the goals of an instruction file, one a line (blank lines and # comments skipped);
 // throws std::runtime_error naming FILE:LINE and the parser's error.
-std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path);
+std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path,
+                                                              std::vector<std::string>* bad_lines = nullptr);
 
 }  // namespace higher

@@ -151,7 +151,8 @@ void PrintStep(int t, const ActedStep& step) {
 bool ParseOrReport(const std::string& text, Goal* goal, std::ostream& report) {
   const ParseResult parsed = Parse(text);
   if (!parsed.ok) {
-    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message << "\n";
+    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message << "\n"
+           << "higher: did you mean: \"" << ClosestInstruction(text) << "\"?\n";
     return false;
   }
   *goal = parsed.goal;
@@ -344,7 +345,8 @@ struct NamedSplit {
 };
 constexpr NamedSplit kSplits[] = {{"train", GoalSplit::kTrain, PhrasingSplit::kTrain},
                                   {"heldout-goals", GoalSplit::kHeldout, PhrasingSplit::kTrain},
-                                  {"heldout-phrasings", GoalSplit::kTrain, PhrasingSplit::kHeldout}};
+                                  {"heldout-phrasings", GoalSplit::kTrain, PhrasingSplit::kHeldout},
+                                  {"parse-only", GoalSplit::kTrain, PhrasingSplit::kParseOnly}};
 
 std::string Percent(double rate) {
   char text[16];
@@ -394,7 +396,18 @@ int RunEval(const EvalOptions& options) {
   if (!options.instructions.empty()) {
     EvalSpec spec;
     spec.episodes = options.episodes;
-    spec.instructions = ReadInstructionFile(options.instructions);
+    std::vector<std::string> bad_lines;
+    spec.instructions = ReadInstructionFile(options.instructions, &bad_lines);
+    for (const std::string& bad : bad_lines) std::cerr << "higher: " << bad << "\n";
+    if (!bad_lines.empty() && !options.skip_bad) {
+      std::cerr << "higher: " << bad_lines.size() << " line(s) of " << options.instructions
+                << " do not parse; mend them, or pass --skip-bad to evaluate the others\n";
+      return 2;
+    }
+    if (spec.instructions.empty()) {
+      std::cerr << "higher: " << options.instructions << ": no instruction parses\n";
+      return 2;
+    }
     specs.emplace_back("instructions", spec);
   } else {
     for (const NamedSplit& split : kSplits) {
@@ -510,10 +523,15 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   CLI::App* eval_command = app->add_subcommand("eval", "Greedy success of a trained agent with Wilson 95% intervals; writes eval.json and eval.md");
   AddTrainedAgentOption(eval_command, &eval_options->run);
   eval_command->add_option("--episodes", eval_options->episodes, "Episodes per split")->check(CLI::Range(1, 1000000));
-  eval_command->add_option("--split", eval_options->split, "train, heldout-goals, heldout-phrasings or all")
-      ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "all"}));
+  eval_command
+      ->add_option("--split", eval_options->split,
+                   "train, heldout-goals, heldout-phrasings, parse-only (forms the parser takes that training never "
+                   "says: docs/language.md) or all")
+      ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "parse-only", "all"}));
   eval_command->add_option("--instructions", eval_options->instructions, "Evaluate these instruction lines instead")
       ->check(CLI::ExistingFile);
+  eval_command->add_flag("--skip-bad", eval_options->skip_bad,
+                         "With --instructions: report the lines that do not parse and evaluate the others");
   eval_command->add_option("--out", eval_options->out, "Folder for eval.json and eval.md (default: the run's)");
   eval_command->add_option("--render-failures", eval_options->render_failures, "Folder for GIFs of failed episodes");
   eval_command->add_option("--max-failures", eval_options->max_failures, "At most this many failure GIFs")

@@ -492,6 +492,11 @@ const std::map<std::string, Variant>& Variants() {
   static const std::map<std::string, Variant> variants = {
       {"none", {RelabelKind::kNone, {}}},
       {"oracle", {RelabelKind::kOracle, {}}},
+      // The instruction encoders side by side (agent.encoder): positional or word-order free.
+      {"oracle-flat", {RelabelKind::kOracle, {"agent.encoder=\"flat\""}}},
+      {"oracle-bag", {RelabelKind::kOracle, {"agent.encoder=\"bag\""}}},
+      {"higher-flat", {RelabelKind::kHigher, {"agent.encoder=\"flat\""}}},
+      {"higher-bag", {RelabelKind::kHigher, {"agent.encoder=\"bag\""}}},
       {"higher", {RelabelKind::kHigher, {}}},
       // The HIGhER paper's pure variant: the generator learns from the agent's successes alone,
       // no dataset: what the dataset adds is the difference to `higher`.

@@ -180,8 +180,9 @@ int RunShell(const ShellOptions& options);
 struct EvalOptions {
   std::string run;
   int episodes = 300;           // per split
-  std::string split = "all";    // train, heldout-goals, heldout-phrasings or all
+  std::string split = "all";    // train, heldout-goals, heldout-phrasings, parse-only or all
   std::string instructions;     // a file of instruction lines instead of the splits
+  bool skip_bad = false;        // evaluate the lines that parse, after reporting the others
   std::string out;              // where eval.json and eval.md go (default: beside the checkpoint)
   std::string render_failures;  // a folder for GIFs of failed episodes, or ""
   int max_failures = 10;

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <cctype>
+#include <limits>
+#include <map>
 #include <set>
 
 #include "base/text_util.h"
@@ -24,19 +26,31 @@ const std::vector<std::string> kRegionPrepositions = {"to", "into", "in"};
 // Accepted spellings of each region name beyond RegionName(region) itself.
 const std::vector<std::string> kRegionAlternatives[kNumRegions] = {
     {}, {}, {}, {}, {"center", "middle"}, {}, {}, {}, {}};
+// Parse-only words: accepted from people, never realized, so the agent has not trained on them
+// (docs/language.md lists them; `higher eval --split parse-only` measures them).
+const std::vector<std::string> kArticles = {"the", "a"};
+const std::string kOmittedNoun = "one";  // "the red one"
+const std::vector<std::string> kParseOnlyNearPhrases = {"beside", "by"};
+const std::vector<std::string> kParseOnlyRegionPrepositions = {"on", "at", "towards", "toward"};
+// After a region: "the back-right corner of the table".
+const std::vector<std::string> kRegionTails = {"of the table", "of the board", "on the table", "on the board"};
+const std::vector<std::string> kPoliteOpenings = {"please",   "could you please", "can you please", "would you please",
+                                                  "could you", "can you",         "would you"};
+const std::vector<std::string> kPoliteEndings = {"please", "thanks", "thank you"};
 constexpr int kNumTemplates = 2;
 constexpr int kHeldoutTemplate = 1;
 
 // The grammar's slots, and a template per goal kind and word order.
+// Optional slots (kThe, kNoun, kRegionTail, kPolite, kThanks) may be left out.
 enum Slot { kVerb, kThe, kSubject, kReference, kNoun, kRelationPhrase, kNearPhrase,
-            kRegionPreposition, kRegionName, kNumSlots };
+            kRegionPreposition, kRegionName, kRegionTail, kPolite, kThanks, kNumSlots };
 const std::vector<Slot> kTemplates[kNumGoalKinds][kNumTemplates] = {
-    {{kVerb, kThe, kSubject, kNoun, kRelationPhrase, kThe, kReference, kNoun},
-     {kRelationPhrase, kThe, kReference, kNoun, kVerb, kThe, kSubject, kNoun}},
-    {{kVerb, kThe, kSubject, kNoun, kRegionPreposition, kThe, kRegionName},
-     {kRegionPreposition, kThe, kRegionName, kVerb, kThe, kSubject, kNoun}},
-    {{kVerb, kThe, kSubject, kNoun, kNearPhrase, kThe, kReference, kNoun},
-     {kNearPhrase, kThe, kReference, kNoun, kVerb, kThe, kSubject, kNoun}}};
+    {{kPolite, kVerb, kThe, kSubject, kNoun, kRelationPhrase, kThe, kReference, kNoun, kThanks},
+     {kPolite, kRelationPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks}},
+    {{kPolite, kVerb, kThe, kSubject, kNoun, kRegionPreposition, kThe, kRegionName, kRegionTail, kThanks},
+     {kPolite, kRegionPreposition, kThe, kRegionName, kRegionTail, kPolite, kVerb, kThe, kSubject, kNoun, kThanks}},
+    {{kPolite, kVerb, kThe, kSubject, kNoun, kNearPhrase, kThe, kReference, kNoun, kThanks},
+     {kPolite, kNearPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks}}};
 
 using Word = TextWord;
 
@@ -55,6 +69,8 @@ struct Category {
   std::string label;  // for error messages: "a noun"
   std::vector<Alternative> alternatives;
   bool optional = false;
+  // Politeness and "of the table": a wrong word there is reported as what the next slot expected.
+  bool quiet = false;
 };
 
 std::array<Category, kNumSlots> BuildCategories() {
@@ -64,7 +80,8 @@ std::array<Category, kNumSlots> BuildCategories() {
   };
   categories[kVerb].label = "a verb";
   for (size_t i = 0; i < kVerbs.size(); ++i) add_list(&categories[kVerb], {kVerbs[i]}, i);
-  categories[kThe] = {"\"the\"", {{{"the"}, 0}}, true};
+  categories[kThe] = {"\"the\"", {}, true};
+  add_list(&categories[kThe], kArticles, 0);
   categories[kSubject].label = "a colour";
   for (int c = 0; c < kNumColors; ++c) {
     add_list(&categories[kSubject], {ColorName(static_cast<Color>(c))}, c);
@@ -72,17 +89,27 @@ std::array<Category, kNumSlots> BuildCategories() {
   categories[kReference] = categories[kSubject];
   categories[kNoun].label = "a noun";
   for (size_t i = 0; i < kNouns.size(); ++i) add_list(&categories[kNoun], {kNouns[i]}, i);
+  add_list(&categories[kNoun], {kOmittedNoun}, 0);
+  categories[kNoun].optional = true;
   categories[kRelationPhrase].label = "a relation (left of, right of, in front of, behind)";
   for (int r = 0; r < kNumRelations; ++r) add_list(&categories[kRelationPhrase], kRelationPhrases[r], r);
   categories[kNearPhrase].label = "\"near\"";
   add_list(&categories[kNearPhrase], kNearPhrases, 0);
+  add_list(&categories[kNearPhrase], kParseOnlyNearPhrases, 0);
   categories[kRegionPreposition].label = "\"to\", \"into\" or \"in\"";
   add_list(&categories[kRegionPreposition], kRegionPrepositions, 0);
+  add_list(&categories[kRegionPreposition], kParseOnlyRegionPrepositions, 0);
   categories[kRegionName].label = "a region (a corner, a side, front, back or centre)";
   for (int r = 0; r < kNumRegions; ++r) {
     add_list(&categories[kRegionName], {RegionName(static_cast<Region>(r))}, r);
     add_list(&categories[kRegionName], kRegionAlternatives[r], r);
   }
+  categories[kRegionTail] = {"\"of the table\"", {}, true, true};
+  add_list(&categories[kRegionTail], kRegionTails, 0);
+  categories[kPolite] = {"\"please\"", {}, true, true};
+  add_list(&categories[kPolite], kPoliteOpenings, 0);
+  categories[kThanks] = {"\"please\" or \"thanks\"", {}, true, true};
+  add_list(&categories[kThanks], kPoliteEndings, 0);
   return categories;
 }
 
@@ -92,7 +119,9 @@ const std::array<Category, kNumSlots>& Categories() {
 }
 
 // Backtracking match of one template, remembering the farthest point any attempt reached
-// and what would have let it go on there (that is where the error is reported).
+// and what would have let it go on there (that is where the error is reported). At one point,
+// what a path expected that left out fewer optional words wins: "push the red blok" is told
+// "a noun", not also every word that could follow a colour.
 class Matcher {
  public:
   explicit Matcher(const std::vector<Word>& words) : words_(words) {}
@@ -121,20 +150,26 @@ class Matcher {
         ++k;
       }
       if (k < alternative.words.size()) {
-        Fail(pos + k, category.label, alternative.words[k]);
+        if (!category.quiet) Fail(pos + k, category.label, alternative.words[k]);
         continue;
       }
       values_[slot] = alternative.value;
       positions_[slot] = static_cast<int>(pos);
       if (MatchFrom(slots, slot_index + 1, pos + k)) return true;
     }
-    return category.optional && MatchFrom(slots, slot_index + 1, pos);
+    if (!category.optional) return false;
+    const int skipped = category.quiet ? 0 : 1;
+    skips_ += skipped;
+    const bool matched = MatchFrom(slots, slot_index + 1, pos);
+    skips_ -= skipped;
+    return matched;
   }
 
   void Fail(size_t pos, const std::string& label, const std::string& word) {
-    if (pos < fail_position) return;
-    if (pos > fail_position) {
+    if (pos < fail_position || (pos == fail_position && skips_ > fail_skips_)) return;
+    if (pos > fail_position || skips_ < fail_skips_) {
       fail_position = pos;
+      fail_skips_ = skips_;
       expected_labels.clear();
       expected_words.clear();
     }
@@ -148,6 +183,8 @@ class Matcher {
   }
 
   const std::vector<Word>& words_;
+  int skips_ = 0;       // optional words the current path left out
+  int fail_skips_ = std::numeric_limits<int>::max();  // and those of the path that reported at fail_position
   std::array<int, kNumSlots> values_{};
   std::array<int, kNumSlots> positions_{};
 };
@@ -225,12 +262,122 @@ std::string Realize(const Goal& goal, const Phrasing& phrasing) {
 }
 
 std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64& rng) {
+  if (split == PhrasingSplit::kParseOnly) return RealizeParseOnlyRandom(goal, rng);
   std::vector<Phrasing> phrasings;
   for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
     if (SplitOf(phrasing) == split) phrasings.push_back(phrasing);
   }
   std::uniform_int_distribution<size_t> pick(0, phrasings.size() - 1);
   return Realize(goal, phrasings[pick(rng)]);
+}
+
+std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind) {
+  std::vector<ParseOnlyForm> forms = {ParseOnlyForm::kPoliteOpening, ParseOnlyForm::kPoliteEnding,
+                                      ParseOnlyForm::kArticleA, ParseOnlyForm::kNoNouns, ParseOnlyForm::kOne};
+  if (kind == GoalKind::kNear) forms.push_back(ParseOnlyForm::kOtherNear);
+  if (kind == GoalKind::kRegion) {
+    forms.push_back(ParseOnlyForm::kTableTail);
+    forms.push_back(ParseOnlyForm::kOtherPreposition);
+  }
+  return forms;
+}
+
+const char* ParseOnlyFormName(ParseOnlyForm form) {
+  switch (form) {
+    case ParseOnlyForm::kPoliteOpening: return "polite opening";
+    case ParseOnlyForm::kPoliteEnding: return "polite ending";
+    case ParseOnlyForm::kArticleA: return "article a";
+    case ParseOnlyForm::kNoNouns: return "no nouns";
+    case ParseOnlyForm::kOne: return "one";
+    case ParseOnlyForm::kOtherNear: return "beside / by";
+    case ParseOnlyForm::kTableTail: return "of the table";
+    case ParseOnlyForm::kOtherPreposition: return "on / at";
+  }
+  return "";
+}
+
+std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOnlyForm form) {
+  // The verb-first order with the phrasing's verb, noun and wording, and the one form changed.
+  using F = ParseOnlyForm;
+  auto noun_phrase = [&](Color color) {
+    const std::string colour = ColorName(color);
+    if (form == F::kNoNouns) return colour;
+    if (form == F::kOne) return "the " + colour + " " + kOmittedNoun;
+    return std::string(form == F::kArticleA ? "a " : "the ") + colour + " " + kNouns[phrasing.noun];
+  };
+  std::string target;
+  switch (goal.kind) {
+    case GoalKind::kRelation:
+      target = kRelationPhrases[static_cast<int>(goal.relation)][phrasing.paraphrase] + " " + noun_phrase(goal.reference);
+      break;
+    case GoalKind::kNear:
+      target = (form == F::kOtherNear ? kParseOnlyNearPhrases[phrasing.paraphrase % kParseOnlyNearPhrases.size()]
+                                      : kNearPhrases[phrasing.paraphrase]) +
+               " " + noun_phrase(goal.reference);
+      break;
+    case GoalKind::kRegion: {
+      const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+      const std::string preposition = form == F::kOtherPreposition ? (side ? "on" : "at")
+                                                                   : kRegionPrepositions[phrasing.paraphrase];
+      target = preposition + " the " + RegionName(goal.region);
+      if (form == F::kTableTail) target += " " + kRegionTails[phrasing.noun % 2];
+      break;
+    }
+  }
+  std::string text = kVerbs[phrasing.verb] + " " + noun_phrase(goal.subject) + " " + target;
+  if (form == F::kPoliteOpening) text = kPoliteOpenings[phrasing.verb % kPoliteOpenings.size()] + " " + text;
+  if (form == F::kPoliteEnding) text += ", " + kPoliteEndings[phrasing.noun % kPoliteEndings.size()];
+  return text;
+}
+
+std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng) {
+  std::vector<Phrasing> phrasings;
+  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+    if (SplitOf(phrasing) == PhrasingSplit::kTrain) phrasings.push_back(phrasing);
+  }
+  const std::vector<ParseOnlyForm> forms = ParseOnlyForms(goal.kind);
+  std::uniform_int_distribution<size_t> pick_phrasing(0, phrasings.size() - 1), pick_form(0, forms.size() - 1);
+  const Phrasing& phrasing = phrasings[pick_phrasing(rng)];
+  return RealizeParseOnly(goal, phrasing, forms[pick_form(rng)]);
+}
+
+std::string ClosestInstruction(std::string_view text) {
+  // Word-level edit distance to every realization of every goal; a word one letter away from
+  // the instruction's word costs half a substitution, so misspellings pull toward their word.
+  const std::vector<std::string> words = SplitSpaces(NormalizeText(text));
+  std::map<std::string, std::vector<double>> substitution;  // vocabulary word -> cost per input word
+  for (const std::string& known : Vocabulary()) {
+    std::vector<double>& costs = substitution[known];
+    for (const std::string& word : words) {
+      const int distance = EditDistance(word, known);
+      costs.push_back(distance == 0 ? 0.0 : distance <= std::max<int>(1, known.size() / 4) ? 0.5 : 1.0);
+    }
+  }
+  std::string best;
+  double best_cost = std::numeric_limits<double>::infinity();
+  std::vector<double> previous, current;
+  for (const Goal& goal : AllGoals()) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+      const std::string candidate = Realize(goal, phrasing);
+      const std::vector<std::string> known = SplitSpaces(NormalizeText(candidate));
+      previous.resize(words.size() + 1);
+      current.resize(words.size() + 1);
+      for (size_t j = 0; j <= words.size(); ++j) previous[j] = static_cast<double>(j);
+      for (size_t i = 1; i <= known.size(); ++i) {
+        const std::vector<double>& costs = substitution.at(known[i - 1]);
+        current[0] = static_cast<double>(i);
+        for (size_t j = 1; j <= words.size(); ++j) {
+          current[j] = std::min({previous[j] + 1, current[j - 1] + 1, previous[j - 1] + costs[j - 1]});
+        }
+        std::swap(previous, current);
+      }
+      if (previous[words.size()] < best_cost) {
+        best_cost = previous[words.size()];
+        best = candidate;
+      }
+    }
+  }
+  return best;
 }
 
 std::string Describe(const Goal& goal) { return Realize(goal, Phrasing{}); }

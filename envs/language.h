@@ -21,7 +21,9 @@ struct Phrasing {
   int noun = 0;        // block, cube, box
   int paraphrase = 0;  // which wording of the relation / region preposition / "near"
 };
-enum class PhrasingSplit { kTrain, kHeldout };
+// kParseOnly: no phrasing of the grammar's templates is in it; RealizeRandom draws a parse-only
+// form (below) for it.
+enum class PhrasingSplit { kTrain, kHeldout, kParseOnly };
 PhrasingSplit SplitOf(const Phrasing& phrasing);
 // Every phrasing of a goal kind (the same list for every goal of the kind).
 std::vector<Phrasing> AllPhrasings(GoalKind kind);
@@ -29,6 +31,30 @@ std::vector<Phrasing> AllPhrasings(GoalKind kind);
 std::string Realize(const Goal& goal, const Phrasing& phrasing);
 // A phrasing drawn uniformly from the split.
 std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64& rng);
+// Parse-only forms: what the parser accepts from people beyond the realized phrasings, each a
+// change to one verb-first training phrasing. The agent never trains on them; `higher eval
+// --split parse-only` measures it on them.
+enum class ParseOnlyForm {
+  kPoliteOpening,     // "please push the red block ..."
+  kPoliteEnding,      // "..., thanks"
+  kArticleA,          // "push a red block left of a blue block"
+  kNoNouns,           // "push red left of blue"
+  kOne,               // "push the red one left of the blue one"
+  kOtherNear,         // near: "beside", "by"
+  kTableTail,         // region: "to the back-right corner of the table"
+  kOtherPreposition,  // region: "on the left side", "at the back"
+};
+std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind);
+const char* ParseOnlyFormName(ParseOnlyForm form);
+// `phrasing` must be a training phrasing (its verb, noun and wording are used).
+std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOnlyForm form);
+// A training phrasing and a form of the goal's kind, drawn uniformly.
+std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng);
+
+// The realized instruction (any goal, any phrasing) nearest to `text` in words: what to offer
+// when `text` does not parse ("did you mean: ...").
+std::string ClosestInstruction(std::string_view text);
+
 // The first training phrasing: the instruction that asks for the goal.
 std::string Describe(const Goal& goal);
 // The goal as a statement of fact: "the red block is left of the blue block".

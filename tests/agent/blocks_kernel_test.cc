@@ -25,9 +25,11 @@ std::vector<int32_t> Int32(const torch::Tensor& t) {
 }
 
 TEST(BlocksKernel, GivesTheNetworksQValuesAndGradients) {
-  for (const bool colour_free : {true, false}) {
-    SCOPED_TRACE(colour_free ? "colour-free code" : "code reads colours");
+  for (const auto& [encoder, colour_free] :
+       std::vector<std::pair<std::string, bool>>{{"flat", true}, {"flat", false}, {"bag", true}, {"bag", false}}) {
+    SCOPED_TRACE(encoder + (colour_free ? ", colour-free code" : ", code reads colours"));
     AgentConfig config;
+    config.encoder = encoder;
     config.colour_free_code = colour_free;
     torch::manual_seed(3);
     QNetwork network(config, BlocksShape());
@@ -99,6 +101,8 @@ TEST(BlocksKernel, RefusesATokenOutsideTheVocabulary) {
 TEST(BlocksKernel, CoversOnlyTheShapeItComputes) {
   AgentConfig config;
   BlocksLayout layout;
+  EXPECT_TRUE(QNetwork(config, BlocksShape())->KernelLayout(&layout));
+  config.encoder = "bag";
   EXPECT_TRUE(QNetwork(config, BlocksShape())->KernelLayout(&layout));
   config.encoder = "gru";
   EXPECT_FALSE(QNetwork(config, BlocksShape())->KernelLayout(&layout));

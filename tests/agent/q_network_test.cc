@@ -105,5 +105,31 @@ TEST(QNetwork, RewrittenBlocksGiveTheFirstFormulationsValuesAndGradients) {
   }
 }
 
+// The fronted order says the same phrases the other way round: "left of the blue block, push
+// the red block". With the bag encoder the code is the same and each colour word's key (what
+// tells a slot whether it is the subject or the reference) is the same; the flat encoder reads
+// positions, so both change.
+TEST(QNetwork, BagEncoderReadsTheFrontedOrderAsTheTrainingOrder) {
+  constexpr int64_t kBos = 2, kVerb = 8, kThe = 9, kRed = 3, kNoun = 10, kLeftOf = 11, kBlue = 5, kEos = 12;
+  const torch::Tensor tokens = torch::tensor({{kBos, kVerb, kThe, kRed, kNoun, kLeftOf, kThe, kBlue, kNoun, kEos},
+                                              {kBos, kLeftOf, kThe, kBlue, kNoun, kVerb, kThe, kRed, kNoun, kEos}});
+  const torch::Tensor lengths = torch::tensor({10, 10});
+  const int64_t red_at[2] = {3, 7}, blue_at[2] = {7, 3};
+  for (const std::string encoder : {"bag", "flat"}) {
+    SCOPED_TRACE(encoder);
+    AgentConfig config;
+    config.encoder = encoder;
+    torch::manual_seed(5);
+    QNetwork network(config, BlocksShape());
+    torch::NoGradGuard no_grad;
+    const InstructionCode code = network->EncodeInstruction(tokens, lengths);
+    const bool same_code = torch::allclose(code.code[0], code.code[1], 1e-5, 1e-6);
+    const bool same_keys = torch::allclose(code.keys[0][red_at[0]], code.keys[1][red_at[1]], 1e-5, 1e-6) &&
+                           torch::allclose(code.keys[0][blue_at[0]], code.keys[1][blue_at[1]], 1e-5, 1e-6);
+    EXPECT_EQ(same_code, encoder == "bag");
+    EXPECT_EQ(same_keys, encoder == "bag");
+  }
+}
+
 }  // namespace
 }  // namespace higher

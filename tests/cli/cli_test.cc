@@ -367,7 +367,9 @@ TEST(CliAgent, RunRefusesAMisspelledWordWithTheSuggestion) {
   const Output out = RunHigher("run --run " + kModel + " \"push the red blok left of the blue block\"");
   EXPECT_EQ(out.exit_code, 2);
   EXPECT_NE(out.text.find("did you mean \"block\""), std::string::npos) << out.text;
-  EXPECT_EQ(Lines(out.text), 1) << out.text;
+  // And the whole command it would take.
+  EXPECT_NE(out.text.find("did you mean: \"push the red block left of the blue block\"?"), std::string::npos) << out.text;
+  EXPECT_EQ(Lines(out.text), 2) << out.text;
 }
 
 TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
@@ -389,7 +391,7 @@ TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
   EXPECT_EQ(out.text.find("reset [SEED]"), out.text.rfind("reset [SEED]"));
 }
 
-TEST(CliAgent, EvalWritesItsReportsAndNamesABadInstructionLine) {
+TEST(CliAgent, EvalWritesItsReportsAndNamesEveryBadInstructionLine) {
   const std::string dir = testing::TempDir() + "/cli_eval";
   std::filesystem::remove_all(dir);
   const Output out = RunHigher("eval --run " + kModel + " --episodes 30 --split heldout-goals --out " + dir);
@@ -404,11 +406,23 @@ TEST(CliAgent, EvalWritesItsReportsAndNamesABadInstructionLine) {
   EXPECT_NE(ReadText(dir + "/eval.md").find("## heldout-goals"), std::string::npos);
 
   const std::string lines = testing::TempDir() + "/cli_eval_instructions.txt";
-  std::ofstream(lines) << "# mine\nmove the red block into the centre\npush the green cube behnd the blue cube\n";
-  const Output bad = RunHigher("eval --run " + kModel + " --instructions " + lines + " --out " + dir);
-  EXPECT_EQ(bad.exit_code, 1);
+  std::ofstream(lines) << "# mine\nmove the red block into the centre\npush the green cube behnd the blue cube\n"
+                        << "push the red blok\x01 left of the blue block\n";
+  const Output bad = RunHigher("eval --run " + kModel + " --episodes 2 --instructions " + lines + " --out " + dir);
+  EXPECT_EQ(bad.exit_code, 2);
   EXPECT_NE(bad.text.find("cli_eval_instructions.txt:3:"), std::string::npos) << bad.text;
-  EXPECT_NE(bad.text.find("behind"), std::string::npos) << bad.text;
+  EXPECT_NE(bad.text.find("did you mean: \"push the green cube behind the blue cube\"?"), std::string::npos) << bad.text;
+  EXPECT_NE(bad.text.find("cli_eval_instructions.txt:4:"), std::string::npos) << bad.text;
+  EXPECT_EQ(bad.text.find('\x01'), std::string::npos) << "a control character is never echoed raw";
+  EXPECT_NE(bad.text.find("--skip-bad"), std::string::npos) << bad.text;
+
+  // --skip-bad: the same report of the bad lines, and the good one evaluated.
+  const Output skipped =
+      RunHigher("eval --run " + kModel + " --episodes 2 --instructions " + lines + " --skip-bad --out " + dir);
+  ASSERT_EQ(skipped.exit_code, 0) << skipped.text;
+  EXPECT_NE(skipped.text.find("cli_eval_instructions.txt:4:"), std::string::npos) << skipped.text;
+  const nlohmann::json evaluated = nlohmann::json::parse(ReadText(dir + "/eval.json"));
+  EXPECT_EQ(evaluated["splits"]["instructions"]["episodes"], 2) << evaluated.dump();
 }
 
 // The recorded figure in models/default/eval.json is what a user gets: 300 held-out episodes

@@ -109,7 +109,7 @@ TEST(Language, TruncatedTextSaysWhatWasExpectedAtTheEnd) {
 }
 
 TEST(Language, ExtraWordsAndEmptyTextAreRejected) {
-  const ParseResult extra = Parse("push the red block near the blue block please");
+  const ParseResult extra = Parse("push the red block near the blue block now");
   ASSERT_FALSE(extra.ok);
   EXPECT_EQ(extra.error.word_index, 9);
   EXPECT_NE(extra.error.expected.find("end of the instruction"), std::string::npos);
@@ -149,6 +149,67 @@ TEST(Language, StatementsReadAsFacts) {
             "the green block is in the centre");
   EXPECT_EQ(Statement(Goal::MakeRegion(Color::kGreen, Region::kLeftSide)),
             "the green block is on the left side");
+}
+
+TEST(Language, AcceptsWhatPeopleWriteAboutTheTable) {
+  const Goal red_left_of_blue = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
+  const std::vector<std::pair<std::string, Goal>> cases = {
+      {"push the blue block to the back-right corner of the table", Goal::MakeRegion(Color::kBlue, Region::kBackRightCorner)},
+      {"move the yellow cube into the middle of the board", Goal::MakeRegion(Color::kYellow, Region::kCentre)},
+      {"put the purple box on the right side of the table", Goal::MakeRegion(Color::kPurple, Region::kRightSide)},
+      {"slide the green block to the centre of the table", Goal::MakeRegion(Color::kGreen, Region::kCentre)},
+      {"push the red block at the back", Goal::MakeRegion(Color::kRed, Region::kBack)},
+      {"push red left of blue", red_left_of_blue},
+      {"push the blue one behind the red one", Goal::MakeRelation(Color::kBlue, Relation::kBehind, Color::kRed)},
+      {"push a red block left of a blue block", red_left_of_blue},
+      {"please push the red block left of the blue block", red_left_of_blue},
+      {"could you please push the red block left of the blue block?", red_left_of_blue},
+      {"push the red block left of the blue block, thank you", red_left_of_blue},
+      {"push the red block left of the blue block please", red_left_of_blue},
+      {"to the left of the blue block, please push the red block", red_left_of_blue},
+      {"push the red block beside the blue block", Goal::MakeNear(Color::kRed, Color::kBlue)},
+      {"move the red cube next to the blue cube", Goal::MakeNear(Color::kRed, Color::kBlue)},
+      {"push the red block by the blue block, thanks", Goal::MakeNear(Color::kRed, Color::kBlue)},
+      // A relation's wording still reads as the relation when a block follows it.
+      {"push the red block on the left side of the blue block", red_left_of_blue},
+  };
+  for (const auto& [text, goal] : cases) {
+    const ParseResult parsed = Parse(text);
+    ASSERT_TRUE(parsed.ok) << text << ": " << parsed.error.message;
+    EXPECT_EQ(parsed.goal, goal) << text;
+  }
+}
+
+TEST(Language, ParseOnlyFormsParseBackAndAreNeverRealized) {
+  std::set<std::string> realized;
+  for (const Goal& goal : AllGoals()) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) realized.insert(NormalizeText(Realize(goal, phrasing)));
+  }
+  int forms = 0;
+  for (const Goal& goal : AllGoals()) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+      if (SplitOf(phrasing) != PhrasingSplit::kTrain) continue;
+      for (const ParseOnlyForm form : ParseOnlyForms(goal.kind)) {
+        const std::string text = RealizeParseOnly(goal, phrasing, form);
+        const ParseResult parsed = Parse(text);
+        ASSERT_TRUE(parsed.ok) << text << ": " << parsed.error.message;
+        EXPECT_EQ(parsed.goal, goal) << text;
+        EXPECT_EQ(realized.count(NormalizeText(text)), 0u) << text << " is a realized phrasing";
+        ++forms;
+      }
+    }
+  }
+  EXPECT_GT(forms, 1000);
+}
+
+TEST(Language, ClosestInstructionMendsTheWholeCommand) {
+  EXPECT_EQ(ClosestInstruction("push the red blok lft of the blue block"), "push the red block left of the blue block");
+  EXPECT_EQ(ClosestInstruction("shove the red block left of the blue block"), "push the red block left of the blue block");
+  // Whatever it offers is an instruction the parser takes.
+  const ParseResult offered = Parse(ClosestInstruction("push the red block towards the blue block"));
+  ASSERT_TRUE(offered.ok);
+  EXPECT_EQ(offered.goal.subject, Color::kRed);
+  EXPECT_EQ(offered.goal.reference, Color::kBlue);
 }
 
 }  // namespace
