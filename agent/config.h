@@ -18,10 +18,11 @@ struct AgentConfig {
   // Network: instruction encoder (embedding + GRU) and state MLP, FiLM-conditioned, dueling head
   int embedding_dim = 32;           // token embedding width
   int gru_hidden = 64;              // instruction encoding width
-  // Instruction encoder: "flat" (each position's embedding, concatenated, through one layer) or
-  // "gru". Flat is the default because it is 3.3x cheaper per update here (4.7 against 15.7 ms at
-  // batch 128, docs/agent.md), which the 15-minute training budget needs.
-  std::string encoder = "flat";
+  // Instruction encoder: "bag" (the code from the sum of the token embeddings; with
+  // slot_attention, each token's key from it and the two tokens before it: no word's position
+  // is read, so the fronted word order reads as the trained one), "flat" (each position's
+  // embedding, concatenated, through one layer) or "gru". docs/agent.md compares them.
+  std::string encoder = "bag";
   // State network: "mlp" (the whole observation through two layers) or "blocks" (one shared
   // network per block slot, reading the block, the pusher and messages from the other blocks,
   // with each slot's pushes scored from its own code: the same weights whatever slot a colour

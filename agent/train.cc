@@ -41,12 +41,15 @@ std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string&
     if (NormalizeText(line).empty() || line.find_first_not_of(" \t") == line.find('#')) continue;
     const ParseResult parsed = Parse(line);
     if (parsed.ok) {
-      instructions.emplace_back(line, parsed.goal);
+      instructions.emplace_back(parsed.reading, parsed.goal);
       continue;
     }
-    // Every bad line, each with the parser's error and the nearest instruction it takes.
-    bad.push_back(path + ":" + std::to_string(line_number) + ": " + parsed.error.message + "; did you mean: \"" +
-                  ClosestInstruction(line) + "\"?");
+    // Every bad line, each with the parser's error and (the first kSuggestedLines, ~20 ms
+    // each) the nearest instruction it takes.
+    constexpr size_t kSuggestedLines = 20;
+    const std::string closest = bad.size() < kSuggestedLines ? ClosestInstruction(line) : "";
+    bad.push_back(path + ":" + std::to_string(line_number) + ": " + parsed.error.message +
+                  (closest.empty() ? "" : "; did you mean: \"" + closest + "\"?"));
   }
   if (bad_lines != nullptr) {
     *bad_lines = std::move(bad);

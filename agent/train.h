@@ -61,8 +61,10 @@ nlohmann::json Train(const TrainOptions& options);
 // Throws std::runtime_error naming FILE:LINE for a line that is not JSON.
 std::vector<nlohmann::json> ReadMetricsLines(const std::string& run);
 
-// Reads the goals of an instruction file, one a line (blank lines and # comments skipped);
-// throws std::runtime_error naming FILE:LINE and the parser's error.
+// Reads an instruction file, one a line (blank lines and # comments skipped), as (what the
+// agent reads, goal) pairs. A line that does not parse is reported as FILE:LINE, the parser's
+// error and the nearest instruction: into *bad_lines when given (the other lines are returned),
+// otherwise all of them in one std::runtime_error.
 std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string& path,
                                                               std::vector<std::string>* bad_lines = nullptr);
 

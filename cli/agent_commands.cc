@@ -147,23 +147,26 @@ void PrintStep(int t, const ActedStep& step) {
   std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
 }
 
-// Parses, or reports the parser's error (word, position, suggestion); false when it does not parse.
-bool ParseOrReport(const std::string& text, Goal* goal, std::ostream& report) {
-  const ParseResult parsed = Parse(text);
+// Parses, or reports the parser's error (word, position, suggestion) and the nearest whole
+// instruction; false when it does not parse.
+bool ParseOrReport(const std::string& text, ParseResult* result, std::ostream& report) {
+  const ParseResult& parsed = *result = Parse(text);
   if (!parsed.ok) {
-    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message << "\n"
-           << "higher: did you mean: \"" << ClosestInstruction(text) << "\"?\n";
+    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message << "\n";
+    const std::string closest = ClosestInstruction(text);
+    if (!closest.empty()) report << "higher: did you mean: \"" << closest << "\"?\n";
     return false;
   }
-  *goal = parsed.goal;
   return true;
 }
 
 }  // namespace
 
 int RunAgentCommand(const AgentRunOptions& options) {
-  Goal goal;
-  if (!ParseOrReport(options.instruction, &goal, std::cerr)) return 2;
+  ParseResult parsed;
+  if (!ParseOrReport(options.instruction, &parsed, std::cerr)) return 2;
+  const Goal goal = parsed.goal;
+  const std::string& instruction = parsed.reading;  // what the agent reads
   Session s = OpenSession(options.run, options.max_steps);
   const int max_steps = s.model->config().max_steps;
 
@@ -174,15 +177,15 @@ int RunAgentCommand(const AgentRunOptions& options) {
   if (!options.render.empty()) film = std::make_unique<Film>(&s);
   if (!options.json) {
     for (const std::string& note : notes) std::cout << note << "\n";
-    std::cout << "scene " << seed << ": \"" << options.instruction << "\" (" << Statement(goal) << ")\n";
+    std::cout << "scene " << seed << ": " << Quoted(instruction) << " (" << Statement(goal) << ")\n";
   }
-  const std::vector<ActedStep> steps = ActOut(&s, options.instruction, max_steps, AgentPushes(&s, options.instruction),
+  const std::vector<ActedStep> steps = ActOut(&s, instruction, max_steps, AgentPushes(&s, instruction),
                                               film.get(), options.json ? nullptr : PrintStep);
   const bool success = !steps.empty() && steps.back().done;
   if (film != nullptr) film->Write(options.render);
 
   if (options.json) {
-    nlohmann::json out = {{"instruction", options.instruction}, {"goal", GoalKey(goal)},
+    nlohmann::json out = {{"instruction", options.instruction}, {"agent_reads", instruction}, {"goal", GoalKey(goal)},
                           {"statement", Statement(goal)},       {"seed", seed},
                           {"redrawn", seed - options.seed},     {"success", success},
                           {"steps", nlohmann::json::array()},   {"max_steps", max_steps}};
@@ -270,8 +273,9 @@ void DescribeShell(const Shell& shell) {
 // An instruction: parsed, checked open in this scene, then acted out step by step.
 void InstructShell(Shell* shell, const std::string& line) {
   Session& s = shell->s;
-  Goal goal;
-  if (!ParseOrReport(line, &goal, std::cout)) return;
+  ParseResult parsed;
+  if (!ParseOrReport(line, &parsed, std::cout)) return;
+  const Goal goal = parsed.goal;
   if (!GoalOpen(s.world->oracle(), goal, s.world->State())) {
     std::cout << (s.world->oracle().Satisfied(goal, s.world->State()) ? "already true: " : "not in this scene: ")
               << Statement(goal) << " (try another instruction, or reset)\n";
@@ -279,7 +283,7 @@ void InstructShell(Shell* shell, const std::string& line) {
   }
   s.world->SetGoal(goal);
   const std::vector<ActedStep> steps =
-      ActOut(&s, line, s.model->config().max_steps, AgentPushes(&s, line), nullptr, PrintStep);
+      ActOut(&s, parsed.reading, s.model->config().max_steps, AgentPushes(&s, parsed.reading), nullptr, PrintStep);
   std::cout << (steps.back().done ? "success" : "failure") << ": " << Statement(goal) << "\n";
 }
 

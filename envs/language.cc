@@ -130,6 +130,8 @@ class Matcher {
   int value(Slot slot) const { return values_[slot]; }
   int position(Slot slot) const { return positions_[slot]; }
 
+  // On a match: the (first word, count) of each polite phrase, which the agent does not read.
+  std::vector<std::pair<size_t, size_t>> polite_words;
   size_t fail_position = 0;
   std::vector<std::string> expected_labels;
   std::vector<std::string> expected_words;
@@ -155,7 +157,10 @@ class Matcher {
       }
       values_[slot] = alternative.value;
       positions_[slot] = static_cast<int>(pos);
+      const bool polite = slot == kPolite || slot == kThanks;
+      if (polite) polite_words.emplace_back(pos, k);
       if (MatchFrom(slots, slot_index + 1, pos + k)) return true;
+      if (polite) polite_words.pop_back();
     }
     if (!category.optional) return false;
     const int skipped = category.quiet ? 0 : 1;
@@ -272,8 +277,7 @@ std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64
 }
 
 std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind) {
-  std::vector<ParseOnlyForm> forms = {ParseOnlyForm::kPoliteOpening, ParseOnlyForm::kPoliteEnding,
-                                      ParseOnlyForm::kArticleA, ParseOnlyForm::kNoNouns, ParseOnlyForm::kOne};
+  std::vector<ParseOnlyForm> forms = {ParseOnlyForm::kArticleA, ParseOnlyForm::kNoNouns, ParseOnlyForm::kOne};
   if (kind == GoalKind::kNear) forms.push_back(ParseOnlyForm::kOtherNear);
   if (kind == GoalKind::kRegion) {
     forms.push_back(ParseOnlyForm::kTableTail);
@@ -284,8 +288,6 @@ std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind) {
 
 const char* ParseOnlyFormName(ParseOnlyForm form) {
   switch (form) {
-    case ParseOnlyForm::kPoliteOpening: return "polite opening";
-    case ParseOnlyForm::kPoliteEnding: return "polite ending";
     case ParseOnlyForm::kArticleA: return "article a";
     case ParseOnlyForm::kNoNouns: return "no nouns";
     case ParseOnlyForm::kOne: return "one";
@@ -324,10 +326,7 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
       break;
     }
   }
-  std::string text = kVerbs[phrasing.verb] + " " + noun_phrase(goal.subject) + " " + target;
-  if (form == F::kPoliteOpening) text = kPoliteOpenings[phrasing.verb % kPoliteOpenings.size()] + " " + text;
-  if (form == F::kPoliteEnding) text += ", " + kPoliteEndings[phrasing.noun % kPoliteEndings.size()];
-  return text;
+  return kVerbs[phrasing.verb] + " " + noun_phrase(goal.subject) + " " + target;
 }
 
 std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng) {
@@ -344,13 +343,18 @@ std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng) {
 std::string ClosestInstruction(std::string_view text) {
   // Word-level edit distance to every realization of every goal; a word one letter away from
   // the instruction's word costs half a substitution, so misspellings pull toward their word.
+  // Far longer than any instruction: nothing is near it (and the work stays bounded).
+  constexpr size_t kMaxWords = 40;
   const std::vector<std::string> words = SplitSpaces(NormalizeText(text));
+  if (words.empty() || words.size() > kMaxWords) return "";
   std::map<std::string, std::vector<double>> substitution;  // vocabulary word -> cost per input word
   for (const std::string& known : Vocabulary()) {
     std::vector<double>& costs = substitution[known];
+    const size_t near = std::max<size_t>(1, known.size() / 4);
     for (const std::string& word : words) {
-      const int distance = EditDistance(word, known);
-      costs.push_back(distance == 0 ? 0.0 : distance <= std::max<int>(1, known.size() / 4) ? 0.5 : 1.0);
+      const size_t apart = word.size() > known.size() ? word.size() - known.size() : known.size() - word.size();
+      const int distance = apart > near ? static_cast<int>(apart) : EditDistance(word, known);
+      costs.push_back(distance == 0 ? 0.0 : distance <= static_cast<int>(near) ? 0.5 : 1.0);
     }
   }
   std::string best;
@@ -399,11 +403,18 @@ ParseResult Parse(std::string_view text) {
     for (int t = 0; t < kNumTemplates; ++t) {
       if (!matcher.Match(kTemplates[kind][t])) continue;
 
-      // A full match: read the goal off the slots.
+      // A full match: read the goal off the slots, and the words the agent reads.
       const Color subject = static_cast<Color>(matcher.value(kSubject));
       const Color reference = static_cast<Color>(matcher.value(kReference));
       ParseResult result;
       result.ok = true;
+      std::vector<std::string> reading;
+      for (size_t w = 0; w < words.size(); ++w) {
+        const bool polite = std::any_of(matcher.polite_words.begin(), matcher.polite_words.end(),
+                                        [&](const auto& span) { return w >= span.first && w < span.first + span.second; });
+        if (!polite) reading.push_back(words[w].text);
+      }
+      result.reading = Join(reading, " ");
       switch (static_cast<GoalKind>(kind)) {
         case GoalKind::kRelation:
           result.goal = Goal::MakeRelation(

@@ -34,9 +34,8 @@ std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64
 // Parse-only forms: what the parser accepts from people beyond the realized phrasings, each a
 // change to one verb-first training phrasing. The agent never trains on them; `higher eval
 // --split parse-only` measures it on them.
+// Politeness is not among them: the agent does not read it (ParseResult::reading).
 enum class ParseOnlyForm {
-  kPoliteOpening,     // "please push the red block ..."
-  kPoliteEnding,      // "..., thanks"
   kArticleA,          // "push a red block left of a blue block"
   kNoNouns,           // "push red left of blue"
   kOne,               // "push the red one left of the blue one"
@@ -52,7 +51,8 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
 std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng);
 
 // The realized instruction (any goal, any phrasing) nearest to `text` in words: what to offer
-// when `text` does not parse ("did you mean: ...").
+// when `text` does not parse ("did you mean: ..."). "" for an empty text or one of more than 40
+// words.
 std::string ClosestInstruction(std::string_view text);
 
 // The first training phrasing: the instruction that asks for the goal.
@@ -74,6 +74,10 @@ struct ParseError {
 struct ParseResult {
   bool ok = false;
   Goal goal;         // when ok
+  // When ok: what the agent is given: the words (NormalizeText's form) without the polite ones
+  // ("please", "could you", "thanks"), which say nothing of the goal and would spend the
+  // tokenizer's length on pieces the agent never trained on.
+  std::string reading;
   ParseError error;  // when not ok
 };
 

@@ -74,6 +74,7 @@ TEST(QNetwork, RewrittenBlocksGiveTheFirstFormulationsValuesAndGradients) {
   for (const bool slot_attention : {true, false}) {
     SCOPED_TRACE(slot_attention ? "slot attention, colour-free code" : "no attention");
     AgentConfig config;
+    config.encoder = "flat";  // the first formulation's encoder
     config.slot_attention = slot_attention;
     config.colour_free_code = slot_attention;
     QNetwork network(config, BlocksShape());

@@ -180,6 +180,16 @@ TEST(Language, AcceptsWhatPeopleWriteAboutTheTable) {
   }
 }
 
+TEST(Language, TheAgentReadsTheCommandWithoutItsPoliteness) {
+  EXPECT_EQ(Parse("Could you please push the red block left of the blue block, thanks!").reading,
+            "push the red block left of the blue block");
+  EXPECT_EQ(Parse("to the left of the blue block, please push the red block").reading,
+            "to the left of the blue block push the red block");
+  EXPECT_EQ(Parse("push the red one to the centre of the table please").reading, "push the red one to the centre of the table");
+  // "please" is dropped only where politeness stands, never a word the goal needs.
+  EXPECT_EQ(Parse("push a red block near a blue block").reading, "push a red block near a blue block");
+}
+
 TEST(Language, ParseOnlyFormsParseBackAndAreNeverRealized) {
   std::set<std::string> realized;
   for (const Goal& goal : AllGoals()) {
