@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <functional>
 #include <mutex>
+#include <set>
 #include <sstream>
 #include <thread>
 #include <utility>
@@ -274,6 +275,7 @@ void TrainingRun::Restore() {
     throw std::runtime_error(checkpoint_path_ + ": made before training had an actor thread (no actor_rng); "
                                                 "it cannot be resumed: start a new run");
   }
+  CheckResumedConfig(meta);
   // Networks, buffer and source.
   learner_.Deserialize(RequireSection(sections_, "learner", checkpoint_path_));
   if (actor_ != &learner_) actor_->CopyOnlineFrom(learner_);
@@ -313,6 +315,75 @@ void TrainingRun::Restore() {
   sections_.clear();  // restored: the replay section alone can be hundreds of MB
 }
 
+namespace {
+
+// Keys that say how a run is executed or measured, not what it learns: a resume may change them.
+bool ExecutionKey(const std::string& key) {
+  return key == "agent.actor_thread" || key == "agent.env_threads" || key == "agent.eval_episodes" ||
+         key == "agent.eval_every";
+}
+
+// The first key (section.key) where two configs differ, "" when none does.
+std::string FirstDifference(const nlohmann::json& a, const nlohmann::json& b, const std::string& prefix = "") {
+  if (!a.is_object() || !b.is_object()) return a == b ? "" : prefix;
+  std::set<std::string> keys;
+  for (const auto& item : a.items()) keys.insert(item.key());
+  for (const auto& item : b.items()) keys.insert(item.key());
+  for (const std::string& key : keys) {
+    const std::string path = prefix.empty() ? key : prefix + "." + key;
+    if (ExecutionKey(path)) continue;
+    if (!a.contains(key) || !b.contains(key)) return path;
+    const std::string inner = FirstDifference(a[key], b[key], path);
+    if (!inner.empty()) return inner;
+  }
+  return "";
+}
+
+std::string ValueAt(const nlohmann::json& config, const std::string& path) {
+  const nlohmann::json* at = &config;
+  for (size_t start = 0; start <= path.size();) {
+    const size_t dot = std::min(path.find('.', start), path.size());
+    const std::string key = path.substr(start, dot - start);
+    if (!at->is_object() || !at->contains(key)) return "(absent)";
+    at = &(*at)[key];
+    start = dot + 1;
+  }
+  return at->dump();
+}
+
+}  // namespace
+
+void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
+  // The relabel source: one per run.
+  const std::string trained_with = meta.value("relabel", "");
+  if (!trained_with.empty() && trained_with != relabel_name_) {
+    throw std::runtime_error("--resume --relabel " + std::string(relabel_name_) + ": " + options_.out +
+                             " was trained with --relabel " + trained_with +
+                             "; a run keeps its source: resume with --relabel " + trained_with);
+  }
+  // The config: the checkpoint's, which this command's and config.json must agree with.
+  if (!meta.contains("config")) return;
+  const nlohmann::json& recorded = meta["config"];
+  const std::string changed = FirstDifference(recorded, run_config_);
+  if (!changed.empty()) {
+    throw std::runtime_error("--resume: " + changed + " is " + ValueAt(run_config_, changed) + " in this command's config but " +
+                             ValueAt(recorded, changed) + " in " + checkpoint_path_ +
+                             "; resume with the --config and --set the run started with (" + options_.out + "/config.json)");
+  }
+  const std::string config_path = options_.out + "/config.json";
+  std::string text;
+  if (!ReadFile(config_path, &text)) throw std::runtime_error(config_path + ": missing beside its checkpoint");
+  const nlohmann::json on_disk = nlohmann::json::parse(text, nullptr, false);
+  if (on_disk.is_discarded()) throw std::runtime_error(config_path + ": not JSON (it was changed after the run started)");
+  for (const auto& item : recorded.items()) {
+    const std::string edited = FirstDifference(recorded[item.key()], on_disk.value(item.key(), nlohmann::json()), item.key());
+    if (!edited.empty()) {
+      throw std::runtime_error(config_path + ": " + edited + " is " + ValueAt(on_disk, edited) + " but the checkpoint was trained with " +
+                               ValueAt(recorded, edited) + "; the file was changed after the run started (put it back, or start a new run)");
+    }
+  }
+}
+
 void TrainingRun::Begin() {
   LoadDatasets();
   if (source_ != nullptr) source_->Publish();
@@ -323,13 +394,18 @@ void TrainingRun::Begin() {
 }
 
 void TrainingRun::LoadDatasets() {
-  // Episode records go into the replay buffer before the first step (pair records are skipped).
+  // Episode records go into the replay buffer before the first step. Pair records are not
+  // the agent's (train-generator learns from them): a file of pairs alone is refused, and
+  // pairs beside episodes are said to be skipped.
   for (const std::string& path : options_.datasets) {
     RecordReader reader(path, false);
     Record record;
     std::vector<int32_t> tokens(token_length_);
+    int64_t episodes = 0, pairs = 0;
     while (reader.Next(&record)) {
+      if (record.kind != Record::Kind::kEpisode) ++pairs;
       if (record.kind != Record::Kind::kEpisode || record.episode.steps() == 0) continue;
+      ++episodes;
       const EpisodeRecord& e = record.episode;
       if (e.num_blocks != options_.env.num_blocks) {
         throw std::runtime_error(path + ":" + std::to_string(reader.line()) + ": episode has " +
@@ -341,6 +417,15 @@ void TrainingRun::LoadDatasets() {
       if (e.success) rewards.back() = 1.0f;
       DescribeStored(replay_.Add(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success,
                                  tokens.data(), count));
+    }
+    if (episodes == 0 && pairs > 0) {
+      throw std::runtime_error("--dataset " + path + ": " + std::to_string(pairs) +
+                               " pair records and no episodes; pairs train the generator (higher train-generator "
+                               "--data), the agent learns from episode records");
+    }
+    if (pairs > 0 && options_.on_message) {
+      options_.on_message("--dataset " + path + ": " + std::to_string(pairs) + " pair records skipped (the agent reads the " +
+                          std::to_string(episodes) + " episodes)");
     }
   }
 }

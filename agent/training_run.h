@@ -54,7 +54,10 @@ class TrainingRun {
   nlohmann::json Run();
 
   // The phases, in the order Run() calls them.
-  void Restore();  // counters, networks, buffer, random streams and source from the checkpoint
+  void Restore();
+  // Restore's check: the relabel source and the config (this command's and config.json) are the
+  // checkpoint's; throws naming the first key that differs.
+  void CheckResumedConfig(const nlohmann::json& meta) const;  // counters, networks, buffer, random streams and source from the checkpoint
   void Begin();    // a fresh run: datasets into the buffer, config.json and tokenizer.model
   void BeginEpisodes();  // a new episode in every env
   // One round. The actor thread's rules: Collect runs on the helper thread while Learn runs on

@@ -472,25 +472,47 @@ int RunEval(const EvalOptions& options) {
 }
 
 int RunExport(const ExportOptions& options) {
-  // The agent without its replay buffer, and what documents it.
-  std::filesystem::create_directories(options.out);
-  ExportAgent(options.run, options.out + "/agent.bin");
-  const TrainedAgent check = LoadTrainedAgent(options.out + "/agent.bin");
-  for (const char* name : {"config.json", "metrics.jsonl"}) {
-    std::string bytes;
-    if (ReadFile(options.run + "/" + name, &bytes)) WriteFileAtomically(options.out + "/" + name, bytes);
-  }
-  if (std::filesystem::exists(options.run + "/generator/generator.json")) {
-    std::filesystem::create_directories(options.out + "/generator");
-    for (const auto& entry : std::filesystem::directory_iterator(options.run + "/generator")) {
+  // The model is written whole: into a directory beside OUT, then renamed to OUT, so that a
+  // failure half-way (a full disk) leaves no model without its generator, and OUT as it was.
+  namespace fs = std::filesystem;
+  const fs::path out = fs::path(options.out).lexically_normal();
+  if (out.has_parent_path()) fs::create_directories(out.parent_path());
+  const std::string tag = "." + std::to_string(getpid());
+  const fs::path staging = out.string() + ".export" + tag;
+  fs::remove_all(staging);
+  fs::create_directories(staging);
+  uint64_t bytes_written = 0;
+  int64_t env_steps = 0;
+  try {
+    // The agent without its replay buffer, and what documents it.
+    ExportAgent(options.run, (staging / "agent.bin").string());
+    env_steps = LoadTrainedAgent((staging / "agent.bin").string()).meta.value("env_steps", int64_t{0});
+    bytes_written = fs::file_size(staging / "agent.bin");
+    for (const char* name : {"config.json", "metrics.jsonl"}) {
       std::string bytes;
-      if (entry.is_regular_file() && ReadFile(entry.path().string(), &bytes)) {
-        WriteFileAtomically(options.out + "/generator/" + entry.path().filename().string(), bytes);
+      if (ReadFile(options.run + "/" + name, &bytes)) WriteFileAtomically((staging / name).string(), bytes);
+    }
+    if (fs::exists(options.run + "/generator/generator.json")) {
+      fs::create_directories(staging / "generator");
+      for (const auto& entry : fs::directory_iterator(options.run + "/generator")) {
+        std::string bytes;
+        if (!entry.is_regular_file()) continue;
+        if (!ReadFile(entry.path().string(), &bytes)) throw std::runtime_error(entry.path().string() + ": cannot read");
+        WriteFileAtomically((staging / "generator" / entry.path().filename()).string(), bytes);
       }
     }
+    // The old model steps aside only once the new one is complete.
+    const fs::path aside = out.string() + ".old" + tag;
+    const bool replacing = fs::exists(out);
+    if (replacing) fs::rename(out, aside);
+    fs::rename(staging, out);
+    if (replacing) fs::remove_all(aside);
+  } catch (...) {
+    std::error_code ignored;
+    fs::remove_all(staging, ignored);
+    throw;
   }
-  std::cout << "wrote " << options.out << "/agent.bin (" << std::filesystem::file_size(options.out + "/agent.bin")
-            << " bytes, " << check.meta.value("env_steps", 0) << " env steps)\n";
+  std::cout << "wrote " << out.string() << "/agent.bin (" << bytes_written << " bytes, " << env_steps << " env steps)\n";
   return 0;
 }
 
@@ -546,7 +568,10 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   const auto export_options = std::make_shared<ExportOptions>();
   CLI::App* export_command = app->add_subcommand("export", "Write a run's agent without its replay buffer (a model to ship)");
   export_command->add_option("--run", export_options->run, "A run directory")->required()->check(CLI::ExistingDirectory);
-  export_command->add_option("--out", export_options->out, "The model directory (agent.bin, config, metrics, generator/)")
+  export_command
+      ->add_option("--out", export_options->out,
+                   "The model directory (agent.bin, config, metrics, generator/); written whole and renamed into "
+                   "place, replacing what was there")
       ->required();
   export_command->callback([=] { *exit_code = RunExport(*export_options); });
 }

@@ -10,6 +10,8 @@
 #include <thread>
 
 #include "agent/checkpoint.h"
+#include "data/records.h"
+#include "envs/block_world.h"
 #include "base/file_util.h"
 #include "tests/agent/quick_train.h"
 
@@ -93,6 +95,68 @@ TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {
   Train(options);
   options.resume = true;
   expect_error("is already at 1000 env steps");
+}
+
+// A resumed run is the run that was checkpointed: its relabel source and config (issue #19:
+// --resume --relabel none on an oracle run switched source mid-run; a config.json that
+// disagreed with the checkpoint was ignored).
+TEST(Train, ResumeRefusesAnotherSourceOrConfig) {
+  const std::string run = TempRun("resume_same");
+  TrainOptions options = CheckpointedOptions(run, 1000);
+  Train(options);
+  options.resume = true;
+  options.steps = 2000;
+  auto expect_error = [&](const TrainOptions& changed, const std::string& expected) {
+    try {
+      Train(changed);
+      FAIL() << "no error; expected " << expected;
+    } catch (const std::runtime_error& e) {
+      EXPECT_NE(std::string(e.what()).find(expected), std::string::npos) << e.what();
+    }
+  };
+  TrainOptions other_source = options;
+  other_source.relabel = RelabelKind::kNone;
+  expect_error(other_source, "was trained with --relabel oracle");
+  TrainOptions other_config = options;
+  other_config.agent.learning_rate *= 2;
+  expect_error(other_config, "agent.learning_rate is");
+  // How it runs may change: the actor thread is not part of what it learns.
+  TrainOptions other_execution = options;
+  other_execution.agent.actor_thread = !options.agent.actor_thread;
+  other_execution.steps = 1500;
+  {
+    // config.json edited after the start: refused until it is put back.
+    std::string original;
+    ASSERT_TRUE(ReadFile(run + "/config.json", &original));
+    nlohmann::json edited = nlohmann::json::parse(original);
+    edited["agent"]["gamma"] = 0.9;
+    std::ofstream(run + "/config.json") << edited.dump(2);
+    expect_error(options, "config.json: agent.gamma is 0.9 but the checkpoint was trained with 0.5");
+    std::ofstream(run + "/config.json") << original;
+  }
+  EXPECT_NO_THROW(Train(other_execution));
+}
+
+// Pair records are the generator's: a --dataset of pairs alone is refused rather than ignored.
+TEST(Train, ADatasetOfPairsAloneIsRefused) {
+  const std::string run = TempRun("pairs_dataset");
+  TrainOptions options = CheckpointedOptions(run, 1000);
+  const auto model = std::make_shared<const WorldModel>(options.env);
+  BlockWorld world(model);
+  PairRecord pair;
+  pair.num_blocks = options.env.num_blocks;
+  pair.start_state.resize(world.observation_size());
+  world.Reset(1, pair.start_state.data());
+  pair.end_state = pair.start_state;  // nothing achieved: no instruction, no goal
+  const std::string pairs = testing::TempDir() + "/train_test_pairs.jsonl";
+  std::ofstream(pairs) << PairToJson(pair) << "\n" << PairToJson(pair) << "\n";
+  options.datasets = {pairs};
+  try {
+    Train(options);
+    FAIL() << "a file of pairs was accepted";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("2 pair records and no episodes"), std::string::npos) << e.what();
+  }
 }
 
 // After a kill, metrics.jsonl may hold evaluations newer than the checkpoint: the resumed run

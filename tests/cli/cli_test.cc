@@ -439,6 +439,30 @@ TEST(CliAgent, ShippedModelReachesItsRecordedHeldOutSuccess) {
               recorded["splits"]["heldout-goals"]["success"].get<double>(), 0.05);
 }
 
+// export writes the model directory whole (issue #19: onto a full disk it left agent.bin without
+// the generator, and run accepted it): a failed export leaves the old directory as it was.
+TEST(CliAgent, ExportWritesTheModelWholeOrNotAtAll) {
+  namespace fs = std::filesystem;
+  const std::string out = testing::TempDir() + "/cli_export";
+  fs::remove_all(out);
+  const Output made = RunHigher("export --run " + kModel + " --out " + out);
+  ASSERT_EQ(made.exit_code, 0) << made.text;
+  for (const char* file : {"agent.bin", "config.json", "metrics.jsonl", "generator/generator.json"}) {
+    EXPECT_TRUE(fs::exists(out + "/" + file)) << file;
+  }
+  const std::string broken = testing::TempDir() + "/cli_export_broken_run";
+  fs::remove_all(broken);
+  fs::create_directories(broken);
+  std::ofstream(broken + "/config.json") << "{}";
+  const Output failed = RunHigher("export --run " + broken + " --out " + out);
+  EXPECT_NE(failed.exit_code, 0) << failed.text;
+  EXPECT_TRUE(fs::exists(out + "/agent.bin"));
+  EXPECT_TRUE(fs::exists(out + "/generator/generator.json"));
+  for (const auto& entry : fs::directory_iterator(testing::TempDir())) {
+    EXPECT_EQ(entry.path().filename().string().find("cli_export.export."), std::string::npos) << entry.path();
+  }
+}
+
 TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output table = RunHigher("compare " + kModel + " --json");
   ASSERT_EQ(table.exit_code, 0) << table.text;
