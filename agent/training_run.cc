@@ -228,6 +228,7 @@ TrainingRun::TrainingRun(const TrainOptions& options)
       actions_(num_envs_),
       tokens_(static_cast<size_t>(num_envs_) * token_length_),
       lengths_(num_envs_),
+      episode_seeds_(num_envs_),
       chosen_(num_envs_),
       results_(num_envs_),
       judge_(options.env) {
@@ -251,7 +252,13 @@ nlohmann::json TrainingRun::Run() {
   if (options_.offline && replay_.transitions() == 0) {
     throw std::runtime_error("--offline needs --dataset with at least one episode");
   }
-  if (!options_.offline) BeginEpisodes();
+  if (!options_.offline) {
+    if (in_flight_.is_array()) {
+      RestoreEpisodes();
+    } else {
+      BeginEpisodes();
+    }
+  }
 
   // The loop: rounds of collecting and learning, an evaluation every eval_every env steps and at
   // the end; a stop (Ctrl-C) checkpoints at once.
@@ -291,6 +298,12 @@ void TrainingRun::Restore() {
   wall_before_ = meta.at("wall_s");
   first_relabel_step_ = meta.value("first_relabel_env_steps", int64_t{-1});
   evaluation_due_ = meta.value("evaluation_due", false);
+  if (meta.contains("recent_outcomes")) {
+    const std::vector<int> recent = meta["recent_outcomes"].get<std::vector<int>>();
+    recent_.assign(recent.begin(), recent.end());
+  }
+  // Checkpoints before session 11 lack them: those runs begin new episodes on resume.
+  if (meta.contains("in_flight")) in_flight_ = meta["in_flight"];
   if (source_ != nullptr && sections_.count("relabel") > 0) source_->Deserialize(sections_.at("relabel"));
   if (source_ != nullptr) source_->Publish();
   if (options_.steps <= env_steps_ && !evaluation_due_) {
@@ -430,6 +443,56 @@ void TrainingRun::LoadDatasets() {
   }
 }
 
+nlohmann::json TrainingRun::EpisodesInFlight() {
+  nlohmann::json episodes = nlohmann::json::array();
+  if (options_.offline) return episodes;
+  for (int i = 0; i < num_envs_; ++i) {
+    const int32_t* tokens = tokens_.data() + static_cast<size_t>(i) * token_length_;
+    episodes.push_back({{"seed", episode_seeds_[i]},
+                        {"goal", GoalIndex(envs_.env(i).goal())},
+                        {"tokens", std::vector<int32_t>(tokens, tokens + lengths_[i])},
+                        {"actions", actions_[i]},
+                        {"rewards", rewards_[i]}});
+  }
+  return episodes;
+}
+
+void TrainingRun::RestoreEpisodes() {
+  if (static_cast<int>(in_flight_.size()) != num_envs_) {
+    throw std::runtime_error(checkpoint_path_ + ": " + std::to_string(in_flight_.size()) +
+                             " episodes under way, the config has agent.num_envs " + std::to_string(num_envs_));
+  }
+  for (int i = 0; i < num_envs_; ++i) {
+    // The scene, the task and the instruction as they were.
+    const nlohmann::json& episode = in_flight_[i];
+    BlockWorld& world = envs_.env(i);
+    float* observation = observations_.data() + static_cast<size_t>(i) * obs_size_;
+    episode_seeds_[i] = episode.at("seed").get<uint64_t>();
+    world.Reset(episode_seeds_[i], observation);
+    world.SetGoal(GoalFromIndex(episode.at("goal").get<int>()));
+    const std::vector<int32_t> tokens = episode.at("tokens").get<std::vector<int32_t>>();
+    if (tokens.size() > static_cast<size_t>(token_length_)) throw std::runtime_error(checkpoint_path_ + ": instruction too long");
+    std::fill_n(tokens_.begin() + static_cast<size_t>(i) * token_length_, token_length_, 0);
+    std::copy(tokens.begin(), tokens.end(), tokens_.begin() + static_cast<size_t>(i) * token_length_);
+    lengths_[i] = static_cast<int32_t>(tokens.size());
+
+    // Its pushes so far, replayed: the same states, and the same rewards (checked).
+    states_[i].assign(observation, observation + obs_size_);
+    actions_[i] = episode.at("actions").get<std::vector<int>>();
+    rewards_[i] = episode.at("rewards").get<std::vector<float>>();
+    for (size_t t = 0; t < actions_[i].size(); ++t) {
+      StepResult result;
+      world.Step(actions_[i][t], observation, &result);
+      if (t >= rewards_[i].size() || result.reward != rewards_[i][t] || result.terminated || result.truncated) {
+        throw std::runtime_error(checkpoint_path_ + ": env " + std::to_string(i) +
+                                 "'s episode does not replay as it was recorded (another build or machine?)");
+      }
+      states_[i].insert(states_[i].end(), observation, observation + obs_size_);
+    }
+  }
+  in_flight_ = nlohmann::json();
+}
+
 void TrainingRun::BeginEpisodes() {
   for (int i = 0; i < num_envs_; ++i) BeginEpisode(i);
 }
@@ -439,8 +502,8 @@ void TrainingRun::BeginEpisode(int i) {
   BlockWorld& world = envs_.env(i);
   std::string text;
   for (int attempt = 0;; ++attempt) {
-    world.Reset(options_.seed * 1000003ULL + static_cast<uint64_t>(episodes_++) * 7919ULL + attempt,
-                observations_.data() + i * obs_size_);
+    episode_seeds_[i] = options_.seed * 1000003ULL + static_cast<uint64_t>(episodes_++) * 7919ULL + attempt;
+    world.Reset(episode_seeds_[i], observations_.data() + i * obs_size_);
     if (options_.instructions.empty()) {
       text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, actor_rng_);
       break;
@@ -682,6 +745,8 @@ void TrainingRun::Checkpoint(double wall) {
                                {"actor_rng", RngState(actor_rng_)},
                                {"stored_ids", stored_ids_},
                                {"evaluation_due", evaluation_due_},
+                               {"recent_outcomes", std::vector<int>(recent_.begin(), recent_.end())},
+                               {"in_flight", EpisodesInFlight()},
                                {"config", run_config_}};
   CheckpointSections checkpoint = {{"meta", meta.dump()},
                                    {"tokenizer", tokenizer_.bytes()},

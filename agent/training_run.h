@@ -57,7 +57,11 @@ class TrainingRun {
   void Restore();
   // Restore's check: the relabel source and the config (this command's and config.json) are the
   // checkpoint's; throws naming the first key that differs.
-  void CheckResumedConfig(const nlohmann::json& meta) const;  // counters, networks, buffer, random streams and source from the checkpoint
+  void CheckResumedConfig(const nlohmann::json& meta) const;
+  // The episodes under way at the checkpoint, for it to save, and rebuilt on resume by resetting
+  // each env to its scene and replaying its pushes (the physics is deterministic).
+  nlohmann::json EpisodesInFlight();
+  void RestoreEpisodes();  // counters, networks, buffer, random streams and source from the checkpoint
   void Begin();    // a fresh run: datasets into the buffer, config.json and tokenizer.model
   void BeginEpisodes();  // a new episode in every env
   // One round. The actor thread's rules: Collect runs on the helper thread while Learn runs on
@@ -149,6 +153,8 @@ class TrainingRun {
   std::vector<std::vector<float>> states_, rewards_;
   std::vector<std::vector<int>> actions_;
   std::vector<int32_t> tokens_, lengths_;
+  std::vector<uint64_t> episode_seeds_;  // each episode's scene, so a resume can replay it
+  nlohmann::json in_flight_;            // restored episodes under way, until RestoreEpisodes
   std::vector<int> chosen_;
   std::vector<StepResult> results_;
   std::vector<Finished> finished_;

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
+#include <sstream>
 
 #include "base/bytes.h"
 #include "envs/language.h"
@@ -18,8 +19,10 @@ constexpr int kRoundChunk = 50;           // training steps between accuracy che
 constexpr int kMaxValidationRows = 512;   // pairs the token accuracy is measured on
 constexpr int kMaxCheckerExamples = 50000;
 constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
-constexpr char kMagic[] = "HIGHER-RELABEL/2";
+constexpr char kMagic[] = "HIGHER-RELABEL/3";
+constexpr char kMagicWithoutLabels[] = "HIGHER-RELABEL/2";  // before labels and the stream were kept
 constexpr char kMagicWithoutRounds[] = "HIGHER-RELABEL/1";  // before rounds ran in slices
+
 
 }  // namespace
 
@@ -496,6 +499,33 @@ nlohmann::json HigherRelabel::Stats() const {
   return stats;
 }
 
+// One episode's labels, as they were made (by the generator of that time).
+void HigherRelabel::PutLabels(std::string* out, const EpisodeLabels& labels) {
+  PutValue(out, labels.id);
+  PutValue(out, static_cast<int32_t>(labels.length));
+  PutVector(out, labels.tokens);
+  PutVector(out, labels.counts);
+  PutVector(out, labels.kinds);
+  PutVector(out, labels.goals);
+  PutVector(out, labels.first);
+  PutVector(out, labels.label);
+  PutVector(out, labels.reached);
+}
+
+HigherRelabel::EpisodeLabels HigherRelabel::GetLabels(ByteReader* in) {
+  EpisodeLabels labels;
+  labels.id = in->Get<int64_t>();
+  labels.length = in->Get<int32_t>();
+  in->GetVector(&labels.tokens);
+  in->GetVector(&labels.counts);
+  in->GetVector(&labels.kinds);
+  in->GetVector(&labels.goals);
+  in->GetVector(&labels.first);
+  in->GetVector(&labels.label);
+  in->GetVector(&labels.reached);
+  return labels;
+}
+
 std::string HigherRelabel::Serialize() const {
   std::string out(kMagic);
   PutPairs(&out, pairs_);
@@ -513,11 +543,21 @@ std::string HigherRelabel::Serialize() const {
   PutValue(&out, static_cast<int32_t>(round_steps_));
   PutString(&out, generator_.Serialize());
   PutString(&out, checker_.Serialize());
+  // The labels as they were made and the random stream, so that a resumed run goes on exactly.
+  std::ostringstream stream;
+  stream << rng_;
+  PutString(&out, stream.str());
+  PutValue(&out, backlog_end_);
+  PutValue(&out, static_cast<uint64_t>(labels_.size()));
+  for (const EpisodeLabels& labels : labels_) PutLabels(&out, labels);
+  PutValue(&out, static_cast<uint64_t>(pending_.size()));
+  for (const EpisodeLabels& labels : pending_) PutLabels(&out, labels);
   return out;
 }
 
 void HigherRelabel::Deserialize(const std::string& bytes) {
-  const bool with_rounds = bytes.compare(0, std::strlen(kMagic), kMagic) == 0;
+  const bool with_labels = bytes.compare(0, std::strlen(kMagic), kMagic) == 0;
+  const bool with_rounds = with_labels || bytes.compare(0, std::strlen(kMagicWithoutLabels), kMagicWithoutLabels) == 0;
   if (!with_rounds && bytes.compare(0, std::strlen(kMagicWithoutRounds), kMagicWithoutRounds) != 0) {
     throw std::runtime_error("not relabel state (bad magic)");
   }
@@ -538,9 +578,21 @@ void HigherRelabel::Deserialize(const std::string& bytes) {
   round_steps_ = with_rounds ? in.Get<int32_t>() : 0;
   generator_.Deserialize(in.GetString());
   checker_.Deserialize(in.GetString());
-  // Labels are not stored: describe the buffer's episodes again with the restored generator.
-  if (active_) LabelBacklog();
   issued_since_.clear();
+  if (with_labels) {
+    std::istringstream stream(in.GetString());
+    stream >> rng_;
+    if (!stream) throw std::runtime_error("relabel state: bad random stream");
+    backlog_end_ = in.Get<int64_t>();
+    const uint64_t stored = in.Get<uint64_t>();
+    if (stored != labels_.size()) throw std::runtime_error("relabel state: labels for another replay capacity");
+    for (EpisodeLabels& labels : labels_) labels = GetLabels(&in);
+    pending_.resize(in.Get<uint64_t>());
+    for (EpisodeLabels& labels : pending_) labels = GetLabels(&in);
+    return;
+  }
+  // Older state without labels: describe the buffer's episodes again with the restored generator.
+  if (active_) LabelBacklog();
 }
 
 void HigherRelabel::Export(const std::string& run_dir) const {

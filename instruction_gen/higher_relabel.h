@@ -19,6 +19,8 @@
 
 namespace higher {
 
+class ByteReader;
+
 class HigherRelabel : public RelabelSource {
  public:
   HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed);
@@ -81,6 +83,8 @@ class HigherRelabel : public RelabelSource {
     int pair(int from, int state) const { return from * (length + 1) + state; }
     bool Has(int from, int state, int j) const;
   };
+  static void PutLabels(std::string* out, const EpisodeLabels& labels);  // for Serialize
+  static EpisodeLabels GetLabels(ByteReader* in);
   // A round: Train chunks of generator steps, then the checker's steps and the bookkeeping.
   void StartRound();
   void TrainRound(int steps);

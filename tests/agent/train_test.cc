@@ -73,6 +73,26 @@ TEST(Train, ResumeContinuesFromTheCheckpoint) {
   EXPECT_GT(metrics[2]["updates"].get<int64_t>(), metrics[1]["updates"].get<int64_t>());
 }
 
+// A run stopped and resumed goes on exactly as if it had not stopped (issue #19: a killed and
+// resumed run diverged, held-out 0.60 against 0.50 and 0.57): stopped at three points, with and
+// without the actor thread, its metrics.jsonl is the uninterrupted run's, wall time aside.
+TEST(Train, AResumedRunIsTheUninterruptedRun) {
+  for (const bool actor_thread : {false, true}) {
+    SCOPED_TRACE(actor_thread ? "actor thread" : "one thread");
+    TrainOptions options = CheckpointedOptions(TempRun("exact_straight"), 4000);
+    options.agent.actor_thread = actor_thread;
+    Train(options);
+    const std::string straight = options.out;
+    options.out = TempRun("exact_resumed");
+    for (const int64_t stop : {1000, 2000, 3000, 4000}) {
+      options.steps = stop;
+      options.resume = stop > 1000;
+      Train(options);
+    }
+    EXPECT_EQ(MetricsWithoutWallTime(options.out), MetricsWithoutWallTime(straight));
+  }
+}
+
 // --resume needs a checkpoint to continue from and steps beyond it (issue #19: an empty or
 // missing directory started a fresh run; fewer steps ended in a raw JSON error).
 TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {

@@ -230,7 +230,8 @@ TEST(HigherRelabel, NeverRelabelsWithAHeldOutGoal) {
         all.label_states = "all";
         return all;
       }(), GrammarTokenizer(), replay, 3);
-      every_state.Deserialize(source.Serialize());
+      every_state.LoadGenerator(source.generator().Serialize());
+      every_state.OnEpisodeStored(replay.Episode(failure));  // labelled with every state
       every_state.Publish();
       ASSERT_TRUE(every_state.Choose(replay.Episode(failure), 0, 3, rng, &goal));
       for (int state = 1; state <= 3; ++state) EXPECT_TRUE(every_state.Reached(replay.Episode(failure), goal, state));
@@ -562,7 +563,8 @@ TEST(HigherRelabel, ShortTrainingRunRelabelsWithTheGeneratorAndReportsItsPrecisi
     }
     EXPECT_EQ(got.dump(), expected.dump());
   }
-  // It resumes with the generator's state from the checkpoint.
+  // It resumes with the generator's state from the checkpoint. (Not yet exactly with this
+  // schedule of a retraining every 20 pairs: docs/reliability.md, "Exact resume".)
   options.resume = true;
   options.steps = 6000;
   const nlohmann::json resumed = Train(options);
