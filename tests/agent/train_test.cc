@@ -29,6 +29,15 @@ TrainOptions CheckpointedOptions(const std::string& run, int64_t steps) {
   return options;
 }
 
+// A run checkpointed at 1000 env steps, and the options that resume it to 2000.
+TrainOptions CheckpointedToResume(const std::string& run) {
+  TrainOptions options = CheckpointedOptions(run, 1000);
+  Train(options);
+  options.resume = true;
+  options.steps = 2000;
+  return options;
+}
+
 std::vector<nlohmann::json> Metrics(const std::string& run) {
   std::ifstream in(run + "/metrics.jsonl");
   std::vector<nlohmann::json> lines;
@@ -122,10 +131,7 @@ TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {
 // disagreed with the checkpoint was ignored).
 TEST(Train, ResumeRefusesAnotherSourceOrConfig) {
   const std::string run = TempRun("resume_same");
-  TrainOptions options = CheckpointedOptions(run, 1000);
-  Train(options);
-  options.resume = true;
-  options.steps = 2000;
+  const TrainOptions options = CheckpointedToResume(run);
   auto expect_error = [&](const TrainOptions& changed, const std::string& expected) {
     try {
       Train(changed);
@@ -257,10 +263,7 @@ TEST(Train, ARunDirectoryInUseIsRefused) {
 
 TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
   const std::string run = TempRun("corrupt");
-  TrainOptions options = CheckpointedOptions(run, 1000);
-  Train(options);
-  options.resume = true;
-  options.steps = 2000;
+  TrainOptions options = CheckpointedToResume(run);
   // A checkpoint from before the actor thread (no actor random stream) is refused by name.
   {
     const std::map<std::string, std::string> sections = ReadCheckpoint(run + "/checkpoint.bin");
