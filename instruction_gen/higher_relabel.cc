@@ -547,6 +547,7 @@ std::string HigherRelabel::Serialize() const {
   std::ostringstream stream;
   stream << rng_;
   PutString(&out, stream.str());
+  PutString(&out, generator_.AugmentState());
   PutValue(&out, backlog_end_);
   PutValue(&out, static_cast<uint64_t>(labels_.size()));
   for (const EpisodeLabels& labels : labels_) PutLabels(&out, labels);
@@ -583,6 +584,7 @@ void HigherRelabel::Deserialize(const std::string& bytes) {
     std::istringstream stream(in.GetString());
     stream >> rng_;
     if (!stream) throw std::runtime_error("relabel state: bad random stream");
+    generator_.SetAugmentState(in.GetString());
     backlog_end_ = in.Get<int64_t>();
     const uint64_t stored = in.Get<uint64_t>();
     if (stored != labels_.size()) throw std::runtime_error("relabel state: labels for another replay capacity");

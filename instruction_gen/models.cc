@@ -731,6 +731,18 @@ void InstructionGenerator::Deserialize(const std::string& bytes) {
   impl_->steps = LoadArchive(bytes, "generator network", impl_->net.get(), impl_->optimizer.get());
 }
 
+std::string InstructionGenerator::AugmentState() const {
+  std::ostringstream out;
+  out << impl_->augment_rng;
+  return out.str();
+}
+
+void InstructionGenerator::SetAugmentState(const std::string& state) {
+  std::istringstream in(state);
+  in >> impl_->augment_rng;
+  if (!in) throw std::runtime_error("generator: bad augmentation random stream");
+}
+
 // ---- the checker ----
 
 struct AchievementChecker::Impl {

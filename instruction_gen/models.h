@@ -75,6 +75,10 @@ class InstructionGenerator {
   // Network and optimizer as bytes (a torch archive), and back; Deserialize checks shapes.
   std::string Serialize() const;
   void Deserialize(const std::string& bytes);  // throws std::runtime_error
+  // The colour augmentation's random stream (not in Serialize, whose bytes generator.bin holds),
+  // for a resumed run to go on exactly.
+  std::string AugmentState() const;
+  void SetAugmentState(const std::string& state);  // throws std::runtime_error
   int64_t steps() const;
 
  private:

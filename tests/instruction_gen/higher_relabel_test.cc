@@ -563,13 +563,20 @@ TEST(HigherRelabel, ShortTrainingRunRelabelsWithTheGeneratorAndReportsItsPrecisi
     }
     EXPECT_EQ(got.dump(), expected.dump());
   }
-  // It resumes with the generator's state from the checkpoint. (Not yet exactly with this
-  // schedule of a retraining every 20 pairs: docs/reliability.md, "Exact resume".)
+  // It resumes exactly (issue #19): the labels as they were made, the random streams (the
+  // source's and the generator's colour augmentation) and the episodes under way are in the
+  // checkpoint, so stopping at 4000 and resuming to 6000 writes the metrics of a run that went
+  // to 6000 at once.
   options.resume = true;
   options.steps = 6000;
   const nlohmann::json resumed = Train(options);
   EXPECT_EQ(resumed["env_steps"], 6000);
-  EXPECT_GE(resumed["generator_pairs"].get<int>(), last["generator_pairs"].get<int>());
+  TrainOptions straight = options;
+  straight.resume = false;
+  straight.out = run + "_straight";
+  std::filesystem::remove_all(straight.out);
+  Train(straight);
+  EXPECT_EQ(MetricsWithoutWallTime(run), MetricsWithoutWallTime(straight.out));
 }
 
 }  // namespace
