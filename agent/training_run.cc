@@ -302,8 +302,19 @@ void TrainingRun::Restore() {
     const std::vector<int> recent = meta["recent_outcomes"].get<std::vector<int>>();
     recent_.assign(recent.begin(), recent.end());
   }
-  // Checkpoints before session 11 lack them: those runs begin new episodes on resume.
+  // Checkpoints before session 11 lack these: those runs begin new episodes on resume.
   if (meta.contains("in_flight")) in_flight_ = meta["in_flight"];
+  if (meta.contains("since_evaluation")) {
+    const nlohmann::json& since = meta["since_evaluation"];
+    loss_sum_ = since.at("loss_sum");
+    q_sum_ = since.at("q_sum");
+    update_count_ = since.at("updates");
+    relabelled_ = since.at("relabelled");
+    sampled_ = since.at("sampled");
+    nonfinite_in_a_row_ = since.at("nonfinite_in_a_row");
+    judged_ = since.at("judged").get<decltype(judged_)>();
+    correct_ = since.at("correct").get<decltype(correct_)>();
+  }
   if (source_ != nullptr && sections_.count("relabel") > 0) source_->Deserialize(sections_.at("relabel"));
   if (source_ != nullptr) source_->Publish();
   if (options_.steps <= env_steps_ && !evaluation_due_) {
@@ -747,6 +758,17 @@ void TrainingRun::Checkpoint(double wall) {
                                {"evaluation_due", evaluation_due_},
                                {"recent_outcomes", std::vector<int>(recent_.begin(), recent_.end())},
                                {"in_flight", EpisodesInFlight()},
+                               // What the next metrics line averages over (a stop between
+                               // evaluations checkpoints part of it).
+                               {"since_evaluation",
+                                {{"loss_sum", loss_sum_},
+                                 {"q_sum", q_sum_},
+                                 {"updates", update_count_},
+                                 {"relabelled", relabelled_},
+                                 {"sampled", sampled_},
+                                 {"nonfinite_in_a_row", nonfinite_in_a_row_},
+                                 {"judged", judged_},
+                                 {"correct", correct_}}},
                                {"config", run_config_}};
   CheckpointSections checkpoint = {{"meta", meta.dump()},
                                    {"tokenizer", tokenizer_.bytes()},

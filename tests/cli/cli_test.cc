@@ -564,6 +564,22 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
     previous = steps;
   }
   EXPECT_EQ(previous, 8000);
+
+  // And the run is the one that was never stopped: the same metrics, wall time aside.
+  const std::string straight = dir + "_straight";
+  std::filesystem::remove_all(straight);
+  EXPECT_EQ(WaitExit(StartTraining(straight, 8000, false)), 0);
+  auto without_wall_time = [](const std::string& run) {
+    std::ifstream lines(run + "/metrics.jsonl");
+    std::vector<std::string> out;
+    for (std::string line; std::getline(lines, line);) {
+      nlohmann::json parsed = nlohmann::json::parse(line);
+      for (const char* key : {"wall_s", "time_s", "peak_rss_mb"}) parsed.erase(key);
+      out.push_back(parsed.dump());
+    }
+    return out;
+  };
+  EXPECT_EQ(without_wall_time(dir), without_wall_time(straight));
 }
 
 }  // namespace
