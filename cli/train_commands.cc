@@ -115,7 +115,11 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel,
       if (tokenizer_bytes != tokenizer.bytes()) {
         throw std::runtime_error(generator.start_from + ": its tokenizer differs from the run's (train both with this config)");
       }
-      source->LoadGenerator(network_bytes);
+      try {
+        source->LoadGenerator(network_bytes);
+      } catch (const std::runtime_error& e) {
+        throw std::runtime_error(generator.start_from + "/generator.bin: " + e.what());
+      }
       if (!pairs_bytes.empty()) {
         source->SetRehearsalPairs(PairsFromBytes(pairs_bytes, replay.observation_size(), replay.token_length(),
                                                  generator.start_from + "/pairs.bin"));

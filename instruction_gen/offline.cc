@@ -307,11 +307,20 @@ OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_l
     throw std::runtime_error(out.dir + ": the generator is for " + std::to_string(dir.num_blocks) + " blocks, not " +
                              std::to_string(num_blocks));
   }
-  out.tokenizer = std::make_unique<Tokenizer>(Tokenizer::FromBytes(dir.tokenizer_bytes, max_length));
+  // A truncated or foreign file is named, not blamed on the network's shapes.
+  try {
+    out.tokenizer = std::make_unique<Tokenizer>(Tokenizer::FromBytes(dir.tokenizer_bytes, max_length));
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(out.dir + "/tokenizer.model: " + e.what() + " (truncated or not this generator's?)");
+  }
   out.network = std::make_unique<InstructionGenerator>(dir.config, ObservationSize(num_blocks),
                                                        out.tokenizer->vocab_size(), max_length, 0);
   out.network->SetTokenizer(*out.tokenizer);
-  out.network->Deserialize(dir.network_bytes);
+  try {
+    out.network->Deserialize(dir.network_bytes);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(out.dir + "/generator.bin: " + e.what() + " (truncated, or written for another config?)");
+  }
   return out;
 }
 

@@ -463,6 +463,24 @@ TEST(CliAgent, ExportWritesTheModelWholeOrNotAtAll) {
   }
 }
 
+// A truncated file of a generator directory is named (issue #19: a truncated tokenizer.model was
+// blamed on the network's shapes, a truncated generator.bin gave torch's zip error alone).
+TEST(CliAgent, DescribeNamesATruncatedGeneratorFile) {
+  namespace fs = std::filesystem;
+  const std::string dir = testing::TempDir() + "/cli_truncated_generator";
+  for (const std::string file : {"tokenizer.model", "generator.bin"}) {
+    fs::remove_all(dir);
+    fs::create_directories(dir);
+    for (const auto& entry : fs::directory_iterator(kModel + "/generator")) fs::copy(entry.path(), dir + "/" + entry.path().filename().string());
+    const std::string bytes = ReadText(dir + "/" + file);
+    std::ofstream(dir + "/" + file, std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 3);
+    const Output out = RunHigher("describe --run " + dir + " --seed 1");
+    EXPECT_NE(out.exit_code, 0) << out.text;
+    EXPECT_NE(out.text.find(dir + "/" + file + ": "), std::string::npos) << out.text;
+    EXPECT_EQ(Lines(out.text), 1) << out.text;
+  }
+}
+
 TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output table = RunHigher("compare " + kModel + " --json");
   ASSERT_EQ(table.exit_code, 0) << table.text;
