@@ -1,5 +1,6 @@
 #include "agent/train.h"
 
+#include <cstdio>
 #include <fstream>
 
 #include "agent/training_run.h"
@@ -7,7 +8,60 @@
 
 namespace higher {
 
+int64_t EstimateRunBytes(const TrainOptions& options) {
+  const AgentConfig& c = options.agent;
+  const int64_t observation = ObservationSize(options.env.num_blocks), tokens = options.tokenizer.max_length;
+  const int64_t capacity = c.replay_capacity, episodes = capacity / 2 + 1;
+  // The replay buffer: per state its floats, action, reward and episode; per episode slot its
+  // instruction ids and bookkeeping.
+  int64_t bytes = capacity * (observation * 4 + 16) + episodes * (tokens * 4 + 48);
+  // The networks: the blocks network's layers are h x h at most a few times over, the
+  // embeddings V x E; online, target, gradients, Adam's two moments and the actor's copy.
+  const int64_t h = c.hidden, g = c.gru_hidden, vocabulary = options.tokenizer.vocab_size;
+  const int64_t parameters = 8 * h * h + 8 * h * g + vocabulary * c.embedding_dim * 3 + tokens * c.embedding_dim * g;
+  bytes += parameters * 4 * 6;
+  // The worlds (a MuJoCo model and data each, with their buffers): about a megabyte an env.
+  bytes += static_cast<int64_t>(c.num_envs) * (1 << 20);
+  // HIGhER's labels, a few kilobytes per stored episode (measured: docs/reliability.md).
+  if (options.relabel == RelabelKind::kHigher) bytes += episodes * 3500;
+  return bytes;
+}
+
+void CheckRunMemory(int64_t needed, int64_t available) {
+  if (available <= 0 || needed <= available) return;
+  auto gib = [](int64_t b) {
+    char text[32];
+    std::snprintf(text, sizeof(text), "%.1f GiB", static_cast<double>(b) / (1LL << 30));
+    return std::string(text);
+  };
+  throw std::runtime_error("this run needs about " + gib(needed) + " of memory (mostly agent.replay_capacity, " +
+                           "agent.hidden and agent.num_envs), more than the " + gib(available) +
+                           " this machine has free; lower them (docs/config.md)");
+}
+
+int64_t AvailableMemoryBytes() {
+  // MemAvailable, and under a cgroup v2 limit what is left of it.
+  int64_t available = -1;
+  std::ifstream meminfo("/proc/meminfo");
+  for (std::string key; meminfo >> key;) {
+    int64_t kib = 0;
+    meminfo >> kib;
+    if (key == "MemAvailable:") available = kib * 1024;
+    meminfo.ignore(64, '\n');
+  }
+  std::ifstream max_file("/sys/fs/cgroup/memory.max"), current_file("/sys/fs/cgroup/memory.current");
+  std::string max_text;
+  int64_t current = 0;
+  if (max_file >> max_text && max_text != "max" && current_file >> current) {
+    const int64_t left = std::stoll(max_text) - current;
+    if (available < 0 || left < available) available = left;
+  }
+  return available;
+}
+
 nlohmann::json Train(const TrainOptions& options) {
+  // Before anything is allocated: a run the machine cannot hold is refused by name.
+  CheckRunMemory(EstimateRunBytes(options), AvailableMemoryBytes());
   TrainingRun run(options);
   return run.Run();
 }

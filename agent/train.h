@@ -61,6 +61,13 @@ nlohmann::json Train(const TrainOptions& options);
 // Throws std::runtime_error naming FILE:LINE for a line that is not JSON.
 std::vector<nlohmann::json> ReadMetricsLines(const std::string& run);
 
+// What a run will hold in memory, roughly (replay buffer, networks with their optimizer, worlds,
+// HIGhER's labels), and the check Train makes of it against the machine's free memory (from
+// /proc/meminfo and a cgroup limit): throws std::runtime_error naming the keys to lower.
+int64_t EstimateRunBytes(const TrainOptions& options);
+void CheckRunMemory(int64_t needed, int64_t available);
+int64_t AvailableMemoryBytes();  // -1 when unknown
+
 // Reads an instruction file, one a line (blank lines and # comments skipped), as (what the
 // agent reads, goal) pairs. A line that does not parse is reported as FILE:LINE, the parser's
 // error and the nearest instruction: into *bad_lines when given (the other lines are returned),

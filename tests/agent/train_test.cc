@@ -102,6 +102,30 @@ TEST(Train, AResumedRunIsTheUninterruptedRun) {
   }
 }
 
+// A run the machine cannot hold is refused before anything is allocated (issue #19: a huge
+// replay gave std::bad_alloc, many envs under a memory cap "Could not allocate memory").
+TEST(Train, ARunTooBigForTheMachineIsRefusedByName) {
+  TrainOptions options = QuickOptions(TempRun("too_big"));
+  const int64_t small = EstimateRunBytes(options);
+  options.agent.replay_capacity *= 100;
+  const int64_t bigger_replay = EstimateRunBytes(options);
+  EXPECT_GT(bigger_replay, 20 * small);  // the replay buffer dominates a large run
+  options.relabel = RelabelKind::kHigher;
+  EXPECT_GT(EstimateRunBytes(options), bigger_replay);  // and the labels
+  EXPECT_NO_THROW(CheckRunMemory(small, small));
+  EXPECT_NO_THROW(CheckRunMemory(small, -1));  // unknown: not refused
+  try {
+    CheckRunMemory(3LL << 30, 1LL << 30);
+    FAIL() << "not refused";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("about 3.0 GiB"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("agent.replay_capacity"), std::string::npos) << e.what();
+  }
+  EXPECT_GT(AvailableMemoryBytes(), 0);
+  // The defaults fit the machine the suite runs on.
+  EXPECT_LT(EstimateRunBytes(TrainOptions{}), AvailableMemoryBytes());
+}
+
 // --resume needs a checkpoint to continue from and steps beyond it (issue #19: an empty or
 // missing directory started a fresh run; fewer steps ended in a raw JSON error).
 TEST(Train, ResumeNeedsACheckpointAndStepsBeyondIt) {
