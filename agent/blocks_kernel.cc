@@ -130,12 +130,12 @@ void ProjectTokens(const BlocksLayout& layout, const float* weights, BlocksTenso
                    const BlocksCode& code, std::vector<float>& table, std::vector<float>& place, std::vector<float>& out) {
   const int rows = code.rows, length = code.length, e = layout.embedding, d = layout.attention, v = layout.vocab_size;
   auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
-  const int place_rows = layout.bag ? 2 * v : length;
+  const int place_rows = layout.place_rows(length);
   float* table_data = Sized(table, static_cast<size_t>(v) * d);
   float* place_data = Sized(place, static_cast<size_t>(place_rows) * d);
   Product(v, d, e, w(kEmbedding), e, w(weight), e, table_data, d, 0.0f);
   Product(place_rows, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
-  AddBias(layout.bag ? v : length, d, w(bias), layout.bag ? table_data : place_data);
+  AddBias(layout.bias_rows(length), d, w(bias), layout.bag ? table_data : place_data);
   float* out_data = Sized(out, static_cast<size_t>(rows) * length * d);
   for (int b = 0; b < rows; ++b) {
     for (int l = 0; l < length; ++l) {
@@ -160,12 +160,12 @@ std::array<int64_t, kNumBlocksTensors> BlocksLayout::Sizes() const {
   const int64_t h = hidden, g = code, e = embedding, d = attention;
   std::array<int64_t, kNumBlocksTensors> sizes{};
   sizes[kEmbedding] = vocab_size * e;
-  sizes[kFlatWeight] = g * (bag ? 1 : token_length) * e;
+  sizes[kFlatWeight] = g * flat_stride();
   sizes[kFlatBias] = g;
   sizes[kReceiverWeight] = h * own;
   sizes[kReceiverBias] = h;
   sizes[kSenderWeight] = h * sender;
-  sizes[kTokenPositions] = (bag ? 2 * vocab_size : token_length) * e;
+  sizes[kTokenPositions] = static_cast<int64_t>(place_rows(token_length)) * e;
   sizes[kQueryWeight] = d * kNumColors;
   sizes[kQueryBias] = d;
   sizes[kKeyWeight] = d * e;
@@ -202,7 +202,7 @@ void BlocksEncode(const BlocksLayout& layout, const float* weights, const Blocks
   // The code: every position's embedding (colour words as <unk> with colour_free_code), or with
   // bag their sum, through one layer and a relu.
   const float* embedding = w(kEmbedding);
-  const int flat_w = layout.bag ? e : length * e, flat_ld = layout.bag ? e : layout.token_length * e;
+  const int flat_w = layout.flat_width(length), flat_ld = layout.flat_stride();
   float* flat = layout.bag ? Zeroed(code->flat_input, static_cast<size_t>(rows) * e)
                            : Sized(code->flat_input, static_cast<size_t>(rows) * length * e);
   for (int t = 0; t < rows * length; ++t) {
@@ -550,7 +550,7 @@ void BlocksBackward(const BlocksLayout& layout, const float* weights, const Bloc
   // Keys and values back to their vocabulary and place tables, and those to the embedding,
   // the positions (or the context table) and the projections.
   const float* embedding = w(kEmbedding);
-  const int place_rows = layout.bag ? 2 * v : length;
+  const int place_rows = layout.place_rows(length);
   auto project_backward = [&](const float* d_out, BlocksTensor weight, BlocksTensor bias, std::vector<float>& table,
                               std::vector<float>& place) {
     float* d_table = Zeroed(table, static_cast<size_t>(v) * d);
@@ -567,7 +567,7 @@ void BlocksBackward(const BlocksLayout& layout, const float* weights, const Bloc
     }
     WeightGradient(v, d, e, d_table, d, embedding, e, dw(weight), e);
     WeightGradient(place_rows, d, e, d_place, d, w(kTokenPositions), e, dw(weight), e);
-    BiasGradient(layout.bag ? v : length, d, layout.bag ? d_table : d_place, dw(bias));
+    BiasGradient(layout.bias_rows(length), d, layout.bag ? d_table : d_place, dw(bias));
     InputGradient(v, d, e, d_table, d, w(weight), e, dw(kEmbedding), e, 1.0f);
     InputGradient(place_rows, d, e, d_place, d, w(weight), e, dw(kTokenPositions), e, 1.0f);
   };
@@ -577,7 +577,7 @@ void BlocksBackward(const BlocksLayout& layout, const float* weights, const Bloc
   // The flat (or bag) encoder; the padding id's embedding gets no gradient (torch's padding_idx).
   float* d_code_pre = Sized(s.d_code_pre, static_cast<size_t>(rows) * g);
   for (int i = 0; i < rows * g; ++i) d_code_pre[i] = code.code[i] > 0.0f ? d_code[i] : 0.0f;
-  const int flat_w = layout.bag ? e : length * e, flat_ld = layout.bag ? e : layout.token_length * e;
+  const int flat_w = layout.flat_width(length), flat_ld = layout.flat_stride();
   WeightGradient(rows, g, flat_w, d_code_pre, g, code.flat_input.data(), flat_w, dw(kFlatWeight), flat_ld);
   BiasGradient(rows, g, d_code_pre, dw(kFlatBias));
   float* d_flat = Sized(s.d_flat_input, static_cast<size_t>(rows) * flat_w);

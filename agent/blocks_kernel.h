@@ -64,6 +64,14 @@ struct BlocksLayout {
 
   int observation_size() const;
   int num_actions() const { return num_blocks * directions; }
+  // For a batch whose longest instruction has `length` tokens: the place table's rows (the
+  // positions, or with bag the context table's 2V), the table the key and value biases are
+  // added to once per row (the places, or with bag the vocabulary's), and the code's input width
+  // and its weight's row stride.
+  int place_rows(int length) const { return bag ? 2 * vocab_size : length; }
+  int bias_rows(int length) const { return bag ? vocab_size : length; }
+  int flat_width(int length) const { return bag ? embedding : length * embedding; }
+  int flat_stride() const { return bag ? embedding : token_length * embedding; }
   // The numbers of elements each parameter must have, for the learner to check its network.
   std::array<int64_t, kNumBlocksTensors> Sizes() const;
 };

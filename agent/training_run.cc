@@ -7,11 +7,11 @@
 #include <functional>
 #include <mutex>
 #include <set>
-#include <sstream>
 #include <thread>
 #include <utility>
 
 #include "agent/checkpoint.h"
+#include "base/random_state.h"
 #include "data/records.h"
 #include "envs/language.h"
 
@@ -22,17 +22,6 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr int kRecentEpisodes = 200;  // window of the training success shown
-
-std::string RngState(const std::mt19937_64& rng) {
-  std::ostringstream out;
-  out << rng;
-  return out.str();
-}
-
-void SetRngState(const std::string& state, std::mt19937_64* rng) {
-  std::istringstream in(state);
-  in >> *rng;
-}
 
 double Epsilon(const AgentConfig& c, int64_t env_steps) {
   const double progress = std::min(1.0, static_cast<double>(env_steps) / c.epsilon_steps);
@@ -347,32 +336,27 @@ bool ExecutionKey(const std::string& key) {
          key == "agent.eval_every";
 }
 
-// The first key (section.key) where two configs differ, "" when none does.
-std::string FirstDifference(const nlohmann::json& a, const nlohmann::json& b, const std::string& prefix = "") {
-  if (!a.is_object() || !b.is_object()) return a == b ? "" : prefix;
+// Where two configs first differ: the key (section.key) and each side's value as JSON
+// ("(absent)" for a key one side lacks); an empty key when they agree.
+struct Difference {
+  std::string key, left, right;
+};
+
+Difference FirstDifference(const nlohmann::json& a, const nlohmann::json& b, const std::string& prefix = "") {
+  if (!a.is_object() || !b.is_object()) return a == b ? Difference{} : Difference{prefix, a.dump(), b.dump()};
   std::set<std::string> keys;
   for (const auto& item : a.items()) keys.insert(item.key());
   for (const auto& item : b.items()) keys.insert(item.key());
   for (const std::string& key : keys) {
     const std::string path = prefix.empty() ? key : prefix + "." + key;
     if (ExecutionKey(path)) continue;
-    if (!a.contains(key) || !b.contains(key)) return path;
-    const std::string inner = FirstDifference(a[key], b[key], path);
-    if (!inner.empty()) return inner;
+    if (!a.contains(key) || !b.contains(key)) {
+      return {path, a.contains(key) ? a[key].dump() : "(absent)", b.contains(key) ? b[key].dump() : "(absent)"};
+    }
+    Difference inner = FirstDifference(a[key], b[key], path);
+    if (!inner.key.empty()) return inner;
   }
-  return "";
-}
-
-std::string ValueAt(const nlohmann::json& config, const std::string& path) {
-  const nlohmann::json* at = &config;
-  for (size_t start = 0; start <= path.size();) {
-    const size_t dot = std::min(path.find('.', start), path.size());
-    const std::string key = path.substr(start, dot - start);
-    if (!at->is_object() || !at->contains(key)) return "(absent)";
-    at = &(*at)[key];
-    start = dot + 1;
-  }
-  return at->dump();
+  return {};
 }
 
 }  // namespace
@@ -388,22 +372,24 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
   // The config: the checkpoint's, which this command's and config.json must agree with.
   if (!meta.contains("config")) return;
   const nlohmann::json& recorded = meta["config"];
-  const std::string changed = FirstDifference(recorded, run_config_);
-  if (!changed.empty()) {
-    throw std::runtime_error("--resume: " + changed + " is " + ValueAt(run_config_, changed) + " in this command's config but " +
-                             ValueAt(recorded, changed) + " in " + checkpoint_path_ +
+  const Difference changed = FirstDifference(recorded, run_config_);
+  if (!changed.key.empty()) {
+    throw std::runtime_error("--resume: " + changed.key + " is " + changed.right + " in this command's config but " +
+                             changed.left + " in " + checkpoint_path_ +
                              "; resume with the --config and --set the run started with (" + options_.out + "/config.json)");
   }
+  // config.json carries more sections than the checkpoint (the generator's); the checkpoint's
+  // must be there as they were.
   const std::string config_path = options_.out + "/config.json";
   std::string text;
   if (!ReadFile(config_path, &text)) throw std::runtime_error(config_path + ": missing beside its checkpoint");
   const nlohmann::json on_disk = nlohmann::json::parse(text, nullptr, false);
   if (on_disk.is_discarded()) throw std::runtime_error(config_path + ": not JSON (it was changed after the run started)");
   for (const auto& item : recorded.items()) {
-    const std::string edited = FirstDifference(recorded[item.key()], on_disk.value(item.key(), nlohmann::json()), item.key());
-    if (!edited.empty()) {
-      throw std::runtime_error(config_path + ": " + edited + " is " + ValueAt(on_disk, edited) + " but the checkpoint was trained with " +
-                               ValueAt(recorded, edited) + "; the file was changed after the run started (put it back, or start a new run)");
+    const Difference edited = FirstDifference(item.value(), on_disk.value(item.key(), nlohmann::json()), item.key());
+    if (!edited.key.empty()) {
+      throw std::runtime_error(config_path + ": " + edited.key + " is " + edited.right + " but the checkpoint was trained with " +
+                               edited.left + "; the file was changed after the run started (put it back, or start a new run)");
     }
   }
 }

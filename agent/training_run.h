@@ -54,14 +54,14 @@ class TrainingRun {
   nlohmann::json Run();
 
   // The phases, in the order Run() calls them.
-  void Restore();
+  void Restore();  // counters, networks, buffer, random streams and source from the checkpoint
   // Restore's check: the relabel source and the config (this command's and config.json) are the
   // checkpoint's; throws naming the first key that differs.
   void CheckResumedConfig(const nlohmann::json& meta) const;
   // The episodes under way at the checkpoint, for it to save, and rebuilt on resume by resetting
   // each env to its scene and replaying its pushes (the physics is deterministic).
   nlohmann::json EpisodesInFlight();
-  void RestoreEpisodes();  // counters, networks, buffer, random streams and source from the checkpoint
+  void RestoreEpisodes();
   void Begin();    // a fresh run: datasets into the buffer, config.json and tokenizer.model
   void BeginEpisodes();  // a new episode in every env
   // One round. The actor thread's rules: Collect runs on the helper thread while Learn runs on

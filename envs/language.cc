@@ -266,12 +266,39 @@ std::string Realize(const Goal& goal, const Phrasing& phrasing) {
   return action + " " + target;
 }
 
-std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64& rng) {
-  if (split == PhrasingSplit::kParseOnly) return RealizeParseOnlyRandom(goal, rng);
+namespace {
+
+// The phrasings of a goal kind in one of the template splits, in AllPhrasings' order.
+std::vector<Phrasing> PhrasingsIn(GoalKind kind, PhrasingSplit split) {
   std::vector<Phrasing> phrasings;
-  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+  for (const Phrasing& phrasing : AllPhrasings(kind)) {
     if (SplitOf(phrasing) == split) phrasings.push_back(phrasing);
   }
+  return phrasings;
+}
+
+// Every realization of every goal (each phrasing), with its words: what ClosestInstruction
+// measures against, made once.
+const std::vector<std::pair<std::string, std::vector<std::string>>>& RealizedInstructions() {
+  static const auto realized = [] {
+    std::vector<std::pair<std::string, std::vector<std::string>>> all;
+    for (const Goal& goal : AllGoals()) {
+      for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+        std::string text = Realize(goal, phrasing);
+        std::vector<std::string> words = SplitSpaces(NormalizeText(text));
+        all.emplace_back(std::move(text), std::move(words));
+      }
+    }
+    return all;
+  }();
+  return realized;
+}
+
+}  // namespace
+
+std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64& rng) {
+  if (split == PhrasingSplit::kParseOnly) return RealizeParseOnlyRandom(goal, rng);
+  const std::vector<Phrasing> phrasings = PhrasingsIn(goal.kind, split);
   std::uniform_int_distribution<size_t> pick(0, phrasings.size() - 1);
   return Realize(goal, phrasings[pick(rng)]);
 }
@@ -284,18 +311,6 @@ std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind) {
     forms.push_back(ParseOnlyForm::kOtherPreposition);
   }
   return forms;
-}
-
-const char* ParseOnlyFormName(ParseOnlyForm form) {
-  switch (form) {
-    case ParseOnlyForm::kArticleA: return "article a";
-    case ParseOnlyForm::kNoNouns: return "no nouns";
-    case ParseOnlyForm::kOne: return "one";
-    case ParseOnlyForm::kOtherNear: return "beside / by";
-    case ParseOnlyForm::kTableTail: return "of the table";
-    case ParseOnlyForm::kOtherPreposition: return "on / at";
-  }
-  return "";
 }
 
 std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOnlyForm form) {
@@ -330,10 +345,7 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
 }
 
 std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng) {
-  std::vector<Phrasing> phrasings;
-  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
-    if (SplitOf(phrasing) == PhrasingSplit::kTrain) phrasings.push_back(phrasing);
-  }
+  const std::vector<Phrasing> phrasings = PhrasingsIn(goal.kind, PhrasingSplit::kTrain);
   const std::vector<ParseOnlyForm> forms = ParseOnlyForms(goal.kind);
   std::uniform_int_distribution<size_t> pick_phrasing(0, phrasings.size() - 1), pick_form(0, forms.size() - 1);
   const Phrasing& phrasing = phrasings[pick_phrasing(rng)];
@@ -359,26 +371,20 @@ std::string ClosestInstruction(std::string_view text) {
   }
   std::string best;
   double best_cost = std::numeric_limits<double>::infinity();
-  std::vector<double> previous, current;
-  for (const Goal& goal : AllGoals()) {
-    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
-      const std::string candidate = Realize(goal, phrasing);
-      const std::vector<std::string> known = SplitSpaces(NormalizeText(candidate));
-      previous.resize(words.size() + 1);
-      current.resize(words.size() + 1);
-      for (size_t j = 0; j <= words.size(); ++j) previous[j] = static_cast<double>(j);
-      for (size_t i = 1; i <= known.size(); ++i) {
-        const std::vector<double>& costs = substitution.at(known[i - 1]);
-        current[0] = static_cast<double>(i);
-        for (size_t j = 1; j <= words.size(); ++j) {
-          current[j] = std::min({previous[j] + 1, current[j - 1] + 1, previous[j - 1] + costs[j - 1]});
-        }
-        std::swap(previous, current);
+  std::vector<double> previous(words.size() + 1), current(words.size() + 1);
+  for (const auto& [candidate, known] : RealizedInstructions()) {
+    for (size_t j = 0; j <= words.size(); ++j) previous[j] = static_cast<double>(j);
+    for (size_t i = 1; i <= known.size(); ++i) {
+      const std::vector<double>& costs = substitution.at(known[i - 1]);
+      current[0] = static_cast<double>(i);
+      for (size_t j = 1; j <= words.size(); ++j) {
+        current[j] = std::min({previous[j] + 1, current[j - 1] + 1, previous[j - 1] + costs[j - 1]});
       }
-      if (previous[words.size()] < best_cost) {
-        best_cost = previous[words.size()];
-        best = candidate;
-      }
+      std::swap(previous, current);
+    }
+    if (previous[words.size()] < best_cost) {
+      best_cost = previous[words.size()];
+      best = candidate;
     }
   }
   return best;

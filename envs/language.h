@@ -44,7 +44,6 @@ enum class ParseOnlyForm {
   kOtherPreposition,  // region: "on the left side", "at the back"
 };
 std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind);
-const char* ParseOnlyFormName(ParseOnlyForm form);
 // `phrasing` must be a training phrasing (its verb, noun and wording are used).
 std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOnlyForm form);
 // A training phrasing and a form of the goal's kind, drawn uniformly.

@@ -6,9 +6,9 @@
 #include <cstring>
 #include <limits>
 #include <numeric>
-#include <sstream>
 
 #include "base/bytes.h"
+#include "base/random_state.h"
 #include "envs/language.h"
 #include "instruction_gen/offline.h"
 
@@ -22,7 +22,6 @@ constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a 
 constexpr char kMagic[] = "HIGHER-RELABEL/3";
 constexpr char kMagicWithoutLabels[] = "HIGHER-RELABEL/2";  // before labels and the stream were kept
 constexpr char kMagicWithoutRounds[] = "HIGHER-RELABEL/1";  // before rounds ran in slices
-
 
 }  // namespace
 
@@ -543,10 +542,8 @@ std::string HigherRelabel::Serialize() const {
   PutValue(&out, static_cast<int32_t>(round_steps_));
   PutString(&out, generator_.Serialize());
   PutString(&out, checker_.Serialize());
-  // The labels as they were made and the random stream, so that a resumed run goes on exactly.
-  std::ostringstream stream;
-  stream << rng_;
-  PutString(&out, stream.str());
+  // The labels as they were made and the random streams, so that a resumed run goes on exactly.
+  PutString(&out, RngState(rng_));
   PutString(&out, generator_.AugmentState());
   PutValue(&out, backlog_end_);
   PutValue(&out, static_cast<uint64_t>(labels_.size()));
@@ -581,9 +578,7 @@ void HigherRelabel::Deserialize(const std::string& bytes) {
   checker_.Deserialize(in.GetString());
   issued_since_.clear();
   if (with_labels) {
-    std::istringstream stream(in.GetString());
-    stream >> rng_;
-    if (!stream) throw std::runtime_error("relabel state: bad random stream");
+    if (!SetRngState(in.GetString(), &rng_)) throw std::runtime_error("relabel state: bad random stream");
     generator_.SetAugmentState(in.GetString());
     backlog_end_ = in.Get<int64_t>();
     const uint64_t stored = in.Get<uint64_t>();

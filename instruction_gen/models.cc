@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "agent/relabel.h"
+#include "base/random_state.h"
 #include "envs/goal.h"
 #include "envs/language.h"
 #include "tokenizer/tokenizer.h"
@@ -731,16 +732,10 @@ void InstructionGenerator::Deserialize(const std::string& bytes) {
   impl_->steps = LoadArchive(bytes, "generator network", impl_->net.get(), impl_->optimizer.get());
 }
 
-std::string InstructionGenerator::AugmentState() const {
-  std::ostringstream out;
-  out << impl_->augment_rng;
-  return out.str();
-}
+std::string InstructionGenerator::AugmentState() const { return RngState(impl_->augment_rng); }
 
 void InstructionGenerator::SetAugmentState(const std::string& state) {
-  std::istringstream in(state);
-  in >> impl_->augment_rng;
-  if (!in) throw std::runtime_error("generator: bad augmentation random stream");
+  if (!SetRngState(state, &impl_->augment_rng)) throw std::runtime_error("generator: bad augmentation random stream");
 }
 
 // ---- the checker ----

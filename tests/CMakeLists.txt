@@ -40,6 +40,7 @@ target_compile_options(agent_test PRIVATE ${TORCH_CXX_FLAGS})
 higher_test(cli_test LIBRARIES nlohmann_json::nlohmann_json SOURCES cli/cli_test.cc)
 target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>"
                                             HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_include_directories(cli_test PRIVATE ${PROJECT_SOURCE_DIR})  # tests/run_metrics.h
 add_dependencies(cli_test higher)
 
 higher_test(instruction_gen_test LIBRARIES instruction_gen agent_train

@@ -2,13 +2,12 @@
 #pragma once
 
 #include <filesystem>
-#include <fstream>
 #include <string>
-#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "agent/train.h"
+#include "tests/run_metrics.h"  // MetricsWithoutWallTime, for the tests that train
 
 namespace higher {
 
@@ -17,19 +16,6 @@ inline std::string FreshRunDirectory(const std::string& name) {
   const std::string path = testing::TempDir() + "/" + name;
   std::filesystem::remove_all(path);
   return path;
-}
-
-// A run's metrics.jsonl lines without the fields that measure wall time: what must be the same
-// for the same run, interrupted or not.
-inline std::vector<std::string> MetricsWithoutWallTime(const std::string& run) {
-  std::ifstream in(run + "/metrics.jsonl");
-  std::vector<std::string> lines;
-  for (std::string line; std::getline(in, line);) {
-    nlohmann::json parsed = nlohmann::json::parse(line);
-    for (const char* key : {"wall_s", "time_s", "peak_rss_mb"}) parsed.erase(key);
-    lines.push_back(parsed.dump());
-  }
-  return lines;
 }
 
 inline TrainOptions QuickOptions(const std::string& out) {

@@ -14,6 +14,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "tests/run_metrics.h"
+
 namespace {
 
 struct Output {
@@ -587,17 +589,7 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
   const std::string straight = dir + "_straight";
   std::filesystem::remove_all(straight);
   EXPECT_EQ(WaitExit(StartTraining(straight, 8000, false)), 0);
-  auto without_wall_time = [](const std::string& run) {
-    std::ifstream lines(run + "/metrics.jsonl");
-    std::vector<std::string> out;
-    for (std::string line; std::getline(lines, line);) {
-      nlohmann::json parsed = nlohmann::json::parse(line);
-      for (const char* key : {"wall_s", "time_s", "peak_rss_mb"}) parsed.erase(key);
-      out.push_back(parsed.dump());
-    }
-    return out;
-  };
-  EXPECT_EQ(without_wall_time(dir), without_wall_time(straight));
+  EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
 }
 
 }  // namespace
