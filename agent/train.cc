@@ -4,6 +4,7 @@
 #include <fstream>
 
 #include "agent/training_run.h"
+#include "base/file_util.h"
 #include "envs/language.h"
 
 namespace higher {
@@ -90,8 +91,14 @@ std::vector<std::pair<std::string, Goal>> ReadInstructionFile(const std::string&
   std::vector<std::pair<std::string, Goal>> instructions;
   std::vector<std::string> bad;
   int line_number = 0;
-  for (std::string line; std::getline(in, line);) {
+  std::string line;
+  for (size_t length = 0; ReadLineBounded(in, kMaxInstructionLineBytes, &line, &length);) {
     ++line_number;
+    if (length > line.size()) {
+      bad.push_back(path + ":" + std::to_string(line_number) + ": a line of " + std::to_string(length) +
+                    " bytes (expected an instruction of at most " + std::to_string(kMaxInstructionLineBytes) + ")");
+      continue;
+    }
     if (NormalizeText(line).empty() || line.find_first_not_of(" \t") == line.find('#')) continue;
     const ParseResult parsed = Parse(line);
     if (parsed.ok) {

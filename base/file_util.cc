@@ -85,6 +85,25 @@ bool ReadFile(const std::string& path, std::string* content) {
   return !in.bad();
 }
 
+bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size_t* length) {
+  line->clear();
+  *length = 0;
+  std::istream::sentry ready(in, /*noskipws=*/true);
+  if (!ready) return false;
+  std::streambuf* buffer = in.rdbuf();
+  for (;;) {
+    const int c = buffer->sbumpc();
+    if (c == std::char_traits<char>::eof()) {
+      // A last line without '\n' is a line; nothing read at all is the end.
+      in.setstate(*length == 0 ? std::ios::eofbit | std::ios::failbit : std::ios::eofbit);
+      return *length > 0;
+    }
+    if (c == '\n') return true;
+    if (line->size() < max_bytes) line->push_back(static_cast<char>(c));
+    ++*length;
+  }
+}
+
 void WriteFileAtomically(const std::string& path, const std::string& content) {
   AtomicFile file(path);
   file.Write(content);

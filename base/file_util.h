@@ -2,6 +2,8 @@
 // the same folder, is flushed to disk, then renamed over the target.
 #pragma once
 
+#include <cstddef>
+#include <istream>
 #include <stdexcept>
 #include <string>
 
@@ -17,6 +19,11 @@ void WriteFileAtomically(const std::string& path, const std::string& content);
 // The whole file, bytes as they are; false when it cannot be opened or read (callers name the
 // file in their own error).
 bool ReadFile(const std::string& path, std::string* content);
+
+// One line of `in`, without its '\n', into *line. Of a line longer than max_bytes only the first
+// max_bytes are kept and the rest is read past, so a 50 MB line costs max_bytes of memory; *length
+// is the line's whole length (callers refuse the line when it exceeds *line's). False at the end.
+bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size_t* length);
 
 }  // namespace higher
 

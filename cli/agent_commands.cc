@@ -288,13 +288,23 @@ void InstructShell(Shell* shell, const std::string& line) {
 }
 
 // The next line: a terminal gets line editing and history (libedit); piped input is read line by line.
+// A line over kMaxInstructionLineBytes is reported and read as empty.
 bool ReadShellLine(bool interactive, std::string* line) {
-  if (!interactive) return static_cast<bool>(std::getline(std::cin, *line));
-  char* read = readline("> ");
-  if (read == nullptr) return false;
-  *line = read;
-  if (!line->empty()) add_history(read);
-  free(read);
+  size_t length = 0;
+  if (!interactive) {
+    if (!ReadLineBounded(std::cin, kMaxInstructionLineBytes, line, &length)) return false;
+  } else {
+    char* read = readline("> ");
+    if (read == nullptr) return false;
+    *line = read;
+    length = line->size();
+    if (!line->empty() && length <= kMaxInstructionLineBytes) add_history(read);
+    free(read);
+  }
+  if (length > kMaxInstructionLineBytes) {
+    std::cout << "a line of " << length << " bytes (expected at most " << kMaxInstructionLineBytes << ")\n";
+    line->clear();
+  }
   return true;
 }
 

@@ -8,6 +8,8 @@
 #include "cli/config_file.h"
 #include "cli/progress.h"
 #include "data/dataset_tools.h"
+#include "base/file_util.h"
+#include "envs/language.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -19,7 +21,14 @@ int RunTokenizerTrain(const TokenizerOptions& options) {
   } else {
     std::ifstream in(options.corpus);
     if (!in) throw std::runtime_error(options.corpus + ": cannot open corpus");
-    for (std::string line; std::getline(in, line);) {
+    std::string line;
+    size_t length = 0;
+    for (int number = 1; ReadLineBounded(in, kMaxInstructionLineBytes, &line, &length); ++number) {
+      if (length > line.size()) {
+        throw std::runtime_error(options.corpus + ":" + std::to_string(number) + ": a line of " +
+                                 std::to_string(length) + " bytes (expected a sentence of at most " +
+                                 std::to_string(kMaxInstructionLineBytes) + ")");
+      }
       if (!NormalizeText(line).empty()) sentences.push_back(line);
     }
   }

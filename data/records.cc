@@ -6,6 +6,7 @@
 #include <set>
 
 #include "envs/language.h"
+#include "base/file_util.h"
 #include "base/text_util.h"
 
 namespace higher {
@@ -412,10 +413,14 @@ RecordReader::RecordReader(std::string path, bool skip_bad)
 }
 
 bool RecordReader::Next(Record* record) {
-  while (std::getline(in_, text_)) {
+  size_t length = 0;
+  while (ReadLineBounded(in_, kMaxLineBytes, &text_, &length)) {
     ++line_;
-    if (text_.find_first_not_of(" \t\r") == std::string::npos) continue;
-    const std::string error = ParseRecord(text_, record);
+    if (text_.find_first_not_of(" \t\r") == std::string::npos && length == text_.size()) continue;
+    const std::string error = length > text_.size()
+                                  ? "a line of " + std::to_string(length) + " bytes (expected a record of at most " +
+                                        std::to_string(kMaxLineBytes) + ")"
+                                  : ParseRecord(text_, record);
     if (error.empty()) return true;
     const std::string message = path_ + ":" + std::to_string(line_) + ": " + error;
     if (!skip_bad_) throw DataError(message);

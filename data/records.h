@@ -65,7 +65,8 @@ struct DataError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// Streams a JSONL file in constant memory (blank lines are skipped).
+// Streams a JSONL file in constant memory (blank lines are skipped). A line longer than
+// kMaxLineBytes is a bad line, read past without being held.
 class RecordReader {
  public:
   // skip_bad: count and remember bad lines instead of throwing at the first.
@@ -78,6 +79,9 @@ class RecordReader {
   // The first kMaxKeptErrors messages of skipped lines, "FILE:LINE: ...".
   const std::vector<std::string>& skipped_errors() const { return skipped_errors_; }
   static constexpr int kMaxKeptErrors = 20;
+  // The longest record line read: the longest episode the world makes (5 blocks, 10,000 steps:
+  // 10,001 states of 37 numbers) is about 5 MB.
+  static constexpr size_t kMaxLineBytes = 16u << 20;
 
  private:
   std::string path_;

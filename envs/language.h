@@ -83,6 +83,10 @@ struct ParseResult {
 // Case- and punctuation-tolerant; hyphens separate words ("front-left" = "front left").
 ParseResult Parse(std::string_view text);
 
+// The longest line an instruction file or the shell reads; a longer one is refused by its length
+// unread. The grammar's longest command ("could you please push ... thank you") is under 120 bytes.
+constexpr size_t kMaxInstructionLineBytes = 4096;
+
 // Every training-split phrasing of every goal: the corpus of `tokenizer train --from-grammar`.
 std::vector<std::string> GrammarCorpus();
 

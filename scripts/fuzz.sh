@@ -10,7 +10,7 @@ CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWit
 cmake --build build-fuzz -j 2
 export ASAN_OPTIONS=detect_leaks=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-for harness in parse_instruction record_line config; do
+for harness in parse_instruction record_line config set_override; do
   mkdir -p "build-fuzz/corpus/$harness" build-fuzz/crashes
   start=$(date +%s)
   log="build-fuzz/$harness.log"

@@ -370,6 +370,12 @@ TEST(ReadInstructionFile, BadLinesAreNamedByNumber) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find(path + ":4: word 4 \"blok\""), std::string::npos) << e.what();
   }
+  // A line longer than any instruction is named by its length, not held or echoed.
+  std::ofstream(path) << "push the red block left of the blue block\n" << std::string(1 << 20, 'x') << "\n";
+  std::vector<std::string> bad;
+  EXPECT_EQ(ReadInstructionFile(path, &bad).size(), 1u);
+  ASSERT_EQ(bad.size(), 1u);
+  EXPECT_EQ(bad[0], path + ":2: a line of 1048576 bytes (expected an instruction of at most 4096)");
   std::ofstream(path) << "push the red block left of the blue block\nmove the green cube to the centre\n";
   const auto instructions = ReadInstructionFile(path);
   ASSERT_EQ(instructions.size(), 2u);

@@ -79,5 +79,25 @@ TEST(RemoveStaleTemporaries, RemovesOnlyAtomicFilesLeftovers) {
   EXPECT_EQ(RemoveStaleTemporaries(dir + "/missing"), 0);
 }
 
+// Lines as std::getline gives them, but a long one costs only the bytes kept: its length is
+// reported and the next line is read whole.
+TEST(ReadLineBounded, KeepsAtMostTheBoundAndReportsTheWholeLength) {
+  std::istringstream in("short\n" + std::string(1000000, 'x') + "\n\nlast without newline");
+  std::string line;
+  size_t length = 0;
+  ASSERT_TRUE(ReadLineBounded(in, 16, &line, &length));
+  EXPECT_EQ(line, "short");
+  EXPECT_EQ(length, 5u);
+  ASSERT_TRUE(ReadLineBounded(in, 16, &line, &length));
+  EXPECT_EQ(line, std::string(16, 'x'));
+  EXPECT_EQ(length, 1000000u);
+  EXPECT_LE(line.capacity(), 64u);
+  ASSERT_TRUE(ReadLineBounded(in, 16, &line, &length));
+  EXPECT_EQ(line, "");
+  ASSERT_TRUE(ReadLineBounded(in, 64, &line, &length));
+  EXPECT_EQ(line, "last without newline");
+  EXPECT_FALSE(ReadLineBounded(in, 64, &line, &length));
+}
+
 }  // namespace
 }  // namespace higher

@@ -202,6 +202,23 @@ TEST_F(RecordReaderTest, SkipBadCountsAndKeepsTheErrors) {
   EXPECT_NE(reader.skipped_errors()[2].find(":5:"), std::string::npos);
 }
 
+// A 20 MB line (#19 measured 563 MB of peak memory for a 50 MB one) is a bad line named by its
+// length, and the records after it are read.
+TEST_F(RecordReaderTest, AnOverlongLineIsRefusedByLengthAndTheRestIsRead) {
+  const std::string good = EpisodeToJson(SampleEpisode());
+  const std::string huge = "{\"format\": \"" + std::string(20u << 20, 'x') + "\"}";
+  const std::string path = Write({good, huge, good});
+  RecordReader reader(path, true);
+  Record record;
+  int read = 0;
+  while (reader.Next(&record)) ++read;
+  EXPECT_EQ(read, 2);
+  ASSERT_EQ(reader.skipped_errors().size(), 1u);
+  const std::string& error = reader.skipped_errors()[0];
+  EXPECT_EQ(error, path + ":2: a line of " + std::to_string(huge.size()) + " bytes (expected a record of at most " +
+                       std::to_string(RecordReader::kMaxLineBytes) + ")");
+}
+
 TEST_F(RecordReaderTest, MissingFileIsAnError) {
   EXPECT_THROW(RecordReader(testing::TempDir() + "/no_such.jsonl", false), DataError);
 }
