@@ -17,9 +17,17 @@ target_link_libraries(agent_torch PUBLIC agent_core agent_kernel ${TORCH_LIBRARI
 target_compile_options(agent_torch PRIVATE ${TORCH_CXX_FLAGS})
 target_precompile_headers(agent_torch PRIVATE <torch/torch.h>)
 
+# The ranks of a data-parallel run: libtorch's c10d with the Gloo backend (libgloo-dev gives the
+# headers ProcessGroupGloo.hpp includes; libtorch_cpu holds c10d itself; glog is c10d's logger).
+add_library(agent_distributed STATIC distributed.cc)
+target_include_directories(agent_distributed PUBLIC ${PROJECT_SOURCE_DIR})
+target_compile_definitions(agent_distributed PRIVATE USE_C10D_GLOO)
+target_compile_options(agent_distributed PRIVATE ${TORCH_CXX_FLAGS})
+target_link_libraries(agent_distributed PUBLIC ${TORCH_LIBRARIES} gloo glog)
+
 add_library(agent_relabel STATIC relabel.cc)
 target_link_libraries(agent_relabel PUBLIC agent_core tokenizer)
 
 # The training loop: collection, evaluation, checkpoints (no torch headers: it uses learner.h).
 add_library(agent_train STATIC train.cc training_run.cc checkpoint.cc evaluate.cc trained_agent.cc)
-target_link_libraries(agent_train PUBLIC agent_torch agent_relabel data)
+target_link_libraries(agent_train PUBLIC agent_torch agent_distributed agent_relabel data)

@@ -11,18 +11,21 @@ namespace {
 
 constexpr char kCheckpointMagic[] = "HIGHER-CHECKPOINT/1\n";
 
-constexpr uint64_t kChecksumStart = 1469598103934665603ULL;
+// A section's name and size as they precede its bytes.
+std::string SectionHeader(const std::string& name, uint64_t size) {
+  auto size_of = [](uint64_t value) { return std::string(reinterpret_cast<const char*>(&value), 8); };
+  return size_of(name.size()) + name + size_of(size);
+}
 
-// FNV-1a, 64 bit, continued from `hash`.
-uint64_t Checksum(const char* data, size_t size, uint64_t hash = kChecksumStart) {
+}  // namespace
+
+uint64_t Checksum(const char* data, size_t size, uint64_t hash) {
   for (size_t i = 0; i < size; ++i) {
     hash ^= static_cast<unsigned char>(data[i]);
     hash *= 1099511628211ULL;
   }
   return hash;
 }
-
-}  // namespace
 
 void WriteCheckpoint(const std::string& path, const CheckpointSections& sections) {
   AtomicFile file(path);
@@ -31,13 +34,12 @@ void WriteCheckpoint(const std::string& path, const CheckpointSections& sections
     checksum = Checksum(bytes.data(), bytes.size(), checksum);
     file.Write(bytes);
   };
-  auto size_of = [](uint64_t size) { return std::string(reinterpret_cast<const char*>(&size), 8); };
   write(kCheckpointMagic);
   for (const auto& [name, bytes] : sections) {
-    write(size_of(name.size()) + name + size_of(bytes.size()));
+    write(SectionHeader(name, bytes.size()));
     write(bytes);
   }
-  file.Write(size_of(checksum));
+  file.Write(std::string(reinterpret_cast<const char*>(&checksum), 8));
   file.Commit();
 }
 
@@ -55,24 +57,34 @@ std::map<std::string, std::string> ReadCheckpoint(const std::string& path) {
     throw std::runtime_error(path + ": checksum mismatch (the file is truncated or corrupted)");
   }
 
-  // Then the sections, each size checked against what is left.
+  return UnpackSections(std::string_view(bytes).substr(magic, bytes.size() - 8 - magic), path);
+}
+
+std::string PackSections(const CheckpointSections& sections) {
+  std::string packed;
+  for (const auto& [name, bytes] : sections) packed += SectionHeader(name, bytes.size()) + bytes;
+  return packed;
+}
+
+std::map<std::string, std::string> UnpackSections(std::string_view bytes, const std::string& where) {
+  // Each section's size checked against what is left.
   std::map<std::string, std::string> sections;
-  size_t offset = magic;
-  const size_t end = bytes.size() - 8;
+  size_t offset = 0;
+  const size_t end = bytes.size();
   auto read_size = [&]() {
-    if (offset + 8 > end) throw std::runtime_error(path + ": truncated section header");
+    if (offset + 8 > end) throw std::runtime_error(where + ": truncated section header");
     uint64_t size;
     std::memcpy(&size, bytes.data() + offset, 8);
     offset += 8;
-    if (size > end - offset) throw std::runtime_error(path + ": section runs past the end");
+    if (size > end - offset) throw std::runtime_error(where + ": section runs past the end");
     return size;
   };
   while (offset < end) {
     const uint64_t name_size = read_size();
-    const std::string name = bytes.substr(offset, name_size);
+    const std::string name(bytes.substr(offset, name_size));
     offset += name_size;
     const uint64_t size = read_size();
-    sections[name] = bytes.substr(offset, size);
+    sections[name] = std::string(bytes.substr(offset, size));
     offset += size;
   }
   return sections;

@@ -3,12 +3,19 @@
 // relabel source's state; an exported agent only the first three.
 #pragma once
 
+#include <cstddef>
+#include <cstdint>
 #include <map>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
 namespace higher {
+
+// FNV-1a, 64 bit, continued from `hash`: the checkpoint's checksum.
+constexpr uint64_t kChecksumStart = 1469598103934665603ULL;
+uint64_t Checksum(const char* data, size_t size, uint64_t hash = kChecksumStart);
 
 using CheckpointSections = std::vector<std::pair<std::string, std::string>>;
 
@@ -18,6 +25,10 @@ void WriteCheckpoint(const std::string& path, const CheckpointSections& sections
 // Reads and checks a checkpoint; throws std::runtime_error naming the path and the fault
 // (missing, another format, checksum mismatch, truncated section).
 std::map<std::string, std::string> ReadCheckpoint(const std::string& path);
+// Sections as one string, as a checkpoint holds them (a size-prefixed name, a size, the bytes):
+// one rank's state inside rank 0's checkpoint. Unpack throws naming `where` on bad bytes.
+std::string PackSections(const CheckpointSections& sections);
+std::map<std::string, std::string> UnpackSections(std::string_view bytes, const std::string& where);
 // A section that must be present; throws std::runtime_error naming the path and the section.
 const std::string& RequireSection(const std::map<std::string, std::string>& sections, const std::string& name,
                                   const std::string& path);

@@ -5,6 +5,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
+#include <limits>
 #include <sstream>
 #include <stdexcept>
 
@@ -118,6 +120,9 @@ struct Learner::Impl {
   BlocksHead head, next_head, target_head;
   BlocksScratch scratch;
   std::vector<float> d_q;
+  // Data-parallel: the sum of every rank's gradient (SumGradientsWith), and how many ranks.
+  std::function<void(float*, int64_t)> sum_gradients;
+  int ranks = 1;
 
   // The batch's double-DQN loss; its gradient into online_grads (which it zeroes first).
   UpdateStats TorchLossAndGradients(const Batch& batch);
@@ -156,6 +161,11 @@ Learner::Learner(const AgentConfig& config, int observation_size, int num_action
 }
 
 Learner::~Learner() = default;
+
+void Learner::SumGradientsWith(std::function<void(float*, int64_t)> sum, int ranks) {
+  impl_->sum_gradients = std::move(sum);
+  impl_->ranks = ranks;
+}
 
 int64_t Learner::updates() const { return impl_->updates; }
 int Learner::num_actions() const { return impl_->shape.num_actions; }
@@ -196,7 +206,15 @@ void Learner::GreedyActions(const float* observations, const int32_t* tokens, co
 UpdateStats Learner::Update(const Batch& batch) {
   Impl& m = *impl_;
   const AgentConfig& c = m.config;
-  const UpdateStats stats = m.use_kernel ? m.KernelLossAndGradients(batch) : m.TorchLossAndGradients(batch);
+  UpdateStats stats = m.use_kernel ? m.KernelLossAndGradients(batch) : m.TorchLossAndGradients(batch);
+  if (m.sum_gradients) {
+    // Data-parallel: every rank steps with the mean gradient; a rank's non-finite one is sent
+    // as NaN, so that all ranks skip the update together and their networks stay the same.
+    if (!stats.finite) m.online_grads.fill_(std::numeric_limits<float>::quiet_NaN());
+    m.sum_gradients(m.online_grads.data_ptr<float>(), m.online_grads.numel());
+    m.online_grads.div_(m.ranks);
+    stats.finite = stats.finite && torch::isfinite(m.online_grads).all().item<bool>();
+  }
   if (!stats.finite) return stats;  // skipped: a non-finite step would poison every weight
   torch::nn::utils::clip_grad_norm_(m.online_flat, c.grad_clip);
   m.optimizer->step();
@@ -317,6 +335,13 @@ void Learner::CopyOnlineFrom(const Learner& other) {
   }
   torch::NoGradGuard no_grad;
   impl_->online_flat.copy_(other.impl_->online_flat);
+}
+
+std::vector<float> Learner::Weights() const {
+  const Impl& m = *impl_;
+  std::vector<float> weights(m.online_flat.data_ptr<float>(), m.online_flat.data_ptr<float>() + m.online_flat.numel());
+  weights.insert(weights.end(), m.target_flat.data_ptr<float>(), m.target_flat.data_ptr<float>() + m.target_flat.numel());
+  return weights;
 }
 
 std::string Learner::Serialize() const {

@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -38,10 +39,17 @@ class Learner {
                      int n, int token_length, int* actions) const;
 
   UpdateStats Update(const Batch& batch);
+  // Data-parallel training: each update's gradient is summed over `ranks` processes by `sum`
+  // (in place, the same on every rank) and divided by ranks before the optimizer steps.
+  void SumGradientsWith(std::function<void(float*, int64_t)> sum, int ranks);
   int64_t updates() const;
   // Makes this learner's online network a copy of other's (same config and shapes): an actor
   // acting on its own thread keeps such a copy, refreshed between learner updates.
   void CopyOnlineFrom(const Learner& other);
+
+  // The online then the target network's parameters, as one copy: ranks of a data-parallel run
+  // compare them (Serialize's bytes differ between processes: Adam's state is keyed by address).
+  std::vector<float> Weights() const;
 
   // Networks, optimizer and update count as bytes (a torch archive), and back.
   std::string Serialize() const;

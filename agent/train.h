@@ -22,6 +22,8 @@ namespace higher {
 
 enum class RelabelKind { kNone, kOracle, kHigher };
 
+class RankGroup;  // agent/distributed.h
+
 struct TrainOptions {
   EnvConfig env;
   AgentConfig agent;
@@ -51,6 +53,11 @@ struct TrainOptions {
   // a checkpoint at once (no evaluation) and returns {"interrupted": true, "env_steps": ...}.
   // --resume continues from there. May be null.
   const std::atomic<bool>* stop = nullptr;
+  // Data-parallel training (train --workers, or --rank and --world-size): this process is one
+  // rank of the group, with its own envs, replay shard and random streams, and every update's
+  // gradient averaged over the ranks. Rank 0 evaluates, writes the run directory and holds every
+  // rank's state in its checkpoints; `steps` counts env steps over all ranks. Null: one process.
+  RankGroup* ranks = nullptr;
 };
 
 // Runs (or resumes) training; returns the last metrics line. Throws std::runtime_error with a

@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "agent/checkpoint.h"
+#include "agent/distributed.h"
 #include "base/random_state.h"
 #include "data/records.h"
 #include "envs/language.h"
@@ -61,9 +62,13 @@ bool PickGivenGoal(const std::vector<std::pair<std::string, Goal>>& instructions
   return true;
 }
 
-// The run directory before its lock: it must exist on --resume, and is made otherwise.
+int RankOf(const TrainOptions& options) { return options.ranks != nullptr ? options.ranks->rank() : 0; }
+
+// The run directory before its lock: it must exist on --resume, and is made otherwise. Only
+// rank 0 has one: the other ranks' state goes into its checkpoints.
 bool PrepareRunDirectory(const TrainOptions& options) {
   UseOneComputeThread();
+  if (RankOf(options) > 0) return true;
   if (options.resume && !std::filesystem::is_directory(options.out)) {
     throw std::runtime_error("--resume: " + options.out + " does not exist (start without --resume for a new run)");
   }
@@ -85,6 +90,123 @@ std::map<std::string, std::string> OpenCheckpoint(const TrainOptions& options, c
   }
   if (!options.resume) return {};
   return ReadCheckpoint(checkpoint_path);
+}
+
+// Keys that say how a run is executed or measured, not what it learns: a resume may change them.
+bool ExecutionKey(const std::string& key) {
+  return key == "agent.actor_thread" || key == "agent.env_threads" || key == "agent.eval_episodes" ||
+         key == "agent.eval_every";
+}
+
+// Where two configs first differ: the key (section.key) and each side's value as JSON
+// ("(absent)" for a key one side lacks); an empty key when they agree.
+struct Difference {
+  std::string key, left, right;
+};
+
+// Keys of how a run is executed are skipped unless `every_key`.
+Difference FirstDifference(const nlohmann::json& a, const nlohmann::json& b, const std::string& prefix = "",
+                           bool every_key = false) {
+  if (!a.is_object() || !b.is_object()) return a == b ? Difference{} : Difference{prefix, a.dump(), b.dump()};
+  std::set<std::string> keys;
+  for (const auto& item : a.items()) keys.insert(item.key());
+  for (const auto& item : b.items()) keys.insert(item.key());
+  for (const std::string& key : keys) {
+    const std::string path = prefix.empty() ? key : prefix + "." + key;
+    if (!every_key && ExecutionKey(path)) continue;
+    if (!a.contains(key) || !b.contains(key)) {
+      return {path, a.contains(key) ? a[key].dump() : "(absent)", b.contains(key) ? b[key].dump() : "(absent)"};
+    }
+    Difference inner = FirstDifference(a[key], b[key], path, every_key);
+    if (!inner.key.empty()) return inner;
+  }
+  return {};
+}
+
+// What every rank of a group must have been started with: the config and the options that shape
+// the run (not where it is written).
+nlohmann::json RankAgreement(const TrainOptions& options) {
+  std::vector<std::string> instructions;
+  for (const auto& instruction : options.instructions) instructions.push_back(instruction.first);
+  return {{"env", EnvConfigToJson(options.env)},
+          {"agent", AgentConfigToJson(options.agent)},
+          {"tokenizer", TokenizerConfigToJson(options.tokenizer)},
+          {"extra_config", options.extra_config},
+          {"options",
+           {{"relabel", static_cast<int>(options.relabel)},
+            {"steps", options.steps},
+            {"seed", options.seed},
+            {"resume", options.resume},
+            {"offline", options.offline},
+            {"datasets", options.datasets},
+            {"instructions", instructions},
+            {"world_size", options.ranks->size()}}}};
+}
+
+// A resumed run keeps its number of ranks: each rank's envs and replay shard are in the checkpoint.
+void CheckWorldSize(const TrainOptions& options, const std::map<std::string, std::string>& sections,
+                    const std::string& checkpoint_path, int world) {
+  if (!options.resume) return;
+  const int trained_on = nlohmann::json::parse(RequireSection(sections, "meta", checkpoint_path)).value("world_size", 1);
+  if (trained_on == world) return;
+  throw std::runtime_error("--resume: " + options.out + " was trained on " + std::to_string(trained_on) +
+                           (trained_on == 1 ? " rank (one process); resume it without --workers" :
+                                              " ranks; resume it with --workers " + std::to_string(trained_on)) +
+                           " (or --world-size " + std::to_string(trained_on) +
+                           "): each rank's envs and replay shard are in its checkpoint");
+}
+
+// Where a run starts, for every rank: rank 0 (or the only process) checks the run directory and
+// reads the checkpoint on --resume. In a group, each other rank first sends rank 0 what it was
+// started with; rank 0 answers each with its state from the checkpoint (with the shared tokenizer
+// and networks), nothing for a fresh run, or the error that stops them all.
+std::map<std::string, std::string> JoinRun(const TrainOptions& options, const std::string& checkpoint_path) {
+  RankGroup* ranks = options.ranks;
+  if (ranks == nullptr) {
+    std::map<std::string, std::string> sections = OpenCheckpoint(options, checkpoint_path);
+    CheckWorldSize(options, sections, checkpoint_path, 1);
+    return sections;
+  }
+  if (ranks->rank() > 0) {
+    ranks->Send(RankAgreement(options).dump(), 0);
+    std::map<std::string, std::string> sections = UnpackSections(ranks->Receive(0), "rank 0's answer");
+    if (sections.count("error") > 0) throw std::runtime_error(sections["error"]);
+    return sections;
+  }
+  std::map<std::string, std::string> sections;
+  std::string error;
+  try {
+    const nlohmann::json mine = RankAgreement(options);
+    for (int r = 1; r < ranks->size(); ++r) {
+      const Difference d = FirstDifference(mine, nlohmann::json::parse(ranks->Receive(r)), "", /*every_key=*/true);
+      if (!d.key.empty()) {
+        throw std::runtime_error("rank " + std::to_string(r) + " was started differently from rank 0: " + d.key + " is " +
+                                 d.right + " there but " + d.left + " on rank 0; start every rank with the same command");
+      }
+    }
+    sections = OpenCheckpoint(options, checkpoint_path);
+    CheckWorldSize(options, sections, checkpoint_path, ranks->size());
+  } catch (const std::exception& e) {
+    error = e.what();
+  }
+  // Each rank's answer; its state leaves rank 0's sections.
+  for (int r = 1; r < ranks->size(); ++r) {
+    CheckpointSections answer;
+    if (!error.empty()) {
+      answer = {{"error", error}};
+    } else if (options.resume) {
+      const std::string name = "rank" + std::to_string(r);
+      for (auto& [key, bytes] : UnpackSections(RequireSection(sections, name, checkpoint_path), checkpoint_path + ": " + name)) {
+        answer.emplace_back(key, std::move(bytes));
+      }
+      answer.emplace_back("tokenizer", sections.at("tokenizer"));
+      answer.emplace_back("learner", RequireSection(sections, "learner", checkpoint_path));
+      sections.erase(name);
+    }
+    ranks->Send(PackSections(answer), r);
+  }
+  if (!error.empty()) throw std::runtime_error(error);
+  return sections;
 }
 
 Tokenizer RunTokenizer(const TrainOptions& options, const std::map<std::string, std::string>& sections,
@@ -181,12 +303,16 @@ nlohmann::json PartTimes::ToJson() const {
 TrainingRun::TrainingRun(const TrainOptions& options)
     : options_(options),
       c_(options.agent),
+      ranks_(options.ranks),
+      rank_(RankOf(options)),
+      world_(options.ranks != nullptr ? options.ranks->size() : 1),
+      stream_seed_(options.seed + static_cast<uint64_t>(rank_) * 0xD1B54A32D192ED03ULL),
       start_time_(Clock::now()),
       checkpoint_path_(options.out + "/checkpoint.bin"),
       metrics_path_(options.out + "/metrics.jsonl"),
       directory_ready_(PrepareRunDirectory(options)),
-      lock_(options.out),
-      sections_(OpenCheckpoint(options, checkpoint_path_)),
+      lock_(rank_ == 0 ? std::make_unique<DirectoryLock>(options.out) : nullptr),
+      sections_(JoinRun(options, checkpoint_path_)),
       model_(std::make_shared<const WorldModel>(options.env)),
       tokenizer_(RunTokenizer(options, sections_, checkpoint_path_)),
       token_length_(tokenizer_.max_length()),
@@ -200,7 +326,7 @@ TrainingRun::TrainingRun(const TrainOptions& options)
                                                               token_length_, options.seed, ColourTokenIds(tokenizer_))
                                   : nullptr),
       actor_(actor_copy_ ? actor_copy_.get() : &learner_),
-      replay_(c_.replay_capacity, obs_size_, token_length_),
+      replay_((c_.replay_capacity + world_ - 1) / world_, obs_size_, token_length_),  // this rank's shard
       table_(tokenizer_, PhrasingSplit::kTrain),
       oracle_relabel_(options.env, table_, c_.balance_relabel_kinds),
       relabel_name_(RelabelName(options.relabel)),
@@ -208,8 +334,8 @@ TrainingRun::TrainingRun(const TrainOptions& options)
       run_config_({{"env", EnvConfigToJson(options.env)},
                    {"agent", AgentConfigToJson(c_)},
                    {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}),
-      learner_rng_(options.seed * 0x9E3779B97F4A7C15ULL + 17),
-      actor_rng_(options.seed * 0x9E3779B97F4A7C15ULL + 29),
+      learner_rng_(stream_seed_ * 0x9E3779B97F4A7C15ULL + 17),
+      actor_rng_(stream_seed_ * 0x9E3779B97F4A7C15ULL + 29),
       observations_(static_cast<size_t>(num_envs_) * obs_size_),
       next_observations_(observations_.size()),
       states_(num_envs_),
@@ -224,9 +350,10 @@ TrainingRun::TrainingRun(const TrainOptions& options)
   if (options.relabel == RelabelKind::kOracle) source_ = &oracle_relabel_;
   if (options.relabel == RelabelKind::kHigher) {
     if (!options.make_learned_source) throw std::logic_error("--relabel higher: no learned relabel source was given");
-    learned_source_ = options.make_learned_source(tokenizer_, replay_, options.seed);
+    learned_source_ = options.make_learned_source(tokenizer_, replay_, stream_seed_);
     source_ = learned_source_.get();
   }
+  if (ranks_ != nullptr) learner_.SumGradientsWith([ranks = ranks_](float* values, int64_t count) { ranks->Sum(values, count); }, world_);
 }
 
 TrainingRun::~TrainingRun() = default;
@@ -260,7 +387,7 @@ nlohmann::json TrainingRun::Run() {
       next_eval += c_.eval_every;
     }
     if (options_.on_step) options_.on_step(env_steps_, RecentSuccess());
-    if (options_.stop != nullptr && options_.stop->load()) return Interrupted();
+    if (StopRequested()) return Interrupted();
   }
   return last_;
 }
@@ -312,6 +439,10 @@ void TrainingRun::Restore() {
   }
 
   // Evaluations after the checkpoint (a killed run wrote them) are done again, so their lines go.
+  if (rank_ > 0) {
+    sections_.clear();
+    return;
+  }
   int dropped = 0;
   for (const nlohmann::json& line : ReadMetricsLines(options_.out)) {
     if (line.value("env_steps", int64_t{0}) <= env_steps_) {
@@ -327,39 +458,6 @@ void TrainingRun::Restore() {
   }
   sections_.clear();  // restored: the replay section alone can be hundreds of MB
 }
-
-namespace {
-
-// Keys that say how a run is executed or measured, not what it learns: a resume may change them.
-bool ExecutionKey(const std::string& key) {
-  return key == "agent.actor_thread" || key == "agent.env_threads" || key == "agent.eval_episodes" ||
-         key == "agent.eval_every";
-}
-
-// Where two configs first differ: the key (section.key) and each side's value as JSON
-// ("(absent)" for a key one side lacks); an empty key when they agree.
-struct Difference {
-  std::string key, left, right;
-};
-
-Difference FirstDifference(const nlohmann::json& a, const nlohmann::json& b, const std::string& prefix = "") {
-  if (!a.is_object() || !b.is_object()) return a == b ? Difference{} : Difference{prefix, a.dump(), b.dump()};
-  std::set<std::string> keys;
-  for (const auto& item : a.items()) keys.insert(item.key());
-  for (const auto& item : b.items()) keys.insert(item.key());
-  for (const std::string& key : keys) {
-    const std::string path = prefix.empty() ? key : prefix + "." + key;
-    if (ExecutionKey(path)) continue;
-    if (!a.contains(key) || !b.contains(key)) {
-      return {path, a.contains(key) ? a[key].dump() : "(absent)", b.contains(key) ? b[key].dump() : "(absent)"};
-    }
-    Difference inner = FirstDifference(a[key], b[key], path);
-    if (!inner.key.empty()) return inner;
-  }
-  return {};
-}
-
-}  // namespace
 
 void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
   // The relabel source: one per run.
@@ -378,8 +476,9 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
                              changed.left + " in " + checkpoint_path_ +
                              "; resume with the --config and --set the run started with (" + options_.out + "/config.json)");
   }
-  // config.json carries more sections than the checkpoint (the generator's); the checkpoint's
-  // must be there as they were.
+  // config.json (rank 0's) carries more sections than the checkpoint (the generator's); the
+  // checkpoint's must be there as they were.
+  if (rank_ > 0) return;
   const std::string config_path = options_.out + "/config.json";
   std::string text;
   if (!ReadFile(config_path, &text)) throw std::runtime_error(config_path + ": missing beside its checkpoint");
@@ -395,8 +494,17 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
 }
 
 void TrainingRun::Begin() {
+  // In a group, every rank's networks start as rank 0's (the same seed draws the same weights
+  // only when no other thread draws from torch's generator meanwhile).
+  if (ranks_ != nullptr && rank_ == 0) {
+    for (int r = 1; r < world_; ++r) ranks_->Send(learner_.Serialize(), r);
+  } else if (ranks_ != nullptr) {
+    learner_.Deserialize(ranks_->Receive(0));
+    if (actor_ != &learner_) actor_->CopyOnlineFrom(learner_);
+  }
   LoadDatasets();
   if (source_ != nullptr) source_->Publish();
+  if (rank_ > 0) return;
   nlohmann::json config = run_config_;
   config.update(options_.extra_config);
   WriteFileAtomically(options_.out + "/config.json", config.dump(2) + "\n");
@@ -415,7 +523,7 @@ void TrainingRun::LoadDatasets() {
     while (reader.Next(&record)) {
       if (record.kind != Record::Kind::kEpisode) ++pairs;
       if (record.kind != Record::Kind::kEpisode || record.episode.steps() == 0) continue;
-      ++episodes;
+      if (episodes++ % world_ != rank_) continue;  // each rank its share
       const EpisodeRecord& e = record.episode;
       if (e.num_blocks != options_.env.num_blocks) {
         throw std::runtime_error(path + ":" + std::to_string(reader.line()) + ": episode has " +
@@ -499,7 +607,7 @@ void TrainingRun::BeginEpisode(int i) {
   BlockWorld& world = envs_.env(i);
   std::string text;
   for (int attempt = 0;; ++attempt) {
-    episode_seeds_[i] = options_.seed * 1000003ULL + static_cast<uint64_t>(episodes_++) * 7919ULL + attempt;
+    episode_seeds_[i] = stream_seed_ * 1000003ULL + static_cast<uint64_t>(episodes_++) * 7919ULL + attempt;
     world.Reset(episode_seeds_[i], observations_.data() + i * obs_size_);
     if (options_.instructions.empty()) {
       text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, actor_rng_);
@@ -540,7 +648,7 @@ void TrainingRun::Step() {
     RunBoth(helper_.get(), [&] { Learn(updates); }, [&] { Collect(); });
     Meet();
   }
-  env_steps_ += num_envs_;
+  env_steps_ += static_cast<int64_t>(num_envs_) * world_;  // every rank steps as many
 }
 
 void TrainingRun::Collect() {
@@ -581,7 +689,7 @@ void TrainingRun::Collect() {
 void TrainingRun::Learn(double updates) {
   AddTime timed(&times_.learn);
   owed_updates_ += updates;
-  if (replay_.transitions() < c_.learning_starts) return;
+  if (!ReadyToLearn()) return;
   while (owed_updates_ >= 1) {
     owed_updates_ -= 1;
     replay_.Sample(sample_, source_, learner_rng_, &batch_);
@@ -605,6 +713,23 @@ void TrainingRun::Learn(double updates) {
     if (batch_.relabelled > 0 && first_relabel_step_ < 0) first_relabel_step_ = env_steps_;
     sampled_ += batch_.size;
   }
+}
+
+// learning_starts and replay_capacity count transitions over all ranks, each rank holding its
+// share. Agreed between ranks, so that all make the same updates (each sums gradients over them).
+bool TrainingRun::ReadyToLearn() {
+  if (learning_ready_) return true;
+  double not_ready = replay_.transitions() < (c_.learning_starts + world_ - 1) / world_ ? 1 : 0;
+  if (ranks_ != nullptr) ranks_->Sum(&not_ready, 1);
+  learning_ready_ = not_ready == 0;
+  return learning_ready_;
+}
+
+// Agreed too: every rank stops at the same step, so that one checkpoint holds them all.
+bool TrainingRun::StopRequested() {
+  double stop = options_.stop != nullptr && options_.stop->load() ? 1 : 0;
+  if (ranks_ != nullptr) ranks_->Sum(&stop, 1);
+  return stop > 0;
 }
 
 void TrainingRun::Meet() {
@@ -635,39 +760,84 @@ bool TrainingRun::Evaluate() {
   loss_sum_ = q_sum_ = 0;
   update_count_ = relabelled_ = sampled_ = 0;
   evaluation_due_ = false;
-  AppendMetricsLine(line);
+  if (rank_ == 0) AppendMetricsLine(line);
   {
     AddTime timed(&times_.checkpoint);
     Checkpoint(wall);
   }
   last_ = line;
-  if (options_.on_eval) options_.on_eval(line);
+  if (options_.on_eval && rank_ == 0) options_.on_eval(line);
   return true;
 }
 
-// Each split in two halves of its episodes: the second on the helper with the actor's copy of
-// the network (the same weights by now).
+// Each split in two halves of this rank's share of its episodes: the second on the helper with
+// the actor's copy of the network (the same weights by now).
 EvalResult TrainingRun::EvaluateSplit(GoalSplit goals, PhrasingSplit phrasings) {
+  const int begin = c_.eval_episodes * rank_ / world_, end = c_.eval_episodes * (rank_ + 1) / world_;
   EvalSpec first, second;
   first.goals = second.goals = goals;
   first.phrasings = second.phrasings = phrasings;
   first.stop = second.stop = options_.stop;
-  first.episodes = c_.eval_episodes / 2;
-  second.episodes = c_.eval_episodes - first.episodes;
+  first.episodes = (end - begin) / 2;
+  second.episodes = end - begin - first.episodes;
+  first.seed_base = kEvalSeedBase + begin;
   second.seed_base = first.seed_base + first.episodes;
   EvalResult result, other;
   RunBoth(
       helper_.get(), [&] { if (first.episodes > 0) result = higher::Evaluate(learner_, model_, tokenizer_, first); },
-      [&] { other = higher::Evaluate(*actor_, model_, tokenizer_, second); });
+      [&] { if (second.episodes > 0) other = higher::Evaluate(*actor_, model_, tokenizer_, second); });
   result.Add(other);
   return result;
 }
+
+namespace {
+
+// An evaluation's counts as numbers, to be summed over ranks, and back (from *at, advancing it).
+void AppendCounts(const EvalResult& r, std::vector<double>* counts) {
+  counts->insert(counts->end(), {static_cast<double>(r.episodes), static_cast<double>(r.successes),
+                                 static_cast<double>(r.steps_of_successes), r.interrupted ? 1.0 : 0.0});
+  for (const auto* array : {&r.episodes_by_kind, &r.successes_by_kind}) counts->insert(counts->end(), array->begin(), array->end());
+  for (const auto* array : {&r.episodes_by_relation, &r.successes_by_relation}) {
+    counts->insert(counts->end(), array->begin(), array->end());
+  }
+}
+
+EvalResult CountsAt(const double** at) {
+  const double* p = *at;
+  EvalResult r;
+  r.episodes = static_cast<int>(*p++);
+  r.successes = static_cast<int>(*p++);
+  r.steps_of_successes = static_cast<int64_t>(*p++);
+  r.interrupted = *p++ > 0;
+  for (auto* array : {&r.episodes_by_kind, &r.successes_by_kind}) {
+    for (int& count : *array) count = static_cast<int>(*p++);
+  }
+  for (auto* array : {&r.episodes_by_relation, &r.successes_by_relation}) {
+    for (int& count : *array) count = static_cast<int>(*p++);
+  }
+  *at = p;
+  return r;
+}
+
+}  // namespace
 
 TrainingRun::Evaluation TrainingRun::EvaluateSplits() {
   Evaluation evaluation;
   evaluation.train = EvaluateSplit(GoalSplit::kTrain, PhrasingSplit::kTrain);
   evaluation.heldout = EvaluateSplit(GoalSplit::kHeldout, PhrasingSplit::kTrain);
   evaluation.phrasings = EvaluateSplit(GoalSplit::kTrain, PhrasingSplit::kHeldout);
+  evaluation.episodes = episodes_;
+  evaluation.transitions = replay_.transitions();
+  if (ranks_ == nullptr) return evaluation;
+
+  // In a group: the counts of every rank's share, summed (exact: counts below 2^53).
+  std::vector<double> counts = {static_cast<double>(episodes_), static_cast<double>(replay_.transitions())};
+  for (const EvalResult* split : {&evaluation.train, &evaluation.heldout, &evaluation.phrasings}) AppendCounts(*split, &counts);
+  ranks_->Sum(counts.data(), static_cast<int64_t>(counts.size()));
+  const double* at = counts.data() + 2;
+  evaluation.episodes = static_cast<int64_t>(counts[0]);
+  evaluation.transitions = static_cast<int64_t>(counts[1]);
+  for (EvalResult* split : {&evaluation.train, &evaluation.heldout, &evaluation.phrasings}) *split = CountsAt(&at);
   return evaluation;
 }
 
@@ -676,7 +846,7 @@ nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wal
   return {
       {"env_steps", env_steps_},
       {"updates", learner_.updates()},
-      {"episodes", episodes_},
+      {"episodes", evaluation.episodes},
       {"wall_s", wall},
       {"success_train", evaluation.train.success()},
       {"success_train_by_kind", evaluation.train.ToJson()["by_kind"]},
@@ -693,7 +863,7 @@ nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wal
       {"relabel_share", sampled_ > 0 ? static_cast<double>(relabelled_) / sampled_ : 0.0},
       {"first_relabel_env_steps", first_relabel_step_},
       {"nonfinite_updates", nonfinite_},
-      {"replay_transitions", replay_.transitions()},
+      {"replay_transitions", evaluation.transitions},
       {"time_s", times_.ToJson()},
       {"peak_rss_mb", PeakResidentMegabytes()},
   };
@@ -727,6 +897,13 @@ void TrainingRun::AppendMetricsLine(const nlohmann::json& line) {
   WriteFileAtomically(metrics_path_, metrics);
 }
 
+namespace {
+uint64_t WeightsChecksum(const Learner& learner) {
+  const std::vector<float> weights = learner.Weights();
+  return Checksum(reinterpret_cast<const char*>(weights.data()), weights.size() * sizeof(float));
+}
+}  // namespace
+
 // Everything needed to resume or to act, in one file with a checksum.
 void TrainingRun::Checkpoint(double wall) {
   const nlohmann::json meta = {{"format", "higher.checkpoint/1"},
@@ -755,14 +932,33 @@ void TrainingRun::Checkpoint(double wall) {
                                  {"nonfinite_in_a_row", nonfinite_in_a_row_},
                                  {"judged", judged_},
                                  {"correct", correct_}}},
-                               {"config", run_config_}};
-  CheckpointSections checkpoint = {{"meta", meta.dump()},
-                                   {"tokenizer", tokenizer_.bytes()},
-                                   {"learner", learner_.Serialize()},
-                                   {"replay", replay_.Serialize()}};
+                               {"config", run_config_},
+                               {"world_size", world_},
+                               {"weights_checksum", WeightsChecksum(learner_)}};
+  // This rank's state: the counters and streams, the buffer and the source. The networks are
+  // the same on every rank; rank 0 adds them, and every other rank's state as a section of its own.
+  CheckpointSections checkpoint = {{"meta", meta.dump()}, {"replay", replay_.Serialize()}};
   if (source_ != nullptr) {
     std::string relabel_state = source_->Serialize();
     if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
+  }
+  if (rank_ > 0) {
+    ranks_->Send(PackSections(checkpoint), 0);
+    return;
+  }
+  checkpoint.emplace_back("tokenizer", tokenizer_.bytes());
+  checkpoint.emplace_back("learner", learner_.Serialize());
+  for (int r = 1; r < world_; ++r) {
+    std::string state = ranks_->Receive(r);
+    // The ranks' networks must be the same bits; a rank that drifted would be saved as rank 0's.
+    const auto sections = UnpackSections(state, "rank " + std::to_string(r) + "'s state");
+    const uint64_t theirs = nlohmann::json::parse(sections.at("meta")).at("weights_checksum");
+    if (theirs != meta["weights_checksum"].get<uint64_t>()) {
+      throw std::runtime_error("rank " + std::to_string(r) + "'s networks differ from rank 0's at " +
+                               std::to_string(env_steps_) + " env steps (ranks built or run differently?); the last "
+                               "checkpoint is intact");
+    }
+    checkpoint.emplace_back("rank" + std::to_string(r), std::move(state));
   }
   WriteCheckpoint(checkpoint_path_, checkpoint);
   if (source_ != nullptr) source_->Export(options_.out);

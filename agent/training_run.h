@@ -82,6 +82,7 @@ class TrainingRun {
   int64_t env_steps() const { return env_steps_; }
   double owed_updates() const { return owed_updates_; }
   int64_t updates() const { return learner_.updates(); }
+  const Learner& learner() const { return learner_; }
   const ReplayBuffer& replay() const { return replay_; }
   int finished_episodes() const { return static_cast<int>(finished_.size()); }
 
@@ -96,10 +97,13 @@ class TrainingRun {
   // The three splits' results of one evaluation.
   struct Evaluation {
     EvalResult train, heldout, phrasings;
+    int64_t episodes = 0, transitions = 0;  // collected and stored so far, over all ranks
     bool interrupted() const { return train.interrupted || heldout.interrupted || phrasings.interrupted; }
   };
 
   void LoadDatasets();
+  bool ReadyToLearn();   // the buffer holds learning_starts transitions (on every rank)
+  bool StopRequested();  // a stop (Ctrl-C) here or on any other rank
   void BeginEpisode(int i);
   void DescribeStored(int64_t id);  // the source labels a stored episode; the oracle judges the labels
   EvalResult EvaluateSplit(GoalSplit goals, PhrasingSplit phrasings);
@@ -113,10 +117,15 @@ class TrainingRun {
   // What the run is: options and the files it owns.
   const TrainOptions& options_;
   const AgentConfig& c_;
+  // The data-parallel group (null: one process), this process's rank in it, and its seed for
+  // the streams that differ between ranks (envs, actor, batches); rank 0's is options.seed.
+  RankGroup* const ranks_;
+  const int rank_, world_;
+  const uint64_t stream_seed_;
   const std::chrono::steady_clock::time_point start_time_;
   const std::string checkpoint_path_, metrics_path_;
   const bool directory_ready_;           // made (or checked) before the lock is taken
-  const DirectoryLock lock_;             // one process per run directory
+  const std::unique_ptr<DirectoryLock> lock_;  // one process per run directory (rank 0's)
   std::map<std::string, std::string> sections_;  // the checkpoint's, on --resume, until restored
 
   // The world, the language and the networks.
@@ -145,6 +154,7 @@ class TrainingRun {
   double owed_updates_ = 0, wall_before_ = 0;
   int64_t first_relabel_step_ = -1;  // env steps at the first batch with a relabelled row
   bool evaluation_due_ = false;      // a stop cut the evaluation at env_steps_ short
+  bool learning_ready_ = false;      // ReadyToLearn has been true (the buffer only grows)
   std::vector<std::string> metric_lines_;
   nlohmann::json last_;              // the last metrics line
 

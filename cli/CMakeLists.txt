@@ -12,6 +12,7 @@ add_executable(higher
   generator_commands.cc
   agent_commands.cc
   report_commands.cc
+  workers.cc
 )
 pkg_check_modules(LIBEDIT REQUIRED IMPORTED_TARGET libedit)  # line editing in higher shell
 target_link_libraries(higher PRIVATE envs tokenizer data agent_train instruction_gen CLI11::CLI11 PkgConfig::LIBEDIT)

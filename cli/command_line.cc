@@ -4,6 +4,16 @@
 
 namespace higher {
 
+namespace {
+std::vector<std::string>& Arguments() {
+  static std::vector<std::string> arguments;
+  return arguments;
+}
+}  // namespace
+
+void RememberArguments(int argc, char** argv) { Arguments().assign(argv, argv + argc); }
+const std::vector<std::string>& RememberedArguments() { return Arguments(); }
+
 void AddConfig(CLI::App* command, std::string* path) {
   command->add_option("--config", *path, "Config JSON (default: built-in defaults, as configs/default.json)")
       ->check(CLI::ExistingFile);

@@ -20,6 +20,10 @@ const CLI::Validator& SeedText();
 // A --seed option: every command's seed goes through SeedText.
 CLI::Option* AddSeed(CLI::App* command, uint64_t* seed, const std::string& description);
 
+// The process's own arguments, as main got them (train --workers starts copies of itself).
+void RememberArguments(int argc, char** argv);
+const std::vector<std::string>& RememberedArguments();
+
 // The subcommands of each command file, in the order `higher --help` lists them. Each stores its
 // options with its callbacks, which set *exit_code to the command's.
 void AddWorldCommands(CLI::App* app, int* exit_code);      // scene, render, oracle

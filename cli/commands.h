@@ -108,8 +108,18 @@ struct TrainCommandOptions {
   bool offline = false;
   std::vector<std::string> overrides;  // --set section.key=value
   std::string generator;               // a pretrained generator directory
+  // Data-parallel training: --workers N ranks of this command on this machine, or this process
+  // as one rank of a group that may span machines (--rank, --world-size, --master, or the
+  // environment's RANK, WORLD_SIZE, MASTER_ADDR and MASTER_PORT, as torchrun names them).
+  int workers = 0;
+  int rank = -1;
+  int world_size = 0;
+  std::string master;        // HOST:PORT of rank 0
+  double rank_timeout = 30;  // seconds a collective waits for the other ranks
 };
 int RunTrain(const TrainCommandOptions& options);
+// train --workers N: starts N ranks of this same command line over loopback and waits for them.
+int RunWorkers(const TrainCommandOptions& options);
 
 struct BenchLearnOptions {
   std::string config;

@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   using namespace higher;
   CLI::App app{"higher: language-conditioned agents trained with hindsight (HIGhER) in a MuJoCo block world"};
   app.require_subcommand(1);
+  RememberArguments(argc, argv);
   int exit_code = 0;
 
   AddWorldCommands(&app, &exit_code);

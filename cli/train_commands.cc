@@ -1,5 +1,7 @@
 // higher train, and what the training benchmarks share with it (train_options.h)
 #include <atomic>
+#include <charconv>
+#include <cstdlib>
 #include <cmath>
 #include <csignal>
 #include <filesystem>
@@ -8,6 +10,7 @@
 #include <map>
 #include <memory>
 
+#include "agent/distributed.h"
 #include "agent/train.h"
 #include "cli/command_line.h"
 #include "cli/commands.h"
@@ -16,6 +19,7 @@
 #include "cli/train_options.h"
 #include "instruction_gen/higher_relabel.h"
 #include "base/file_util.h"
+#include "base/text_util.h"
 #include "instruction_gen/offline.h"
 
 namespace higher {
@@ -35,6 +39,8 @@ RelabelKind ParseRelabel(const std::string& name) {
 
 // Trains with a progress bar; returns the last metrics line.
 nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label) {
+  // In a group, rank 0 speaks for all (its env steps count every rank's).
+  if (options.ranks != nullptr && options.ranks->rank() > 0) return Train(options);
   Progress progress(label, options.steps);
   double last_success = 0;
   options.on_step = [&](int64_t steps, double recent) {
@@ -130,7 +136,51 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel,
   return options;
 }
 
+namespace {
+
+// A whole number from an option or an environment variable; false when it is none.
+bool ParseCount(const std::string& text, int* value) {
+  const auto [end, error] = std::from_chars(text.data(), text.data() + text.size(), *value);
+  return error == std::errc() && end == text.data() + text.size();
+}
+
+// The rank group of a data-parallel run, from --rank, --world-size and --master or else
+// torchrun's environment variables; null for one process. Bad values are refused (exit 2)
+// and the rendezvous made before anything trains.
+std::unique_ptr<RankGroup> JoinRanks(const TrainCommandOptions& command) {
+  RankOptions ranks;
+  ranks.rank = command.rank;
+  ranks.world_size = command.world_size;
+  std::string master = command.master;
+  auto from_environment = [](const char* name, int* value) {
+    const char* text = std::getenv(name);
+    if (text == nullptr) return;
+    if (!ParseCount(text, value)) throw CLI::ValidationError(name, "expected a whole number, got " + Quoted(text));
+  };
+  if (ranks.rank < 0) from_environment("RANK", &ranks.rank);
+  if (ranks.world_size == 0) from_environment("WORLD_SIZE", &ranks.world_size);
+  if (master.empty() && std::getenv("MASTER_ADDR") != nullptr) {
+    master = std::string(std::getenv("MASTER_ADDR")) + ":" + (std::getenv("MASTER_PORT") ? std::getenv("MASTER_PORT") : "29500");
+  }
+  if (ranks.world_size <= 1 && ranks.rank <= 0) return nullptr;
+  if (ranks.world_size < 1) throw CLI::ValidationError("--rank", "needs --world-size (or WORLD_SIZE)");
+  if (ranks.rank < 0 || ranks.rank >= ranks.world_size) {
+    throw CLI::ValidationError("--rank", "is " + std::to_string(ranks.rank) + ", expected 0 to " +
+                                             std::to_string(ranks.world_size - 1) + " for --world-size " +
+                                             std::to_string(ranks.world_size));
+  }
+  if (master.empty()) throw CLI::ValidationError("--master", "needs HOST:PORT of rank 0 (or MASTER_ADDR and MASTER_PORT)");
+  if (!ParseMasterAddress(master, &ranks.master_host, &ranks.master_port)) {
+    throw CLI::ValidationError("--master", "expected HOST:PORT with a port from 1 to 65535, got " + Quoted(master));
+  }
+  ranks.timeout_s = command.rank_timeout;
+  return std::make_unique<RankGroup>(ranks);
+}
+
+}  // namespace
+
 int RunTrain(const TrainCommandOptions& command) {
+  if (command.workers > 0) return RunWorkers(command);
   TrainOptions options =
       OptionsFromConfig(LoadProjectConfig(command.config, command.overrides), ParseRelabel(command.relabel), command.generator);
   options.steps = command.steps;
@@ -141,16 +191,21 @@ int RunTrain(const TrainCommandOptions& command) {
   options.datasets = command.datasets;
   options.offline = command.offline;
   options.stop = &g_stop_requested;
+  const std::unique_ptr<RankGroup> ranks = JoinRanks(command);
+  options.ranks = ranks.get();
+  const bool speaks = ranks == nullptr || ranks->rank() == 0;  // rank 0 speaks for the group
   std::signal(SIGINT, RequestStop);
   std::signal(SIGTERM, RequestStop);
   const nlohmann::json last = TrainWithProgress(options, "train");
   std::signal(SIGINT, SIG_DFL);
   std::signal(SIGTERM, SIG_DFL);
   if (last.value("interrupted", false)) {
+    if (!speaks) return 130;
     std::cerr << "\ntrain: interrupted at " << last["env_steps"] << " env steps; checkpoint saved in " << command.out
               << "/checkpoint.bin (continue with --resume)\n";
     return 130;
   }
+  if (!speaks) return 0;
   std::cout << "run in " << command.out << " (metrics.jsonl, checkpoint.bin, config.json, tokenizer.model)\n"
             << last.dump() << "\n";
   return 0;
@@ -176,6 +231,20 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
   train_command->add_option("--generator", train->generator,
                             "With --relabel higher: start from this generator directory instead of generator.start_from")
       ->check(CLI::ExistingDirectory);
+  CLI::Option* workers = train_command->add_option("--workers", train->workers,
+                                                   "Train data-parallel on N processes of this machine (docs/distributed.md)")
+                             ->check(CLI::Range(1, 64));
+  train_command->add_option("--rank", train->rank, "This process's rank in a group across machines (env RANK)")
+      ->check(CLI::NonNegativeNumber)
+      ->excludes(workers);
+  train_command->add_option("--world-size", train->world_size, "Ranks in the group (env WORLD_SIZE)")
+      ->check(CLI::Range(1, 1024))
+      ->excludes(workers);
+  train_command->add_option("--master", train->master, "HOST:PORT where rank 0 meets the others (env MASTER_ADDR, MASTER_PORT)")
+      ->excludes(workers);
+  train_command->add_option("--rank-timeout", train->rank_timeout,
+                            "Seconds a rank waits for the others before it stops with an error")
+      ->check(CLI::Range(1.0, 3600.0));
   train_command->callback([=] { *exit_code = RunTrain(*train); });
 }
 

@@ -21,6 +21,7 @@ packages=(
   libgif-dev            # episode GIFs
   gnuplot-nox           # higher plot draws its curves with gnuplot
   libedit-dev           # line editing and history in higher shell
+  libgloo-dev           # the headers libtorch's c10d ProcessGroupGloo needs (train --workers)
 )
 
 missing=()

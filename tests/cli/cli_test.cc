@@ -385,7 +385,8 @@ TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
   const Output out = RunHigher("shell --run " + kModel + " --seed 3 < " + script);
   ASSERT_EQ(out.exit_code, 0) << out.text;
   for (const char* expected : {"scene 3:", "reset [SEED]", "true now:", "step  1", "did you mean \"block\"",
-                               "wrote " , "scene 7:", "reset: expected a seed"}) {
+                               "wrote " , "scene 7:", "reset: expected a seed",
+                               "a line of 5000 bytes (expected at most 4096)"}) {
     EXPECT_NE(out.text.find(expected), std::string::npos) << expected << "\n" << out.text;
   }
   EXPECT_EQ(ReadText(png).substr(1, 3), "PNG");
@@ -513,7 +514,9 @@ TEST(CliAgent, CompareAndPlotReadRuns) {
 namespace {
 
 // A small training run, started as a child process so that the test can signal it.
-pid_t StartTraining(const std::string& dir, int64_t steps, bool resume) {
+// `more` are further arguments; stderr goes to `errors` (default: nowhere).
+pid_t StartTraining(const std::string& dir, int64_t steps, bool resume, std::vector<std::string> more = {},
+                    const std::string& errors = "/dev/null") {
   std::vector<std::string> args = {HIGHER_BINARY, "train", "--relabel", "oracle", "--steps", std::to_string(steps),
                                    "--out", dir, "--set", "env.num_blocks=2",
                                    "--set", R"(env.task_weights={"relation": 0, "region": 1, "near": 0})",
@@ -521,13 +524,14 @@ pid_t StartTraining(const std::string& dir, int64_t steps, bool resume) {
                                    "--set", "agent.replay_capacity=20000", "--set", "agent.learning_starts=200",
                                    "--set", "agent.num_envs=4"};
   if (resume) args.push_back("--resume");
+  args.insert(args.end(), more.begin(), more.end());
   std::vector<char*> argv;
   for (std::string& arg : args) argv.push_back(arg.data());
   argv.push_back(nullptr);
   posix_spawn_file_actions_t actions;
   posix_spawn_file_actions_init(&actions);
   posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-  posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+  posix_spawn_file_actions_addopen(&actions, 2, errors.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   pid_t pid = -1;
   EXPECT_EQ(posix_spawn(&pid, HIGHER_BINARY, &actions, nullptr, argv.data(), environ), 0);
   posix_spawn_file_actions_destroy(&actions);
@@ -590,6 +594,71 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
   std::filesystem::remove_all(straight);
   EXPECT_EQ(WaitExit(StartTraining(straight, 8000, false)), 0);
   EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
+}
+
+// train --workers 2: rank 1 killed with SIGKILL mid-run; rank 0 stops within --rank-timeout
+// naming it, and --resume on two workers finishes the run from the last checkpoint.
+TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
+  const std::string dir = testing::TempDir() + "/cli_workers";
+  const std::string errors = testing::TempDir() + "/cli_workers.stderr";
+  std::filesystem::remove_all(dir);
+  const std::vector<std::string> workers = {"--workers", "2", "--rank-timeout", "10"};
+  pid_t pid = StartTraining(dir, 1000000, false, workers, errors);
+  ASSERT_TRUE(WaitForMetrics(dir, 1));
+  const std::string started = ReadText(errors);
+  const size_t at = started.find("rank 1 is PID ");
+  ASSERT_NE(at, std::string::npos) << started;
+  const pid_t rank1 = std::stoi(started.substr(at + 14));
+  const auto killed = std::chrono::steady_clock::now();
+  kill(rank1, SIGKILL);
+  EXPECT_NE(WaitExit(pid), 0);
+  EXPECT_LT(std::chrono::steady_clock::now() - killed, std::chrono::seconds(20));
+  const std::string ended = ReadText(errors);
+  EXPECT_NE(ended.find("rank 1 (PID " + std::to_string(rank1) + ") was killed by signal 9"), std::string::npos) << ended;
+  EXPECT_NE(ended.find("rank 0: "), std::string::npos) << ended;
+  EXPECT_NE(ended.find("rank 1 ended or the network broke"), std::string::npos) << ended;
+
+  EXPECT_EQ(WaitExit(StartTraining(dir, 6000, true, workers, errors)), 0) << ReadText(errors);
+  const std::vector<std::string> lines = higher::MetricsWithoutWallTime(dir);
+  ASSERT_FALSE(lines.empty());
+  EXPECT_EQ(nlohmann::json::parse(lines.back())["env_steps"], 6000);
+  // On one process instead, the two-rank run is refused by name.
+  const Output single = RunHigher("train --steps 8000 --resume --out " + dir);
+  EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;
+}
+
+// Launch values are checked before anything trains: one line, and no run directory made.
+TEST(CliDistributed, BadLaunchArgumentsAreRefusedBeforeTraining) {
+  const std::string dir = testing::TempDir() + "/cli_bad_launch";
+  std::filesystem::remove_all(dir);
+  const std::string train = "train --steps 100 --out " + dir + " ";
+  struct Case {
+    std::string arguments, expected;
+    int exit_code;
+  };
+  const std::vector<Case> cases = {
+      {"--rank 2 --world-size 2 --master 127.0.0.1:29500", "expected 0 to 1 for --world-size 2", 2},
+      {"--rank 1 --world-size 2", "--master: needs HOST:PORT of rank 0", 2},
+      {"--rank 1 --world-size 2 --master localhost", "expected HOST:PORT", 2},
+      {"--workers 2 --rank 0", "excludes", 2},
+      {"--workers 0", "--workers", 2},
+      {"--rank 1 --world-size 2 --master 127.0.0.1:9 --rank-timeout 2", "rank 1 cannot reach the master at 127.0.0.1:9", 1},
+  };
+  for (const Case& c : cases) {
+    const Output out = RunHigher(train + c.arguments);
+    EXPECT_EQ(out.exit_code, c.exit_code) << c.arguments << "\n" << out.text;
+    EXPECT_NE(out.text.find(c.expected), std::string::npos) << c.arguments << "\n" << out.text;
+    EXPECT_FALSE(std::filesystem::exists(dir)) << c.arguments;
+  }
+  // torchrun's variables are read too.
+  setenv("RANK", "one", 1);
+  setenv("WORLD_SIZE", "2", 1);
+  const Output environment = RunHigher(train);
+  unsetenv("RANK");
+  unsetenv("WORLD_SIZE");
+  EXPECT_EQ(environment.exit_code, 2) << environment.text;
+  EXPECT_NE(environment.text.find("RANK: expected a whole number, got \"one\""), std::string::npos) << environment.text;
+  EXPECT_FALSE(std::filesystem::exists(dir));
 }
 
 }  // namespace

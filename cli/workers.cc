@@ -1,0 +1,119 @@
+// train --workers N: N ranks of the same command on this machine, meeting over loopback.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <chrono>
+#include <cstring>
+#include <iostream>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+#include "agent/distributed.h"
+#include "cli/command_line.h"
+#include "cli/commands.h"
+
+namespace higher {
+namespace {
+
+// The ranks' processes, for the signal handler to pass a stop on to.
+std::vector<pid_t> g_ranks;
+extern "C" void ForwardStop(int signal) {
+  for (const pid_t pid : g_ranks) kill(pid, signal);
+}
+
+// This command line without --workers, as rank `rank` of `world` meeting at the port. Each rank
+// runs on one thread: N processes already use N cores.
+std::vector<std::string> RankArguments(int rank, int world, int port) {
+  std::vector<std::string> arguments;
+  const std::vector<std::string>& own = RememberedArguments();
+  for (size_t i = 0; i < own.size(); ++i) {
+    if (own[i] == "--workers") {
+      ++i;
+      continue;
+    }
+    if (own[i].rfind("--workers=", 0) == 0) continue;
+    arguments.push_back(own[i]);
+  }
+  for (const std::string& extra : {std::string("--rank"), std::to_string(rank), std::string("--world-size"),
+                                   std::to_string(world), std::string("--master"), "127.0.0.1:" + std::to_string(port),
+                                   std::string("--set"), std::string("agent.actor_thread=false")}) {
+    arguments.push_back(extra);
+  }
+  return arguments;
+}
+
+// How a rank's process ended, in words; "" for exit code 0.
+std::string Ending(int status) {
+  if (WIFSIGNALED(status)) return std::string("was killed by signal ") + std::to_string(WTERMSIG(status)) + " (" +
+                                 strsignal(WTERMSIG(status)) + ")";
+  if (WIFEXITED(status) && WEXITSTATUS(status) != 0) return "ended with exit code " + std::to_string(WEXITSTATUS(status));
+  return "";
+}
+
+}  // namespace
+
+int RunWorkers(const TrainCommandOptions& command) {
+  const int world = command.workers;
+  const int port = FreeLoopbackPort();
+
+  // Start the ranks: copies of this executable; only rank 0 writes to stdout.
+  std::cerr << "train: " << world << " workers, meeting at 127.0.0.1:" << port << "\n";
+  for (int rank = 0; rank < world; ++rank) {
+    std::vector<std::string> arguments = RankArguments(rank, world, port);
+    const pid_t pid = fork();
+    if (pid < 0) throw std::runtime_error(std::string("train --workers: cannot start a process: ") + std::strerror(errno));
+    if (pid == 0) {
+      std::vector<char*> argv;
+      for (std::string& argument : arguments) argv.push_back(argument.data());
+      argv.push_back(nullptr);
+      execv("/proc/self/exe", argv.data());
+      std::cerr << "train --workers: cannot run " << arguments[0] << ": " << std::strerror(errno) << "\n";
+      _exit(127);
+    }
+    g_ranks.push_back(pid);
+    std::cerr << "train: rank " << rank << " is PID " << pid << "\n";
+  }
+  signal(SIGINT, ForwardStop);
+  signal(SIGTERM, ForwardStop);
+
+  // Wait for all. The first to fail is named; the others then fail on their own within
+  // --rank-timeout (their peer is gone), and are killed if they outlast it.
+  using Clock = std::chrono::steady_clock;
+  Clock::time_point deadline = Clock::time_point::max();
+  std::vector<bool> ended(world, false);
+  int exit_code = 0, running = world;
+  while (running > 0) {
+    int status = 0;
+    const pid_t pid = waitpid(-1, &status, WNOHANG);
+    if (pid == 0 || (pid < 0 && errno == EINTR)) {
+      if (Clock::now() > deadline) {
+        for (int rank = 0; rank < world; ++rank) {
+          if (!ended[rank]) kill(g_ranks[rank], SIGKILL);
+        }
+      }
+      usleep(20000);
+      continue;
+    }
+    if (pid < 0) break;
+    int rank = 0;
+    while (rank < world && g_ranks[rank] != pid) ++rank;
+    if (rank == world) continue;
+    ended[rank] = true;
+    --running;
+    const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 1;
+    if (exit_code != 0 || code == 0) continue;
+    exit_code = code;
+    if (code == 130) continue;  // a stop, which every rank checkpointed: no failure
+    std::cerr << "train --workers: rank " << rank << " (PID " << pid << ") " << Ending(status) << "\n";
+    deadline = Clock::now() + std::chrono::milliseconds(static_cast<int64_t>(command.rank_timeout * 1000) + 5000);
+  }
+  signal(SIGINT, SIG_DFL);
+  signal(SIGTERM, SIG_DFL);
+  g_ranks.clear();
+  return exit_code;
+}
+
+}  // namespace higher
