@@ -1,5 +1,8 @@
 #include "agent/distributed.h"
 
+#include <gloo/allreduce_ring.h>
+#include <gloo/rendezvous/context.h>
+#include <gloo/rendezvous/store.h>
 #include <glog/logging.h>
 #include <torch/csrc/distributed/c10d/ProcessGroupGloo.hpp>
 #include <torch/csrc/distributed/c10d/TCPStore.hpp>
@@ -12,8 +15,10 @@
 
 #include <cerrno>
 #include <charconv>
-#include <cstring>
 #include <chrono>
+#include <cstdlib>
+#include <cstring>
+#include <map>
 #include <vector>
 
 namespace higher {
@@ -32,11 +37,76 @@ std::string FirstLine(const std::exception& e) {
 // Tags of the two messages a Send makes: the length, then the bytes.
 constexpr int kLengthTag = 1, kBytesTag = 2;
 
+// Gloo's own rendezvous, over the c10d store, under a prefix of its own.
+class StoreForGloo : public gloo::rendezvous::Store {
+ public:
+  StoreForGloo(c10::intrusive_ptr<c10d::Store> store, std::string prefix) : store_(std::move(store)), prefix_(std::move(prefix)) {}
+  void set(const std::string& key, const std::vector<char>& data) override {
+    store_->set(prefix_ + key, std::vector<uint8_t>(data.begin(), data.end()));
+  }
+  std::vector<char> get(const std::string& key) override {
+    const std::vector<uint8_t> data = store_->get(prefix_ + key);
+    return std::vector<char>(data.begin(), data.end());
+  }
+  void wait(const std::vector<std::string>& keys) override { store_->wait(Prefixed(keys)); }
+  void wait(const std::vector<std::string>& keys, const std::chrono::milliseconds& timeout) override {
+    store_->wait(Prefixed(keys), timeout);
+  }
+
+ private:
+  std::vector<std::string> Prefixed(const std::vector<std::string>& keys) const {
+    std::vector<std::string> prefixed;
+    for (const std::string& key : keys) prefixed.push_back(prefix_ + key);
+    return prefixed;
+  }
+  c10::intrusive_ptr<c10d::Store> store_;
+  std::string prefix_;
+};
+
+// The network device the ranks meet on: loopback for a master on this machine; else the
+// interface GLOO_SOCKET_IFNAME names (as torch reads it), or the one this machine's hostname has.
+std::shared_ptr<gloo::transport::Device> MeetingDevice(const std::string& master_host) {
+  if (master_host == "localhost" || master_host.rfind("127.", 0) == 0) {
+    return c10d::ProcessGroupGloo::createDeviceForHostname("127.0.0.1");
+  }
+  if (const char* interface = std::getenv("GLOO_SOCKET_IFNAME")) {
+    return c10d::ProcessGroupGloo::createDeviceForInterface(interface);
+  }
+  return c10d::ProcessGroupGloo::createDefaultDevice();
+}
+
 }  // namespace
 
 struct RankGroup::Impl {
   c10::intrusive_ptr<c10d::TCPStore> store;
   c10::intrusive_ptr<c10d::ProcessGroupGloo> group;
+  // The sums (gradients every update, flags every round): Gloo's ring on pairs in synchronous
+  // mode, run on the calling thread. ProcessGroupGloo hands each collective to a worker thread,
+  // and on two busy cores those hand-offs cost 3x the sum itself (docs/distributed.md). One ring
+  // per type and size, over a buffer of its own; rings are made in the same order on every rank,
+  // at the first sum of each size. ProcessGroupGloo carries the byte messages.
+  std::shared_ptr<gloo::rendezvous::Context> sync_context;
+  template <typename T>
+  struct Ring {
+    std::vector<T> buffer;
+    std::unique_ptr<gloo::AllreduceRing<T>> ring;
+  };
+  std::map<int64_t, Ring<float>> float_rings;
+  std::map<int64_t, Ring<double>> double_rings;
+
+  // values summed in place over the ranks, on the ring of their size.
+  template <typename T>
+  void SumOnRing(std::map<int64_t, Ring<T>>* rings, T* values, int64_t count) {
+    Ring<T>& ring = (*rings)[count];
+    if (ring.ring == nullptr) {
+      ring.buffer.resize(static_cast<size_t>(count));
+      ring.ring = std::make_unique<gloo::AllreduceRing<T>>(sync_context, std::vector<T*>{ring.buffer.data()},
+                                                           static_cast<int>(count));
+    }
+    std::copy(values, values + count, ring.buffer.begin());
+    ring.ring->run();
+    std::copy(ring.buffer.begin(), ring.buffer.end(), values);
+  }
 };
 
 RankGroup::RankGroup(const RankOptions& options) : options_(options), impl_(std::make_unique<Impl>()) {
@@ -68,9 +138,17 @@ RankGroup::RankGroup(const RankOptions& options) : options_(options), impl_(std:
   // The process group, on the interface that reaches the master.
   auto group_options = c10d::ProcessGroupGloo::Options::create(timeout);
   try {
-    group_options->devices.push_back(c10d::ProcessGroupGloo::createDeviceForHostname(options.master_host));
+    std::shared_ptr<gloo::transport::Device> device = MeetingDevice(options.master_host);
+    group_options->devices.push_back(device);
     group_options->threads = 1;
     impl_->group = c10::make_intrusive<c10d::ProcessGroupGloo>(impl_->store, options.rank, options.world_size, group_options);
+    StoreForGloo gloo_store(impl_->store, "sync/");
+    impl_->sync_context = std::make_shared<gloo::rendezvous::Context>(options.rank, options.world_size);
+    impl_->sync_context->setTimeout(timeout);
+    impl_->sync_context->connectFullMesh(gloo_store, device);
+    for (int other = 0; other < options.world_size; ++other) {
+      if (other != options.rank) impl_->sync_context->getPair(other)->setSync(/*sync=*/true, /*busyPoll=*/false);
+    }
   } catch (const std::exception& e) {
     throw RankError("rank " + std::to_string(options.rank) + ": the ranks found each other at " + master +
                     " but could not connect: " + FirstLine(e));
@@ -81,8 +159,10 @@ RankGroup::~RankGroup() = default;
 
 template <typename Collective>
 void RankGroup::Run(const char* what, Collective collective) {
+  const auto start = std::chrono::steady_clock::now();
   try {
     collective();
+    seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   } catch (const std::exception& e) {
     const std::string other = options_.world_size == 2 ? "rank " + std::to_string(1 - options_.rank) : "another rank";
     throw RankError("rank " + std::to_string(options_.rank) + ": " + what + " failed: " + other +
@@ -92,17 +172,11 @@ void RankGroup::Run(const char* what, Collective collective) {
 }
 
 void RankGroup::Sum(float* values, int64_t count) {
-  Run("summing across ranks", [&] {
-    std::vector<at::Tensor> tensors = {torch::from_blob(values, {count}, torch::kFloat32)};
-    impl_->group->allreduce(tensors)->wait();
-  });
+  Run("summing across ranks", [&] { impl_->SumOnRing(&impl_->float_rings, values, count); });
 }
 
 void RankGroup::Sum(double* values, int64_t count) {
-  Run("summing across ranks", [&] {
-    std::vector<at::Tensor> tensors = {torch::from_blob(values, {count}, torch::kFloat64)};
-    impl_->group->allreduce(tensors)->wait();
-  });
+  Run("summing across ranks", [&] { impl_->SumOnRing(&impl_->double_rings, values, count); });
 }
 
 void RankGroup::Send(const std::string& bytes, int to) {

@@ -35,6 +35,8 @@ class RankGroup {
 
   int rank() const { return options_.rank; }
   int size() const { return options_.world_size; }
+  // Seconds this rank spent in collectives so far, waiting for slower ranks included.
+  double seconds() const { return seconds_; }
 
   // values[i] becomes the sum over ranks of values[i] (allreduce); every rank gets the same bits.
   void Sum(float* values, int64_t count);
@@ -47,6 +49,7 @@ class RankGroup {
   struct Impl;
   RankOptions options_;
   std::unique_ptr<Impl> impl_;
+  double seconds_ = 0;
   // Runs a collective; turns c10d's and Gloo's errors into one RankError line saying what.
   template <typename Collective>
   void Run(const char* what, Collective collective);

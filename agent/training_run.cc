@@ -864,9 +864,17 @@ nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wal
       {"first_relabel_env_steps", first_relabel_step_},
       {"nonfinite_updates", nonfinite_},
       {"replay_transitions", evaluation.transitions},
-      {"time_s", times_.ToJson()},
+      {"time_s", TimesJson()},
       {"peak_rss_mb", PeakResidentMegabytes()},
   };
+}
+
+// Where the time went; in a group, also the seconds in collectives (communication, and waiting
+// for the slowest rank), which overlap the parts they are made in.
+nlohmann::json TrainingRun::TimesJson() const {
+  nlohmann::json times = times_.ToJson();
+  if (ranks_ != nullptr) times["collectives"] = ranks_->seconds();
+  return times;
 }
 
 nlohmann::json TrainingRun::GeneratorTelemetry() {

@@ -111,6 +111,7 @@ class TrainingRun {
   nlohmann::json MetricsLine(const Evaluation& evaluation, double wall) const;
   nlohmann::json GeneratorTelemetry();  // the oracle's verdicts on the labels since the last line
   void AppendMetricsLine(const nlohmann::json& line);
+  nlohmann::json TimesJson() const;
   double WallSeconds() const;
   double RecentSuccess() const;
 
