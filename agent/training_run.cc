@@ -177,8 +177,10 @@ std::map<std::string, std::string> JoinRun(const TrainOptions& options, const st
   std::string error;
   try {
     const nlohmann::json mine = RankAgreement(options);
+    std::vector<nlohmann::json> theirs;  // every rank's, before any is judged
+    for (int r = 1; r < ranks->size(); ++r) theirs.push_back(nlohmann::json::parse(ranks->Receive(r)));
     for (int r = 1; r < ranks->size(); ++r) {
-      const Difference d = FirstDifference(mine, nlohmann::json::parse(ranks->Receive(r)), "", /*every_key=*/true);
+      const Difference d = FirstDifference(mine, theirs[r - 1], "", /*every_key=*/true);
       if (!d.key.empty()) {
         throw std::runtime_error("rank " + std::to_string(r) + " was started differently from rank 0: " + d.key + " is " +
                                  d.right + " there but " + d.left + " on rank 0; start every rank with the same command");

@@ -23,7 +23,11 @@ const nlohmann::json* JsonFields::Find(const std::string& key, const char* expec
   auto it = object_.find(key);
   if (it == object_.end()) return nullptr;
   if (!((*it).*is_type)()) {
-    throw ConfigError(Name(key) + ": expected " + expected_type + ", got " + it->dump());
+    // As JSON in ASCII (bytes that are not UTF-8 become U+FFFD rather than an exception from
+    // dump), cut after 80 characters like any input a message shows.
+    std::string shown = it->dump(-1, ' ', /*ensure_ascii=*/true, nlohmann::json::error_handler_t::replace);
+    if (shown.size() > 80) shown = shown.substr(0, 80) + "... (" + std::to_string(shown.size() - 80) + " more characters)";
+    throw ConfigError(Name(key) + ": expected " + expected_type + ", got " + shown);
   }
   return &*it;
 }

@@ -622,6 +622,16 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   const std::vector<std::string> lines = higher::MetricsWithoutWallTime(dir);
   ASSERT_FALSE(lines.empty());
   EXPECT_EQ(nlohmann::json::parse(lines.back())["env_steps"], 6000);
+  // The two processes' networks are the same bits: the checkpoint holds each rank's checksum of
+  // its weights (rank 0's meta, and rank 1's inside its section), and they agree.
+  const std::string checkpoint = ReadText(dir + "/checkpoint.bin");
+  std::vector<std::string> checksums;
+  for (size_t at = checkpoint.find("\"weights_checksum\":"); at != std::string::npos;
+       at = checkpoint.find("\"weights_checksum\":", at + 1)) {
+    checksums.push_back(checkpoint.substr(at + 19, checkpoint.find_first_of(",}", at) - at - 19));
+  }
+  ASSERT_EQ(checksums.size(), 2u);
+  EXPECT_EQ(checksums[0], checksums[1]);
   // On one process instead, the two-rank run is refused by name.
   const Output single = RunHigher("train --steps 8000 --resume --out " + dir);
   EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;

@@ -35,6 +35,27 @@ TEST(EnvConfig, ReadsValues) {
   EXPECT_DOUBLE_EQ(config.task_weights[0], 1.0);
 }
 
+// A value of the wrong type is named by its key and shown cut, even when its bytes are not UTF-8
+// (the --set fuzz target found `env.task_weights={"r\xff...elation": 2}` ending in an exception
+// from nlohmann's dump instead).
+TEST(EnvConfig, AWrongTypeIsShownCutAndInvalidUtf8DoesNotThrow) {
+  nlohmann::json json;
+  json["num_blocks"] = nlohmann::json::object({{"r\xff\xff" "elation", 2}});
+  try {
+    EnvConfigFromJson(json, "cfg");
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_EQ(std::string(e.what()), "cfg.num_blocks: expected an integer, got {\"r\\ufffd\\ufffdelation\":2}");
+  }
+  json["num_blocks"] = std::string(1000, 'x');
+  try {
+    EnvConfigFromJson(json, "cfg");
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_LT(std::string(e.what()).size(), 200u) << e.what();
+  }
+}
+
 TEST(EnvConfig, NumBlocksOutOfRange) {
   EXPECT_NE(ErrorFor(R"({"num_blocks": 0})").find("env.num_blocks: expected a whole number from 2 to 5, got 0"),
             std::string::npos);
