@@ -122,4 +122,40 @@ std::string NormalizeText(std::string_view text) {
   return normalized;
 }
 
+std::string WrapToWidth(std::string_view text, int max_width, const std::function<int(unsigned char)>& width_of) {
+  std::string wrapped;
+  int line_width = 0;
+  const int space = width_of(' ');
+  for (size_t start = 0; start < text.size();) {
+    // The next word, and what it would cost on this line.
+    if (text[start] == ' ') {
+      ++start;
+      continue;
+    }
+    size_t end = text.find(' ', start);
+    if (end == std::string_view::npos) end = text.size();
+    int word_width = 0;
+    for (size_t i = start; i < end; ++i) word_width += width_of(static_cast<unsigned char>(text[i]));
+    if (line_width > 0 && line_width + space + word_width > max_width) {
+      wrapped += '\n';
+      line_width = 0;
+    } else if (line_width > 0) {
+      wrapped += ' ';
+      line_width += space;
+    }
+    // A word wider than a whole line goes character by character.
+    for (size_t i = start; i < end; ++i) {
+      const int w = width_of(static_cast<unsigned char>(text[i]));
+      if (line_width > 0 && line_width + w > max_width) {
+        wrapped += '\n';
+        line_width = 0;
+      }
+      wrapped += text[i];
+      line_width += w;
+    }
+    start = end;
+  }
+  return wrapped;
+}
+
 }  // namespace higher

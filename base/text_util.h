@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -36,6 +37,10 @@ std::vector<TextWord> SplitWords(std::string_view text);
 // Lower case, words separated by single spaces, punctuation dropped: the form the parser
 // reads and the tokenizer sees.
 std::string NormalizeText(std::string_view text);
+
+// The text's words in lines no wider than max_width (each character's width from width_of),
+// joined by '\n'; a word wider than a line is broken where it must be.
+std::string WrapToWidth(std::string_view text, int max_width, const std::function<int(unsigned char)>& width_of);
 
 // Joins with a separator: Join({"a","b"}, ", ") == "a, b".
 std::string Join(const std::vector<std::string>& parts, std::string_view separator);

@@ -25,7 +25,21 @@
 namespace higher {
 namespace {
 
-constexpr int kFilmWidth = 320, kFilmHeight = 240;  // GIF frame size (MuJoCo renders ~39 fps here)
+// "WxH", each side 64 to 1920 pixels (MuJoCo renders ~39 fps at 320x240 here); CLI11 checks it.
+bool ParseFrameSize(const std::string& text, int* width, int* height) {
+  char extra = 0;
+  return std::sscanf(text.c_str(), "%dx%d%c", width, height, &extra) == 2 && *width >= 64 && *width <= 1920 &&
+         *height >= 64 && *height <= 1920;
+}
+CLI::Validator FrameSize() {
+  return CLI::Validator(
+      [](std::string& text) {
+        int width = 0, height = 0;
+        return ParseFrameSize(text, &width, &height) ? std::string()
+                                                     : "expected WxH with each side 64 to 1920 (e.g. 640x480), got " + Quoted(text);
+      },
+      "WxH");
+}
 constexpr int kPhysicsPerFrame = 8;                  // physics steps between GIF frames within a push
 constexpr int kFrameDelayCs = 8;                     // 8 cs for 8 physics steps of 10 ms: real time
 constexpr int kLastFrameDelayCs = 150;               // hold the verdict
@@ -54,7 +68,7 @@ Session OpenSession(const std::string& run, int max_steps) {
 // it, and the last one with the verdict.
 class Film {
  public:
-  explicit Film(Session* session) : session_(session), renderer_(*session->model, kFilmWidth, kFilmHeight) {}
+  Film(Session* session, const std::string& size) : session_(session), renderer_(*session->model, Width(size), Height(size)) {}
   ~Film() { session_->world->SetPhysicsObserver(nullptr); }
 
   // Films the world from now on with this overlay and status.
@@ -68,6 +82,16 @@ class Film {
   }
   void Capture() { frames_.push_back(renderer_.Render(*session_->world, overlay_, status_)); }
   void Write(const std::string& path) const { WriteGif(path, frames_, kFrameDelayCs, kLastFrameDelayCs); }
+  static int Width(const std::string& size) {
+    int width = 0, height = 0;
+    ParseFrameSize(size, &width, &height);
+    return width;
+  }
+  static int Height(const std::string& size) {
+    int width = 0, height = 0;
+    ParseFrameSize(size, &width, &height);
+    return height;
+  }
   size_t size() const { return frames_.size(); }
 
  private:
@@ -174,7 +198,7 @@ int RunAgentCommand(const AgentRunOptions& options) {
   std::vector<std::string> notes;
   const uint64_t seed = DrawOpenScene(&s, goal, options.seed, &notes);
   std::unique_ptr<Film> film;
-  if (!options.render.empty()) film = std::make_unique<Film>(&s);
+  if (!options.render.empty()) film = std::make_unique<Film>(&s, options.render_size);
   if (!options.json) {
     for (const std::string& note : notes) std::cout << note << "\n";
     std::cout << "scene " << seed << ": " << Quoted(instruction) << " (" << Statement(goal) << ")\n";
@@ -390,8 +414,8 @@ std::string SplitMarkdown(const std::string& name, const nlohmann::json& r) {
 }
 
 // Replays a finished evaluation episode in the session's world, filmed, into a GIF.
-void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path) {
-  Film film(s);
+void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path, const std::string& size) {
+  Film film(s, size);
   s->world->Reset(episode.seed, s->observation.data());
   s->world->SetGoal(episode.goal);
   ActOut(s, episode.text, static_cast<int>(episode.actions.size()), [&](int t) { return episode.actions[t]; }, &film,
@@ -401,9 +425,46 @@ void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path
 
 }  // namespace
 
+namespace {
+
+// Where eval writes without --out: beside a run's checkpoint; but an exported model (agent.bin,
+// e.g. the shipped models/default) stays as it was shipped, so its reports go to
+// runs/eval-NAME instead, and the command says so.
+std::string EvalReportDirectory(const EvalOptions& options, const std::string& agent_path) {
+  if (!options.out.empty()) return options.out;
+  const std::filesystem::path model = std::filesystem::path(agent_path).parent_path();
+  if (std::filesystem::path(agent_path).filename() != "agent.bin") return model.string();
+  const std::string out = "runs/eval-" + std::filesystem::absolute(model).lexically_normal().filename().string();
+  std::cerr << "eval: " << model.string() << " is an exported model and stays as shipped; the reports go to " << out
+            << " (--out to choose)\n";
+  return out;
+}
+
+}  // namespace
+
+std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std::string& dir, int successes, int failures) {
+  Session s = OpenSession(run, 0);
+  EvalSpec spec;
+  spec.goals = GoalSplit::kHeldout;
+  spec.episodes = 60;
+  std::vector<EvalEpisode> episodes;
+  Evaluate(*s.agent.learner, s.model, *s.agent.tokenizer, spec, &episodes);
+  std::vector<FilmedEpisode> filmed;
+  int filmed_successes = 0, filmed_failures = 0;
+  for (size_t e = 0; e < episodes.size(); ++e) {
+    int& count = episodes[e].success ? filmed_successes : filmed_failures;
+    if (count >= (episodes[e].success ? successes : failures)) continue;
+    ++count;
+    const std::string file = std::string(episodes[e].success ? "success" : "failure") + "_" + std::to_string(e) + ".gif";
+    FilmEpisode(&s, episodes[e], dir + "/" + file, "320x240");
+    filmed.push_back({file, episodes[e].text, episodes[e].success});
+  }
+  return filmed;
+}
+
 int RunEval(const EvalOptions& options) {
   Session s = OpenSession(options.run, 0);
-  const std::string out_dir = options.out.empty() ? std::filesystem::path(s.agent.path).parent_path().string() : options.out;
+  const std::string out_dir = EvalReportDirectory(options, s.agent.path);
 
   // The splits asked for (or the user's instructions), each evaluated on its own scenes.
   std::vector<std::pair<std::string, EvalSpec>> specs;
@@ -462,7 +523,8 @@ int RunEval(const EvalOptions& options) {
     std::filesystem::create_directories(options.render_failures);
     for (size_t e = 0; e < episodes.size() && filmed < options.max_failures; ++e) {
       if (episodes[e].success) continue;
-      FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif");
+      FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif",
+                    options.render_size);
       ++filmed;
     }
   }
@@ -546,6 +608,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   run_command->add_option("--max-steps", run_options->max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
   run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
+  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (64 to 1920 each)")->check(FrameSize());
   run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
   run_command->callback([=] { *exit_code = RunAgentCommand(*run_options); });
 
@@ -568,8 +631,10 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
       ->check(CLI::ExistingFile);
   eval_command->add_flag("--skip-bad", eval_options->skip_bad,
                          "With --instructions: report the lines that do not parse and evaluate the others");
-  eval_command->add_option("--out", eval_options->out, "Folder for eval.json and eval.md (default: the run's)");
+  eval_command->add_option("--out", eval_options->out,
+                           "Folder for eval.json and eval.md (default: the run's; for an exported model, runs/eval-NAME)");
   eval_command->add_option("--render-failures", eval_options->render_failures, "Folder for GIFs of failed episodes");
+  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (64 to 1920 each)")->check(FrameSize());
   eval_command->add_option("--max-failures", eval_options->max_failures, "At most this many failure GIFs")
       ->check(CLI::Range(0, 10000));
   eval_command->add_flag("--json", eval_options->json, "Print the report as one line of JSON");

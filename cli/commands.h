@@ -176,6 +176,7 @@ struct AgentRunOptions {
   uint64_t seed = 0;        // the first scene tried
   int max_steps = 0;        // pushes allowed (0: the run's env.max_steps)
   std::string render;       // a GIF path, or ""
+  std::string render_size = "320x240";  // the GIF's frame, WxH
   bool json = false;
 };
 // Exit 0: the instruction was achieved; 1: it was not; 2: it does not parse.
@@ -195,6 +196,7 @@ struct EvalOptions {
   bool skip_bad = false;        // evaluate the lines that parse, after reporting the others
   std::string out;              // where eval.json and eval.md go (default: beside the checkpoint)
   std::string render_failures;  // a folder for GIFs of failed episodes, or ""
+  std::string render_size = "320x240";  // their frame, WxH
   int max_failures = 10;
   bool json = false;
 };
@@ -218,7 +220,25 @@ struct PlotOptions {
   std::string out = "curves.png";
   std::string metric = "success_heldout_by_kind.relation";
   std::string title;  // default: the metric
+  bool by_kind = false;  // one curve per kind: METRIC_by_kind.KIND
 };
 int RunPlot(const PlotOptions& options);
+
+// A few greedy held-out episodes of a trained agent, filmed as GIFs into dir (320x240): the
+// first `successes` successes and `failures` failures among 60 episodes. For the report page.
+struct FilmedEpisode {
+  std::string file;         // in dir
+  std::string instruction;  // as the agent read it
+  bool success = false;
+};
+std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std::string& dir, int successes, int failures);
+
+struct ReportOptions {
+  std::vector<std::string> runs;
+  std::string out;  // the page's folder: index.html and its images
+};
+// One HTML page of the runs (no network, no scripts): curves, the last evaluation, a few episode
+// GIFs of the first run's agent, its config.
+int RunReport(const ReportOptions& options);
 
 }  // namespace higher

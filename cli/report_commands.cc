@@ -7,6 +7,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
@@ -132,8 +133,60 @@ std::string GnuplotString(const std::string& text) {
 
 }  // namespace
 
+namespace {
+
+// One curve: a group of runs and the metric's path in their lines.
+struct Curve {
+  const RunGroup* group;
+  std::string path, label;
+};
+
+// The group's curves of one metric: itself, or with by_kind METRIC_by_kind.KIND for each kind
+// any of its lines has. Labels name the group when there are several, and the metric when
+// several are drawn.
+void AddCurves(const std::vector<RunGroup>& groups, const RunGroup& group, const std::string& metric, bool name_metric,
+               bool by_kind, std::vector<Curve>* curves) {
+  // The label: what tells this curve from the others (the group alone when nothing else does).
+  auto label = [&](const std::string& kind) {
+    std::string text = groups.size() > 1 ? group.label : "";
+    for (const std::string& part : {name_metric ? metric : std::string(), kind}) {
+      if (!part.empty()) text += (text.empty() ? "" : text.back() == ':' ? " " : ": ") + part;
+    }
+    return text.empty() ? group.label : text;
+  };
+  if (!by_kind) {
+    curves->push_back({&group, metric, label("")});
+    return;
+  }
+  std::set<std::string> kinds;
+  for (const auto& lines : group.runs) {
+    for (const nlohmann::json& line : lines) {
+      const auto found = line.find(metric + "_by_kind");
+      if (found == line.end() || !found->is_object()) continue;
+      for (const auto& item : found->items()) kinds.insert(item.key());
+    }
+  }
+  if (kinds.empty()) throw std::runtime_error(group.label + ": no \"" + metric + "_by_kind\" in its metrics (--by-kind)");
+  for (const std::string& kind : kinds) curves->push_back({&group, metric + "_by_kind." + kind, label(kind)});
+}
+
+// The curves: each metric (comma-separated) for each group.
+std::vector<Curve> PlotCurves(const std::vector<RunGroup>& groups, const std::string& metrics, bool by_kind) {
+  std::vector<std::string> names;
+  std::stringstream list(metrics);
+  for (std::string name; std::getline(list, name, ',');) names.push_back(name);
+  std::vector<Curve> curves;
+  for (const RunGroup& group : groups) {
+    for (const std::string& metric : names) AddCurves(groups, group, metric, names.size() > 1, by_kind, &curves);
+  }
+  return curves;
+}
+
+}  // namespace
+
 int RunPlot(const PlotOptions& options) {
   const std::vector<RunGroup> groups = GroupRuns(options.runs);
+  const std::vector<Curve> curves = PlotCurves(groups, options.metric, options.by_kind);
 
   // A scratch folder for the data and the script, removed whatever happens.
   char scratch_template[] = "/tmp/higher-plot-XXXXXX";
@@ -147,42 +200,48 @@ int RunPlot(const PlotOptions& options) {
     }
   } cleanup{scratch};
 
-  // Per group: env steps, mean, min, max over the runs that have the evaluation.
+  // Per curve: env steps, mean, min, max over the runs that have the evaluation.
   std::string plot = "plot ";
-  for (size_t g = 0; g < groups.size(); ++g) {
+  // Success, precision and shares keep the axis at [0, 1]; other figures get gnuplot's range.
+  bool shares = options.metric.find("success") != std::string::npos ||
+                options.metric.find("precision") != std::string::npos || options.metric.find("share") != std::string::npos;
+  for (size_t g = 0; g < curves.size(); ++g) {
     std::map<int64_t, std::vector<double>> by_step;
-    for (const auto& lines : groups[g].runs) {
+    for (const auto& lines : curves[g].group->runs) {
       for (const nlohmann::json& line : lines) {
-        const double value = Metric(line, options.metric);
+        const double value = Metric(line, curves[g].path);
         if (!std::isnan(value)) by_step[line.value("env_steps", int64_t{0})].push_back(value);
       }
     }
-    if (by_step.empty()) throw std::runtime_error(groups[g].label + ": no \"" + options.metric + "\" in its metrics");
+    if (by_step.empty()) throw std::runtime_error(curves[g].group->label + ": no \"" + curves[g].path + "\" in its metrics");
     std::ostringstream data;
     for (const auto& [steps, values] : by_step) {
       double sum = 0;
-      for (double v : values) sum += v;
+      for (double v : values) {
+        sum += v;
+        shares = shares && v >= 0 && v <= 1;
+      }
       data << steps << " " << sum / values.size() << " " << *std::min_element(values.begin(), values.end()) << " "
            << *std::max_element(values.begin(), values.end()) << "\n";
     }
     const std::string file = (scratch / ("group" + std::to_string(g) + ".dat")).string();
     WriteFileAtomically(file, data.str());
     const int colour = static_cast<int>(g) + 1;
-    if (groups[g].runs.size() > 1) {
+    if (curves[g].group->runs.size() > 1) {
       plot += GnuplotString(file) + " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc " +
               std::to_string(colour) + " notitle, ";
     }
     plot += GnuplotString(file) + " using 1:2 with linespoints lw 2 pt 7 ps 0.6 lc " + std::to_string(colour) +
-            " title " + GnuplotString(groups[g].label) + (g + 1 < groups.size() ? ", " : "\n");
+            " title " + GnuplotString(curves[g].label) + (g + 1 < curves.size() ? ", " : "\n");
   }
 
   // The script, run by gnuplot into a temporary PNG that is renamed when complete.
   const std::string temporary = options.out + ".tmp.png";
   const std::string script = "set terminal pngcairo noenhanced size 960,600 font 'sans,11'\n"
                              "set output " + GnuplotString(temporary) + "\n"
-                             "set title " + GnuplotString(options.title.empty() ? options.metric : options.title) + "\n"
-                             "set xlabel 'environment steps'\nset ylabel " + GnuplotString(options.metric) + "\n"
-                             "set yrange [0:1]\nset grid\nset key bottom right\nset format x '%.0s%c'\n" + plot;
+                             "set title " + GnuplotString(options.title.empty() ? options.metric + (options.by_kind ? " by kind" : "") : options.title) + "\n"
+                             "set xlabel 'environment steps'\nset ylabel " + GnuplotString(options.metric) + "\n" +
+                             (shares ? "set yrange [0:1]\n" : "") + "set grid\nset key bottom right\nset format x '%.0s%c'\n" + plot;
   const std::string script_path = (scratch / "plot.gp").string();
   WriteFileAtomically(script_path, script);
   const std::string log_path = (scratch / "gnuplot.log").string();
@@ -198,8 +257,118 @@ int RunPlot(const PlotOptions& options) {
     throw std::runtime_error("gnuplot failed: " + log.substr(0, log.find('\n')));
   }
   std::filesystem::rename(temporary, options.out);
-  std::cout << "wrote " << options.out << " (" << groups.size() << (groups.size() == 1 ? " curve, " : " curves, ")
-            << options.metric << ")\n";
+  std::cout << "wrote " << options.out << " (" << curves.size() << (curves.size() == 1 ? " curve, " : " curves, ")
+            << options.metric << (options.by_kind ? " by kind" : "") << ")\n";
+  return 0;
+}
+
+namespace {
+
+// Text from a run, safe inside HTML.
+std::string Html(const std::string& text) {
+  std::string out;
+  for (const char c : text) {
+    switch (c) {
+      case '&': out += "&amp;"; break;
+      case '<': out += "&lt;"; break;
+      case '>': out += "&gt;"; break;
+      case '"': out += "&quot;"; break;
+      case '\'': out += "&#39;"; break;
+      default: out += c;
+    }
+  }
+  return out;
+}
+
+// A share as a percentage, or "-" when absent.
+std::string Percent(const nlohmann::json& value) {
+  return value.is_number() ? Fixed(100 * value.get<double>(), 1) + "%" : "-";
+}
+
+// The last evaluation of one run: each split's success overall and per goal kind.
+std::string LastEvaluationTable(const std::string& run, const nlohmann::json& last) {
+  std::string html = "<h3>" + Html(run) + " at " + std::to_string(last.value("env_steps", int64_t{0})) +
+                     " env steps</h3>\n<table><tr><th>split</th><th>all</th><th>relation</th><th>region</th><th>near</th></tr>\n";
+  for (const auto& [name, key] : std::vector<std::pair<std::string, std::string>>{
+           {"training goals", "success_train"}, {"held-out goals", "success_heldout"}, {"held-out phrasings", "success_heldout_phrasings"}}) {
+    const nlohmann::json kinds = last.value(key + "_by_kind", nlohmann::json::object());
+    html += "<tr><td>" + name + "</td><td>" + Percent(last.value(key, nlohmann::json())) + "</td>";
+    for (const char* kind : {"relation", "region", "near"}) html += "<td>" + Percent(kinds.value(kind, nlohmann::json())) + "</td>";
+    html += "</tr>\n";
+  }
+  return html + "</table>\n";
+}
+
+}  // namespace
+
+int RunReport(const ReportOptions& options) {
+  namespace fs = std::filesystem;
+  fs::create_directories(options.out);
+
+  // The curves, each a PNG beside the page; figures a run lacks (the generator's, for a run
+  // without --relabel higher) are left out.
+  struct Figure {
+    std::string file, metric, title;
+    bool by_kind;
+  };
+  const std::vector<Figure> figures = {
+      {"splits.png", "success_train,success_heldout,success_heldout_phrasings", "success per split", false},
+      {"kinds.png", "success_heldout", "held-out success per goal kind", true},
+      {"precision.png", "generator_precision", "the generator's labels: oracle-judged precision per kind", true},
+      {"labels.png", "generator_labels", "the generator's labels per kind, since the evaluation before", true},
+      {"loss.png", "loss", "loss (mean over the updates since the evaluation before)", false},
+      {"q.png", "mean_q", "mean Q", false},
+      {"time.png", "time_s.collect,time_s.learn,time_s.evaluate,time_s.checkpoint", "seconds in each part, so far", false}};
+  std::string images;
+  for (const Figure& figure : figures) {
+    PlotOptions plot;
+    plot.runs = options.runs;
+    plot.out = (fs::path(options.out) / figure.file).string();
+    plot.metric = figure.metric;
+    plot.title = figure.title;
+    plot.by_kind = figure.by_kind;
+    try {
+      RunPlot(plot);
+    } catch (const std::runtime_error& e) {
+      if (std::string(e.what()).find("in its metrics") == std::string::npos) throw;
+      continue;
+    }
+    images += "<figure><img src=\"" + figure.file + "\" alt=\"" + Html(figure.title) + "\"><figcaption>" + Html(figure.title) +
+              "</figcaption></figure>\n";
+  }
+
+  // A few episodes of the first run's agent, successes and failures, with their instructions.
+  std::string episodes;
+  for (const FilmedEpisode& episode : FilmSampleEpisodes(options.runs.front(), options.out, 2, 2)) {
+    const std::string caption = std::string(episode.success ? "success" : "failure") + ": " + episode.instruction;
+    episodes += "<figure><img src=\"" + episode.file + "\" alt=\"" + Html(caption) + "\"><figcaption>" + Html(caption) +
+                "</figcaption></figure>\n";
+  }
+
+  // The page: the runs, the curves, the last evaluations, the first run's config.
+  std::string runs_table = "<table><tr><th>run</th><th>relabel</th><th>env steps</th><th>wall time</th><th>held-out success</th></tr>\n";
+  std::string evaluations;
+  for (const std::string& run : options.runs) {
+    const nlohmann::json last = RunMetrics(run).back();
+    runs_table += "<tr><td>" + Html(run) + "</td><td>" + Html(last.value("relabel", "")) + "</td><td>" +
+                  std::to_string(last.value("env_steps", int64_t{0})) + "</td><td>" + Fixed(last.value("wall_s", 0.0), 0) +
+                  " s</td><td>" + Percent(last.value("success_heldout", nlohmann::json())) + "</td></tr>\n";
+    evaluations += LastEvaluationTable(run, last);
+  }
+  std::string config;
+  ReadFile(options.runs.front() + "/config.json", &config);
+  const std::string page =
+      "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>higher report: " + Html(options.runs.front()) +
+      "</title>\n<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
+      "figure{display:inline-block;width:48%;margin:0 1% 1em 0;vertical-align:top}img{width:100%}figcaption{font-size:13px}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 10px;text-align:left}"
+      "pre{background:#f4f4f4;padding:1em;overflow:auto;font-size:12px}</style></head>\n<body>\n"
+      "<h1>higher report</h1>\n<h2>Runs</h2>\n" + runs_table + "</table>\n<h2>Curves</h2>\n" + images +
+      "<h2>Last evaluation</h2>\n" + evaluations + "<h2>Episodes (" + Html(options.runs.front()) +
+      ", held-out goals)</h2>\n" + (episodes.empty() ? std::string("<p>none</p>\n") : episodes) + "<h2>Config (" + Html(options.runs.front()) + "/config.json)</h2>\n<pre>" +
+      Html(config) + "</pre>\n</body></html>\n";
+  const std::string path = (fs::path(options.out) / "index.html").string();
+  WriteFileAtomically(path, page);
+  std::cout << "wrote " << path << "\n";
   return 0;
 }
 
@@ -218,6 +387,13 @@ void AddReportCommands(CLI::App* app, int* exit_code) {
   plot_command->add_option("--out", plot_options->out, "The PNG written");
   plot_command->add_option("--metric", plot_options->metric, "The figure plotted, a dotted path into metrics.jsonl");
   plot_command->add_option("--title", plot_options->title, "Plot title (default: the metric)");
+  const auto report_options = std::make_shared<ReportOptions>();
+  CLI::App* report_command = app->add_subcommand("report", "One HTML page of runs: their curves, last evaluation and config");
+  report_command->add_option("runs", report_options->runs, "Run directories")->required()->check(CLI::ExistingDirectory);
+  report_command->add_option("--out", report_options->out, "The page's folder (index.html and its images)")->required();
+  report_command->callback([=] { *exit_code = RunReport(*report_options); });
+  plot_command->add_flag("--by-kind", plot_options->by_kind,
+                         "One curve per goal kind: METRIC_by_kind.KIND (e.g. --metric generator_precision --by-kind)");
   plot_command->callback([=] { *exit_code = RunPlot(*plot_options); });
 }
 

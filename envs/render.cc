@@ -4,12 +4,16 @@
 #include <gif_lib.h>
 #include <png.h>
 
+#include <algorithm>
+
 #include "base/file_util.h"
+#include "base/text_util.h"
 
 namespace higher {
 namespace {
 
 constexpr int kMaxGeoms = 200;  // scene capacity: table, walls, blocks, pusher, decorations
+constexpr int kTextMargin = 16;  // pixels of a frame's width MuJoCo's overlay keeps beside its text
 
 // Display colours of the palette, in Color order.
 constexpr float kPaletteRgba[kNumColors][4] = {
@@ -97,12 +101,26 @@ Image Renderer::Render(BlockWorld& world, const std::string& overlay, const std:
   }
 
   // Draw, overlay the text, read back (GL rows run bottom-up: flip them).
+  // The texts are wrapped to the frame in the font's own character widths, so none is cut at
+  // its edge whatever the frame size.
   mjr_render(c.viewport, &c.scene, &c.render);
+  const int text_width = c.viewport.width - kTextMargin;
   if (!overlay.empty()) {
-    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, overlay.c_str(), nullptr, &c.render);
+    const std::string lines =
+        WrapToWidth(overlay, text_width, [&](unsigned char ch) { return ch < 127 ? c.render.charWidth[ch] : 0; });
+    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, lines.c_str(), nullptr, &c.render);
   }
   if (!status.empty()) {
-    mjr_overlay(mjFONT_BIG, mjGRID_BOTTOMLEFT, c.viewport, status.c_str(), nullptr, &c.render);
+    // The big font while it takes at most a third of the frame's height, else the normal one.
+    std::string lines =
+        WrapToWidth(status, text_width, [&](unsigned char ch) { return ch < 127 ? c.render.charWidthBig[ch] : 0; });
+    int font = mjFONT_BIG;
+    const int line_count = 1 + static_cast<int>(std::count(lines.begin(), lines.end(), '\n'));
+    if (line_count * c.render.charHeightBig > c.viewport.height / 3) {
+      lines = WrapToWidth(status, text_width, [&](unsigned char ch) { return ch < 127 ? c.render.charWidth[ch] : 0; });
+      font = mjFONT_NORMAL;
+    }
+    mjr_overlay(font, mjGRID_BOTTOMLEFT, c.viewport, lines.c_str(), nullptr, &c.render);
   }
   Image image;
   image.width = c.viewport.width;

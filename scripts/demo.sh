@@ -9,7 +9,9 @@ run=${RUN:-runs/quickstart}
 instruction=${INSTRUCTION:-"move the red block into the centre"}
 
 bash scripts/install-deps.sh
-bash scripts/build.sh
+# Only the executable: the tests and benchmarks are scripts/test.sh's.
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+cmake --build build -j 2 --target higher
 if [ -f "$run/checkpoint.bin" ]; then
   # The env steps of its last evaluation (0 when it has none yet).
   trained=$(grep -o '"env_steps":[0-9]*' "$run/metrics.jsonl" 2>/dev/null | tail -1 | cut -d: -f2)
@@ -27,6 +29,7 @@ fi
 # `run` exits 1 when the agent does not achieve the instruction: a verdict, not an error.
 ./build/higher run --run "$run" "$instruction" --seed 1 --render "$run/command.gif" || true
 ./build/higher plot "$run" --out "$run/curves.png" --metric success_heldout
+./build/higher report "$run" --out "$run/report"
 cat <<DONE
 
 Everything is in $run/:
@@ -36,5 +39,7 @@ Everything is in $run/:
   eval.json, eval.md     success per split, goal kind and relation, with 95% intervals
   command.gif            the agent acting on "$instruction"
   curves.png             held-out success against env steps
-Try: ./build/higher shell --run $run
+  report/index.html      the run's page: curves per split and goal kind, the generator's
+                         precision per kind, loss, Q, time per part, the last evaluation
+Open $run/report/index.html in a browser. Try: ./build/higher shell --run $run
 DONE

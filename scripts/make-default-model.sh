@@ -11,11 +11,11 @@ run=runs/default_model_s${seed}
 train=(./build/higher train --relabel higher --steps "$steps" --seed "$seed" --out "$run")
 "${train[@]}"
 ./build/higher export --run "$run" --out models/default
-./build/higher eval --run models/default --episodes 300
+./build/higher eval --run models/default --episodes 300 --out models/default
 cat > models/default/COMMAND <<DONE
 # models/default was made by scripts/make-default-model.sh (STEPS=$steps SEED=$seed):
 ${train[*]}
 ./build/higher export --run $run --out models/default
-./build/higher eval --run models/default --episodes 300
+./build/higher eval --run models/default --episodes 300 --out models/default
 DONE
 du -sh models/default

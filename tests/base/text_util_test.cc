@@ -47,5 +47,23 @@ TEST(TextUtil, ParseSeedTakesWholeNumbersOfSixtyFourBits) {
   }
 }
 
+// Captions fit their frame (#21: "step 6: push the red bloc" was cut at a GIF's edge): every
+// line fits the width, and the words are all there, in order.
+TEST(TextUtil, WrapToWidthKeepsEveryLineWithinTheWidth) {
+  const auto width = [](unsigned char c) { return c == 'm' ? 3 : 1; };
+  EXPECT_EQ(WrapToWidth("step 6: push the red block left", 12, width), "step 6: push\nthe red\nblock left");
+  EXPECT_EQ(WrapToWidth("short", 12, width), "short");
+  EXPECT_EQ(WrapToWidth("mmmmm", 6, width), "mm\nmm\nm");  // a word wider than a line
+  EXPECT_EQ(WrapToWidth("", 6, width), "");
+  const std::string wrapped = WrapToWidth("move the red block into the front-left corner of the table", 20, width);
+  size_t begin = 0;
+  for (size_t end; begin <= wrapped.size(); begin = end + 1) {
+    end = std::min(wrapped.find('\n', begin), wrapped.size());
+    int line = 0;
+    for (size_t i = begin; i < end; ++i) line += width(static_cast<unsigned char>(wrapped[i]));
+    EXPECT_LE(line, 20) << wrapped;
+  }
+}
+
 }  // namespace
 }  // namespace higher

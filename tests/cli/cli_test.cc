@@ -362,7 +362,23 @@ TEST(CliAgent, RunOnTheShippedModelAchievesAnInstruction) {
   EXPECT_TRUE(result["success"]);
   EXPECT_TRUE(result["steps"].back()["done"]);
   EXPECT_LE(result["steps"].size(), result["max_steps"].get<size_t>());
-  EXPECT_EQ(ReadText(gif).substr(0, 6), "GIF89a");
+  const std::string bytes = ReadText(gif);
+  EXPECT_EQ(bytes.substr(0, 6), "GIF89a");
+  // The GIF's logical screen: width and height, little-endian, after the signature.
+  auto le16 = [](const std::string& gif_bytes, size_t at) {
+    return static_cast<unsigned char>(gif_bytes[at]) | static_cast<unsigned char>(gif_bytes[at + 1]) << 8;
+  };
+  EXPECT_EQ(le16(bytes, 6), 320);  // the default frame
+  EXPECT_EQ(le16(bytes, 8), 240);
+  // --size sets the frame; a size outside 64..1920 is refused by name.
+  const Output sized = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --seed 3 --size 200x150 --render " + gif);
+  ASSERT_EQ(sized.exit_code, 0) << sized.text;
+  const std::string small = ReadText(gif);
+  EXPECT_EQ(le16(small, 6), 200);
+  EXPECT_EQ(le16(small, 8), 150);
+  const Output bad = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --size 10x10 --render " + gif);
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.text.find("--size: expected WxH with each side 64 to 1920"), std::string::npos) << bad.text;
 }
 
 TEST(CliAgent, RunRefusesAMisspelledWordWithTheSuggestion) {
@@ -431,6 +447,27 @@ TEST(CliAgent, EvalWritesItsReportsAndNamesEveryBadInstructionLine) {
 // The recorded figure in models/default/eval.json is what a user gets: 300 held-out episodes
 // reproduce it within 0.05 (the scenes are fixed; the tolerance covers libtorch's arithmetic
 // differing across CPUs).
+// An exported model stays as shipped: eval without --out writes runs/eval-NAME (below the
+// working directory) and says so (#21: `eval --run models/default` rewrote the shipped eval.md).
+TEST(CliAgent, EvalLeavesAnExportedModelAsShipped) {
+  const std::string dir = testing::TempDir() + "/cli_eval_shipped";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  std::filesystem::copy(kModel, dir + "/model", std::filesystem::copy_options::recursive);
+  const std::string shipped = ReadText(dir + "/model/eval.md");
+  const std::string command = "cd " + dir + " && " + HIGHER_BINARY + " eval --run model --episodes 2 --split train 2>&1";
+  FILE* pipe = popen(command.c_str(), "r");
+  ASSERT_NE(pipe, nullptr);
+  std::string text;
+  std::array<char, 4096> buffer;
+  for (size_t n; (n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0;) text.append(buffer.data(), n);
+  EXPECT_EQ(pclose(pipe), 0) << text;
+  EXPECT_NE(text.find("model is an exported model and stays as shipped; the reports go to runs/eval-model"), std::string::npos)
+      << text;
+  EXPECT_EQ(ReadText(dir + "/model/eval.md"), shipped);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/runs/eval-model/eval.json"));
+}
+
 TEST(CliAgent, ShippedModelReachesItsRecordedHeldOutSuccess) {
   const nlohmann::json recorded = nlohmann::json::parse(ReadText(kModel + "/eval.json"));
   ASSERT_EQ(recorded["episodes_per_split"], 300);
@@ -507,6 +544,16 @@ TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output missing = RunHigher("plot " + testing::TempDir() + " --out " + png);
   EXPECT_EQ(missing.exit_code, 1);
   EXPECT_NE(missing.text.find("no metrics.jsonl"), std::string::npos) << missing.text;
+
+  // One curve per goal kind, of any per-kind figure; any numeric field, nested ones included.
+  const Output by_kind = RunHigher("plot " + kModel + " --metric generator_precision --by-kind --out " + png);
+  ASSERT_EQ(by_kind.exit_code, 0) << by_kind.text;
+  EXPECT_NE(by_kind.text.find("(3 curves, generator_precision by kind)"), std::string::npos) << by_kind.text;
+  const Output nested = RunHigher("plot " + kModel + " --metric time_s.learn --out " + png);
+  EXPECT_EQ(nested.exit_code, 0) << nested.text;
+  const Output no_kinds = RunHigher("plot " + kModel + " --metric mean_q --by-kind --out " + png);
+  EXPECT_EQ(no_kinds.exit_code, 1);
+  EXPECT_NE(no_kinds.text.find("no \"mean_q_by_kind\""), std::string::npos) << no_kinds.text;
 }
 
 }  // namespace
@@ -669,6 +716,62 @@ TEST(CliDistributed, BadLaunchArgumentsAreRefusedBeforeTraining) {
   EXPECT_EQ(environment.exit_code, 2) << environment.text;
   EXPECT_NE(environment.text.find("RANK: expected a whole number, got \"one\""), std::string::npos) << environment.text;
   EXPECT_FALSE(std::filesystem::exists(dir));
+}
+
+// Runs a shell command; its stdout.
+std::string ShellOutput(const std::string& command) {
+  std::string text;
+  FILE* pipe = popen(command.c_str(), "r");
+  if (pipe == nullptr) return text;
+  std::array<char, 4096> buffer;
+  for (size_t n; (n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0;) text.append(buffer.data(), n);
+  pclose(pipe);
+  return text;
+}
+
+// higher report: one page with its images beside it, every text from the run escaped; opened in
+// headless Chromium, every image loads and the screenshot is a page, not a blank.
+TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
+  const std::string dir = testing::TempDir() + "/cli_report";
+  std::filesystem::remove_all(dir);
+  const std::string run = dir + "/a<b&c";  // a run name a page must escape
+  std::filesystem::create_directories(dir);
+  std::filesystem::copy(kModel, run, std::filesystem::copy_options::recursive);
+  const Output out = RunHigher("report '" + run + "' --out " + dir + "/page");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const std::string page = ReadText(dir + "/page/index.html");
+  EXPECT_NE(page.find("a&lt;b&amp;c"), std::string::npos);
+  EXPECT_EQ(page.find("a<b&c"), std::string::npos);
+  EXPECT_EQ(page.find("http"), std::string::npos) << "the page reaches for the network";
+  EXPECT_EQ(page.find("<script"), std::string::npos);
+  int images = 0, gifs = 0;
+  for (size_t at = page.find("src=\""); at != std::string::npos; at = page.find("src=\"", at + 1)) {
+    const std::string file = page.substr(at + 5, page.find('"', at + 5) - at - 5);
+    const std::string bytes = ReadText(dir + "/page/" + file);
+    EXPECT_TRUE(bytes.substr(1, 3) == "PNG" || bytes.substr(0, 6) == "GIF89a") << file;
+    gifs += file.size() > 4 && file.substr(file.size() - 4) == ".gif";
+    ++images;
+  }
+  EXPECT_GE(images - gifs, 6);  // splits, kinds, the generator's precision and labels, loss, Q, time
+  EXPECT_GE(gifs, 2);           // episodes of the agent, successes and failures
+  EXPECT_NE(page.find("success: "), std::string::npos);
+
+  if (ShellOutput("command -v chromium").empty()) {
+    GTEST_SKIP() << "chromium is not installed (bash scripts/install-deps.sh installs it): the page was not opened";
+  }
+  // The browser: a copy of the page that counts its images that did not load.
+  std::string checked = page;
+  checked.insert(checked.find("</body>"),
+                 "<script>window.onload=function(){var b=0;for(var i of document.images){if(!(i.complete&&i.naturalWidth>0))b++;}"
+                 "document.body.setAttribute('data-broken',b);}</script>");
+  std::ofstream(dir + "/page/check.html") << checked;
+  const std::string chromium = "timeout 120 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars ";
+  const std::string dom = ShellOutput(chromium + "--virtual-time-budget=5000 --dump-dom file://" + dir + "/page/check.html 2>/dev/null");
+  EXPECT_NE(dom.find("data-broken=\"0\""), std::string::npos) << dom.substr(0, 300);
+  ShellOutput(chromium + "--window-size=1100,2400 --screenshot=" + dir + "/page/shot.png file://" + dir + "/page/index.html 2>&1");
+  const std::string shot = ReadText(dir + "/page/shot.png");
+  EXPECT_EQ(shot.substr(1, 3), "PNG");
+  EXPECT_GT(shot.size(), 50000u) << "a blank page compresses to a few kB";
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 
 #include <gif_lib.h>
 
+#include <algorithm>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -23,9 +24,10 @@ TEST(Renderer, DrawsTheBlocksInTheirColours) {
   state.pusher = {0, -0.3};
   world.SetState(state);
 
-  Renderer renderer(*model, 160, 120);
+  // At the GIFs' size: on a smaller frame the wrapped instruction covers the far blocks.
+  Renderer renderer(*model, 320, 240);
   const Image image = renderer.Render(world, "push the red block left of the blue block");
-  ASSERT_EQ(image.rgb.size(), 160u * 120u * 3u);
+  ASSERT_EQ(image.rgb.size(), 320u * 240u * 3u);
   // Count strongly red, blue and green pixels: each block shows up.
   int red = 0, blue = 0, green = 0;
   for (size_t i = 0; i < image.rgb.size(); i += 3) {
@@ -38,8 +40,39 @@ TEST(Renderer, DrawsTheBlocksInTheirColours) {
   EXPECT_GT(blue, 10);
   EXPECT_GT(green, 10);
   // The red block at the centre of the table appears near the image centre.
-  const size_t centre = (60 * 160 + 80) * 3;
+  const size_t centre = (120 * 320 + 160) * 3;
   EXPECT_GT(image.rgb[centre], 100);
+}
+
+// A caption longer than the frame is wrapped, not cut at its edge (#21: "step 6: push the red
+// bloc"): on a 160-pixel frame the text keeps clear of the right edge, takes more rows, and stays
+// inside the frame (in the smaller font when the big one would need too many lines).
+TEST(Renderer, CaptionsAreWrappedToTheFrame) {
+  auto model = std::make_shared<const WorldModel>(EnvConfig{});
+  BlockWorld world(model);
+  std::vector<float> observation(world.observation_size());
+  world.Reset(1, observation.data());
+  Renderer renderer(*model, 160, 120);
+  const Image blank = renderer.Render(world, "");
+  const Image captioned = renderer.Render(world, "", "step 6: push the red block left, towards the blue one");
+  WritePng(testing::TempDir() + "/caption.png", captioned);
+  // Rows and columns where the caption changed the picture.
+  int rows = 0, right_most = -1, top_most = 120;
+  for (int y = 0; y < 120; ++y) {
+    bool changed_row = false;
+    for (int x = 0; x < 160; ++x) {
+      const size_t i = (static_cast<size_t>(y) * 160 + x) * 3;
+      if (std::memcmp(&blank.rgb[i], &captioned.rgb[i], 3) == 0) continue;
+      changed_row = true;
+      right_most = std::max(right_most, x);
+    }
+    rows += changed_row;
+    if (changed_row) top_most = std::min(top_most, y);
+  }
+  EXPECT_GT(right_most, 40);
+  EXPECT_LT(right_most, 156) << "the caption reaches the frame's edge";
+  EXPECT_GT(rows, 15) << "one line only: not wrapped";
+  EXPECT_GT(top_most, 5) << "the caption runs out of the frame at the top";
 }
 
 TEST(Renderer, RejectsSizesBeyondTheOffscreenBuffer) {
