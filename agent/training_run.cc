@@ -123,24 +123,29 @@ Difference FirstDifference(const nlohmann::json& a, const nlohmann::json& b, con
   return {};
 }
 
+// The sections config.json and every checkpoint carry.
+nlohmann::json RunConfig(const TrainOptions& options) {
+  return {{"env", EnvConfigToJson(options.env)},
+          {"agent", AgentConfigToJson(options.agent)},
+          {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
+}
+
 // What every rank of a group must have been started with: the config and the options that shape
 // the run (not where it is written).
 nlohmann::json RankAgreement(const TrainOptions& options) {
   std::vector<std::string> instructions;
   for (const auto& instruction : options.instructions) instructions.push_back(instruction.first);
-  return {{"env", EnvConfigToJson(options.env)},
-          {"agent", AgentConfigToJson(options.agent)},
-          {"tokenizer", TokenizerConfigToJson(options.tokenizer)},
-          {"extra_config", options.extra_config},
-          {"options",
-           {{"relabel", static_cast<int>(options.relabel)},
-            {"steps", options.steps},
-            {"seed", options.seed},
-            {"resume", options.resume},
-            {"offline", options.offline},
-            {"datasets", options.datasets},
-            {"instructions", instructions},
-            {"world_size", options.ranks->size()}}}};
+  nlohmann::json agreement = RunConfig(options);
+  agreement["extra_config"] = options.extra_config;
+  agreement["options"] = {{"relabel", static_cast<int>(options.relabel)},
+                          {"steps", options.steps},
+                          {"seed", options.seed},
+                          {"resume", options.resume},
+                          {"offline", options.offline},
+                          {"datasets", options.datasets},
+                          {"instructions", instructions},
+                          {"world_size", options.ranks->size()}};
+  return agreement;
 }
 
 // A resumed run keeps its number of ranks: each rank's envs and replay shard are in the checkpoint.
@@ -333,9 +338,7 @@ TrainingRun::TrainingRun(const TrainOptions& options)
       oracle_relabel_(options.env, table_, c_.balance_relabel_kinds),
       relabel_name_(RelabelName(options.relabel)),
       sample_(SampleOptionsFor(c_)),
-      run_config_({{"env", EnvConfigToJson(options.env)},
-                   {"agent", AgentConfigToJson(c_)},
-                   {"tokenizer", TokenizerConfigToJson(options.tokenizer)}}),
+      run_config_(RunConfig(options)),
       learner_rng_(stream_seed_ * 0x9E3779B97F4A7C15ULL + 17),
       actor_rng_(stream_seed_ * 0x9E3779B97F4A7C15ULL + 29),
       observations_(static_cast<size_t>(num_envs_) * obs_size_),

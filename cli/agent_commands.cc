@@ -25,18 +25,29 @@
 namespace higher {
 namespace {
 
-// "WxH", each side 64 to 1920 pixels (MuJoCo renders ~39 fps at 320x240 here); CLI11 checks it.
-bool ParseFrameSize(const std::string& text, int* width, int* height) {
+// A GIF's frame (MuJoCo renders ~39 fps at the default 320x240 here).
+struct FrameSize {
+  int width = 320;
+  int height = 240;
+};
+// "WxH", each side 64 to 1920 pixels; false when text is not one.
+bool ParseFrameSize(const std::string& text, FrameSize* size) {
   char extra = 0;
-  return std::sscanf(text.c_str(), "%dx%d%c", width, height, &extra) == 2 && *width >= 64 && *width <= 1920 &&
-         *height >= 64 && *height <= 1920;
+  return std::sscanf(text.c_str(), "%dx%d%c", &size->width, &size->height, &extra) == 2 && size->width >= 64 &&
+         size->width <= 1920 && size->height >= 64 && size->height <= 1920;
 }
-CLI::Validator FrameSize() {
+// An option's size, which FrameSizeText has checked.
+FrameSize FrameOf(const std::string& text) {
+  FrameSize size;
+  ParseFrameSize(text, &size);
+  return size;
+}
+CLI::Validator FrameSizeText() {
   return CLI::Validator(
       [](std::string& text) {
-        int width = 0, height = 0;
-        return ParseFrameSize(text, &width, &height) ? std::string()
-                                                     : "expected WxH with each side 64 to 1920 (e.g. 640x480), got " + Quoted(text);
+        FrameSize size;
+        return ParseFrameSize(text, &size) ? std::string()
+                                           : "expected WxH with each side 64 to 1920 (e.g. 640x480), got " + Quoted(text);
       },
       "WxH");
 }
@@ -68,7 +79,7 @@ Session OpenSession(const std::string& run, int max_steps) {
 // it, and the last one with the verdict.
 class Film {
  public:
-  Film(Session* session, const std::string& size) : session_(session), renderer_(*session->model, Width(size), Height(size)) {}
+  Film(Session* session, FrameSize size) : session_(session), renderer_(*session->model, size.width, size.height) {}
   ~Film() { session_->world->SetPhysicsObserver(nullptr); }
 
   // Films the world from now on with this overlay and status.
@@ -82,16 +93,6 @@ class Film {
   }
   void Capture() { frames_.push_back(renderer_.Render(*session_->world, overlay_, status_)); }
   void Write(const std::string& path) const { WriteGif(path, frames_, kFrameDelayCs, kLastFrameDelayCs); }
-  static int Width(const std::string& size) {
-    int width = 0, height = 0;
-    ParseFrameSize(size, &width, &height);
-    return width;
-  }
-  static int Height(const std::string& size) {
-    int width = 0, height = 0;
-    ParseFrameSize(size, &width, &height);
-    return height;
-  }
   size_t size() const { return frames_.size(); }
 
  private:
@@ -198,7 +199,7 @@ int RunAgentCommand(const AgentRunOptions& options) {
   std::vector<std::string> notes;
   const uint64_t seed = DrawOpenScene(&s, goal, options.seed, &notes);
   std::unique_ptr<Film> film;
-  if (!options.render.empty()) film = std::make_unique<Film>(&s, options.render_size);
+  if (!options.render.empty()) film = std::make_unique<Film>(&s, FrameOf(options.render_size));
   if (!options.json) {
     for (const std::string& note : notes) std::cout << note << "\n";
     std::cout << "scene " << seed << ": " << Quoted(instruction) << " (" << Statement(goal) << ")\n";
@@ -414,7 +415,7 @@ std::string SplitMarkdown(const std::string& name, const nlohmann::json& r) {
 }
 
 // Replays a finished evaluation episode in the session's world, filmed, into a GIF.
-void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path, const std::string& size) {
+void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path, FrameSize size) {
   Film film(s, size);
   s->world->Reset(episode.seed, s->observation.data());
   s->world->SetGoal(episode.goal);
@@ -422,10 +423,6 @@ void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path
          nullptr);
   film.Write(path);
 }
-
-}  // namespace
-
-namespace {
 
 // Where eval writes without --out: beside a run's checkpoint; but an exported model (agent.bin,
 // e.g. the shipped models/default) stays as it was shipped, so its reports go to
@@ -456,7 +453,7 @@ std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std:
     if (count >= (episodes[e].success ? successes : failures)) continue;
     ++count;
     const std::string file = std::string(episodes[e].success ? "success" : "failure") + "_" + std::to_string(e) + ".gif";
-    FilmEpisode(&s, episodes[e], dir + "/" + file, "320x240");
+    FilmEpisode(&s, episodes[e], dir + "/" + file, FrameSize{});
     filmed.push_back({file, episodes[e].text, episodes[e].success});
   }
   return filmed;
@@ -524,7 +521,7 @@ int RunEval(const EvalOptions& options) {
     for (size_t e = 0; e < episodes.size() && filmed < options.max_failures; ++e) {
       if (episodes[e].success) continue;
       FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif",
-                    options.render_size);
+                    FrameOf(options.render_size));
       ++filmed;
     }
   }
@@ -608,7 +605,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   run_command->add_option("--max-steps", run_options->max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
   run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
-  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (64 to 1920 each)")->check(FrameSize());
+  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (64 to 1920 each)")->check(FrameSizeText());
   run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
   run_command->callback([=] { *exit_code = RunAgentCommand(*run_options); });
 
@@ -634,7 +631,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   eval_command->add_option("--out", eval_options->out,
                            "Folder for eval.json and eval.md (default: the run's; for an exported model, runs/eval-NAME)");
   eval_command->add_option("--render-failures", eval_options->render_failures, "Folder for GIFs of failed episodes");
-  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (64 to 1920 each)")->check(FrameSize());
+  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (64 to 1920 each)")->check(FrameSizeText());
   eval_command->add_option("--max-failures", eval_options->max_failures, "At most this many failure GIFs")
       ->check(CLI::Range(0, 10000));
   eval_command->add_flag("--json", eval_options->json, "Print the report as one line of JSON");

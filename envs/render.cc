@@ -104,20 +104,20 @@ Image Renderer::Render(BlockWorld& world, const std::string& overlay, const std:
   // The texts are wrapped to the frame in the font's own character widths, so none is cut at
   // its edge whatever the frame size.
   mjr_render(c.viewport, &c.scene, &c.render);
-  const int text_width = c.viewport.width - kTextMargin;
+  auto wrap = [&](const std::string& text, const int* char_widths) {
+    return WrapToWidth(text, c.viewport.width - kTextMargin,
+                       [&](unsigned char ch) { return ch < 127 ? char_widths[ch] : 0; });
+  };
   if (!overlay.empty()) {
-    const std::string lines =
-        WrapToWidth(overlay, text_width, [&](unsigned char ch) { return ch < 127 ? c.render.charWidth[ch] : 0; });
-    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, lines.c_str(), nullptr, &c.render);
+    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, wrap(overlay, c.render.charWidth).c_str(), nullptr, &c.render);
   }
   if (!status.empty()) {
     // The big font while it takes at most a third of the frame's height, else the normal one.
-    std::string lines =
-        WrapToWidth(status, text_width, [&](unsigned char ch) { return ch < 127 ? c.render.charWidthBig[ch] : 0; });
+    std::string lines = wrap(status, c.render.charWidthBig);
     int font = mjFONT_BIG;
     const int line_count = 1 + static_cast<int>(std::count(lines.begin(), lines.end(), '\n'));
     if (line_count * c.render.charHeightBig > c.viewport.height / 3) {
-      lines = WrapToWidth(status, text_width, [&](unsigned char ch) { return ch < 127 ? c.render.charWidth[ch] : 0; });
+      lines = wrap(status, c.render.charWidth);
       font = mjFONT_NORMAL;
     }
     mjr_overlay(font, mjGRID_BOTTOMLEFT, c.viewport, lines.c_str(), nullptr, &c.render);
