@@ -7,6 +7,7 @@
 #include <cmath>
 #include <functional>
 #include <limits>
+#include <mutex>
 #include <sstream>
 #include <stdexcept>
 
@@ -139,6 +140,11 @@ struct Learner::Impl {
 Learner::Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
                  int token_length, uint64_t seed, std::vector<int32_t> colour_tokens)
     : impl_(std::make_unique<Impl>()) {
+  // The weights are drawn from torch's global generator: one learner at a time seeds and draws
+  // it, so that learners built on two threads at once (two ranks in one process) each get their
+  // seed's weights.
+  static std::mutex drawing;
+  const std::lock_guard<std::mutex> lock(drawing);
   torch::manual_seed(seed);
   Impl& m = *impl_;
   m.config = config;
