@@ -23,8 +23,8 @@ struct Output {
   std::string text;  // stdout and stderr together
 };
 
-Output RunHigher(const std::string& arguments) {
-  const std::string command = std::string(HIGHER_BINARY) + " " + arguments + " 2>&1";
+// A shell command's stdout (stderr too where the command sends it there) and exit code.
+Output RunShellCommand(const std::string& command) {
   FILE* pipe = popen(command.c_str(), "r");
   Output output{-1, ""};
   if (pipe == nullptr) return output;
@@ -34,6 +34,10 @@ Output RunHigher(const std::string& arguments) {
   const int status = pclose(pipe);
   output.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return output;
+}
+
+Output RunHigher(const std::string& arguments) {
+  return RunShellCommand(std::string(HIGHER_BINARY) + " " + arguments + " 2>&1");
 }
 
 int Lines(const std::string& text) { return static_cast<int>(std::count(text.begin(), text.end(), '\n')); }
@@ -455,13 +459,10 @@ TEST(CliAgent, EvalLeavesAnExportedModelAsShipped) {
   std::filesystem::create_directories(dir);
   std::filesystem::copy(kModel, dir + "/model", std::filesystem::copy_options::recursive);
   const std::string shipped = ReadText(dir + "/model/eval.md");
-  const std::string command = "cd " + dir + " && " + HIGHER_BINARY + " eval --run model --episodes 2 --split train 2>&1";
-  FILE* pipe = popen(command.c_str(), "r");
-  ASSERT_NE(pipe, nullptr);
-  std::string text;
-  std::array<char, 4096> buffer;
-  for (size_t n; (n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0;) text.append(buffer.data(), n);
-  EXPECT_EQ(pclose(pipe), 0) << text;
+  const Output out =
+      RunShellCommand("cd " + dir + " && " + HIGHER_BINARY + " eval --run model --episodes 2 --split train 2>&1");
+  const std::string& text = out.text;
+  EXPECT_EQ(out.exit_code, 0) << text;
   EXPECT_NE(text.find("model is an exported model and stays as shipped; the reports go to runs/eval-model"), std::string::npos)
       << text;
   EXPECT_EQ(ReadText(dir + "/model/eval.md"), shipped);
@@ -652,6 +653,9 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   const std::vector<std::string> workers = {"--workers", "2", "--rank-timeout", "10"};
   pid_t pid = StartTraining(dir, 1000000, false, workers, errors);
   ASSERT_TRUE(WaitForMetrics(dir, 1));
+  // The metrics line comes before its checkpoint, which needs rank 1's state: kill after it.
+  for (int i = 0; i < 600 && !std::filesystem::exists(dir + "/checkpoint.bin"); ++i) usleep(100000);
+  ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.bin"));
   const std::string started = ReadText(errors);
   const size_t at = started.find("rank 1 is PID ");
   ASSERT_NE(at, std::string::npos) << started;
@@ -718,17 +722,6 @@ TEST(CliDistributed, BadLaunchArgumentsAreRefusedBeforeTraining) {
   EXPECT_FALSE(std::filesystem::exists(dir));
 }
 
-// Runs a shell command; its stdout.
-std::string ShellOutput(const std::string& command) {
-  std::string text;
-  FILE* pipe = popen(command.c_str(), "r");
-  if (pipe == nullptr) return text;
-  std::array<char, 4096> buffer;
-  for (size_t n; (n = fread(buffer.data(), 1, buffer.size(), pipe)) > 0;) text.append(buffer.data(), n);
-  pclose(pipe);
-  return text;
-}
-
 // higher report: one page with its images beside it, every text from the run escaped; opened in
 // headless Chromium, every image loads and the screenshot is a page, not a blank.
 TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
@@ -756,7 +749,7 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   EXPECT_GE(gifs, 2);           // episodes of the agent, successes and failures
   EXPECT_NE(page.find("success: "), std::string::npos);
 
-  if (ShellOutput("command -v chromium").empty()) {
+  if (RunShellCommand("command -v chromium").text.empty()) {
     GTEST_SKIP() << "chromium is not installed (bash scripts/install-deps.sh installs it): the page was not opened";
   }
   // The browser: a copy of the page that counts its images that did not load.
@@ -766,9 +759,9 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
                  "document.body.setAttribute('data-broken',b);}</script>");
   std::ofstream(dir + "/page/check.html") << checked;
   const std::string chromium = "timeout 120 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars ";
-  const std::string dom = ShellOutput(chromium + "--virtual-time-budget=5000 --dump-dom file://" + dir + "/page/check.html 2>/dev/null");
+  const std::string dom = RunShellCommand(chromium + "--virtual-time-budget=5000 --dump-dom file://" + dir + "/page/check.html 2>/dev/null").text;
   EXPECT_NE(dom.find("data-broken=\"0\""), std::string::npos) << dom.substr(0, 300);
-  ShellOutput(chromium + "--window-size=1100,2400 --screenshot=" + dir + "/page/shot.png file://" + dir + "/page/index.html 2>&1");
+  RunShellCommand(chromium + "--window-size=1100,2400 --screenshot=" + dir + "/page/shot.png file://" + dir + "/page/index.html 2>&1");
   const std::string shot = ReadText(dir + "/page/shot.png");
   EXPECT_EQ(shot.substr(1, 3), "PNG");
   EXPECT_GT(shot.size(), 50000u) << "a blank page compresses to a few kB";
