@@ -35,15 +35,6 @@ const char* RelationKey(int relation) { return RelationName(static_cast<Relation
 
 }  // namespace
 
-Interval Wilson95(int successes, int trials) {
-  if (trials <= 0) return {};
-  constexpr double z = 1.959963984540054;
-  const double n = trials, p = successes / n;
-  const double centre = (p + z * z / (2 * n)) / (1 + z * z / n);
-  const double half = z * std::sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n);
-  return {std::max(0.0, centre - half), std::min(1.0, centre + half)};
-}
-
 void EvalResult::Add(const EvalResult& other) {
   interrupted = interrupted || other.interrupted;
   episodes += other.episodes;

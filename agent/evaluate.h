@@ -13,6 +13,7 @@
 #include <nlohmann/json.hpp>
 
 #include "agent/learner.h"
+#include "base/stats.h"
 #include "envs/block_world.h"
 #include "envs/language.h"
 #include "tokenizer/tokenizer.h"
@@ -43,13 +44,6 @@ struct EvalEpisode {
   std::vector<int> actions;
   bool success = false;
 };
-
-struct Interval {
-  double low = 0;
-  double high = 0;
-};
-// Wilson score interval at 95% for successes out of trials ({0, 0} without trials).
-Interval Wilson95(int successes, int trials);
 
 // Counts of one evaluation; rates and intervals derive from them.
 struct EvalResult {

@@ -847,19 +847,28 @@ TrainingRun::Evaluation TrainingRun::EvaluateSplits() {
 }
 
 nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wall) const {
-  const nlohmann::json heldout_json = evaluation.heldout.ToJson();
+  const nlohmann::json train_json = evaluation.train.ToJson(), heldout_json = evaluation.heldout.ToJson(),
+                       phrasings_json = evaluation.phrasings.ToJson();
   return {
       {"env_steps", env_steps_},
       {"updates", learner_.updates()},
       {"episodes", evaluation.episodes},
       {"wall_s", wall},
       {"success_train", evaluation.train.success()},
-      {"success_train_by_kind", evaluation.train.ToJson()["by_kind"]},
+      {"success_train_by_kind", train_json["by_kind"]},
       {"success_heldout", evaluation.heldout.success()},
       {"success_heldout_by_kind", heldout_json["by_kind"]},
       {"success_heldout_by_relation", heldout_json["by_relation"]},
       {"success_heldout_phrasings", evaluation.phrasings.success()},
-      {"success_heldout_phrasings_by_kind", evaluation.phrasings.ToJson()["by_kind"]},
+      {"success_heldout_phrasings_by_kind", phrasings_json["by_kind"]},
+      // The episodes behind each rate, for its interval (success_S... has episodes_S...).
+      {"episodes_train", evaluation.train.episodes},
+      {"episodes_train_by_kind", train_json["episodes_by_kind"]},
+      {"episodes_heldout", evaluation.heldout.episodes},
+      {"episodes_heldout_by_kind", heldout_json["episodes_by_kind"]},
+      {"episodes_heldout_by_relation", heldout_json["episodes_by_relation"]},
+      {"episodes_heldout_phrasings", evaluation.phrasings.episodes},
+      {"episodes_heldout_phrasings_by_kind", phrasings_json["episodes_by_kind"]},
       {"training_success_recent", RecentSuccess()},
       {"loss", update_count_ > 0 ? loss_sum_ / update_count_ : 0.0},
       {"mean_q", update_count_ > 0 ? q_sum_ / update_count_ : 0.0},

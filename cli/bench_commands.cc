@@ -20,6 +20,7 @@
 #include "cli/config_file.h"
 #include "cli/train_options.h"
 #include "base/file_util.h"
+#include "base/stats.h"
 #include "envs/block_world.h"
 #include "envs/vec_env.h"
 #include "instruction_gen/higher_relabel.h"
@@ -537,21 +538,6 @@ const std::map<std::string, Variant>& Variants() {
   return variants;
 }
 
-// Mean and the half-width of its 95% interval (Student's t) over the values.
-std::pair<double, double> MeanInterval(const std::vector<double>& values) {
-  const double n = static_cast<double>(values.size());
-  if (values.empty()) return {0, 0};
-  double mean = 0;
-  for (double v : values) mean += v / n;
-  if (values.size() < 2) return {mean, 0};
-  double variance = 0;
-  for (double v : values) variance += (v - mean) * (v - mean) / (n - 1);
-  // t quantiles 0.975 for 1..9 degrees of freedom; the normal's beyond.
-  static const double kT[] = {12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262};
-  const double t = values.size() - 1 <= 9 ? kT[values.size() - 2] : 1.96;
-  return {mean, t * std::sqrt(variance / n)};
-}
-
 }  // namespace
 
 std::string BenchCompareVariantNames() {
@@ -623,13 +609,13 @@ int RunBenchCompare(const BenchCompareOptions& command) {
                       {"wall_s", wall.back()},
                       {"first_relabel_env_steps", first_relabel.back()}});
     }
-    const auto [relation_mean, relation_half] = MeanInterval(relation);
-    const auto [heldout_mean, heldout_half] = MeanInterval(heldout);
+    const auto [relation_mean, relation_half] = MeanInterval95(relation);
+    const auto [heldout_mean, heldout_half] = MeanInterval95(heldout);
     nlohmann::json entry = {
         {"success_heldout_relation", {{"mean", relation_mean}, {"ci95", {relation_mean - relation_half, relation_mean + relation_half}}}},
         {"success_heldout", {{"mean", heldout_mean}, {"ci95", {heldout_mean - heldout_half, heldout_mean + heldout_half}}}},
-        {"wall_s", MeanInterval(wall).first},
-        {"first_relabel_env_steps", MeanInterval(first_relabel).first},
+        {"wall_s", MeanInterval95(wall).mean},
+        {"first_relabel_env_steps", MeanInterval95(first_relabel).mean},
         {"runs", runs}};
     if (labels_all > 0) {
       entry["relabel_precision"] = correct_all / labels_all;

@@ -221,6 +221,7 @@ struct PlotOptions {
   std::string metric = "success_heldout_by_kind.relation";
   std::string title;  // default: the metric
   bool by_kind = false;  // one curve per kind: METRIC_by_kind.KIND
+  bool json = false;     // print the points as JSON instead of drawing
 };
 int RunPlot(const PlotOptions& options);
 

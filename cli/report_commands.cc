@@ -16,6 +16,7 @@
 #include "cli/command_line.h"
 #include "cli/commands.h"
 #include "base/file_util.h"
+#include "base/stats.h"
 
 namespace higher {
 namespace {
@@ -119,7 +120,7 @@ std::vector<RunGroup> GroupRuns(const std::vector<std::string>& runs) {
     groups[index[key]].runs.push_back(std::move(lines));
   }
   for (RunGroup& group : groups) {
-    if (group.runs.size() > 1) group.label += " (" + std::to_string(group.runs.size()) + " seeds: mean, min-max band)";
+    if (group.runs.size() > 1) group.label += " (" + std::to_string(group.runs.size()) + " seeds, mean)";
   }
   return groups;
 }
@@ -182,11 +183,96 @@ std::vector<Curve> PlotCurves(const std::vector<RunGroup>& groups, const std::st
   return curves;
 }
 
+// Where the trials behind a rate are recorded: the episodes of a success figure
+// (success_heldout_by_kind.relation: episodes_heldout_by_kind.relation), the labels of the
+// generator's precision; "" for figures that are not rates.
+std::string TrialsPath(const std::string& path) {
+  const std::string success = "success_", precision = "generator_precision";
+  if (path.compare(0, success.size(), success) == 0) return "episodes_" + path.substr(success.size());
+  if (path.compare(0, precision.size(), precision) == 0) return "generator_labels" + path.substr(precision.size());
+  return "";
+}
+
+// One point of a curve: the mean over the runs evaluated at these env steps, and its 95%
+// interval, by how it was measured.
+struct CurvePoint {
+  int64_t env_steps = 0;
+  double mean = 0, low = 0, high = 0;
+  int runs = 0;
+  std::string band;  // "seeds": Student's t over the runs; "episodes": Wilson over one run's trials; "none"
+};
+
+std::vector<CurvePoint> CurvePoints(const Curve& curve, bool shares) {
+  // Each run's value (and its trials, where recorded) by env steps.
+  std::map<int64_t, std::vector<std::pair<double, double>>> by_step;
+  const std::string trials_path = TrialsPath(curve.path);
+  for (const auto& lines : curve.group->runs) {
+    for (const nlohmann::json& line : lines) {
+      const double value = Metric(line, curve.path);
+      const double trials = trials_path.empty() ? std::nan("") : Metric(line, trials_path);
+      if (!std::isnan(value)) by_step[line.value("env_steps", int64_t{0})].push_back({value, trials});
+    }
+  }
+  std::vector<CurvePoint> points;
+  for (const auto& [steps, values] : by_step) {
+    CurvePoint point{steps, 0, 0, 0, static_cast<int>(values.size()), "none"};
+    std::vector<double> means;
+    for (const auto& value : values) means.push_back(value.first);
+    const MeanInterval interval = MeanInterval95(means);
+    point.mean = point.low = point.high = interval.mean;
+    if (values.size() > 1) {
+      // Over seeds: the spread between runs, which holds the episodes' own noise too.
+      point.band = "seeds";
+      point.low = interval.mean - interval.half_width;
+      point.high = interval.mean + interval.half_width;
+      if (shares) point.low = std::max(0.0, point.low), point.high = std::min(1.0, point.high);
+    } else if (values[0].second >= 1 && values[0].first >= 0 && values[0].first <= 1) {
+      // One run: its rate out of the episodes (or labels) it was measured on.
+      const int trials = static_cast<int>(values[0].second);
+      const Interval wilson = Wilson95(static_cast<int>(std::lround(values[0].first * trials)), trials);
+      point.band = "episodes";
+      point.low = wilson.low;
+      point.high = wilson.high;
+    }
+    points.push_back(point);
+  }
+  if (points.empty()) throw std::runtime_error(curve.group->label + ": no \"" + curve.path + "\" in its metrics");
+  return points;
+}
+
 }  // namespace
 
 int RunPlot(const PlotOptions& options) {
   const std::vector<RunGroup> groups = GroupRuns(options.runs);
   const std::vector<Curve> curves = PlotCurves(groups, options.metric, options.by_kind);
+
+  // Success, precision and shares keep the axis at [0, 1]; other figures get gnuplot's range.
+  bool shares = options.metric.find("success") != std::string::npos ||
+                options.metric.find("precision") != std::string::npos || options.metric.find("share") != std::string::npos;
+  for (const Curve& curve : curves) {
+    for (const auto& lines : curve.group->runs) {
+      for (const nlohmann::json& line : lines) {
+        const double value = Metric(line, curve.path);
+        shares = shares && (std::isnan(value) || (value >= 0 && value <= 1));
+      }
+    }
+  }
+  std::vector<std::vector<CurvePoint>> points;
+  for (const Curve& curve : curves) points.push_back(CurvePoints(curve, shares));
+
+  // --json: the points, and nothing drawn.
+  if (options.json) {
+    nlohmann::json out = nlohmann::json::array();
+    for (size_t c = 0; c < curves.size(); ++c) {
+      nlohmann::json rows = nlohmann::json::array();
+      for (const CurvePoint& p : points[c]) {
+        rows.push_back({{"env_steps", p.env_steps}, {"mean", p.mean}, {"ci95", {p.low, p.high}}, {"runs", p.runs}, {"band", p.band}});
+      }
+      out.push_back({{"label", curves[c].label}, {"metric", curves[c].path}, {"points", rows}});
+    }
+    std::cout << out.dump(2) << "\n";
+    return 0;
+  }
 
   // A scratch folder for the data and the script, removed whatever happens.
   char scratch_template[] = "/tmp/higher-plot-XXXXXX";
@@ -200,46 +286,36 @@ int RunPlot(const PlotOptions& options) {
     }
   } cleanup{scratch};
 
-  // Per curve: env steps, mean, min, max over the runs that have the evaluation.
+  // Per curve a data file (env steps, mean, low, high) and its band, where it has one.
   std::string plot = "plot ";
-  // Success, precision and shares keep the axis at [0, 1]; other figures get gnuplot's range.
-  bool shares = options.metric.find("success") != std::string::npos ||
-                options.metric.find("precision") != std::string::npos || options.metric.find("share") != std::string::npos;
+  bool any_band = false;
   for (size_t g = 0; g < curves.size(); ++g) {
-    std::map<int64_t, std::vector<double>> by_step;
-    for (const auto& lines : curves[g].group->runs) {
-      for (const nlohmann::json& line : lines) {
-        const double value = Metric(line, curves[g].path);
-        if (!std::isnan(value)) by_step[line.value("env_steps", int64_t{0})].push_back(value);
-      }
-    }
-    if (by_step.empty()) throw std::runtime_error(curves[g].group->label + ": no \"" + curves[g].path + "\" in its metrics");
     std::ostringstream data;
-    for (const auto& [steps, values] : by_step) {
-      double sum = 0;
-      for (double v : values) {
-        sum += v;
-        shares = shares && v >= 0 && v <= 1;
-      }
-      data << steps << " " << sum / values.size() << " " << *std::min_element(values.begin(), values.end()) << " "
-           << *std::max_element(values.begin(), values.end()) << "\n";
+    bool band = false;
+    for (const CurvePoint& p : points[g]) {
+      data << p.env_steps << " " << p.mean << " " << p.low << " " << p.high << "\n";
+      band = band || p.high > p.low;
     }
     const std::string file = (scratch / ("group" + std::to_string(g) + ".dat")).string();
     WriteFileAtomically(file, data.str());
     const int colour = static_cast<int>(g) + 1;
-    if (curves[g].group->runs.size() > 1) {
+    if (band) {
       plot += GnuplotString(file) + " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc " +
               std::to_string(colour) + " notitle, ";
     }
+    any_band = any_band || band;
     plot += GnuplotString(file) + " using 1:2 with linespoints lw 2 pt 7 ps 0.6 lc " + std::to_string(colour) +
             " title " + GnuplotString(curves[g].label) + (g + 1 < curves.size() ? ", " : "\n");
   }
+  // The title, and under it (gnuplot's "\n" joining two quoted strings) what the bands are.
+  std::string title = GnuplotString(options.title.empty() ? options.metric + (options.by_kind ? " by kind" : "") : options.title);
+  if (any_band) title += ".\"\\n\"." + GnuplotString("bands: 95% intervals (Student's t over seeds; one run's from its episodes, Wilson)");
 
   // The script, run by gnuplot into a temporary PNG that is renamed when complete.
   const std::string temporary = options.out + ".tmp.png";
   const std::string script = "set terminal pngcairo noenhanced size 960,600 font 'sans,11'\n"
                              "set output " + GnuplotString(temporary) + "\n"
-                             "set title " + GnuplotString(options.title.empty() ? options.metric + (options.by_kind ? " by kind" : "") : options.title) + "\n"
+                             "set title " + title + "\n"
                              "set xlabel 'environment steps'\nset ylabel " + GnuplotString(options.metric) + "\n" +
                              (shares ? "set yrange [0:1]\n" : "") + "set grid\nset key bottom right\nset format x '%.0s%c'\n" + plot;
   const std::string script_path = (scratch / "plot.gp").string();
@@ -382,7 +458,7 @@ void AddReportCommands(CLI::App* app, int* exit_code) {
 
   const auto plot_options = std::make_shared<PlotOptions>();
   CLI::App* plot_command = app->add_subcommand(
-      "plot", "Success against env steps as a PNG (gnuplot): one curve per config, mean and min-max band over seeds");
+      "plot", "Success against env steps as a PNG (gnuplot): one curve per config, the mean over seeds and its 95% interval");
   plot_command->add_option("runs", plot_options->runs, "Run directories")->required()->check(CLI::ExistingDirectory);
   plot_command->add_option("--out", plot_options->out, "The PNG written");
   plot_command->add_option("--metric", plot_options->metric, "The figure plotted, a dotted path into metrics.jsonl");
@@ -392,6 +468,7 @@ void AddReportCommands(CLI::App* app, int* exit_code) {
   report_command->add_option("runs", report_options->runs, "Run directories")->required()->check(CLI::ExistingDirectory);
   report_command->add_option("--out", report_options->out, "The page's folder (index.html and its images)")->required();
   report_command->callback([=] { *exit_code = RunReport(*report_options); });
+  plot_command->add_flag("--json", plot_options->json, "Print each curve's points and their 95% intervals as JSON; draw nothing");
   plot_command->add_flag("--by-kind", plot_options->by_kind,
                          "One curve per goal kind: METRIC_by_kind.KIND (e.g. --metric generator_precision --by-kind)");
   plot_command->callback([=] { *exit_code = RunPlot(*plot_options); });

@@ -9,7 +9,7 @@ function(higher_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60)
 endfunction()
 
-higher_test(base_test LIBRARIES base SOURCES base/file_util_test.cc base/text_util_test.cc)
+higher_test(base_test LIBRARIES base SOURCES base/file_util_test.cc base/stats_test.cc base/text_util_test.cc)
 higher_test(envs_test LIBRARIES envs GIF::GIF SOURCES
   envs/block_world_test.cc
   envs/config_test.cc

@@ -8,19 +8,6 @@
 namespace higher {
 namespace {
 
-TEST(Wilson95, MatchesTheFormulaAtKnownPoints) {
-  const Interval none = Wilson95(0, 10);
-  EXPECT_DOUBLE_EQ(none.low, 0);
-  EXPECT_NEAR(none.high, 0.2775, 1e-4);
-  const Interval half = Wilson95(5, 10);
-  EXPECT_NEAR(half.low, 0.2366, 1e-4);
-  EXPECT_NEAR(half.high, 0.7634, 1e-4);
-  const Interval all = Wilson95(100, 100);
-  EXPECT_NEAR(all.low, 0.9630, 1e-4);
-  EXPECT_DOUBLE_EQ(all.high, 1);
-  EXPECT_DOUBLE_EQ(Wilson95(0, 0).high, 0);
-}
-
 struct Fixture {
   std::shared_ptr<const WorldModel> model = std::make_shared<const WorldModel>(EnvConfig{});
   Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});

@@ -59,6 +59,17 @@ TEST(Train, AShortRunOnTwoBlocksBeatsTheRandomPolicy) {
     EXPECT_TRUE(metrics[1].contains(key)) << key;
   }
   EXPECT_GT(metrics[1]["relabel_share"].get<double>(), 0.3);
+  // Each rate has the episodes it was measured on beside it, for its interval.
+  for (const std::string split : {"train", "heldout", "heldout_phrasings"}) {
+    const nlohmann::json& line = metrics[1];
+    EXPECT_EQ(line["episodes_" + split], QuickOptions(run).agent.eval_episodes) << split;
+    int by_kind = 0;
+    for (const auto& [kind, episodes] : line["episodes_" + split + "_by_kind"].items()) {
+      by_kind += episodes.get<int>();
+      EXPECT_TRUE(line["success_" + split + "_by_kind"].contains(kind)) << split << " " << kind;
+    }
+    EXPECT_EQ(by_kind, line["episodes_" + split]) << split;
+  }
   EXPECT_TRUE(std::filesystem::exists(run + "/checkpoint.bin"));
   EXPECT_TRUE(std::filesystem::exists(run + "/tokenizer.model"));
 }

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -765,6 +766,64 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   const std::string shot = ReadText(dir + "/page/shot.png");
   EXPECT_EQ(shot.substr(1, 3), "PNG");
   EXPECT_GT(shot.size(), 50000u) << "a blank page compresses to a few kB";
+}
+
+}  // namespace
+
+namespace {
+
+// A run directory with these metrics lines and config, as training leaves one.
+void WriteRun(const std::string& dir, const std::string& config, const std::vector<std::string>& lines) {
+  std::filesystem::create_directories(dir);
+  std::ofstream(dir + "/config.json") << config;
+  std::ofstream metrics(dir + "/metrics.jsonl");
+  for (const std::string& line : lines) metrics << line << "\n";
+}
+
+nlohmann::json PlotPoints(const std::string& arguments) {
+  const Output out = RunHigher("plot " + arguments + " --json");
+  EXPECT_EQ(out.exit_code, 0) << out.text;
+  return out.exit_code == 0 ? nlohmann::json::parse(out.text) : nlohmann::json::array();
+}
+
+TEST(CliReport, CurveBandsAre95PercentIntervals) {
+  const std::string dir = testing::TempDir() + "/cli_bands";
+  std::filesystem::remove_all(dir);
+  // One run: its rate out of the episodes it was measured on (Wilson); the generator's
+  // precision out of its labels, the same way.
+  WriteRun(dir + "/one", "{\"one\": 1}",
+           {R"({"env_steps": 1000, "relabel": "higher", "success_heldout": 0.5, "episodes_heldout": 10, )"
+            R"("generator_precision_by_kind": {"relation": 1.0}, "generator_labels_by_kind": {"relation": 100}})"});
+  nlohmann::json curves = PlotPoints(dir + "/one --metric success_heldout");
+  ASSERT_EQ(curves.size(), 1u);
+  nlohmann::json point = curves[0]["points"][0];
+  EXPECT_EQ(point["band"], "episodes");
+  EXPECT_NEAR(point["ci95"][0].get<double>(), 0.2366, 1e-4);
+  EXPECT_NEAR(point["ci95"][1].get<double>(), 0.7634, 1e-4);
+  curves = PlotPoints(dir + "/one --metric generator_precision --by-kind");
+  ASSERT_EQ(curves.size(), 1u);
+  EXPECT_NEAR(curves[0]["points"][0]["ci95"][0].get<double>(), 0.9630, 1e-4);
+
+  // Three seeds of one config: the mean and Student's t over them, kept within [0, 1].
+  for (const auto& [seed, rate] : std::vector<std::pair<int, double>>{{0, 0.8}, {1, 0.9}, {2, 1.0}}) {
+    WriteRun(dir + "/seed" + std::to_string(seed), "{\"three\": 1}",
+             {R"({"env_steps": 1000, "relabel": "oracle", "episodes_heldout": 10, "success_heldout": )" + std::to_string(rate) + "}"});
+  }
+  curves = PlotPoints(dir + "/seed0 " + dir + "/seed1 " + dir + "/seed2 --metric success_heldout");
+  ASSERT_EQ(curves.size(), 1u);
+  point = curves[0]["points"][0];
+  EXPECT_EQ(point["band"], "seeds");
+  EXPECT_EQ(point["runs"], 3);
+  EXPECT_NEAR(point["mean"].get<double>(), 0.9, 1e-9);
+  EXPECT_NEAR(point["ci95"][0].get<double>(), 0.9 - 4.303 * 0.1 / std::sqrt(3.0), 1e-6);
+  EXPECT_DOUBLE_EQ(point["ci95"][1].get<double>(), 1.0);
+
+  // A figure with no trials recorded (as runs before the episode counts), in one run: no band
+  // is invented.
+  WriteRun(dir + "/old", "{\"old\": 1}", {R"({"env_steps": 1000, "relabel": "none", "success_heldout": 0.5})"});
+  point = PlotPoints(dir + "/old --metric success_heldout")[0]["points"][0];
+  EXPECT_EQ(point["band"], "none");
+  EXPECT_EQ(point["ci95"][0], point["ci95"][1]);
 }
 
 }  // namespace
