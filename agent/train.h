@@ -33,6 +33,9 @@ struct TrainOptions {
   uint64_t seed = 0;
   std::string out;         // the run directory
   bool resume = false;
+  // The command line that starts or resumes the run, appended to the run's commands.txt with
+  // when and where it ran (how to reproduce the run); empty: nothing recorded.
+  std::string command;
   // Training goals given as instruction lines (text, parsed goal); empty: the task sampler.
   std::vector<std::pair<std::string, Goal>> instructions;
   std::vector<std::string> datasets;  // episode JSONL files loaded into the replay buffer

@@ -3,6 +3,7 @@
 #include <sys/resource.h>
 
 #include <condition_variable>
+#include <ctime>
 #include <filesystem>
 #include <functional>
 #include <mutex>
@@ -370,6 +371,7 @@ nlohmann::json TrainingRun::Run() {
   } else {
     Begin();
   }
+  RecordCommand();
   if (options_.offline && replay_.transitions() == 0) {
     throw std::runtime_error("--offline needs --dataset with at least one episode");
   }
@@ -514,6 +516,21 @@ void TrainingRun::Begin() {
   config.update(options_.extra_config);
   WriteFileAtomically(options_.out + "/config.json", config.dump(2) + "\n");
   tokenizer_.Save(options_.out + "/tokenizer.model");
+}
+
+void TrainingRun::RecordCommand() const {
+  if (rank_ > 0 || options_.command.empty()) return;
+  const std::string path = options_.out + "/commands.txt";
+  std::string commands;
+  if (std::filesystem::exists(path) && !ReadFile(path, &commands)) throw std::runtime_error(path + ": cannot read");
+  const std::time_t now = std::time(nullptr);
+  char when[32];
+  std::strftime(when, sizeof(when), "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
+  std::error_code unknown;
+  const std::string where = std::filesystem::current_path(unknown).string();
+  commands += std::string("# ") + when + (options_.resume ? ", resumed at " + std::to_string(env_steps_) + " env steps" : "") +
+              (where.empty() ? "" : ", in " + where) + "\n" + options_.command + "\n";
+  WriteFileAtomically(path, commands);
 }
 
 void TrainingRun::LoadDatasets() {

@@ -63,6 +63,7 @@ class TrainingRun {
   nlohmann::json EpisodesInFlight();
   void RestoreEpisodes();
   void Begin();    // a fresh run: datasets into the buffer, config.json and tokenizer.model
+  void RecordCommand() const;  // rank 0: this command, appended to commands.txt
   void BeginEpisodes();  // a new episode in every env
   // One round. The actor thread's rules: Collect runs on the helper thread while Learn runs on
   // this one. Collect reads the buffer and writes only the actor's state (its network copy,

@@ -50,6 +50,23 @@ std::string Join(const std::vector<std::string>& parts, std::string_view separat
   return out;
 }
 
+std::string ShellCommand(const std::vector<std::string>& arguments) {
+  std::string line;
+  for (const std::string& argument : arguments) {
+    const bool safe = !argument.empty() && argument.find_first_not_of(
+        "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_./=:,+-@%") == std::string::npos;
+    if (!line.empty()) line += ' ';
+    if (safe) {
+      line += argument;
+      continue;
+    }
+    line += '\'';
+    for (const char c : argument) line += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    line += '\'';
+  }
+  return line;
+}
+
 std::string Quoted(std::string_view text, size_t max_bytes) {
   // Where to cut: not inside a UTF-8 sequence (continuation bytes are 10xxxxxx).
   size_t shown = std::min(text.size(), max_bytes);

@@ -45,4 +45,8 @@ std::string WrapToWidth(std::string_view text, int max_width, const std::functio
 // Joins with a separator: Join({"a","b"}, ", ") == "a, b".
 std::string Join(const std::vector<std::string>& parts, std::string_view separator);
 
+// Arguments as one line a POSIX shell reads back as the same arguments: each left bare when it
+// is only safe characters, else in single quotes (a quote inside as '\'').
+std::string ShellCommand(const std::vector<std::string>& arguments);
+
 }  // namespace higher

@@ -120,6 +120,9 @@ struct TrainCommandOptions {
 int RunTrain(const TrainCommandOptions& options);
 // train --workers N: starts N ranks of this same command line over loopback and waits for them.
 int RunWorkers(const TrainCommandOptions& options);
+// The command line `train --workers` was given, which it passes to its ranks in this environment
+// variable so that rank 0 records it in the run's commands.txt (and not its own rank arguments).
+constexpr const char* kLaunchCommandVariable = "HIGHER_LAUNCH_COMMAND";
 
 struct BenchLearnOptions {
   std::string config;

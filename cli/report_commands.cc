@@ -1,4 +1,4 @@
-// higher compare | plot: runs side by side, as a table and as curves (drawn by gnuplot).
+// higher compare | plot | report: runs side by side as a table, as curves (drawn by gnuplot), and as one HTML page.
 #include <stdlib.h>
 
 #include <algorithm>
@@ -431,6 +431,14 @@ int RunReport(const ReportOptions& options) {
                   " s</td><td>" + Percent(last.value("success_heldout", nlohmann::json())) + "</td></tr>\n";
     evaluations += LastEvaluationTable(run, last);
   }
+  // Each run's commands: how it was started and resumed (commands.txt, which train writes).
+  std::string commands;
+  for (const std::string& run : options.runs) {
+    std::string text;
+    const bool recorded = ReadFile(run + "/commands.txt", &text);
+    commands += "<h3>" + Html(run) + "</h3>\n" +
+                (recorded ? "<pre>" + Html(text) + "</pre>\n" : std::string("<p>not recorded (commands.txt is missing)</p>\n"));
+  }
   std::string config;
   ReadFile(options.runs.front() + "/config.json", &config);
   const std::string page =
@@ -440,7 +448,8 @@ int RunReport(const ReportOptions& options) {
       "pre{background:#f4f4f4;padding:1em;overflow:auto;font-size:12px}</style></head>\n<body>\n"
       "<h1>higher report</h1>\n<h2>Runs</h2>\n" + runs_table + "</table>\n<h2>Curves</h2>\n" + images +
       "<h2>Last evaluation</h2>\n" + evaluations + "<h2>Episodes (" + Html(options.runs.front()) +
-      ", held-out goals)</h2>\n" + (episodes.empty() ? std::string("<p>none</p>\n") : episodes) + "<h2>Config (" + Html(options.runs.front()) + "/config.json)</h2>\n<pre>" +
+      ", held-out goals)</h2>\n" + (episodes.empty() ? std::string("<p>none</p>\n") : episodes) +
+      "<h2>Commands</h2>\n" + commands + "<h2>Config (" + Html(options.runs.front()) + "/config.json)</h2>\n<pre>" +
       Html(config) + "</pre>\n</body></html>\n";
   const std::string path = (fs::path(options.out) / "index.html").string();
   WriteFileAtomically(path, page);

@@ -187,6 +187,8 @@ int RunTrain(const TrainCommandOptions& command) {
   options.seed = command.seed;
   options.out = command.out;
   options.resume = command.resume;
+  const char* launched_as = std::getenv(kLaunchCommandVariable);
+  options.command = launched_as != nullptr ? launched_as : ShellCommand(RememberedArguments());
   if (!command.instructions.empty()) options.instructions = ReadInstructionFile(command.instructions);
   options.datasets = command.datasets;
   options.offline = command.offline;

@@ -1,5 +1,6 @@
 // train --workers N: N ranks of the same command on this machine, meeting over loopback.
 #include <signal.h>
+#include <stdlib.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,6 +15,7 @@
 #include "agent/distributed.h"
 #include "cli/command_line.h"
 #include "cli/commands.h"
+#include "base/text_util.h"
 
 namespace higher {
 namespace {
@@ -61,6 +63,7 @@ int RunWorkers(const TrainCommandOptions& command) {
 
   // Start the ranks: copies of this executable; only rank 0 writes to stdout.
   std::cerr << "train: " << world << " workers, meeting at 127.0.0.1:" << port << "\n";
+  setenv(kLaunchCommandVariable, ShellCommand(RememberedArguments()).c_str(), 1);
   for (int rank = 0; rank < world; ++rank) {
     std::vector<std::string> arguments = RankArguments(rank, world, port);
     const pid_t pid = fork();

@@ -65,5 +65,13 @@ TEST(TextUtil, WrapToWidthKeepsEveryLineWithinTheWidth) {
   }
 }
 
+TEST(TextUtil, ShellCommandQuotesWhatTheShellWouldSplitOrExpand) {
+  EXPECT_EQ(ShellCommand({"./build/higher", "train", "--steps", "80000", "--set", "agent.gamma=0.5"}),
+            "./build/higher train --steps 80000 --set agent.gamma=0.5");
+  EXPECT_EQ(ShellCommand({"--set", R"(env.task_weights={"relation": 1})", "it's", ""}),
+            R"(--set 'env.task_weights={"relation": 1}' 'it'\''s' '')");
+  EXPECT_EQ(ShellCommand({"$HOME", "a*", "x;y"}), R"('$HOME' 'a*' 'x;y')");
+}
+
 }  // namespace
 }  // namespace higher

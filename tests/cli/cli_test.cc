@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include <nlohmann/json.hpp>
 
@@ -637,6 +638,20 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
     previous = steps;
   }
   EXPECT_EQ(previous, 8000);
+  // Each start and resume is recorded, with its command line as given.
+  const std::string commands = ReadText(dir + "/commands.txt");
+  int starts = 0, resumes = 0;
+  std::istringstream command_lines(commands);
+  for (std::string line; std::getline(command_lines, line);) {
+    if (line.rfind("# ", 0) == 0) {
+      ++starts;
+      resumes += line.find(", resumed at ") != std::string::npos;
+    } else {
+      EXPECT_NE(line.find("higher train --relabel oracle --steps "), std::string::npos) << line;
+    }
+  }
+  EXPECT_EQ(starts, 4) << commands;
+  EXPECT_EQ(resumes, 3) << commands;
 
   // And the run is the one that was never stopped: the same metrics, wall time aside.
   const std::string straight = dir + "_straight";
@@ -684,6 +699,10 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   }
   ASSERT_EQ(checksums.size(), 2u);
   EXPECT_EQ(checksums[0], checksums[1]);
+  // The run records the command as launched, not the ranks' own arguments.
+  const std::string commands = ReadText(dir + "/commands.txt");
+  EXPECT_NE(commands.find(" --workers 2 --rank-timeout 10"), std::string::npos) << commands;
+  EXPECT_EQ(commands.find("--world-size"), std::string::npos) << commands;
   // On one process instead, the two-rank run is refused by name.
   const Output single = RunHigher("train --steps 8000 --resume --out " + dir);
   EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;
@@ -731,11 +750,13 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   const std::string run = dir + "/a<b&c";  // a run name a page must escape
   std::filesystem::create_directories(dir);
   std::filesystem::copy(kModel, run, std::filesystem::copy_options::recursive);
+  std::ofstream(run + "/commands.txt") << "# a start\nhigher train --set 'env.task_weights={\"near\": 1}' --out 'a<b&c'\n";
   const Output out = RunHigher("report '" + run + "' --out " + dir + "/page");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   const std::string page = ReadText(dir + "/page/index.html");
   EXPECT_NE(page.find("a&lt;b&amp;c"), std::string::npos);
   EXPECT_EQ(page.find("a<b&c"), std::string::npos);
+  EXPECT_NE(page.find("higher train --set &#39;env.task_weights={&quot;near&quot;: 1}&#39;"), std::string::npos);
   EXPECT_EQ(page.find("http"), std::string::npos) << "the page reaches for the network";
   EXPECT_EQ(page.find("<script"), std::string::npos);
   int images = 0, gifs = 0;
