@@ -375,6 +375,45 @@ std::string LastEvaluationTable(const std::string& run, const nlohmann::json& la
   return html + "</table>\n";
 }
 
+// The page, its parts in {{name}} slots that FillTemplate fills with HTML already escaped.
+constexpr const char* kPageTemplate = R"(<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>higher report: {{first_run}}</title>
+<style>
+body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}
+figure{display:inline-block;width:48%;margin:0 1% 1em 0;vertical-align:top}
+img{width:100%}
+figcaption{font-size:13px}
+table{border-collapse:collapse;margin:1em 0}
+td,th{border:1px solid #bbb;padding:3px 10px;text-align:left}
+pre{background:#f4f4f4;padding:1em;overflow:auto;font-size:12px}
+</style></head>
+<body>
+<h1>higher report</h1>
+<h2>Runs</h2>
+{{runs}}<h2>Curves</h2>
+{{curves}}<h2>Last evaluation</h2>
+{{evaluations}}<h2>Episodes ({{first_run}}, held-out goals)</h2>
+{{episodes}}<h2>Commands</h2>
+{{commands}}<h2>Config ({{first_run}}/config.json)</h2>
+<pre>{{config}}</pre>
+</body></html>
+)";
+
+// The template with each {{name}} replaced by its part; a slot without a part is a bug here.
+std::string FillTemplate(const std::string& page, const std::map<std::string, std::string>& parts) {
+  std::string out;
+  size_t at = 0;
+  for (size_t open = page.find("{{"); open != std::string::npos; open = page.find("{{", at)) {
+    const size_t close = page.find("}}", open);
+    if (close == std::string::npos) throw std::logic_error("report template: an unclosed slot at " + std::to_string(open));
+    const auto part = parts.find(page.substr(open + 2, close - open - 2));
+    if (part == parts.end()) throw std::logic_error("report template: no part for the slot at " + std::to_string(open));
+    out += page.substr(at, open - at) + part->second;
+    at = close + 2;
+  }
+  return out + page.substr(at);
+}
+
 }  // namespace
 
 int RunReport(const ReportOptions& options) {
@@ -431,6 +470,7 @@ int RunReport(const ReportOptions& options) {
                   " s</td><td>" + Percent(last.value("success_heldout", nlohmann::json())) + "</td></tr>\n";
     evaluations += LastEvaluationTable(run, last);
   }
+  runs_table += "</table>\n";
   // Each run's commands: how it was started and resumed (commands.txt, which train writes).
   std::string commands;
   for (const std::string& run : options.runs) {
@@ -441,16 +481,14 @@ int RunReport(const ReportOptions& options) {
   }
   std::string config;
   ReadFile(options.runs.front() + "/config.json", &config);
-  const std::string page =
-      "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>higher report: " + Html(options.runs.front()) +
-      "</title>\n<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
-      "figure{display:inline-block;width:48%;margin:0 1% 1em 0;vertical-align:top}img{width:100%}figcaption{font-size:13px}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;padding:3px 10px;text-align:left}"
-      "pre{background:#f4f4f4;padding:1em;overflow:auto;font-size:12px}</style></head>\n<body>\n"
-      "<h1>higher report</h1>\n<h2>Runs</h2>\n" + runs_table + "</table>\n<h2>Curves</h2>\n" + images +
-      "<h2>Last evaluation</h2>\n" + evaluations + "<h2>Episodes (" + Html(options.runs.front()) +
-      ", held-out goals)</h2>\n" + (episodes.empty() ? std::string("<p>none</p>\n") : episodes) +
-      "<h2>Commands</h2>\n" + commands + "<h2>Config (" + Html(options.runs.front()) + "/config.json)</h2>\n<pre>" +
-      Html(config) + "</pre>\n</body></html>\n";
+  const std::string first = Html(options.runs.front());
+  const std::string page = FillTemplate(kPageTemplate, {{"first_run", first},
+                                                        {"runs", runs_table},
+                                                        {"curves", images},
+                                                        {"evaluations", evaluations},
+                                                        {"episodes", episodes.empty() ? "<p>none</p>\n" : episodes},
+                                                        {"commands", commands},
+                                                        {"config", Html(config)}});
   const std::string path = (fs::path(options.out) / "index.html").string();
   WriteFileAtomically(path, page);
   std::cout << "wrote " << path << "\n";
