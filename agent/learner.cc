@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "agent/q_network.h"
+#include "base/random_state.h"
 
 namespace higher {
 
@@ -140,11 +141,8 @@ struct Learner::Impl {
 Learner::Learner(const AgentConfig& config, int observation_size, int num_actions, int vocab_size,
                  int token_length, uint64_t seed, std::vector<int32_t> colour_tokens)
     : impl_(std::make_unique<Impl>()) {
-  // The weights are drawn from torch's global generator: one learner at a time seeds and draws
-  // it, so that learners built on two threads at once (two ranks in one process) each get their
-  // seed's weights.
-  static std::mutex drawing;
-  const std::lock_guard<std::mutex> lock(drawing);
+  // The weights come from torch's global generator, seeded and drawn under its lock.
+  const std::lock_guard<std::mutex> lock(TorchGeneratorLock());
   torch::manual_seed(seed);
   Impl& m = *impl_;
   m.config = config;

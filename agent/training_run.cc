@@ -981,17 +981,18 @@ void TrainingRun::Checkpoint(double wall) {
     std::string relabel_state = source_->Serialize();
     if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));
   }
+  // Another rank sends its meta on its own, then its whole state, which rank 0 keeps packed.
   if (rank_ > 0) {
+    ranks_->Send(meta.dump(), 0);
     ranks_->Send(PackSections(checkpoint), 0);
     return;
   }
   checkpoint.emplace_back("tokenizer", tokenizer_.bytes());
   checkpoint.emplace_back("learner", learner_.Serialize());
   for (int r = 1; r < world_; ++r) {
-    std::string state = ranks_->Receive(r);
     // The ranks' networks must be the same bits; a rank that drifted would be saved as rank 0's.
-    const auto sections = UnpackSections(state, "rank " + std::to_string(r) + "'s state");
-    const uint64_t theirs = nlohmann::json::parse(sections.at("meta")).at("weights_checksum");
+    const uint64_t theirs = nlohmann::json::parse(ranks_->Receive(r)).at("weights_checksum");
+    std::string state = ranks_->Receive(r);
     if (theirs != meta["weights_checksum"].get<uint64_t>()) {
       throw std::runtime_error("rank " + std::to_string(r) + "'s networks differ from rank 0's at " +
                                std::to_string(env_steps_) + " env steps (ranks built or run differently?); the last "

@@ -289,6 +289,10 @@ int RunPlot(const PlotOptions& options) {
   // Per curve a data file (env steps, mean, low, high) and its band, where it has one.
   std::string plot = "plot ";
   bool any_band = false;
+  int64_t last_steps = 0;
+  for (const auto& curve : points) last_steps = std::max(last_steps, curve.back().env_steps);
+  // Env steps as 20k, 300k; below 10k as they are, where "2.5k" would print as "2k".
+  const std::string steps_format = last_steps < 10000 ? "%g" : "%.0s%c";
   for (size_t g = 0; g < curves.size(); ++g) {
     std::ostringstream data;
     bool band = false;
@@ -317,7 +321,7 @@ int RunPlot(const PlotOptions& options) {
                              "set output " + GnuplotString(temporary) + "\n"
                              "set title " + title + "\n"
                              "set xlabel 'environment steps'\nset ylabel " + GnuplotString(options.metric) + "\n" +
-                             (shares ? "set yrange [0:1]\n" : "") + "set grid\nset key bottom right\nset format x '%.0s%c'\n" + plot;
+                             (shares ? "set yrange [0:1]\n" : "") + "set grid\nset key bottom right\nset format x '" + steps_format + "'\n" + plot;
   const std::string script_path = (scratch / "plot.gp").string();
   WriteFileAtomically(script_path, script);
   const std::string log_path = (scratch / "gnuplot.log").string();

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <functional>
+#include <mutex>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -588,6 +589,8 @@ struct InstructionGenerator::Impl {
 InstructionGenerator::InstructionGenerator(const GeneratorConfig& config, int observation_size, int vocab_size,
                                            int token_length, uint64_t seed)
     : impl_(std::make_unique<Impl>()) {
+  // The weights come from torch's global generator, seeded and drawn under its lock.
+  const std::lock_guard<std::mutex> lock(TorchGeneratorLock());
   torch::manual_seed(seed);
   Impl& m = *impl_;
   m.config = config;
@@ -755,6 +758,8 @@ struct AchievementChecker::Impl {
 AchievementChecker::AchievementChecker(const GeneratorConfig& config, int observation_size, int vocab_size,
                                        int token_length, uint64_t seed)
     : impl_(std::make_unique<Impl>()) {
+  // The weights come from torch's global generator, seeded and drawn under its lock.
+  const std::lock_guard<std::mutex> lock(TorchGeneratorLock());
   torch::manual_seed(seed + 1);
   Impl& m = *impl_;
   m.observation_size = observation_size;
