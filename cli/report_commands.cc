@@ -225,7 +225,10 @@ std::vector<CurvePoint> CurvePoints(const Curve& curve, bool shares) {
       point.band = "seeds";
       point.low = interval.mean - interval.half_width;
       point.high = interval.mean + interval.half_width;
-      if (shares) point.low = std::max(0.0, point.low), point.high = std::min(1.0, point.high);
+      if (shares) {
+        point.low = std::max(0.0, point.low);
+        point.high = std::min(1.0, point.high);
+      }
     } else if (values[0].second >= 1 && values[0].first >= 0 && values[0].first <= 1) {
       // One run: its rate out of the episodes (or labels) it was measured on.
       const int trials = static_cast<int>(values[0].second);
