@@ -368,18 +368,30 @@ std::string Percent(const nlohmann::json& value) {
   return value.is_number() ? Fixed(100 * value.get<double>(), 1) + "%" : "-";
 }
 
+// A rate of a metrics line as a table cell: the percentage and, where the line records the
+// episodes behind it, its Wilson 95% interval and those episodes.
+std::string RateCell(const nlohmann::json& line, const std::string& path) {
+  const double rate = Metric(line, path), trials = Metric(line, TrialsPath(path));
+  if (std::isnan(rate)) return "<td>-</td>";
+  std::string cell = "<td>" + Fixed(100 * rate, 1) + "%";
+  if (trials >= 1) {
+    const Interval interval = Wilson95(static_cast<int>(std::lround(rate * trials)), static_cast<int>(trials));
+    cell += " <small>[" + Fixed(100 * interval.low, 1) + ", " + Fixed(100 * interval.high, 1) + "] of " + Fixed(trials, 0) + "</small>";
+  }
+  return cell + "</td>";
+}
+
 // The last evaluation of one run: each split's success overall and per goal kind.
 std::string LastEvaluationTable(const std::string& run, const nlohmann::json& last) {
   std::string html = "<h3>" + Html(run) + " at " + std::to_string(last.value("env_steps", int64_t{0})) +
                      " env steps</h3>\n<table><tr><th>split</th><th>all</th><th>relation</th><th>region</th><th>near</th></tr>\n";
   for (const auto& [name, key] : std::vector<std::pair<std::string, std::string>>{
            {"training goals", "success_train"}, {"held-out goals", "success_heldout"}, {"held-out phrasings", "success_heldout_phrasings"}}) {
-    const nlohmann::json kinds = last.value(key + "_by_kind", nlohmann::json::object());
-    html += "<tr><td>" + name + "</td><td>" + Percent(last.value(key, nlohmann::json())) + "</td>";
-    for (const char* kind : {"relation", "region", "near"}) html += "<td>" + Percent(kinds.value(kind, nlohmann::json())) + "</td>";
+    html += "<tr><td>" + name + "</td>" + RateCell(last, key);
+    for (const char* kind : {"relation", "region", "near"}) html += RateCell(last, key + "_by_kind." + kind);
     html += "</tr>\n";
   }
-  return html + "</table>\n";
+  return html + "</table>\n<p><small>Success, with its 95% interval (Wilson) and the episodes it was measured on where the run recorded them.</small></p>\n";
 }
 
 // The page, its parts in {{name}} slots that FillTemplate fills with HTML already escaped.

@@ -751,12 +751,28 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   std::filesystem::create_directories(dir);
   std::filesystem::copy(kModel, run, std::filesystem::copy_options::recursive);
   std::ofstream(run + "/commands.txt") << "# a start\nhigher train --set 'env.task_weights={\"near\": 1}' --out 'a<b&c'\n";
+  // The shipped model's metrics predate the episode counts; the last line gets one, which the
+  // last evaluation's table shows with its interval.
+  std::vector<nlohmann::json> lines;
+  {
+    std::ifstream in(run + "/metrics.jsonl");
+    for (std::string line; std::getline(in, line);) lines.push_back(nlohmann::json::parse(line));
+  }
+  ASSERT_FALSE(lines.empty());
+  lines.back()["success_heldout_by_kind"]["relation"] = 0.5;
+  lines.back()["episodes_heldout_by_kind"]["relation"] = 10;
+  {
+    std::ofstream out(run + "/metrics.jsonl");
+    for (const nlohmann::json& line : lines) out << line.dump() << "\n";
+  }
   const Output out = RunHigher("report '" + run + "' --out " + dir + "/page");
   ASSERT_EQ(out.exit_code, 0) << out.text;
   const std::string page = ReadText(dir + "/page/index.html");
   EXPECT_NE(page.find("a&lt;b&amp;c"), std::string::npos);
   EXPECT_EQ(page.find("a<b&c"), std::string::npos);
   EXPECT_NE(page.find("higher train --set &#39;env.task_weights={&quot;near&quot;: 1}&#39;"), std::string::npos);
+  EXPECT_NE(page.find("<td>50.0% <small>[23.7, 76.3] of 10</small></td>"), std::string::npos);
+  EXPECT_EQ(page.find("of 300"), std::string::npos) << "an interval where the run recorded no episodes";
   EXPECT_EQ(page.find("http"), std::string::npos) << "the page reaches for the network";
   EXPECT_EQ(page.find("<script"), std::string::npos);
   int images = 0, gifs = 0;
