@@ -437,7 +437,9 @@ std::string FillTemplate(const std::string& page, const std::map<std::string, st
 
 int RunReport(const ReportOptions& options) {
   namespace fs = std::filesystem;
-  fs::create_directories(options.out);
+  std::error_code made;
+  fs::create_directories(options.out, made);
+  if (made) throw std::runtime_error("--out " + options.out + ": cannot create the folder (" + made.message() + ")");
 
   // The curves, each a PNG beside the page; figures a run lacks (the generator's, for a run
   // without --relabel higher) are left out.
@@ -472,11 +474,18 @@ int RunReport(const ReportOptions& options) {
   }
 
   // A few episodes of the first run's agent, successes and failures, with their instructions.
+  // A run without an agent (metrics copied on their own, or a damaged checkpoint) still gets its
+  // page, which says why it has no episodes.
   std::string episodes;
-  for (const FilmedEpisode& episode : FilmSampleEpisodes(options.runs.front(), options.out, 2, 2)) {
-    const std::string caption = std::string(episode.success ? "success" : "failure") + ": " + episode.instruction;
-    episodes += "<figure><img src=\"" + episode.file + "\" alt=\"" + Html(caption) + "\"><figcaption>" + Html(caption) +
-                "</figcaption></figure>\n";
+  try {
+    for (const FilmedEpisode& episode : FilmSampleEpisodes(options.runs.front(), options.out, 2, 2)) {
+      const std::string caption = std::string(episode.success ? "success" : "failure") + ": " + episode.instruction;
+      episodes += "<figure><img src=\"" + episode.file + "\" alt=\"" + Html(caption) + "\"><figcaption>" + Html(caption) +
+                  "</figcaption></figure>\n";
+    }
+  } catch (const std::runtime_error& e) {
+    std::cerr << "report: no episodes filmed: " << e.what() << "\n";
+    episodes = "<p>none filmed: " + Html(e.what()) + "</p>\n";
   }
 
   // The page: the runs, the curves, the last evaluations, the first run's config.

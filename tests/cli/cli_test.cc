@@ -863,4 +863,20 @@ TEST(CliReport, CurveBandsAre95PercentIntervals) {
   EXPECT_EQ(point["ci95"][0], point["ci95"][1]);
 }
 
+// A run without an agent (its metrics alone) still gets its page, which says why it has no
+// episodes; an --out that cannot be a folder is named.
+TEST(CliReport, ARunWithoutAnAgentStillGetsItsPage) {
+  const std::string dir = testing::TempDir() + "/cli_no_agent";
+  std::filesystem::remove_all(dir);
+  WriteRun(dir + "/one", "{}", {R"({"env_steps": 1000, "relabel": "oracle", "success_heldout": 0.5, "episodes_heldout": 10})"});
+  const Output page = RunHigher("report " + dir + "/one --out " + dir + "/one_page");
+  ASSERT_EQ(page.exit_code, 0) << page.text;
+  EXPECT_NE(ReadText(dir + "/one_page/index.html").find("none filmed: " + dir + "/one: no checkpoint.bin or agent.bin"),
+            std::string::npos);
+  const Output nowhere = RunHigher("report " + dir + "/one --out /dev/null/page");
+  EXPECT_EQ(nowhere.exit_code, 1);
+  EXPECT_NE(nowhere.text.find("--out /dev/null/page: cannot create the folder (Not a directory)"), std::string::npos)
+      << nowhere.text;
+}
+
 }  // namespace
