@@ -182,7 +182,7 @@ void AddGeneratorCommands(CLI::App* app, int* exit_code) {
   generator_command->add_option("--rehearsal-pairs", generator->rehearsal_pairs,
                                 "DIR/pairs.bin (online rehearsal) keeps N of the training pairs, evenly spread (default: all)")
       ->check(CLI::Range(1, 100000000));
-  generator_command->add_option("--max-pairs", generator->max_pairs, "Train on the first N pairs only")
+  generator_command->add_option("--max-pairs", generator->max_pairs, "Train on the first N pairs only (default: all)")
       ->check(CLI::Range(0, 100000000));
   generator_command->add_option("--epochs", generator->epochs, "Passes over the pairs (0 with --from: report only)")
       ->check(CLI::Range(0, 100000));

@@ -30,12 +30,25 @@ std::string UnknownCommandMessage(CLI::App& app) {
   return "unknown command " + higher::Quoted(where + rest.front()) + " (known: " + names + ")";
 }
 
+// --help shows each option's default, except where it says nothing: an empty list's "[]", a
+// required option's, and one whose description says its default in words ("the run's").
+void HideEmptyDefaults(CLI::App* app) {
+  for (CLI::Option* option : app->get_options()) {
+    if (option->get_default_str() == "[]" || option->get_required() ||
+        option->get_description().find("(default") != std::string::npos) {
+      option->default_str("");
+    }
+  }
+  for (CLI::App* command : app->get_subcommands([](CLI::App*) { return true; })) HideEmptyDefaults(command);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   using namespace higher;
   CLI::App app{"higher: language-conditioned agents trained with hindsight (HIGhER) in a MuJoCo block world"};
   app.require_subcommand(1);
+  app.option_defaults()->always_capture_default();  // --help shows each default
   RememberArguments(argc, argv);
   int exit_code = 0;
 
@@ -46,6 +59,7 @@ int main(int argc, char** argv) {
   AddGeneratorCommands(&app, &exit_code);
   AddAgentCommands(&app, &exit_code);
   AddReportCommands(&app, &exit_code);
+  HideEmptyDefaults(&app);
 
   // Usage errors: one line and exit 2. Errors of the commands themselves: one line, exit 1
   // (oracle check's "false" is also 1, but prints its verdict on stdout instead).

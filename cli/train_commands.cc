@@ -235,12 +235,15 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
       ->check(CLI::ExistingDirectory);
   CLI::Option* workers = train_command->add_option("--workers", train->workers,
                                                    "Train data-parallel on N processes of this machine (docs/distributed.md)")
-                             ->check(CLI::Range(1, 64));
+                             ->check(CLI::Range(1, 64))
+                             ->default_str("");  // 0 is "not given": one process
   train_command->add_option("--rank", train->rank, "This process's rank in a group across machines (env RANK)")
       ->check(CLI::NonNegativeNumber)
+      ->default_str("")  // -1 is "not given"
       ->excludes(workers);
   train_command->add_option("--world-size", train->world_size, "Ranks in the group (env WORLD_SIZE)")
       ->check(CLI::Range(1, 1024))
+      ->default_str("")  // 0 is "not given"
       ->excludes(workers);
   train_command->add_option("--master", train->master, "HOST:PORT where rank 0 meets the others (env MASTER_ADDR, MASTER_PORT)")
       ->excludes(workers);

@@ -53,6 +53,13 @@ TEST(Cli, HelpListsTheCommands) {
   const Output render = RunHigher("render --help");
   EXPECT_EQ(render.exit_code, 0);
   EXPECT_NE(render.text.find("--instruction"), std::string::npos);
+  // Each option's default is shown where it says something: not an empty list, a required
+  // option's, or a value that only means "not given".
+  const Output train = RunHigher("train --help");
+  EXPECT_NE(train.text.find("=300000"), std::string::npos) << train.text;
+  EXPECT_NE(train.text.find("=oracle"), std::string::npos) << train.text;
+  for (const char* nothing : {"=[]", "=-1", "=0 Excludes", "REQUIRED="}) EXPECT_EQ(train.text.find(nothing), std::string::npos) << nothing;
+  EXPECT_EQ(render.text.find("=0 REQUIRED"), std::string::npos) << render.text;
 }
 
 TEST(Cli, OracleCheckExitCodes) {
