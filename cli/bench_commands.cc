@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <iostream>
 #include <memory>
+#include <sstream>
 #include <thread>
 #include <vector>
 
@@ -636,6 +637,22 @@ int RunBenchCompare(const BenchCompareOptions& command) {
   std::filesystem::create_directories(command.out);
   WriteFileAtomically(command.report.empty() ? command.out + "/compare.json" : command.report, out.dump(2) + "\n");
   std::cout << (command.json ? out.dump() : out.dump(2)) << "\n";
+
+  // The runs' page: each variant's curves over its seeds, side by side. The figures above stand
+  // without it, so a page that cannot be drawn (no gnuplot) is said and not an error.
+  ReportOptions page;
+  for (const std::string& name : command.variants) {
+    for (uint64_t seed : command.seeds) page.runs.push_back(command.out + "/" + name + "/seed" + std::to_string(seed));
+  }
+  page.out = command.out + "/report";
+  std::ostringstream progress;  // the page's "wrote" lines stay off stdout, which is the JSON's
+  page.messages = &progress;
+  try {
+    RunReport(page);
+    std::cerr << "bench compare: wrote " << page.out << "/index.html\n";
+  } catch (const std::runtime_error& e) {
+    std::cerr << "bench compare: no report page: " << e.what() << "\n";
+  }
   return 0;
 }
 
@@ -684,7 +701,7 @@ void AddBenchCommands(CLI::App* app, int* exit_code) {
 
   const auto compare = std::make_shared<BenchCompareOptions>();
   CLI::App* compare_command = bench_command->add_subcommand(
-      "compare", "Relabel sources and HIGhER variants over seeds at one budget (long); writes OUT/compare.json");
+      "compare", "Relabel sources and HIGhER variants over seeds at one budget (long); writes OUT/compare.json and OUT/report/index.html");
   AddConfig(compare_command, &compare->config);
   AddOverrides(compare_command, &compare->overrides);
   compare_command->add_option("--steps", compare->steps, "Environment steps per run")

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <iostream>
 #include <string>
 #include <vector>
 
@@ -225,6 +226,7 @@ struct PlotOptions {
   std::string title;  // default: the metric
   bool by_kind = false;  // one curve per kind: METRIC_by_kind.KIND
   bool json = false;     // print the points as JSON instead of drawing
+  std::ostream* messages = &std::cout;  // where "wrote FILE" goes
 };
 int RunPlot(const PlotOptions& options);
 
@@ -240,6 +242,7 @@ std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std:
 struct ReportOptions {
   std::vector<std::string> runs;
   std::string out;  // the page's folder: index.html and its images
+  std::ostream* messages = &std::cout;  // where "wrote FILE" goes, for the page and each image
 };
 // One HTML page of the runs (no network, no scripts): curves, the last evaluation, a few episode
 // GIFs of the first run's agent, its config.

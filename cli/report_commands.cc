@@ -104,6 +104,19 @@ struct RunGroup {
   std::vector<std::vector<nlohmann::json>> runs;
 };
 
+// A run's name on a plot: its path below the folder all the runs share (bench compare's
+// oracle/seed0 and higher-scratch/seed0), or its folder's name when there is one run.
+std::string RunName(const std::string& run, const std::vector<std::string>& runs) {
+  std::filesystem::path shared = std::filesystem::path(runs.front()).lexically_normal().parent_path();
+  for (const std::string& other : runs) {
+    const std::filesystem::path path = std::filesystem::path(other).lexically_normal();
+    while (!shared.empty() && path.lexically_relative(shared).string().rfind("..", 0) == 0) shared = shared.parent_path();
+  }
+  const std::filesystem::path path = std::filesystem::path(run).lexically_normal();
+  const std::string name = shared.empty() ? path.string() : path.lexically_relative(shared).string();
+  return name.empty() || name == "." ? path.filename().string() : name;
+}
+
 std::vector<RunGroup> GroupRuns(const std::vector<std::string>& runs) {
   std::vector<RunGroup> groups;
   std::map<std::string, size_t> index;
@@ -115,7 +128,7 @@ std::vector<RunGroup> GroupRuns(const std::vector<std::string>& runs) {
     const std::string key = relabel + "\n" + config;
     if (index.count(key) == 0) {
       index[key] = groups.size();
-      groups.push_back({relabel + ": " + std::filesystem::path(run).filename().string(), {}});
+      groups.push_back({relabel + ": " + RunName(run, runs), {}});
     }
     groups[index[key]].runs.push_back(std::move(lines));
   }
@@ -324,7 +337,7 @@ int RunPlot(const PlotOptions& options) {
                              "set output " + GnuplotString(temporary) + "\n"
                              "set title " + title + "\n"
                              "set xlabel 'environment steps'\nset ylabel " + GnuplotString(options.metric) + "\n" +
-                             (shares ? "set yrange [0:1]\n" : "") + "set grid\nset key bottom right\nset format x '" + steps_format + "'\n" + plot;
+                             (shares ? "set yrange [0:1]\n" : "") + "set grid\n" + (curves.size() > 4 ? "set key outside below\n" : "set key bottom right\n") + "set format x '" + steps_format + "'\n" + plot;
   const std::string script_path = (scratch / "plot.gp").string();
   WriteFileAtomically(script_path, script);
   const std::string log_path = (scratch / "gnuplot.log").string();
@@ -340,7 +353,7 @@ int RunPlot(const PlotOptions& options) {
     throw std::runtime_error("gnuplot failed: " + log.substr(0, log.find('\n')));
   }
   std::filesystem::rename(temporary, options.out);
-  std::cout << "wrote " << options.out << " (" << curves.size() << (curves.size() == 1 ? " curve, " : " curves, ")
+  *options.messages << "wrote " << options.out << " (" << curves.size() << (curves.size() == 1 ? " curve, " : " curves, ")
             << options.metric << (options.by_kind ? " by kind" : "") << ")\n";
   return 0;
 }
@@ -463,6 +476,7 @@ int RunReport(const ReportOptions& options) {
     plot.metric = figure.metric;
     plot.title = figure.title;
     plot.by_kind = figure.by_kind;
+    plot.messages = options.messages;
     try {
       RunPlot(plot);
     } catch (const std::runtime_error& e) {
@@ -519,7 +533,7 @@ int RunReport(const ReportOptions& options) {
                                                         {"config", Html(config)}});
   const std::string path = (fs::path(options.out) / "index.html").string();
   WriteFileAtomically(path, page);
-  std::cout << "wrote " << path << "\n";
+  *options.messages << "wrote " << path << "\n";
   return 0;
 }
 

@@ -531,6 +531,32 @@ TEST(CliAgent, DescribeNamesATruncatedGeneratorFile) {
   }
 }
 
+// bench compare on a tiny budget: its JSON alone on stdout, and the page of its runs, one group
+// of curves per variant, named by its folder.
+TEST(CliReport, BenchCompareWritesItsFiguresAndThePageOfItsRuns) {
+  const std::string dir = testing::TempDir() + "/cli_bench_compare";
+  std::filesystem::remove_all(dir);
+  const Output out = RunShellCommand(std::string(HIGHER_BINARY) +
+                                     " bench compare --steps 1000 --seeds 0 --variants none,oracle --json --out " + dir +
+                                     " --set agent.eval_every=500 --set agent.eval_episodes=8 --set env.num_blocks=2"
+                                     " --set agent.learning_starts=200 --set agent.num_envs=4 2>/dev/null");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json figures = nlohmann::json::parse(out.text);
+  EXPECT_TRUE(figures["variants"].contains("none"));
+  EXPECT_TRUE(figures["variants"].contains("oracle"));
+  const std::string page = ReadText(dir + "/report/index.html");
+  EXPECT_NE(page.find("<td>" + dir + "/oracle/seed0</td>"), std::string::npos);
+  EXPECT_NE(page.find("<td>" + dir + "/none/seed0</td>"), std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(dir + "/report/kinds.png"));
+  // Curves are named by the runs' paths below their shared folder.
+  const Output points = RunHigher("plot " + dir + "/none/seed0 " + dir + "/oracle/seed0 --json");
+  ASSERT_EQ(points.exit_code, 0) << points.text;
+  const nlohmann::json curves = nlohmann::json::parse(points.text);
+  ASSERT_EQ(curves.size(), 2u);
+  EXPECT_EQ(curves[0]["label"], "none: none/seed0");
+  EXPECT_EQ(curves[1]["label"], "oracle: oracle/seed0");
+}
+
 TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output table = RunHigher("compare " + kModel + " --json");
   ASSERT_EQ(table.exit_code, 0) << table.text;
