@@ -784,8 +784,8 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   std::filesystem::create_directories(dir);
   std::filesystem::copy(kModel, run, std::filesystem::copy_options::recursive);
   std::ofstream(run + "/commands.txt") << "# a start\nhigher train --set 'env.task_weights={\"near\": 1}' --out 'a<b&c'\n";
-  // The shipped model's metrics predate the episode counts; the last line gets one, which the
-  // last evaluation's table shows with its interval.
+  // The last evaluation's table gives a rate its interval from the episodes behind it, and none
+  // where the line records none (as lines written before the counts).
   std::vector<nlohmann::json> lines;
   {
     std::ifstream in(run + "/metrics.jsonl");
@@ -794,6 +794,7 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   ASSERT_FALSE(lines.empty());
   lines.back()["success_heldout_by_kind"]["relation"] = 0.5;
   lines.back()["episodes_heldout_by_kind"]["relation"] = 10;
+  for (const char* key : {"episodes_train", "episodes_train_by_kind"}) lines.back().erase(key);
   {
     std::ofstream out(run + "/metrics.jsonl");
     for (const nlohmann::json& line : lines) out << line.dump() << "\n";
@@ -805,7 +806,10 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   EXPECT_EQ(page.find("a<b&c"), std::string::npos);
   EXPECT_NE(page.find("higher train --set &#39;env.task_weights={&quot;near&quot;: 1}&#39;"), std::string::npos);
   EXPECT_NE(page.find("<td>50.0% <small>[23.7, 76.3] of 10</small></td>"), std::string::npos);
-  EXPECT_EQ(page.find("of 300"), std::string::npos) << "an interval where the run recorded no episodes";
+  const size_t training_row = page.find("<tr><td>training goals</td>");
+  ASSERT_NE(training_row, std::string::npos);
+  const std::string training = page.substr(training_row, page.find("</tr>", training_row) - training_row);
+  EXPECT_EQ(training.find("<small>"), std::string::npos) << "an interval where the run recorded no episodes: " << training;
   EXPECT_EQ(page.find("http"), std::string::npos) << "the page reaches for the network";
   EXPECT_EQ(page.find("<script"), std::string::npos);
   int images = 0, gifs = 0;
