@@ -575,6 +575,8 @@ int RunBenchCompare(const BenchCompareOptions& command) {
     }
   }
   nlohmann::json out = {{"env_steps", command.steps}, {"seeds", command.seeds}, {"variants", nlohmann::json::object()}};
+  ReportOptions page;  // every run, for the page of them written at the end
+  page.out = command.out + "/report";
   for (const std::string& name : command.variants) {
     const Variant& variant = Variants().at(name);
     std::vector<std::string> overrides = command.overrides;
@@ -587,6 +589,7 @@ int RunBenchCompare(const BenchCompareOptions& command) {
     for (uint64_t seed : command.seeds) {
       const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
       const std::vector<nlohmann::json> lines = FinishedRun(command, name, variant, config, seed, run);
+      page.runs.push_back(run);
       const nlohmann::json& last = lines.back();
       relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
       heldout.push_back(last["success_heldout"].get<double>());
@@ -640,11 +643,6 @@ int RunBenchCompare(const BenchCompareOptions& command) {
 
   // The runs' page: each variant's curves over its seeds, side by side. The figures above stand
   // without it, so a page that cannot be drawn (no gnuplot) is said and not an error.
-  ReportOptions page;
-  for (const std::string& name : command.variants) {
-    for (uint64_t seed : command.seeds) page.runs.push_back(command.out + "/" + name + "/seed" + std::to_string(seed));
-  }
-  page.out = command.out + "/report";
   std::ostringstream progress;  // the page's "wrote" lines stay off stdout, which is the JSON's
   page.messages = &progress;
   try {

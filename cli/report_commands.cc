@@ -104,14 +104,20 @@ struct RunGroup {
   std::vector<std::vector<nlohmann::json>> runs;
 };
 
-// A run's name on a plot: its path below the folder all the runs share (bench compare's
-// oracle/seed0 and higher-scratch/seed0), or its folder's name when there is one run.
-std::string RunName(const std::string& run, const std::vector<std::string>& runs) {
+// The folder all the runs lie below (bench compare's OUT for OUT/oracle/seed0 and
+// OUT/higher-scratch/seed0; a lone run's parent), or "" when they share none.
+std::filesystem::path SharedFolder(const std::vector<std::string>& runs) {
   std::filesystem::path shared = std::filesystem::path(runs.front()).lexically_normal().parent_path();
   for (const std::string& other : runs) {
     const std::filesystem::path path = std::filesystem::path(other).lexically_normal();
     while (!shared.empty() && path.lexically_relative(shared).string().rfind("..", 0) == 0) shared = shared.parent_path();
   }
+  return shared;
+}
+
+// A run's name on a plot: its path below the shared folder (oracle/seed0), or its folder's name
+// where that path is empty.
+std::string RunName(const std::string& run, const std::filesystem::path& shared) {
   const std::filesystem::path path = std::filesystem::path(run).lexically_normal();
   const std::string name = shared.empty() ? path.string() : path.lexically_relative(shared).string();
   return name.empty() || name == "." ? path.filename().string() : name;
@@ -120,6 +126,7 @@ std::string RunName(const std::string& run, const std::vector<std::string>& runs
 std::vector<RunGroup> GroupRuns(const std::vector<std::string>& runs) {
   std::vector<RunGroup> groups;
   std::map<std::string, size_t> index;
+  const std::filesystem::path shared = SharedFolder(runs);
   for (const std::string& run : runs) {
     std::vector<nlohmann::json> lines = RunMetrics(run);
     std::string config;
@@ -128,7 +135,7 @@ std::vector<RunGroup> GroupRuns(const std::vector<std::string>& runs) {
     const std::string key = relabel + "\n" + config;
     if (index.count(key) == 0) {
       index[key] = groups.size();
-      groups.push_back({relabel + ": " + RunName(run, runs), {}});
+      groups.push_back({relabel + ": " + RunName(run, shared), {}});
     }
     groups[index[key]].runs.push_back(std::move(lines));
   }
@@ -206,6 +213,14 @@ std::string TrialsPath(const std::string& path) {
   return "";
 }
 
+// The Wilson 95% interval of a rate measured on `trials` trials; false where there is none to
+// give (no trials recorded, or not a rate in [0, 1]).
+bool RateInterval(double rate, double trials, Interval* interval) {
+  if (!(trials >= 1) || !(rate >= 0 && rate <= 1)) return false;
+  *interval = Wilson95(static_cast<int>(std::lround(rate * trials)), static_cast<int>(trials));
+  return true;
+}
+
 // One point of a curve: the mean over the runs evaluated at these env steps, and its 95%
 // interval, by how it was measured.
 struct CurvePoint {
@@ -242,10 +257,8 @@ std::vector<CurvePoint> CurvePoints(const Curve& curve, bool shares) {
         point.low = std::max(0.0, point.low);
         point.high = std::min(1.0, point.high);
       }
-    } else if (values[0].second >= 1 && values[0].first >= 0 && values[0].first <= 1) {
+    } else if (Interval wilson; RateInterval(values[0].first, values[0].second, &wilson)) {
       // One run: its rate out of the episodes (or labels) it was measured on.
-      const int trials = static_cast<int>(values[0].second);
-      const Interval wilson = Wilson95(static_cast<int>(std::lround(values[0].first * trials)), trials);
       point.band = "episodes";
       point.low = wilson.low;
       point.high = wilson.high;
@@ -387,8 +400,7 @@ std::string RateCell(const nlohmann::json& line, const std::string& path) {
   const double rate = Metric(line, path), trials = Metric(line, TrialsPath(path));
   if (std::isnan(rate)) return "<td>-</td>";
   std::string cell = "<td>" + Fixed(100 * rate, 1) + "%";
-  if (trials >= 1) {
-    const Interval interval = Wilson95(static_cast<int>(std::lround(rate * trials)), static_cast<int>(trials));
+  if (Interval interval; RateInterval(rate, trials, &interval)) {
     cell += " <small>[" + Fixed(100 * interval.low, 1) + ", " + Fixed(100 * interval.high, 1) + "] of " + Fixed(trials, 0) + "</small>";
   }
   return cell + "</td>";
