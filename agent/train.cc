@@ -1,8 +1,10 @@
 #include "agent/train.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <fstream>
 
+#include "agent/distributed.h"
 #include "agent/training_run.h"
 #include "base/file_util.h"
 #include "envs/language.h"
@@ -10,21 +12,41 @@
 namespace higher {
 
 int64_t EstimateRunBytes(const TrainOptions& options) {
+  // Measured on this project's runs (docs/reliability.md, `higher bench memory`): the peak comes
+  // when a checkpoint is written (or read on --resume), with the replay buffer and HIGhER's labels
+  // held twice, once in place and once serialized.
+  constexpr int64_t kMiB = 1 << 20;
+  // The process itself: libtorch, MuJoCo and the code; HIGhER adds its generator, checker and
+  // their pretraining pairs. Learning adds its batches, gradients and the generator's retraining.
+  constexpr int64_t kProcessBytes = 510 * kMiB, kHigherProcessBytes = 560 * kMiB, kLearningBytes = 130 * kMiB;
+  // HIGhER's label slots, one per replay episode slot (in place about 160 bytes, serialized 72,
+  // and the string's growth), and its labels, about 350 bytes per stored state (2.9 kB per
+  // episode of 8 steps), in place and serialized.
+  constexpr int64_t kLabelSlotBytes = 320, kLabelBytesPerState = 2 * 350;
+  // What the measured peaks scatter by around the sizes above, kept as a margin.
+  constexpr double kMargin = 1.05;
   const AgentConfig& c = options.agent;
   const int64_t observation = ObservationSize(options.env.num_blocks), tokens = options.tokenizer.max_length;
-  const int64_t capacity = c.replay_capacity, episodes = capacity / 2 + 1;
-  // The replay buffer: per state its floats, action, reward and episode; per episode slot its
-  // instruction ids and bookkeeping.
-  int64_t bytes = capacity * (observation * 4 + 16) + episodes * (tokens * 4 + 48);
-  // The networks: the blocks network's layers are h x h at most a few times over, the
-  // embeddings V x E; online, target, gradients, Adam's two moments and the actor's copy.
+  const int64_t world = options.ranks != nullptr ? options.ranks->size() : 1;
+  const int64_t capacity = (c.replay_capacity + world - 1) / world, episode_slots = capacity / 2 + 1;
+  const int64_t steps = options.steps / world + 1;
+  const bool higher = options.relabel == RelabelKind::kHigher, from_data = !options.datasets.empty();
+  int64_t bytes = higher ? kHigherProcessBytes : kProcessBytes;
+  if (from_data || steps * world > c.learning_starts) bytes += kLearningBytes;
+  // The replay buffer, twice: per state its floats, action, reward and episode; per episode slot
+  // its instruction ids and bookkeeping (ReplayBuffer::bytes).
+  int64_t grows = 2 * (capacity * (observation * 4 + 4 + 4 + 8) + episode_slots * (tokens * 4 + 24));
+  // HIGhER's labels; dataset episodes fill the buffer as well as the run's own steps.
+  if (higher) grows += episode_slots * kLabelSlotBytes + (from_data ? capacity : std::min(capacity, steps)) * kLabelBytesPerState;
+  bytes += static_cast<int64_t>(kMargin * static_cast<double>(grows));
+  // The networks beyond the defaults' few megabytes: the blocks network's layers are h x h at most
+  // a few times over, the embeddings V x E; online, target, gradients, Adam's two moments and the
+  // actor's copy.
   const int64_t h = c.hidden, g = c.gru_hidden, vocabulary = options.tokenizer.vocab_size;
   const int64_t parameters = 8 * h * h + 8 * h * g + vocabulary * c.embedding_dim * 3 + tokens * c.embedding_dim * g;
   bytes += parameters * 4 * 6;
   // The worlds (a MuJoCo model and data each, with their buffers): about a megabyte an env.
-  bytes += static_cast<int64_t>(c.num_envs) * (1 << 20);
-  // HIGhER's labels, a few kilobytes per stored episode (measured: docs/reliability.md).
-  if (options.relabel == RelabelKind::kHigher) bytes += episodes * 3500;
+  bytes += static_cast<int64_t>(c.num_envs) * kMiB;
   return bytes;
 }
 

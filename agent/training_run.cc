@@ -976,7 +976,10 @@ void TrainingRun::Checkpoint(double wall) {
                                {"weights_checksum", WeightsChecksum(learner_)}};
   // This rank's state: the counters and streams, the buffer and the source. The networks are
   // the same on every rank; rank 0 adds them, and every other rank's state as a section of its own.
-  CheckpointSections checkpoint = {{"meta", meta.dump()}, {"replay", replay_.Serialize()}};
+  // Built by moves: a braced list would copy the replay bytes twice more (#37: 3.3x the buffer).
+  CheckpointSections checkpoint;
+  checkpoint.emplace_back("meta", meta.dump());
+  checkpoint.emplace_back("replay", replay_.Serialize());
   if (source_ != nullptr) {
     std::string relabel_state = source_->Serialize();
     if (!relabel_state.empty()) checkpoint.emplace_back("relabel", std::move(relabel_state));

@@ -17,9 +17,10 @@ namespace higher {
 namespace {
 
 constexpr size_t kFlushBytes = 1 << 16;
-// What AtomicFile appends to its target's name for the temporary (mkstemp fills the Xs).
-constexpr char kTemporarySuffix[] = ".tmp.XXXXXX";
-constexpr size_t kTemporaryMarker = 5;  // ".tmp.", then mkstemp's six characters
+// What AtomicFile appends to its target's name for the temporary (mkstemp fills the Xs). The
+// program's own marker, so that a user's "results.tmp.backup" is never taken for one.
+constexpr char kTemporarySuffix[] = ".higher-tmp.XXXXXX";
+constexpr size_t kTemporaryMarker = 12;  // ".higher-tmp.", then mkstemp's six characters
 
 // Writes everything or returns errno.
 int WriteAll(int fd, const char* data, size_t size) {
@@ -116,8 +117,19 @@ namespace higher {
 
 DirectoryLock::DirectoryLock(const std::string& directory) {
   const std::string path = directory + "/.lock";
-  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  // Never through a link: as root, a planted `.lock -> /etc/passwd` would get our PID written
+  // into it. O_NONBLOCK so that a FIFO planted there cannot stall the open.
+  fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW | O_NONBLOCK, 0644);
+  if (fd_ < 0 && errno == ELOOP) {
+    throw FileError(path + " is a symbolic link, not the run's lock file; remove it (higher never writes through it)");
+  }
   if (fd_ < 0) throw FileError(path + ": cannot open the run's lock file: " + std::strerror(errno));
+  struct stat status {};
+  if (::fstat(fd_, &status) != 0 || !S_ISREG(status.st_mode)) {
+    ::close(fd_);
+    fd_ = -1;
+    throw FileError(path + " is not a regular file, so it cannot be the run's lock file; remove it");
+  }
   if (::flock(fd_, LOCK_EX | LOCK_NB) != 0) {
     const int error = errno;
     // The holder wrote its PID when it took the lock.

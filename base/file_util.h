@@ -69,7 +69,7 @@ class DirectoryLock {
 };
 
 // Removes what AtomicFile leaves in `directory` when its process is killed mid-write (files named
-// `NAME.tmp.XXXXXX`); only for a directory whose DirectoryLock the caller holds, so that no
+// `NAME.higher-tmp.XXXXXX`); only for a directory whose DirectoryLock the caller holds, so that no
 // other process is writing one of them. Returns how many were removed.
 int RemoveStaleTemporaries(const std::string& directory);
 

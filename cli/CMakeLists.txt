@@ -6,6 +6,7 @@ add_executable(higher
   config_file.cc
   world_commands.cc
   bench_commands.cc
+  bench_memory.cc
   data_commands.cc
   progress.cc
   train_commands.cc

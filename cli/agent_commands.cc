@@ -1,14 +1,18 @@
 // higher run | shell | eval | export: a trained agent given text commands, and measured.
 #include <editline/readline.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <cmath>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
+#include <set>
 #include <sstream>
 
 #include "agent/evaluate.h"
@@ -540,16 +544,71 @@ int RunEval(const EvalOptions& options) {
   return 0;
 }
 
+namespace {
+
+// What an exported model directory may hold: export's own files, what eval writes beside them
+// (eval.json, eval.md) and scripts/make-default-model.sh's COMMAND. Only such a directory, an
+// empty one or none may be replaced by export; anything else is refused by name, so that a
+// mistyped --out (the run itself, its parent, a folder being trained) loses nothing.
+void CheckReplaceableByExport(const std::filesystem::path& out) {
+  namespace fs = std::filesystem;
+  const std::string where = "export --out " + out.string();
+  const fs::file_status status = fs::symlink_status(out);
+  if (!fs::exists(status)) return;
+  if (fs::is_symlink(status)) throw std::runtime_error(where + " is a symbolic link; give the directory itself");
+  if (!fs::is_directory(status)) throw std::runtime_error(where + " is a file, not a model directory; give a new --out");
+  static const std::set<std::string> model_files = {"agent.bin", "config.json", "metrics.jsonl", "eval.json", "eval.md", "COMMAND"};
+  static const std::set<std::string> generator_files = {"generator.bin", "generator.json", "tokenizer.model"};
+  auto refuse = [&](const fs::path& entry) {
+    throw std::runtime_error(where + " holds " + entry.string() + ", which is not part of an exported model; export " +
+                             "replaces only an earlier export (agent.bin, config.json, metrics.jsonl, generator/, " +
+                             "eval.json, eval.md, COMMAND): give a new --out");
+  };
+  bool has_agent = false, has_anything = false;
+  for (const fs::directory_entry& entry : fs::directory_iterator(out)) {
+    const std::string name = entry.path().filename().string();
+    has_anything = true;
+    if (name == "generator" && entry.is_directory() && !entry.is_symlink()) {
+      for (const fs::directory_entry& file : fs::directory_iterator(entry.path())) {
+        if (!generator_files.count(file.path().filename().string()) || !file.is_regular_file() || file.is_symlink()) {
+          refuse(file.path());
+        }
+      }
+      continue;
+    }
+    if (!model_files.count(name) || !entry.is_regular_file() || entry.is_symlink()) refuse(entry.path());
+    has_agent = has_agent || name == "agent.bin";
+  }
+  if (has_anything && !has_agent) {
+    throw std::runtime_error(where + " has no agent.bin, so it is not an earlier export; give a new --out");
+  }
+}
+
+// A new directory beside `path` named PATH.SUFFIX.XXXXXX, unique (mkdtemp), so that no file of
+// the user's can be in its way.
+std::filesystem::path MakeDirectoryBeside(const std::filesystem::path& path, const std::string& suffix) {
+  std::string name = path.string() + suffix + ".XXXXXX";
+  if (mkdtemp(name.data()) == nullptr) {
+    throw std::runtime_error(path.string() + ": cannot create a folder beside it: " + std::strerror(errno));
+  }
+  // mkdtemp's 0700 would become the model's own mode once renamed: the umask's, as mkdir gives.
+  const mode_t mask = umask(0);
+  umask(mask);
+  chmod(name.c_str(), 0777 & ~mask);
+  return name;
+}
+
+}  // namespace
+
 int RunExport(const ExportOptions& options) {
   // The model is written whole: into a directory beside OUT, then renamed to OUT, so that a
   // failure half-way (a full disk) leaves no model without its generator, and OUT as it was.
   namespace fs = std::filesystem;
-  const fs::path out = fs::path(options.out).lexically_normal();
+  fs::path out = fs::path(options.out).lexically_normal();
+  if (out.filename().empty() && out.has_parent_path()) out = out.parent_path();  // "models/default/"
+  CheckReplaceableByExport(out);
   if (out.has_parent_path()) fs::create_directories(out.parent_path());
-  const std::string tag = "." + std::to_string(getpid());
-  const fs::path staging = out.string() + ".export" + tag;
-  fs::remove_all(staging);
-  fs::create_directories(staging);
+  const fs::path staging = MakeDirectoryBeside(out, ".export");
   uint64_t bytes_written = 0;
   int64_t env_steps = 0;
   try {
@@ -571,8 +630,10 @@ int RunExport(const ExportOptions& options) {
       }
     }
     // The old model steps aside only once the new one is complete.
-    const fs::path aside = out.string() + ".old" + tag;
+    // Checked again at the last moment: a run may have started in OUT since.
+    CheckReplaceableByExport(out);
     const bool replacing = fs::exists(out);
+    const fs::path aside = replacing ? MakeDirectoryBeside(out, ".old") : fs::path();
     if (replacing) fs::rename(out, aside);
     fs::rename(staging, out);
     if (replacing) fs::remove_all(aside);
@@ -643,7 +704,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   export_command
       ->add_option("--out", export_options->out,
                    "The model directory (agent.bin, config, metrics, generator/); written whole and renamed into "
-                   "place, replacing what was there")
+                   "place. It may exist only as an earlier export (or empty): anything else there is refused")
       ->required();
   export_command->callback([=] { *exit_code = RunExport(*export_options); });
 }

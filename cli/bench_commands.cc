@@ -714,6 +714,7 @@ void AddBenchCommands(CLI::App* app, int* exit_code) {
   compare_command->add_option("--report", compare->report, "Where the JSON report goes (default: OUT/compare.json)");
   compare_command->add_flag("--json", compare->json, "One-line JSON");
   compare_command->callback([=] { *exit_code = RunBenchCompare(*compare); });
+  AddBenchMemoryCommand(bench_command, exit_code);
 }
 
 }  // namespace higher

@@ -28,6 +28,7 @@ const std::vector<std::string>& RememberedArguments();
 // options with its callbacks, which set *exit_code to the command's.
 void AddWorldCommands(CLI::App* app, int* exit_code);      // scene, render, oracle
 void AddBenchCommands(CLI::App* app, int* exit_code);      // bench random, env, all, learn, compare
+void AddBenchMemoryCommand(CLI::App* bench, int* exit_code);  // bench memory (called by AddBenchCommands)
 void AddDataCommands(CLI::App* app, int* exit_code);       // tokenizer, data
 void AddTrainCommand(CLI::App* app, int* exit_code);       // train
 void AddGeneratorCommands(CLI::App* app, int* exit_code);  // train-generator, describe

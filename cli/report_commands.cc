@@ -344,8 +344,9 @@ int RunPlot(const PlotOptions& options) {
   std::string title = GnuplotString(options.title.empty() ? options.metric + (options.by_kind ? " by kind" : "") : options.title);
   if (any_band) title += ".\"\\n\"." + GnuplotString("bands: 95% intervals (Student's t over seeds; one run's from its episodes, Wilson)");
 
-  // The script, run by gnuplot into a temporary PNG that is renamed when complete.
-  const std::string temporary = options.out + ".tmp.png";
+  // The script, run by gnuplot into the scratch folder; the PNG is then written to --out atomically,
+  // so that nothing beside --out is touched (a link there is replaced, never followed).
+  const std::string temporary = (scratch / "plot.png").string();
   const std::string script = "set terminal pngcairo noenhanced size 960,600 font 'sans,11'\n"
                              "set output " + GnuplotString(temporary) + "\n"
                              "set title " + title + "\n"
@@ -358,14 +359,14 @@ int RunPlot(const PlotOptions& options) {
   if (status != 0) {
     std::string log;
     ReadFile(log_path, &log);
-    std::error_code ignored;
-    std::filesystem::remove(temporary, ignored);
     if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
       throw std::runtime_error("gnuplot is not installed (bash scripts/install-deps.sh installs gnuplot-nox)");
     }
     throw std::runtime_error("gnuplot failed: " + log.substr(0, log.find('\n')));
   }
-  std::filesystem::rename(temporary, options.out);
+  std::string png;
+  if (!ReadFile(temporary, &png)) throw std::runtime_error("gnuplot wrote no image (" + log_path + ")");
+  WriteFileAtomically(options.out, png);
   *options.messages << "wrote " << options.out << " (" << curves.size() << (curves.size() == 1 ? " curve, " : " curves, ")
             << options.metric << (options.by_kind ? " by kind" : "") << ")\n";
   return 0;

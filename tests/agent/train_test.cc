@@ -10,6 +10,7 @@
 #include <thread>
 
 #include "agent/checkpoint.h"
+#include "envs/goal.h"
 #include "data/records.h"
 #include "envs/block_world.h"
 #include "base/file_util.h"
@@ -82,9 +83,9 @@ TEST(Train, ResumeContinuesFromTheCheckpoint) {
   options.resume = true;
   options.steps = 3000;
   // A checkpoint write killed half-way left its temporary; the resumed run removes it.
-  std::ofstream(run + "/checkpoint.bin.tmp.k1lled") << "half";
+  std::ofstream(run + "/checkpoint.bin.higher-tmp.k1lled") << "half";
   const nlohmann::json last = Train(options);
-  EXPECT_FALSE(std::filesystem::exists(run + "/checkpoint.bin.tmp.k1lled"));
+  EXPECT_FALSE(std::filesystem::exists(run + "/checkpoint.bin.higher-tmp.k1lled"));
   const std::vector<nlohmann::json> metrics = Metrics(run);
   ASSERT_EQ(metrics.size(), 3u);
   EXPECT_EQ(metrics[0]["env_steps"], 1000);
@@ -120,7 +121,9 @@ TEST(Train, ARunTooBigForTheMachineIsRefusedByName) {
   const int64_t small = EstimateRunBytes(options);
   options.agent.replay_capacity *= 100;
   const int64_t bigger_replay = EstimateRunBytes(options);
-  EXPECT_GT(bigger_replay, 20 * small);  // the replay buffer dominates a large run
+  // The replay buffer dominates a large run, counted twice: in place and serialized for a checkpoint.
+  const int64_t states_added = options.agent.replay_capacity - options.agent.replay_capacity / 100;
+  EXPECT_GT(bigger_replay - small, 2 * states_added * (ObservationSize(options.env.num_blocks) * 4 + 16));
   options.relabel = RelabelKind::kHigher;
   EXPECT_GT(EstimateRunBytes(options), bigger_replay);  // and the labels
   EXPECT_NO_THROW(CheckRunMemory(small, small));

@@ -1,6 +1,7 @@
 #include "base/file_util.h"
 
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -63,19 +64,43 @@ TEST(DirectoryLock, ASecondHolderIsRefusedWithTheFirstsPid) {
   EXPECT_THROW(DirectoryLock(dir + "/missing"), FileError);
 }
 
+// A `.lock` planted as a link is refused and what it points to is left as it was (as root it
+// could be any file); so is a lock that is not a regular file.
+TEST(DirectoryLock, ALinkOrAFifoAsTheLockIsRefusedAndItsTargetUntouched) {
+  const std::string dir = testing::TempDir() + "/lock_link_test";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  const std::string victim = testing::TempDir() + "/lock_link_victim.txt";
+  WriteFileAtomically(victim, "keep me\n");
+  std::filesystem::create_symlink(victim, dir + "/.lock");
+  try {
+    const DirectoryLock lock(dir);
+    FAIL() << "a lock was taken through a link";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find(dir + "/.lock is a symbolic link"), std::string::npos) << e.what();
+  }
+  std::string content;
+  ASSERT_TRUE(ReadFile(victim, &content));
+  EXPECT_EQ(content, "keep me\n");
+
+  std::filesystem::remove(dir + "/.lock");
+  ASSERT_EQ(::mkfifo((dir + "/.lock").c_str(), 0644), 0);
+  EXPECT_THROW(DirectoryLock fifo(dir), FileError);
+}
+
 // What a killed AtomicFile leaves is removed; every other file stays.
 TEST(RemoveStaleTemporaries, RemovesOnlyAtomicFilesLeftovers) {
   const std::string dir = testing::TempDir() + "/stale_test";
   std::filesystem::remove_all(dir);
   std::filesystem::create_directories(dir);
-  for (const std::string name : {"checkpoint.bin.tmp.Ab12Cd", "metrics.jsonl.tmp.zzzzzz", "metrics.jsonl", "notes.tmp.1",
-                                 ".tmp.abcdef", "checkpoint.bin"}) {
+  for (const std::string name : {"checkpoint.bin.higher-tmp.Ab12Cd", "metrics.jsonl.higher-tmp.zzzzzz", "metrics.jsonl",
+                                 "notes.tmp.1", "results.tmp.backup", ".higher-tmp.abcdef", "checkpoint.bin"}) {
     std::ofstream(dir + "/" + name) << "x";
   }
   EXPECT_EQ(RemoveStaleTemporaries(dir), 2);
   std::set<std::string> left;
   for (const auto& entry : std::filesystem::directory_iterator(dir)) left.insert(entry.path().filename().string());
-  EXPECT_EQ(left, (std::set<std::string>{"metrics.jsonl", "notes.tmp.1", ".tmp.abcdef", "checkpoint.bin"}));
+  EXPECT_EQ(left, (std::set<std::string>{"metrics.jsonl", "notes.tmp.1", "results.tmp.backup", ".higher-tmp.abcdef", "checkpoint.bin"}));
   EXPECT_EQ(RemoveStaleTemporaries(dir + "/missing"), 0);
 }
 

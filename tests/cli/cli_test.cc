@@ -13,6 +13,8 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -511,6 +513,70 @@ TEST(CliAgent, ExportWritesTheModelWholeOrNotAtAll) {
   for (const auto& entry : fs::directory_iterator(testing::TempDir())) {
     EXPECT_EQ(entry.path().filename().string().find("cli_export.export."), std::string::npos) << entry.path();
   }
+}
+
+// export replaces only an earlier export (#37: `--out PARENT` deleted the run and a file beside
+// it; `--out RUN` deleted its checkpoint): anything else is refused by name and left as it was.
+TEST(CliAgent, ExportReplacesOnlyAnEarlierExport) {
+  namespace fs = std::filesystem;
+  const std::string parent = testing::TempDir() + "/cli_export_parent";
+  fs::remove_all(parent);
+  fs::create_directories(parent);
+  const std::string run = parent + "/runA";
+  fs::copy(kModel, run, fs::copy_options::recursive);
+  for (const char* file : {"checkpoint.bin", "commands.txt", "tokenizer.model"}) std::ofstream(run + "/" + file) << "mine";
+  std::ofstream(parent + "/notes.txt") << "mine";
+  auto files_of = [](const std::string& dir) {
+    std::vector<std::string> names;
+    for (const auto& entry : fs::recursive_directory_iterator(dir)) names.push_back(entry.path().string());
+    std::sort(names.begin(), names.end());
+    return names;
+  };
+  const std::vector<std::string> before = files_of(parent);
+  for (const std::string& out : {parent, run, parent + "/notes.txt", parent + "/"}) {
+    const Output refused = RunHigher("export --run " + run + " --out " + out);
+    EXPECT_NE(refused.exit_code, 0) << out << ": " << refused.text;
+    EXPECT_NE(refused.text.find("export --out " + fs::path(parent).lexically_normal().string()), std::string::npos)
+        << refused.text;
+    EXPECT_EQ(Lines(refused.text), 1) << refused.text;
+    EXPECT_EQ(files_of(parent), before) << out;
+  }
+  // A folder being trained (its lock) is not an export either.
+  const std::string training = parent + "/training";
+  fs::create_directories(training);
+  std::ofstream(training + "/.lock") << "123";
+  EXPECT_NE(RunHigher("export --run " + kModel + " --out " + training).exit_code, 0);
+  EXPECT_TRUE(fs::exists(training + "/.lock"));
+
+  // An earlier export, with eval's reports beside it, is replaced; one with a file of the user's is not.
+  const std::string model = parent + "/model";
+  ASSERT_EQ(RunHigher("export --run " + kModel + " --out " + model).exit_code, 0);
+  EXPECT_EQ(fs::status(model).permissions() & fs::perms::others_read, fs::perms::others_read);
+  fs::copy(kModel + "/eval.json", model + "/eval.json");
+  const Output again = RunHigher("export --run " + kModel + " --out " + model + "/");
+  EXPECT_EQ(again.exit_code, 0) << again.text;
+  EXPECT_FALSE(fs::exists(model + "/eval.json"));
+  std::ofstream(model + "/README.md") << "mine";
+  const Output kept = RunHigher("export --run " + kModel + " --out " + model);
+  EXPECT_NE(kept.exit_code, 0);
+  EXPECT_NE(kept.text.find("README.md"), std::string::npos) << kept.text;
+  EXPECT_TRUE(fs::exists(model + "/README.md"));
+  for (const auto& entry : fs::directory_iterator(parent)) {
+    EXPECT_EQ(entry.path().filename().string().find(".export."), std::string::npos) << entry.path();
+    EXPECT_EQ(entry.path().filename().string().find(".old."), std::string::npos) << entry.path();
+  }
+}
+
+// The memory estimate train checks before it starts covers what the run really takes, the
+// checkpoint written at its end included (#37: 3M states peaked at 1.99 GB against 0.72 GB
+// estimated, and 50M were let through to the kernel's out-of-memory kill).
+TEST(CliTrain, TheMemoryEstimateCoversTheRunsPeak) {
+  const Output out = RunShellCommand(std::string(HIGHER_BINARY) +
+                                     " bench memory --relabel oracle --capacity 1000000 --steps 100 --json 2>/dev/null");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json run = nlohmann::json::parse(out.text)["runs"].at(0);
+  EXPECT_GE(run["estimate_over_peak"].get<double>(), 1.0) << run.dump();
+  EXPECT_LE(run["estimate_over_peak"].get<double>(), 1.5) << run.dump();  // and is not far above it
 }
 
 // A truncated file of a generator directory is named (issue #19: a truncated tokenizer.model was
