@@ -186,6 +186,7 @@ bool ParseOrReport(const std::string& text, ParseResult* result, std::ostream& r
     if (!closest.empty()) report << "higher: did you mean: \"" << closest << "\"?\n";
     return false;
   }
+  for (const std::string& note : parsed.notes) report << "higher: note: " << note << "\n";
   return true;
 }
 
@@ -474,6 +475,18 @@ int RunEval(const EvalOptions& options) {
     spec.episodes = options.episodes;
     std::vector<std::string> bad_lines;
     spec.instructions = ReadInstructionFile(options.instructions, &bad_lines);
+    // A command longer than this agent reads is a bad line too, found before any episode runs.
+    std::vector<int32_t> ids(static_cast<size_t>(s.agent.tokenizer->max_length()));
+    std::vector<std::pair<std::string, Goal>> fitting;
+    for (auto& instruction : spec.instructions) {
+      try {
+        s.agent.tokenizer->EncodePadded(instruction.first, ids.data());
+        fitting.push_back(std::move(instruction));
+      } catch (const TokenizerError& e) {
+        bad_lines.push_back(options.instructions + ": " + e.what() + " (longer than this agent reads)");
+      }
+    }
+    spec.instructions = std::move(fitting);
     for (const std::string& bad : bad_lines) std::cerr << "higher: " << bad << "\n";
     if (!bad_lines.empty() && !options.skip_bad) {
       std::cerr << "higher: " << bad_lines.size() << " line(s) of " << options.instructions

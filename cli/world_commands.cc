@@ -133,6 +133,7 @@ int RunOracleCheck(const OracleOptions& options) {
   const bool holds = scene.world->oracle().Satisfied(parsed.goal, state);
   std::cout << (holds ? "true" : "false") << ": " << Statement(parsed.goal) << " — "
             << Explain(parsed.goal, state, scene.world->config()) << "\n";
+  for (const std::string& note : parsed.notes) std::cout << "note: " << note << "\n";
   return holds ? 0 : 1;
 }
 

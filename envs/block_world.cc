@@ -39,7 +39,8 @@ const char* DirectionName(int direction) {
 std::string DescribePush(int action, const WorldState& state) {
   const int slot = action / kNumDirections;
   const std::string block = slot < state.num_blocks ? ColorName(state.colors[slot]) : "?";
-  return "push the " + block + " block " + DirectionName(action % kNumDirections);
+  // Not an instruction: "push the red block back-right" would read as a region command.
+  return block + " block -> " + DirectionName(action % kNumDirections);
 }
 
 std::string GenerateMjcf(const EnvConfig& c) {

@@ -23,7 +23,8 @@ constexpr int kNumDirections = 8;
 Eigen::Vector2d PushDirection(int direction);
 // "right", "back-right", "back", ..., "front-right": where a direction pushes (back is +y).
 const char* DirectionName(int direction);
-// A push in words, with the block's colour: "push the red block left".
+// A push with the block's colour, written so that it cannot be read as an instruction:
+// "red block -> left".
 std::string DescribePush(int action, const WorldState& state);
 
 // The block world's MJCF, generated from the config (`higher scene --xml` prints it).

@@ -30,8 +30,45 @@ const std::vector<std::string> kRegionAlternatives[kNumRegions] = {
 // (docs/language.md lists them; `higher eval --split parse-only` measures them).
 const std::vector<std::string> kArticles = {"the", "a"};
 const std::string kOmittedNoun = "one";  // "the red one"
-const std::vector<std::string> kParseOnlyNearPhrases = {"beside", "by"};
+// Other verbs for moving a block (a hand-kept list: docs/language.md says why not WordNet's).
+const std::vector<std::string> kParseOnlyVerbs = {"place", "bring", "shove", "get",  "nudge", "drag",
+                                                  "shift", "set",   "position", "carry", "take"};
+const std::vector<std::string> kParseOnlyRelationPhrases[kNumRelations] = {
+    {"on the left of", "to the left side of", "on the left hand side of", "to the left hand side of"},
+    {"on the right of", "to the right side of", "on the right hand side of", "to the right hand side of"},
+    {"at the front of"},
+    {"at the back of", "to the back of"}};
+const std::vector<std::string> kParseOnlyNearPhrases = {"beside", "by", "alongside", "near to", "close by", "closer to", "to"};
 const std::vector<std::string> kParseOnlyRegionPrepositions = {"on", "at", "towards", "toward"};
+// Region words from a top-down view and other everyday names (the back is "top", the front
+// "bottom": the table seen from above, as in the renders). Each reading of an ambiguous word is
+// said back to the user (ParseResult::notes).
+const std::vector<std::string> kParseOnlyRegionNames[kNumRegions] = {
+    {"front left", "left front corner", "bottom left corner", "bottom left", "lower left corner", "lower left"},
+    {"bottom", "bottom side", "bottom edge", "lower side", "front side", "front edge", "bottom middle", "front middle"},
+    {"front right", "right front corner", "bottom right corner", "bottom right", "lower right corner", "lower right"},
+    {"left", "far left", "left edge", "left hand side", "far left side", "middle left"},
+    {},
+    {"right", "far right", "right edge", "right hand side", "far right side", "middle right"},
+    {"back left", "left back corner", "top left corner", "top left", "upper left corner", "upper left", "rear left"},
+    {"top", "top side", "top edge", "upper side", "back side", "back edge", "top middle", "back middle", "rear", "rear side"},
+    {"back right", "right back corner", "top right corner", "top right", "upper right corner", "upper right", "rear right"}};
+// Words between the block and where it goes: "push the red block over to the centre", "move the
+// red block so that it is near the blue block".
+const std::vector<std::string> kFillers = {"over",         "all the way",      "so that it is", "so it is",
+                                           "so that it s", "so it s",          "until it is",   "so that it ends up",
+                                           "so it ends up", "so that it sits", "up",           "down",
+                                           "to be",        "so as to be"};
+// Words that sharpen a relation or "near" without changing it: "just left of", "right next to".
+const std::vector<std::string> kHedges = {"just", "right", "directly", "slightly", "immediately"};
+// A statement of the wanted state: "the red block should be left of the blue block", "i want
+// the red block near the blue block", or no verb at all: "red block left of blue block".
+const std::vector<std::string> kWishes = {"i want", "i would like", "i d like", "make sure", "make sure that",
+                                          "ensure", "ensure that", "see that", "make it so that", "make"};
+const std::vector<std::string> kModals = {"should be",     "must be",     "needs to be", "has to be", "is to be",
+                                          "ought to be",   "to be",       "be",          "is",        "should end up",
+                                          "must end up",   "ends up",     "to end up",   "goes",      "should go",
+                                          "must go",       "needs to go", "has to go",   "to go"};
 // After a region: "the back-right corner of the table".
 const std::vector<std::string> kRegionTails = {"of the table", "of the board", "on the table", "on the board"};
 const std::vector<std::string> kPoliteOpenings = {"please",   "could you please", "can you please", "would you please",
@@ -40,17 +77,31 @@ const std::vector<std::string> kPoliteEndings = {"please", "thanks", "thank you"
 constexpr int kNumTemplates = 2;
 constexpr int kHeldoutTemplate = 1;
 
-// The grammar's slots, and a template per goal kind and word order.
-// Optional slots (kThe, kNoun, kRegionTail, kPolite, kThanks) may be left out.
+// The grammar's slots, and the templates per goal kind: the realizer's two word orders, then
+// the parser's statement form (which has no verb, and may have no modal either).
+// Optional slots (kThe, kNoun, kFiller, kHedge, kRegionTail, kPolite, kThanks, kWish, kModal) may be left out.
 enum Slot { kVerb, kThe, kSubject, kReference, kNoun, kRelationPhrase, kNearPhrase,
-            kRegionPreposition, kRegionName, kRegionTail, kPolite, kThanks, kNumSlots };
-const std::vector<Slot> kTemplates[kNumGoalKinds][kNumTemplates] = {
-    {{kPolite, kVerb, kThe, kSubject, kNoun, kRelationPhrase, kThe, kReference, kNoun, kThanks},
-     {kPolite, kRelationPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks}},
-    {{kPolite, kVerb, kThe, kSubject, kNoun, kRegionPreposition, kThe, kRegionName, kRegionTail, kThanks},
-     {kPolite, kRegionPreposition, kThe, kRegionName, kRegionTail, kPolite, kVerb, kThe, kSubject, kNoun, kThanks}},
-    {{kPolite, kVerb, kThe, kSubject, kNoun, kNearPhrase, kThe, kReference, kNoun, kThanks},
-     {kPolite, kNearPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks}}};
+            kRegionPreposition, kRegionName, kRegionTail, kPolite, kThanks, kFiller, kWish, kModal, kHedge, kNumSlots };
+constexpr int kNumParseTemplates = kNumTemplates + 1;
+const std::vector<Slot> kTemplates[kNumGoalKinds][kNumParseTemplates] = {
+    {{kPolite, kVerb, kThe, kSubject, kNoun, kFiller, kHedge, kRelationPhrase, kThe, kReference, kNoun, kThanks},
+     {kPolite, kRelationPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks},
+     {kPolite, kWish, kThe, kSubject, kNoun, kModal, kHedge, kRelationPhrase, kThe, kReference, kNoun, kThanks}},
+    {{kPolite, kVerb, kThe, kSubject, kNoun, kFiller, kRegionPreposition, kThe, kRegionName, kRegionTail, kThanks},
+     {kPolite, kRegionPreposition, kThe, kRegionName, kRegionTail, kPolite, kVerb, kThe, kSubject, kNoun, kThanks},
+     {kPolite, kWish, kThe, kSubject, kNoun, kModal, kRegionPreposition, kThe, kRegionName, kRegionTail, kThanks}},
+    {{kPolite, kVerb, kThe, kSubject, kNoun, kFiller, kHedge, kNearPhrase, kThe, kReference, kNoun, kThanks},
+     {kPolite, kNearPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks},
+     {kPolite, kWish, kThe, kSubject, kNoun, kModal, kHedge, kNearPhrase, kThe, kReference, kNoun, kThanks}}};
+// Words whose reading is a choice, said back with the goal (ParseResult::notes).
+const std::map<std::string, std::string> kReadingNotes = {
+    {"top", "\"top\" is read as the back of the table (the table seen from above, as in the renders)"},
+    {"upper", "\"upper\" is read as the back of the table (the table seen from above, as in the renders)"},
+    {"bottom", "\"bottom\" is read as the front of the table (the table seen from above, as in the renders)"},
+    {"lower", "\"lower\" is read as the front of the table (the table seen from above, as in the renders)"},
+    {"left", "\"left\" alone is read as the left side of the table"},
+    {"right", "\"right\" alone is read as the right side of the table"},
+    {"rear", "\"rear\" is read as the back of the table"}};
 
 using Word = TextWord;
 
@@ -80,6 +131,7 @@ std::array<Category, kNumSlots> BuildCategories() {
   };
   categories[kVerb].label = "a verb";
   for (size_t i = 0; i < kVerbs.size(); ++i) add_list(&categories[kVerb], {kVerbs[i]}, i);
+  add_list(&categories[kVerb], kParseOnlyVerbs, 0);
   categories[kThe] = {"\"the\"", {}, true};
   add_list(&categories[kThe], kArticles, 0);
   categories[kSubject].label = "a colour";
@@ -93,6 +145,7 @@ std::array<Category, kNumSlots> BuildCategories() {
   categories[kNoun].optional = true;
   categories[kRelationPhrase].label = "a relation (left of, right of, in front of, behind)";
   for (int r = 0; r < kNumRelations; ++r) add_list(&categories[kRelationPhrase], kRelationPhrases[r], r);
+  for (int r = 0; r < kNumRelations; ++r) add_list(&categories[kRelationPhrase], kParseOnlyRelationPhrases[r], r);
   categories[kNearPhrase].label = "\"near\"";
   add_list(&categories[kNearPhrase], kNearPhrases, 0);
   add_list(&categories[kNearPhrase], kParseOnlyNearPhrases, 0);
@@ -104,12 +157,23 @@ std::array<Category, kNumSlots> BuildCategories() {
     add_list(&categories[kRegionName], {RegionName(static_cast<Region>(r))}, r);
     add_list(&categories[kRegionName], kRegionAlternatives[r], r);
   }
+  // The parse-only names after the grammar's, longest first within a region, so that "back
+  // right" is tried before "back" alone.
+  for (int r = 0; r < kNumRegions; ++r) add_list(&categories[kRegionName], kParseOnlyRegionNames[r], r);
   categories[kRegionTail] = {"\"of the table\"", {}, true, true};
   add_list(&categories[kRegionTail], kRegionTails, 0);
   categories[kPolite] = {"\"please\"", {}, true, true};
   add_list(&categories[kPolite], kPoliteOpenings, 0);
   categories[kThanks] = {"\"please\" or \"thanks\"", {}, true, true};
   add_list(&categories[kThanks], kPoliteEndings, 0);
+  categories[kFiller] = {"\"over\"", {}, true, true};
+  add_list(&categories[kFiller], kFillers, 0);
+  categories[kWish] = {"\"i want\"", {}, true, true};
+  add_list(&categories[kWish], kWishes, 0);
+  categories[kModal] = {"\"should be\"", {}, true, true};
+  add_list(&categories[kModal], kModals, 0);
+  categories[kHedge] = {"\"just\"", {}, true, true};
+  add_list(&categories[kHedge], kHedges, 0);
   return categories;
 }
 
@@ -126,9 +190,14 @@ class Matcher {
  public:
   explicit Matcher(const std::vector<Word>& words) : words_(words) {}
 
-  bool Match(const std::vector<Slot>& slots) { return MatchFrom(slots, 0, 0); }
+  bool Match(const std::vector<Slot>& slots) {
+    chosen_.fill(nullptr);
+    return MatchFrom(slots, 0, 0);
+  }
   int value(Slot slot) const { return values_[slot]; }
   int position(Slot slot) const { return positions_[slot]; }
+  // The words that filled a slot on the match; null when the slot was left out.
+  const std::vector<std::string>* words(Slot slot) const { return chosen_[slot]; }
 
   // On a match: the (first word, count) of each polite phrase, which the agent does not read.
   std::vector<std::pair<size_t, size_t>> polite_words;
@@ -157,6 +226,7 @@ class Matcher {
       }
       values_[slot] = alternative.value;
       positions_[slot] = static_cast<int>(pos);
+      chosen_[slot] = &alternative.words;
       const bool polite = slot == kPolite || slot == kThanks;
       if (polite) polite_words.emplace_back(pos, k);
       if (MatchFrom(slots, slot_index + 1, pos + k)) return true;
@@ -165,6 +235,7 @@ class Matcher {
     if (!category.optional) return false;
     const int skipped = category.quiet ? 0 : 1;
     skips_ += skipped;
+    chosen_[slot] = nullptr;
     const bool matched = MatchFrom(slots, slot_index + 1, pos);
     skips_ -= skipped;
     return matched;
@@ -192,7 +263,30 @@ class Matcher {
   int fail_skips_ = std::numeric_limits<int>::max();  // and those of the path that reported at fail_position
   std::array<int, kNumSlots> values_{};
   std::array<int, kNumSlots> positions_{};
+  std::array<const std::vector<std::string>*, kNumSlots> chosen_{};
 };
+
+// What the user is told of how an ambiguous region word was read: "top" as the back.
+std::vector<std::string> ReadingNotes(const std::vector<std::string>* region_words) {
+  std::vector<std::string> notes;
+  if (region_words == nullptr) return notes;
+  for (const std::string& word : *region_words) {
+    const bool alone = region_words->size() == 1;
+    const auto note = kReadingNotes.find(word);
+    if (note != kReadingNotes.end() && (alone || (word != "left" && word != "right"))) notes.push_back(note->second);
+  }
+  return notes;
+}
+
+// Why a word that stops the parse is not a goal here, where that is more than "expected ...":
+// a negation is never dropped to leave its opposite, and a command holds one goal.
+std::string WhyNotAGoal(const std::string& word, bool could_end) {
+  static const std::set<std::string> negations = {"not", "never", "dont", "don", "without", "except", "nor"};
+  static const std::set<std::string> joins = {"and", "then", "also", "after", "while"};
+  if (negations.count(word)) return "; a negation is not a goal this world has: say where the block should be";
+  if (could_end && joins.count(word)) return "; one goal per command: give the second on its own";
+  return "";
+}
 
 ParseResult Failure(const std::vector<Word>& words, size_t position, std::string expected,
                     const std::vector<std::string>& candidates) {
@@ -304,44 +398,80 @@ std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64
 }
 
 std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind) {
-  std::vector<ParseOnlyForm> forms = {ParseOnlyForm::kArticleA, ParseOnlyForm::kNoNouns, ParseOnlyForm::kOne};
-  if (kind == GoalKind::kNear) forms.push_back(ParseOnlyForm::kOtherNear);
+  using F = ParseOnlyForm;
+  std::vector<ParseOnlyForm> forms = {F::kArticleA, F::kNoNouns, F::kOne,   F::kOtherVerb,
+                                      F::kStatement, F::kNoVerb, F::kFiller};
+  if (kind == GoalKind::kNear) forms.push_back(F::kOtherNear);
+  if (kind == GoalKind::kRelation) forms.push_back(F::kOtherRelation);
   if (kind == GoalKind::kRegion) {
-    forms.push_back(ParseOnlyForm::kTableTail);
-    forms.push_back(ParseOnlyForm::kOtherPreposition);
+    forms.push_back(F::kTableTail);
+    forms.push_back(F::kOtherPreposition);
+    forms.push_back(F::kOtherRegionName);
   }
   return forms;
 }
 
 std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOnlyForm form) {
   // The verb-first order with the phrasing's verb, noun and wording, and the one form changed.
+  // The phrasing's numbers also pick among a form's words, so that every word is measured.
   using F = ParseOnlyForm;
+  const size_t pick = static_cast<size_t>(phrasing.verb * 3 + phrasing.noun + phrasing.paraphrase);
   auto noun_phrase = [&](Color color) {
     const std::string colour = ColorName(color);
     if (form == F::kNoNouns) return colour;
     if (form == F::kOne) return "the " + colour + " " + kOmittedNoun;
     return std::string(form == F::kArticleA ? "a " : "the ") + colour + " " + kNouns[phrasing.noun];
   };
+  // A statement or a verbless command says where the block is, not where it goes to.
+  const bool placed = form == F::kStatement || form == F::kNoVerb;
   std::string target;
   switch (goal.kind) {
-    case GoalKind::kRelation:
-      target = kRelationPhrases[static_cast<int>(goal.relation)][phrasing.paraphrase] + " " + noun_phrase(goal.reference);
+    case GoalKind::kRelation: {
+      const int relation = static_cast<int>(goal.relation);
+      const std::vector<std::string>& wordings =
+          form == F::kOtherRelation ? kParseOnlyRelationPhrases[relation] : kRelationPhrases[relation];
+      target = wordings[(form == F::kOtherRelation ? pick : phrasing.paraphrase) % wordings.size()] + " " +
+               noun_phrase(goal.reference);
       break;
+    }
     case GoalKind::kNear:
-      target = (form == F::kOtherNear ? kParseOnlyNearPhrases[phrasing.paraphrase % kParseOnlyNearPhrases.size()]
+      target = (form == F::kOtherNear ? kParseOnlyNearPhrases[pick % kParseOnlyNearPhrases.size()]
                                       : kNearPhrases[phrasing.paraphrase]) +
                " " + noun_phrase(goal.reference);
       break;
     case GoalKind::kRegion: {
+      const int region = static_cast<int>(goal.region);
       const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
-      const std::string preposition = form == F::kOtherPreposition ? (side ? "on" : "at")
-                                                                   : kRegionPrepositions[phrasing.paraphrase];
-      target = preposition + " the " + RegionName(goal.region);
+      const std::string preposition = form == F::kOtherPreposition || placed ? (side ? "on" : "at")
+                                                                             : kRegionPrepositions[phrasing.paraphrase];
+      std::string name = RegionName(goal.region);
+      if (form == F::kOtherRegionName) {
+        const std::vector<std::string>& names = kParseOnlyRegionNames[region];
+        name = names.empty() ? kRegionAlternatives[region][pick % kRegionAlternatives[region].size()]
+                             : names[pick % names.size()];
+      }
+      target = preposition + " the " + name;
       if (form == F::kTableTail) target += " " + kRegionTails[phrasing.noun % 2];
       break;
     }
   }
-  return kVerbs[phrasing.verb] + " " + noun_phrase(goal.subject) + " " + target;
+  if (form == F::kStatement) {
+    static const std::vector<std::string> modals = {"should be", "must be", "needs to be", "is"};
+    return noun_phrase(goal.subject) + " " + modals[pick % modals.size()] + " " + target;
+  }
+  if (form == F::kNoVerb) return noun_phrase(goal.subject) + " " + target;
+  const std::string verb = form == F::kOtherVerb ? kParseOnlyVerbs[pick % kParseOnlyVerbs.size()] : kVerbs[phrasing.verb];
+  if (form == F::kFiller) {
+    static const std::vector<std::string> fillers = {"over", "so that it is", "all the way"};
+    // "all the way" and "over" lead to a place ("to", "into"); "so that it is" to a state.
+    std::string filler = fillers[pick % fillers.size()];
+    if (goal.kind == GoalKind::kRegion && filler == "so that it is") {
+      const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+      target = std::string(side ? "on" : "in") + " the " + RegionName(goal.region);
+    }
+    return verb + " " + noun_phrase(goal.subject) + " " + filler + " " + target;
+  }
+  return verb + " " + noun_phrase(goal.subject) + " " + target;
 }
 
 std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng) {
@@ -404,9 +534,18 @@ std::string Statement(const Goal& goal) {
 
 ParseResult Parse(std::string_view text) {
   const std::vector<Word> words = SplitWords(text);
+  // "on top (of)" stacks one block on another: refused, never read as the region "top".
+  for (size_t w = 0; w + 1 < words.size(); ++w) {
+    if (words[w].text == "on" && words[w + 1].text == "top") {
+      return Failure(words, w + 1,
+                     "a region after \"on\", not \"top\": \"on top\" stacks blocks, which this world has no goal "
+                     "for (for the back of the table say \"to the top\")",
+                     {});
+    }
+  }
   Matcher matcher(words);
   for (int kind = 0; kind < kNumGoalKinds; ++kind) {
-    for (int t = 0; t < kNumTemplates; ++t) {
+    for (int t = 0; t < kNumParseTemplates; ++t) {
       if (!matcher.Match(kTemplates[kind][t])) continue;
 
       // A full match: read the goal off the slots, and the words the agent reads.
@@ -428,8 +567,14 @@ ParseResult Parse(std::string_view text) {
           break;
         case GoalKind::kRegion:
           result.goal = Goal::MakeRegion(subject, static_cast<Region>(matcher.value(kRegionName)));
+          result.notes = ReadingNotes(matcher.words(kRegionName));
           return result;
-        case GoalKind::kNear: result.goal = Goal::MakeNear(subject, reference); break;
+        case GoalKind::kNear:
+          result.goal = Goal::MakeNear(subject, reference);
+          if (*matcher.words(kNearPhrase) == std::vector<std::string>{"to"}) {
+            result.notes.push_back("\"to the " + std::string(ColorName(reference)) + " block\" is read as near it");
+          }
+          break;
       }
       if (subject == reference) {
         return Failure(words, matcher.position(kReference),
@@ -440,12 +585,16 @@ ParseResult Parse(std::string_view text) {
       return result;
     }
   }
-  return Failure(words, matcher.fail_position,
-                 Join(matcher.expected_labels, " or ") +
-                     (matcher.expected_words.empty()
-                          ? ""
-                          : " (" + Join(matcher.expected_words, ", ") + ")"),
-                 matcher.expected_words);
+  ParseResult failure = Failure(words, matcher.fail_position,
+                                Join(matcher.expected_labels, " or ") +
+                                    (matcher.expected_words.empty() ? "" : " (" + Join(matcher.expected_words, ", ") + ")"),
+                                matcher.expected_words);
+  if (matcher.fail_position < words.size()) {
+    const bool could_end = std::find(matcher.expected_labels.begin(), matcher.expected_labels.end(),
+                                     "the end of the instruction") != matcher.expected_labels.end();
+    failure.error.message += WhyNotAGoal(words[matcher.fail_position].text, could_end);
+  }
+  return failure;
 }
 
 std::vector<std::string> Vocabulary() {

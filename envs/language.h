@@ -42,6 +42,12 @@ enum class ParseOnlyForm {
   kOtherNear,         // near: "beside", "by"
   kTableTail,         // region: "to the back-right corner of the table"
   kOtherPreposition,  // region: "on the left side", "at the back"
+  kOtherVerb,         // "place the red block left of the blue block"
+  kStatement,         // "the red block should be left of the blue block"
+  kNoVerb,            // "the red block left of the blue block"
+  kFiller,            // "push the red block over to the centre", "... so that it is near ..."
+  kOtherRelation,     // relation: "on the left of", "at the back of"
+  kOtherRegionName,   // region: "the top", "the lower left", "the far right", "the middle"
 };
 std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind);
 // `phrasing` must be a training phrasing (its verb, noun and wording are used).
@@ -77,6 +83,9 @@ struct ParseResult {
   // ("please", "could you", "thanks"), which say nothing of the goal and would spend the
   // tokenizer's length on pieces the agent never trained on.
   std::string reading;
+  // When ok: how an ambiguous word was read, one sentence each ("\"top\" is read as the back of
+  // the table ..."), for the commands to say back.
+  std::vector<std::string> notes;
   ParseError error;  // when not ok
 };
 

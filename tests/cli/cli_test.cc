@@ -80,6 +80,20 @@ TEST(Cli, OracleCheckExitCodes) {
   EXPECT_EQ(Lines(bad.text), 1);
 }
 
+// A statement of the wanted state is the same goal as its command, and a reading that is a
+// choice ("top" for the back of the table) is said under the verdict.
+TEST(Cli, OracleCheckTakesStatementsAndSaysHowItReadAWord) {
+  const Output statement = RunHigher("oracle check --seed 1 \"the purple cube should be in the front-right corner\"");
+  EXPECT_EQ(statement.exit_code, 0) << statement.text;
+  const Output top = RunHigher("oracle check --seed 1 \"push the red block to the top\"");
+  EXPECT_NE(top.exit_code, 2) << top.text;
+  EXPECT_NE(top.text.find("the red block is in the back"), std::string::npos) << top.text;
+  EXPECT_NE(top.text.find("note: \"top\" is read as the back of the table"), std::string::npos) << top.text;
+  const Output negated = RunHigher("oracle check --seed 1 \"push the red block not left of the blue block\"");
+  EXPECT_EQ(negated.exit_code, 2) << negated.text;
+  EXPECT_NE(negated.text.find("a negation is not a goal"), std::string::npos) << negated.text;
+}
+
 TEST(Cli, DescribeAgreesWithCheck) {
   const Output described = RunHigher("oracle describe --seed 5 --json");
   ASSERT_EQ(described.exit_code, 0) << described.text;

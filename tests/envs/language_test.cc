@@ -180,6 +180,109 @@ TEST(Language, AcceptsWhatPeopleWriteAboutTheTable) {
   }
 }
 
+// Each form people use beyond the grammar's training phrasings reads as the same goal as its
+// training phrasing: other verbs, statements of the wanted state, no verb, "on the left of",
+// top-down region words, fillers (docs/language.md's table).
+TEST(Language, EveryKindOfEverydayCommandReadsAsItsTrainingPhrasing) {
+  const Goal red_left_of_blue = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
+  const Goal red_behind_blue = Goal::MakeRelation(Color::kRed, Relation::kBehind, Color::kBlue);
+  const Goal red_near_blue = Goal::MakeNear(Color::kRed, Color::kBlue);
+  auto region = [](Region r) { return Goal::MakeRegion(Color::kRed, r); };
+  const std::vector<std::pair<std::string, Goal>> cases = {
+      // Verbs.
+      {"place the red block left of the blue block", red_left_of_blue},
+      {"bring the red block left of the blue block", red_left_of_blue},
+      {"shove the red block left of the blue block", red_left_of_blue},
+      {"get the red block left of the blue block", red_left_of_blue},
+      {"nudge the red block left of the blue block", red_left_of_blue},
+      {"drag the red block left of the blue block", red_left_of_blue},
+      {"shift the red cube to the centre", region(Region::kCentre)},
+      {"take the red block to the back", region(Region::kBack)},
+      // Statements of the wanted state, and no verb at all.
+      {"the red block should be left of the blue block", red_left_of_blue},
+      {"The red block must be behind the blue block.", red_behind_blue},
+      {"the red block needs to be near the blue block", red_near_blue},
+      {"i want the red block to be in the centre", region(Region::kCentre)},
+      {"make sure the red block is near the blue block", red_near_blue},
+      {"the red block is left of the blue block", red_left_of_blue},
+      {"red block left of blue block", red_left_of_blue},
+      {"red behind blue", red_behind_blue},
+      {"the red block in the back-left corner", region(Region::kBackLeftCorner)},
+      // Wordings of relations and near.
+      {"push the red block on the left of the blue block", red_left_of_blue},
+      {"move the red block to the back of the blue block", red_behind_blue},
+      {"put the red block alongside the blue block", red_near_blue},
+      // Regions from a top-down view, and without "corner".
+      {"push the red block to the top", region(Region::kBack)},
+      {"push the red block to the upper side of the table", region(Region::kBack)},
+      {"push the red block to the bottom", region(Region::kFront)},
+      {"push the red block to the far left", region(Region::kLeftSide)},
+      {"push the red block to the left", region(Region::kLeftSide)},
+      {"push the red block to the back right", region(Region::kBackRightCorner)},
+      {"push the red block into the top left corner", region(Region::kBackLeftCorner)},
+      {"push the red block to the lower right", region(Region::kFrontRightCorner)},
+      {"push the red block to the right-hand side", region(Region::kRightSide)},
+      // Fillers between the block and where it goes.
+      {"push the red block over to the left of the blue block", red_left_of_blue},
+      {"slide the red block all the way to the right side", region(Region::kRightSide)},
+      {"move the red block so that it is near the blue block", red_near_blue},
+      {"move the red block so it's behind the blue block", red_behind_blue},
+      {"could you please slide the red block over to the left of the blue block, thank you", red_left_of_blue},
+  };
+  for (const auto& [text, goal] : cases) {
+    const ParseResult parsed = Parse(text);
+    ASSERT_TRUE(parsed.ok) << text << ": " << parsed.error.message;
+    EXPECT_EQ(parsed.goal, goal) << text;
+  }
+  // "The red block should be left of the blue block" is the goal of "push the red block left of the blue block".
+  EXPECT_EQ(Parse("the red block should be left of the blue block").goal,
+            Parse("push the red block left of the blue block").goal);
+}
+
+// A word whose reading is a choice is said back; others add nothing.
+TEST(Language, AnAmbiguousRegionWordIsSaidBackWithItsReading) {
+  const ParseResult top = Parse("push the red block to the top");
+  ASSERT_TRUE(top.ok);
+  ASSERT_EQ(top.notes.size(), 1u);
+  EXPECT_NE(top.notes[0].find("\"top\" is read as the back of the table"), std::string::npos) << top.notes[0];
+  const ParseResult lower = Parse("push the red block to the lower left corner");
+  ASSERT_EQ(lower.notes.size(), 1u);
+  EXPECT_NE(lower.notes[0].find("front"), std::string::npos);
+  EXPECT_EQ(Parse("push the red block to the left").notes.size(), 1u);
+  EXPECT_TRUE(Parse("push the red block to the far left").notes.empty());
+  EXPECT_TRUE(Parse("push the red block to the back-right corner").notes.empty());
+}
+
+// What the language does not have is refused with the parser's error, never read as something
+// else: a negation is not dropped to leave "left of", two goals are not one, "on top of" is not
+// the back of the table, an unknown verb is not taken for a known one.
+TEST(Language, NegationsTwoGoalsAndUnknownWordsAreRefused) {
+  const ParseResult negated = Parse("push the red block not left of the blue block");
+  ASSERT_FALSE(negated.ok);
+  EXPECT_EQ(negated.error.word, "not");
+  EXPECT_NE(negated.error.message.find("a negation is not a goal"), std::string::npos) << negated.error.message;
+  EXPECT_FALSE(Parse("don't push the red block left of the blue block").ok);
+  EXPECT_FALSE(Parse("the red block should not be left of the blue block").ok);
+
+  const ParseResult two = Parse("push the red block left of the blue block and the green block near the yellow block");
+  ASSERT_FALSE(two.ok);
+  EXPECT_EQ(two.error.word, "and");
+  EXPECT_NE(two.error.message.find("one goal per command"), std::string::npos) << two.error.message;
+  EXPECT_FALSE(Parse("push the red block left of the blue block then push the green block to the centre").ok);
+
+  const ParseResult stacked = Parse("put the red block on top of the blue block");
+  ASSERT_FALSE(stacked.ok);
+  EXPECT_EQ(stacked.error.word, "top");
+  EXPECT_FALSE(Parse("put the red block on top").ok);
+
+  for (const char* text : {"hurl the red block left of the blue block", "push the red block left of the blue thing",
+                           "push the red block leftwards of the blue block", "the red block could be left of the blue block"}) {
+    const ParseResult parsed = Parse(text);
+    EXPECT_FALSE(parsed.ok) << text;
+    EXPECT_FALSE(parsed.error.word.empty()) << text << ": " << parsed.error.message;
+  }
+}
+
 TEST(Language, TheAgentReadsTheCommandWithoutItsPoliteness) {
   EXPECT_EQ(Parse("Could you please push the red block left of the blue block, thanks!").reading,
             "push the red block left of the blue block");
@@ -214,7 +317,7 @@ TEST(Language, ParseOnlyFormsParseBackAndAreNeverRealized) {
 
 TEST(Language, ClosestInstructionMendsTheWholeCommand) {
   EXPECT_EQ(ClosestInstruction("push the red blok lft of the blue block"), "push the red block left of the blue block");
-  EXPECT_EQ(ClosestInstruction("shove the red block left of the blue block"), "push the red block left of the blue block");
+  EXPECT_EQ(ClosestInstruction("hurl the red block left of the blue block"), "push the red block left of the blue block");
   // Whatever it offers is an instruction the parser takes.
   const ParseResult offered = Parse(ClosestInstruction("push the red block towards the blue block"));
   ASSERT_TRUE(offered.ok);
