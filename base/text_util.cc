@@ -77,20 +77,34 @@ std::string Quoted(std::string_view text, size_t max_bytes) {
     std::snprintf(code, sizeof(code), "\\x%02x", byte);
     out += code;
   };
+  // The length of the well-formed UTF-8 sequence at i, or 0: a stray byte such as 0x9b (an
+  // 8-bit CSI to some terminals) is escaped, never sent raw.
+  auto sequence = [&](size_t i) -> size_t {
+    const auto lead = static_cast<unsigned char>(text[i]);
+    const size_t length = lead >= 0xC2 && lead <= 0xDF ? 2 : lead >= 0xE0 && lead <= 0xEF ? 3 : lead >= 0xF0 && lead <= 0xF4 ? 4 : 0;
+    if (length == 0 || i + length > shown) return 0;
+    for (size_t k = 1; k < length; ++k) {
+      if ((static_cast<unsigned char>(text[i + k]) & 0xC0) != 0x80) return 0;
+    }
+    return length;
+  };
   for (size_t i = 0; i < shown; ++i) {
     const auto byte = static_cast<unsigned char>(text[i]);
-    const bool c1 = byte == 0xC2 && i + 1 < shown && static_cast<unsigned char>(text[i + 1]) >= 0x80 &&
-                    static_cast<unsigned char>(text[i + 1]) <= 0x9F;  // U+0080..U+009F
     if (byte < 0x20 || byte == 0x7F) {
       escape(byte);
-    } else if (c1) {
-      escape(byte);
-      escape(static_cast<unsigned char>(text[++i]));
     } else if (byte == '"' || byte == '\\') {
       out += '\\';
       out += static_cast<char>(byte);
-    } else {
+    } else if (byte < 0x80) {
       out += static_cast<char>(byte);
+    } else if (const size_t length = sequence(i); length == 0) {
+      escape(byte);
+    } else if (byte == 0xC2 && static_cast<unsigned char>(text[i + 1]) <= 0x9F) {  // U+0080..U+009F: C1 controls
+      escape(byte);
+      escape(static_cast<unsigned char>(text[++i]));
+    } else {
+      out.append(text.substr(i, length));
+      i += length - 1;
     }
   }
   out += '"';

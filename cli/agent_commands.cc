@@ -34,11 +34,18 @@ struct FrameSize {
   int width = 320;
   int height = 240;
 };
-// "WxH", each side 64 to 1920 pixels; false when text is not one.
+// "WxH", the width 64 to 1280 and the height 64 to 960 pixels (the renderer's offscreen buffer,
+// envs/block_world.cc); false when text is not one. Digits only, at most 4 a side, so that no
+// number wraps around ("4294967360x64" was read as 64x64).
 bool ParseFrameSize(const std::string& text, FrameSize* size) {
-  char extra = 0;
-  return std::sscanf(text.c_str(), "%dx%d%c", &size->width, &size->height, &extra) == 2 && size->width >= 64 &&
-         size->width <= 1920 && size->height >= 64 && size->height <= 1920;
+  const size_t x = text.find('x');
+  auto side = [&](const std::string& digits, int low, int high, int* value) {
+    if (digits.empty() || digits.size() > 4 || digits.find_first_not_of("0123456789") != std::string::npos) return false;
+    *value = std::stoi(digits);
+    return *value >= low && *value <= high;
+  };
+  return x != std::string::npos && side(text.substr(0, x), 64, 1280, &size->width) &&
+         side(text.substr(x + 1), 64, 960, &size->height);
 }
 // An option's size, which FrameSizeText has checked.
 FrameSize FrameOf(const std::string& text) {
@@ -51,7 +58,7 @@ CLI::Validator FrameSizeText() {
       [](std::string& text) {
         FrameSize size;
         return ParseFrameSize(text, &size) ? std::string()
-                                           : "expected WxH with each side 64 to 1920 (e.g. 640x480), got " + Quoted(text);
+                                           : "expected WxH, the width 64 to 1280 and the height 64 to 960 (e.g. 640x480), got " + Quoted(text);
       },
       "WxH");
 }
@@ -197,6 +204,8 @@ int RunAgentCommand(const AgentRunOptions& options) {
   if (!ParseOrReport(options.instruction, &parsed, std::cerr)) return 2;
   const Goal goal = parsed.goal;
   const std::string& instruction = parsed.reading;  // what the agent reads
+  // The GIF's place is checked before the episode: a probe beside it, dropped.
+  if (!options.render.empty()) { const AtomicFile probe(options.render); }
   Session s = OpenSession(options.run, options.max_steps);
   const int max_steps = s.model->config().max_steps;
 
@@ -345,8 +354,14 @@ int RunShell(const ShellOptions& options) {
   try {
     shell.generator =
         OpenGenerator(options.run, shell.s.agent.env.num_blocks, shell.s.agent.tokenizer->max_length());
-  } catch (const std::runtime_error&) {
-    // A run without a generator (--relabel none or oracle): describe gives the oracle's truths only.
+  } catch (const std::runtime_error& e) {
+    // A run without a generator (--relabel none or oracle): describe gives the oracle's truths
+    // only. A generator that is there but does not load is named (#37: it was dropped silently).
+    namespace fs = std::filesystem;
+    const fs::path run = fs::is_directory(options.run) ? fs::path(options.run) : fs::path(options.run).parent_path();
+    if (fs::exists(run / "generator") || fs::exists(run / "generator.json")) {
+      std::cerr << "shell: " << e.what() << "; describe gives the oracle's truths only\n";
+    }
   }
   const bool interactive = isatty(STDIN_FILENO) != 0;
   if (interactive) std::cout << "higher shell: type an instruction, or help\n";
@@ -357,7 +372,8 @@ int RunShell(const ShellOptions& options) {
   while (ReadShellLine(interactive, &line)) {
     const auto [command, rest] = FirstWord(line);
     if (command.empty()) continue;
-    if (command == "quit" || command == "exit") break;
+    // Only the whole line "quit": piped input that merely begins with it is not an end.
+    if ((command == "quit" || command == "exit") && rest.empty()) break;
     if (command == "help") {
       std::cout << kShellHelp;
     } else if (command == "reset") {
@@ -390,6 +406,7 @@ struct NamedSplit {
 constexpr NamedSplit kSplits[] = {{"train", GoalSplit::kTrain, PhrasingSplit::kTrain},
                                   {"heldout-goals", GoalSplit::kHeldout, PhrasingSplit::kTrain},
                                   {"heldout-phrasings", GoalSplit::kTrain, PhrasingSplit::kHeldout},
+                                  {"heldout-combinations", GoalSplit::kTrain, PhrasingSplit::kHeldoutCombination},
                                   {"parse-only", GoalSplit::kTrain, PhrasingSplit::kParseOnly}};
 
 std::string Percent(double rate) {
@@ -467,6 +484,14 @@ std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std:
 int RunEval(const EvalOptions& options) {
   Session s = OpenSession(options.run, 0);
   const std::string out_dir = EvalReportDirectory(options, s.agent.path);
+  // Where the reports and GIFs go is checked before any episode: probes, dropped.
+  for (const std::string& dir : {out_dir, options.render_failures}) {
+    if (dir.empty()) continue;
+    std::error_code made;
+    std::filesystem::create_directories(dir, made);
+    if (made) throw FileError(dir + ": cannot make the folder (" + made.message() + ")");
+    const AtomicFile probe(dir + "/eval.json");
+  }
 
   // The splits asked for (or the user's instructions), each evaluated on its own scenes.
   std::vector<std::pair<std::string, EvalSpec>> specs;
@@ -679,7 +704,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   run_command->add_option("--max-steps", run_options->max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
   run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
-  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (64 to 1920 each)")->check(FrameSizeText());
+  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (width 64 to 1280, height 64 to 960)")->check(FrameSizeText());
   run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
   run_command->callback([=] { *exit_code = RunAgentCommand(*run_options); });
 
@@ -695,9 +720,10 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   eval_command->add_option("--episodes", eval_options->episodes, "Episodes per split")->check(CLI::Range(1, 1000000));
   eval_command
       ->add_option("--split", eval_options->split,
-                   "train, heldout-goals, heldout-phrasings, parse-only (forms the parser takes that training never "
+                   "train, heldout-goals, heldout-phrasings, heldout-combinations (trained words and templates in "
+                   "combinations training never has), parse-only (forms the parser takes that training never "
                    "says: docs/language.md) or all")
-      ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "parse-only", "all"}));
+      ->check(CLI::IsMember({"train", "heldout-goals", "heldout-phrasings", "heldout-combinations", "parse-only", "all"}));
   eval_command->add_option("--instructions", eval_options->instructions, "Evaluate these instruction lines instead")
       ->check(CLI::ExistingFile);
   eval_command->add_flag("--skip-bad", eval_options->skip_bad,
@@ -705,7 +731,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   eval_command->add_option("--out", eval_options->out,
                            "Folder for eval.json and eval.md (default: the run's; for an exported model, runs/eval-NAME)");
   eval_command->add_option("--render-failures", eval_options->render_failures, "Folder for GIFs of failed episodes");
-  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (64 to 1920 each)")->check(FrameSizeText());
+  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (width 64 to 1280, height 64 to 960)")->check(FrameSizeText());
   eval_command->add_option("--max-failures", eval_options->max_failures, "At most this many failure GIFs")
       ->check(CLI::Range(0, 10000));
   eval_command->add_flag("--json", eval_options->json, "Print the report as one line of JSON");

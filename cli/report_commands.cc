@@ -2,6 +2,7 @@
 #include <stdlib.h>
 
 #include <algorithm>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
@@ -195,7 +196,14 @@ void AddCurves(const std::vector<RunGroup>& groups, const RunGroup& group, const
 std::vector<Curve> PlotCurves(const std::vector<RunGroup>& groups, const std::string& metrics, bool by_kind) {
   std::vector<std::string> names;
   std::stringstream list(metrics);
-  for (std::string name; std::getline(list, name, ',');) names.push_back(name);
+  for (std::string name; std::getline(list, name, ',');) {
+    // With --by-kind, one kind's path stands for its metric: the default
+    // "success_heldout_by_kind.relation" plots success_heldout for every kind (#37: it asked for
+    // "success_heldout_by_kind.relation_by_kind").
+    const size_t kind_part = name.find("_by_kind.");
+    if (by_kind && kind_part != std::string::npos) name.erase(kind_part);
+    names.push_back(name);
+  }
   std::vector<Curve> curves;
   for (const RunGroup& group : groups) {
     for (const std::string& metric : names) AddCurves(groups, group, metric, names.size() > 1, by_kind, &curves);
@@ -357,12 +365,26 @@ int RunPlot(const PlotOptions& options) {
   const std::string log_path = (scratch / "gnuplot.log").string();
   const int status = std::system(("gnuplot '" + script_path + "' > '" + log_path + "' 2>&1").c_str());
   if (status != 0) {
-    std::string log;
-    ReadFile(log_path, &log);
+    // std::system ignores SIGINT in this process while gnuplot runs: a Ctrl-C that stopped
+    // gnuplot stops the command too (#37: it was ignored).
+    if (WIFSIGNALED(status) && (WTERMSIG(status) == SIGINT || WTERMSIG(status) == SIGTERM)) {
+      throw std::runtime_error("interrupted while gnuplot drew " + options.out + "; nothing was written");
+    }
     if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
       throw std::runtime_error("gnuplot is not installed (bash scripts/install-deps.sh installs gnuplot-nox)");
     }
-    throw std::runtime_error("gnuplot failed: " + log.substr(0, log.find('\n')));
+    // gnuplot's first line that says something, or how it ended (#37: an empty reason).
+    std::string log, reason;
+    ReadFile(log_path, &log);
+    std::istringstream lines(log);
+    for (std::string line; reason.empty() && std::getline(lines, line);) {
+      if (line.find_first_not_of(" \t^") != std::string::npos) reason = line;
+    }
+    if (reason.empty()) {
+      reason = WIFEXITED(status) ? "exit status " + std::to_string(WEXITSTATUS(status))
+                                 : "signal " + std::to_string(WTERMSIG(status));
+    }
+    throw std::runtime_error("gnuplot failed: " + reason);
   }
   std::string png;
   if (!ReadFile(temporary, &png)) throw std::runtime_error("gnuplot wrote no image (" + log_path + ")");

@@ -14,7 +14,12 @@ namespace higher {
 namespace {
 
 // Word lists. Realizers use the first wording of each entry; parsers accept all of them.
-const std::vector<std::string> kVerbs = {"push", "move", "slide", "put"};
+// The grammar's verbs: the first four are the core language (the tokenizer's corpus), the
+// others trained as well.
+const std::vector<std::string> kVerbs = {"push", "move", "slide", "put", "place", "shove", "nudge", "drag", "bring"};
+constexpr int kCoreVerbs = 4;
+// Template 2's modals: "the red block should be left of the blue block".
+const std::vector<std::string> kStatementModals = {"should be", "must be", "needs to be", "is"};
 const std::vector<std::string> kNouns = {"block", "cube", "box"};
 const std::vector<std::string> kRelationPhrases[kNumRelations] = {
     {"left of", "to the left of", "on the left side of"},
@@ -31,8 +36,7 @@ const std::vector<std::string> kRegionAlternatives[kNumRegions] = {
 const std::vector<std::string> kArticles = {"the", "a"};
 const std::string kOmittedNoun = "one";  // "the red one"
 // Other verbs for moving a block (a hand-kept list: docs/language.md says why not WordNet's).
-const std::vector<std::string> kParseOnlyVerbs = {"place", "bring", "shove", "get",  "nudge", "drag",
-                                                  "shift", "set",   "position", "carry", "take"};
+const std::vector<std::string> kParseOnlyVerbs = {"get", "shift", "set", "position", "carry", "take"};
 const std::vector<std::string> kParseOnlyRelationPhrases[kNumRelations] = {
     {"on the left of", "to the left side of", "on the left hand side of", "to the left hand side of"},
     {"on the right of", "to the right side of", "on the right hand side of", "to the right hand side of"},
@@ -74,15 +78,16 @@ const std::vector<std::string> kRegionTails = {"of the table", "of the board", "
 const std::vector<std::string> kPoliteOpenings = {"please",   "could you please", "can you please", "would you please",
                                                   "could you", "can you",         "would you"};
 const std::vector<std::string> kPoliteEndings = {"please", "thanks", "thank you"};
-constexpr int kNumTemplates = 2;
-constexpr int kHeldoutTemplate = 1;
+constexpr int kNumTemplates = 4;
+constexpr int kHeldoutTemplate = 1, kStatementTemplate = 2, kVerblessTemplate = 3;
+constexpr int kBox = 2, kCube = 1;
 
 // The grammar's slots, and the templates per goal kind: the realizer's two word orders, then
 // the parser's statement form (which has no verb, and may have no modal either).
 // Optional slots (kThe, kNoun, kFiller, kHedge, kRegionTail, kPolite, kThanks, kWish, kModal) may be left out.
 enum Slot { kVerb, kThe, kSubject, kReference, kNoun, kRelationPhrase, kNearPhrase,
             kRegionPreposition, kRegionName, kRegionTail, kPolite, kThanks, kFiller, kWish, kModal, kHedge, kNumSlots };
-constexpr int kNumParseTemplates = kNumTemplates + 1;
+constexpr int kNumParseTemplates = 3;  // verb first, fronted, and the statement (templates 2 and 3)
 const std::vector<Slot> kTemplates[kNumGoalKinds][kNumParseTemplates] = {
     {{kPolite, kVerb, kThe, kSubject, kNoun, kFiller, kHedge, kRelationPhrase, kThe, kReference, kNoun, kThanks},
      {kPolite, kRelationPhrase, kThe, kReference, kNoun, kPolite, kVerb, kThe, kSubject, kNoun, kThanks},
@@ -333,16 +338,26 @@ std::string TargetPhrase(const Goal& goal, const Phrasing& phrasing) {
 }  // namespace
 
 PhrasingSplit SplitOf(const Phrasing& phrasing) {
-  return phrasing.template_id == kHeldoutTemplate ? PhrasingSplit::kHeldout : PhrasingSplit::kTrain;
+  if (phrasing.template_id == kHeldoutTemplate) return PhrasingSplit::kHeldout;
+  // Combinations held out: statements with "box", verbless commands with "cube", and the verbs
+  // beyond the core with "box". Each word and each template is trained in other combinations.
+  const bool statement_box = phrasing.template_id == kStatementTemplate && phrasing.noun == kBox;
+  const bool verbless_cube = phrasing.template_id == kVerblessTemplate && phrasing.noun == kCube;
+  const bool wider_verb_box = phrasing.template_id == 0 && phrasing.verb >= kCoreVerbs && phrasing.noun == kBox;
+  return statement_box || verbless_cube || wider_verb_box ? PhrasingSplit::kHeldoutCombination : PhrasingSplit::kTrain;
 }
 
 std::vector<Phrasing> AllPhrasings(GoalKind kind) {
   const size_t paraphrases = kind == GoalKind::kRelation ? kRelationPhrases[0].size()
                              : kind == GoalKind::kRegion ? kRegionPrepositions.size()
                                                          : kNearPhrases.size();
+  // In the order of the core language first (template 0 with the core verbs), as before the
+  // wider forms came, then the rest.
   std::vector<Phrasing> phrasings;
   for (int t = 0; t < kNumTemplates; ++t) {
-    for (size_t v = 0; v < kVerbs.size(); ++v) {
+    const size_t verbs = t == 0 ? kVerbs.size() : t == kHeldoutTemplate ? kCoreVerbs
+                       : t == kStatementTemplate ? kStatementModals.size() : 1;
+    for (size_t v = 0; v < verbs; ++v) {
       for (size_t n = 0; n < kNouns.size(); ++n) {
         for (size_t p = 0; p < paraphrases; ++p) {
           phrasings.push_back({t, static_cast<int>(v), static_cast<int>(n), static_cast<int>(p)});
@@ -354,7 +369,20 @@ std::vector<Phrasing> AllPhrasings(GoalKind kind) {
 }
 
 std::string Realize(const Goal& goal, const Phrasing& phrasing) {
-  const std::string action = kVerbs[phrasing.verb] + " " + NounPhrase(goal.subject, phrasing);
+  const std::string subject = NounPhrase(goal.subject, phrasing);
+  if (phrasing.template_id == kStatementTemplate || phrasing.template_id == kVerblessTemplate) {
+    // Where the block is, not where it goes to: "in the centre", "on the left side" (then "at",
+    // then the other of "in" and "on").
+    std::string target = TargetPhrase(goal, phrasing);
+    if (goal.kind == GoalKind::kRegion) {
+      const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+      const char* prepositions[] = {side ? "on" : "in", "at", side ? "in" : "on"};
+      target = std::string(prepositions[phrasing.paraphrase]) + " the " + RegionName(goal.region);
+    }
+    if (phrasing.template_id == kVerblessTemplate) return subject + " " + target;
+    return subject + " " + kStatementModals[phrasing.verb] + " " + target;
+  }
+  const std::string action = kVerbs[phrasing.verb] + " " + subject;
   const std::string target = TargetPhrase(goal, phrasing);
   if (phrasing.template_id == kHeldoutTemplate) return target + ", " + action;
   return action + " " + target;
@@ -400,7 +428,7 @@ std::string RealizeRandom(const Goal& goal, PhrasingSplit split, std::mt19937_64
 std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind) {
   using F = ParseOnlyForm;
   std::vector<ParseOnlyForm> forms = {F::kArticleA, F::kNoNouns, F::kOne,   F::kOtherVerb,
-                                      F::kStatement, F::kNoVerb, F::kFiller};
+                                      F::kStatement, F::kWish,   F::kFiller};
   if (kind == GoalKind::kNear) forms.push_back(F::kOtherNear);
   if (kind == GoalKind::kRelation) forms.push_back(F::kOtherRelation);
   if (kind == GoalKind::kRegion) {
@@ -423,7 +451,7 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
     return std::string(form == F::kArticleA ? "a " : "the ") + colour + " " + kNouns[phrasing.noun];
   };
   // A statement or a verbless command says where the block is, not where it goes to.
-  const bool placed = form == F::kStatement || form == F::kNoVerb;
+  const bool placed = form == F::kStatement || form == F::kWish;
   std::string target;
   switch (goal.kind) {
     case GoalKind::kRelation: {
@@ -456,15 +484,21 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
     }
   }
   if (form == F::kStatement) {
-    static const std::vector<std::string> modals = {"should be", "must be", "needs to be", "is"};
+    // The modals training never says (template 2 says "should be", "must be", "needs to be", "is").
+    static const std::vector<std::string> modals = {"has to be", "ought to be", "is to be", "goes"};
     return noun_phrase(goal.subject) + " " + modals[pick % modals.size()] + " " + target;
   }
-  if (form == F::kNoVerb) return noun_phrase(goal.subject) + " " + target;
+  if (form == F::kWish) {
+    static const std::vector<std::string> wishes = {"i want", "make sure"};
+    const std::string& wish = wishes[pick % wishes.size()];
+    return wish + " " + noun_phrase(goal.subject) + (wish == "make sure" ? " is " : " ") + target;
+  }
   const std::string verb = form == F::kOtherVerb ? kParseOnlyVerbs[pick % kParseOnlyVerbs.size()] : kVerbs[phrasing.verb];
   if (form == F::kFiller) {
-    static const std::vector<std::string> fillers = {"over", "so that it is", "all the way"};
-    // "all the way" and "over" lead to a place ("to", "into"); "so that it is" to a state.
-    std::string filler = fillers[pick % fillers.size()];
+    // "all the way" leads to a region ("to", "into"); "so that it is" to a state.
+    static const std::vector<std::string> fillers = {"over", "so that it is"}, region_fillers = {"over", "all the way", "so that it is"};
+    const std::vector<std::string>& choices = goal.kind == GoalKind::kRegion ? region_fillers : fillers;
+    std::string filler = choices[pick % choices.size()];
     if (goal.kind == GoalKind::kRegion && filler == "so that it is") {
       const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
       target = std::string(side ? "on" : "in") + " the " + RegionName(goal.region);
@@ -475,7 +509,12 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
 }
 
 std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng) {
-  const std::vector<Phrasing> phrasings = PhrasingsIn(goal.kind, PhrasingSplit::kTrain);
+  // Each form is one change to a core phrasing (verb first, a core verb), as before the wider
+  // training forms came, so that the split measures the same changes.
+  std::vector<Phrasing> phrasings = PhrasingsIn(goal.kind, PhrasingSplit::kTrain);
+  phrasings.erase(std::remove_if(phrasings.begin(), phrasings.end(),
+                                 [](const Phrasing& p) { return p.template_id != 0 || p.verb >= kCoreVerbs; }),
+                  phrasings.end());
   const std::vector<ParseOnlyForm> forms = ParseOnlyForms(goal.kind);
   std::uniform_int_distribution<size_t> pick_phrasing(0, phrasings.size() - 1), pick_form(0, forms.size() - 1);
   const Phrasing& phrasing = phrasings[pick_phrasing(rng)];
@@ -611,7 +650,7 @@ std::vector<std::string> GrammarCorpus() {
   std::vector<std::string> corpus;
   for (const Goal& goal : AllGoals()) {
     for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
-      if (SplitOf(phrasing) == PhrasingSplit::kTrain) corpus.push_back(NormalizeText(Realize(goal, phrasing)));
+      if (phrasing.template_id == 0 && phrasing.verb < kCoreVerbs) corpus.push_back(NormalizeText(Realize(goal, phrasing)));
     }
   }
   return corpus;

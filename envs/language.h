@@ -14,16 +14,20 @@ namespace higher {
 
 // One way of saying a goal. Template 0 puts the verb first ("push the red block left of the
 // blue block"); template 1 fronts the target phrase ("left of the blue block, push the red
-// block") and is held out for evaluation.
+// block") and is held out for evaluation; template 2 states the wanted state ("the red block
+// should be left of the blue block"); template 3 has no verb ("the red block left of the blue
+// block"). Some combinations of templates 0, 2 and 3 with a noun or verb are held out as well
+// (kHeldoutCombination): each of their words and templates is trained in other combinations.
 struct Phrasing {
   int template_id = 0;
-  int verb = 0;        // push, move, slide, put
+  int verb = 0;        // template 0 and 1: push, move, slide, put, then place, shove, nudge, drag, bring;
+                       // template 2: should be, must be, needs to be, is; template 3: 0
   int noun = 0;        // block, cube, box
   int paraphrase = 0;  // which wording of the relation / region preposition / "near"
 };
 // kParseOnly: no phrasing of the grammar's templates is in it; RealizeRandom draws a parse-only
 // form (below) for it.
-enum class PhrasingSplit { kTrain, kHeldout, kParseOnly };
+enum class PhrasingSplit { kTrain, kHeldout, kParseOnly, kHeldoutCombination };
 PhrasingSplit SplitOf(const Phrasing& phrasing);
 // Every phrasing of a goal kind (the same list for every goal of the kind).
 std::vector<Phrasing> AllPhrasings(GoalKind kind);
@@ -43,16 +47,17 @@ enum class ParseOnlyForm {
   kTableTail,         // region: "to the back-right corner of the table"
   kOtherPreposition,  // region: "on the left side", "at the back"
   kOtherVerb,         // "place the red block left of the blue block"
-  kStatement,         // "the red block should be left of the blue block"
-  kNoVerb,            // "the red block left of the blue block"
+  kStatement,         // "the red block has to be left of the blue block" (modals training never says)
+  kWish,              // "i want the red block left of the blue block", "make sure the red block is ..."
   kFiller,            // "push the red block over to the centre", "... so that it is near ..."
   kOtherRelation,     // relation: "on the left of", "at the back of"
   kOtherRegionName,   // region: "the top", "the lower left", "the far right", "the middle"
 };
 std::vector<ParseOnlyForm> ParseOnlyForms(GoalKind kind);
-// `phrasing` must be a training phrasing (its verb, noun and wording are used).
+// `phrasing` must be a core phrasing: verb first with one of the four core verbs (its verb, noun
+// and wording are used).
 std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOnlyForm form);
-// A training phrasing and a form of the goal's kind, drawn uniformly.
+// A core phrasing and a form of the goal's kind, drawn uniformly.
 std::string RealizeParseOnlyRandom(const Goal& goal, std::mt19937_64& rng);
 
 // The realized instruction (any goal, any phrasing) nearest to `text` in words: what to offer
@@ -96,7 +101,10 @@ ParseResult Parse(std::string_view text);
 // unread. The grammar's longest command ("could you please push ... thank you") is under 120 bytes.
 constexpr size_t kMaxInstructionLineBytes = 4096;
 
-// Every training-split phrasing of every goal: the corpus of `tokenizer train --from-grammar`.
+// The core phrasings of every goal (the verb-first order with the grammar's first four verbs):
+// the corpus of `tokenizer train --from-grammar` and of every run's tokenizer. The wider
+// training forms are read as its pieces, so the tokenizer, and the pretrained generator that
+// shares it, stay those of the core language.
 std::vector<std::string> GrammarCorpus();
 
 // The goal kind a text names, from the grammar alone; -1 when it does not parse.

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include "envs/block_world.h"
 #include "envs/language.h"
 
@@ -21,7 +23,22 @@ TEST(InstructionTable, HoldsEveryTrainingPhrasingOfEveryGoal) {
   const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
   const InstructionTable table(tokenizer, PhrasingSplit::kTrain);
   const Goal goal = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
-  ASSERT_EQ(table.phrasings(goal), 36);
+  ASSERT_EQ(table.phrasings(goal), 96);  // of 126 in templates 0, 2 and 3: 30 are held-out combinations
+  const InstructionTable combinations(tokenizer, PhrasingSplit::kHeldoutCombination);
+  EXPECT_EQ(combinations.phrasings(goal), 30);
+  // Relabels are said from the training table (oracle and HIGhER alike: HigherRelabel's
+  // phrasings_), so no held-out combination is ever a relabel.
+  std::set<std::string> held_out;
+  for (int p = 0; p < combinations.phrasings(goal); ++p) {
+    int count = 0;
+    const int32_t* ids = combinations.Tokens(goal, p, &count);
+    held_out.insert(tokenizer.Decode(ids, count));
+  }
+  for (int p = 0; p < table.phrasings(goal); ++p) {
+    int count = 0;
+    const int32_t* ids = table.Tokens(goal, p, &count);
+    EXPECT_EQ(held_out.count(tokenizer.Decode(ids, count)), 0u) << tokenizer.Decode(ids, count);
+  }
   for (int p = 0; p < table.phrasings(goal); ++p) {
     int count = 0;
     const int32_t* ids = table.Tokens(goal, p, &count);

@@ -30,6 +30,11 @@ TEST(TextUtil, QuotedEscapesControlBytesAndCutsLongText) {
   EXPECT_EQ(Quoted("say \"hi\" \\"), "\"say \\\"hi\\\" \\\\\"");
   EXPECT_EQ(Quoted("\xc2\x9b" "2J"), "\"\\xc2\\x9b2J\"");  // U+009B, the one-byte CSI
   EXPECT_EQ(Quoted("caf\xc3\xa9"), "\"caf\xc3\xa9\"");  // other UTF-8 passes
+  // A byte outside a well-formed sequence is escaped: a raw 0x9b is an 8-bit CSI to some
+  // terminals (#37: run, oracle check and shell echoed it).
+  EXPECT_EQ(Quoted("red \x9b" "31m"), "\"red \\x9b31m\"");
+  EXPECT_EQ(Quoted("\xc3(\xff"), "\"\\xc3(\\xff\"");
+  EXPECT_EQ(Quoted("\xe2\x82\xac"), "\"\xe2\x82\xac\"");  // a whole three-byte sequence passes
   const std::string long_text(100000, 'x');
   EXPECT_EQ(Quoted(long_text), "\"" + std::string(80, 'x') + "\" (and 99920 more bytes)");
   // A cut never splits a character.

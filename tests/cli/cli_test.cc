@@ -399,15 +399,30 @@ TEST(CliAgent, RunOnTheShippedModelAchievesAnInstruction) {
   };
   EXPECT_EQ(le16(bytes, 6), 320);  // the default frame
   EXPECT_EQ(le16(bytes, 8), 240);
-  // --size sets the frame; a size outside 64..1920 is refused by name.
+  // --size sets the frame; a size the renderer cannot draw is refused by name.
   const Output sized = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --seed 3 --size 200x150 --render " + gif);
   ASSERT_EQ(sized.exit_code, 0) << sized.text;
   const std::string small = ReadText(gif);
   EXPECT_EQ(le16(small, 6), 200);
   EXPECT_EQ(le16(small, 8), 150);
-  const Output bad = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --size 10x10 --render " + gif);
-  EXPECT_EQ(bad.exit_code, 2);
-  EXPECT_NE(bad.text.find("--size: expected WxH with each side 64 to 1920"), std::string::npos) << bad.text;
+  // Sizes the renderer cannot draw, and numbers that would wrap around (#37: 4294967360x64 was
+  // read as 64x64, and 1920x1080 failed only after the whole episode).
+  for (const char* size : {"10x10", "1920x1080", "4294967360x64", "640x-480", "640x480x2", "x480"}) {
+    const Output bad = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --size " + size + " --render " + gif);
+    EXPECT_EQ(bad.exit_code, 2) << size;
+    EXPECT_NE(bad.text.find("--size: expected WxH, the width 64 to 1280 and the height 64 to 960"), std::string::npos) << bad.text;
+  }
+  const Output largest = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --seed 3 --size 1280x960 --max-steps 1 --render " + gif);
+  EXPECT_NE(largest.exit_code, 2) << largest.text;
+  EXPECT_EQ(le16(ReadText(gif), 6), 1280);
+  // A GIF or reports that cannot be written are refused before any episode, naming the path.
+  const Output unwritable = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --render /proc/no/such.gif");
+  EXPECT_NE(unwritable.exit_code, 0);
+  EXPECT_NE(unwritable.text.find("/proc/no/such.gif"), std::string::npos) << unwritable.text;
+  EXPECT_EQ(unwritable.text.find("step "), std::string::npos) << unwritable.text;
+  const Output eval_unwritable = RunHigher("eval --run " + kModel + " --episodes 1 --split train --out /proc/no/such");
+  EXPECT_NE(eval_unwritable.exit_code, 0);
+  EXPECT_NE(eval_unwritable.text.find("/proc/no/such"), std::string::npos) << eval_unwritable.text;
 }
 
 TEST(CliAgent, RunRefusesAMisspelledWordWithTheSuggestion) {
@@ -424,7 +439,8 @@ TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
   const std::string script = testing::TempDir() + "/cli_shell.txt";
   {
     std::ofstream out(script);
-    out << "help\n\ndescribe\nmove the red block into the centre\npush the red blok\nrender " << png
+    // "quit now" is not quit (#37: a line that began with "quit" ended the session).
+    out << "help\nquit now\n\ndescribe\nmove the red block into the centre\npush the red blok\nrender " << png
         << "\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\n\x01\xff\xfe binary\x7f\nquit\nhelp\n";
   }
   const Output out = RunHigher("shell --run " + kModel + " --seed 3 < " + script);
@@ -665,6 +681,10 @@ TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output by_kind = RunHigher("plot " + kModel + " --metric generator_precision --by-kind --out " + png);
   ASSERT_EQ(by_kind.exit_code, 0) << by_kind.text;
   EXPECT_NE(by_kind.text.find("(3 curves, generator_precision by kind)"), std::string::npos) << by_kind.text;
+  // --by-kind with the default metric (one kind's success) plots that success for every kind.
+  const Output default_by_kind = RunHigher("plot " + kModel + " --by-kind --out " + png);
+  ASSERT_EQ(default_by_kind.exit_code, 0) << default_by_kind.text;
+  EXPECT_NE(default_by_kind.text.find("(3 curves,"), std::string::npos) << default_by_kind.text;
   const Output nested = RunHigher("plot " + kModel + " --metric time_s.learn --out " + png);
   EXPECT_EQ(nested.exit_code, 0) << nested.text;
   const Output no_kinds = RunHigher("plot " + kModel + " --metric mean_q --by-kind --out " + png);

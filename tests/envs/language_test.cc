@@ -45,6 +45,47 @@ TEST(Language, PhrasingsAreDistinctAndSomeAreHeldOutPerKind) {
   }
 }
 
+// The training language is wider than the core (verb first, four verbs: 36 phrasings a goal):
+// more verbs, statements and verbless commands. Its held-out combinations put together words and
+// templates that training has, in combinations training never has.
+TEST(Language, HeldOutCombinationsAreMadeOfTrainedWordsAndTemplatesOnly) {
+  const Goal goal = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
+  std::set<std::string> training_texts, training_words;
+  std::set<std::pair<int, int>> trained_template_verbs;
+  std::set<int> trained_nouns;
+  int training = 0, combinations = 0;
+  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+    if (SplitOf(phrasing) != PhrasingSplit::kTrain) continue;
+    ++training;
+    const std::string text = NormalizeText(Realize(goal, phrasing));
+    training_texts.insert(text);
+    for (const TextWord& word : SplitWords(text)) training_words.insert(word.text);
+    trained_nouns.insert(phrasing.noun);
+    trained_template_verbs.insert({phrasing.template_id, phrasing.verb});
+  }
+  EXPECT_GE(training, 2 * 36);  // well beyond the core's 36
+  std::set<int> held_templates;
+  for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+    if (SplitOf(phrasing) != PhrasingSplit::kHeldoutCombination) continue;
+    ++combinations;
+    held_templates.insert(phrasing.template_id);
+    const std::string text = NormalizeText(Realize(goal, phrasing));
+    EXPECT_EQ(training_texts.count(text), 0u) << text;
+    for (const TextWord& word : SplitWords(text)) EXPECT_EQ(training_words.count(word.text), 1u) << word.text << " in " << text;
+    // Its template is trained with its verb (or modal), and its noun in other combinations, so
+    // that only the combination is new.
+    EXPECT_EQ(trained_template_verbs.count({phrasing.template_id, phrasing.verb}), 1u) << text;
+    EXPECT_EQ(trained_nouns.count(phrasing.noun), 1u) << text;
+    const ParseResult parsed = Parse(text);
+    ASSERT_TRUE(parsed.ok) << text;
+    EXPECT_EQ(parsed.goal, goal) << text;
+  }
+  EXPECT_GT(combinations, 0);
+  EXPECT_EQ(held_templates, (std::set<int>{0, 2, 3}));
+  // The tokenizer's corpus stays the core language: 36 phrasings of each of the 145 goals.
+  EXPECT_EQ(GrammarCorpus().size(), 145u * 36u);
+}
+
 TEST(Language, RealizeRandomKeepsToItsSplit) {
   std::mt19937_64 rng(3);
   const Goal goal = Goal::MakeRelation(Color::kRed, Relation::kLeftOf, Color::kBlue);
@@ -301,7 +342,7 @@ TEST(Language, ParseOnlyFormsParseBackAndAreNeverRealized) {
   int forms = 0;
   for (const Goal& goal : AllGoals()) {
     for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
-      if (SplitOf(phrasing) != PhrasingSplit::kTrain) continue;
+      if (SplitOf(phrasing) != PhrasingSplit::kTrain || phrasing.template_id != 0 || phrasing.verb >= 4) continue;
       for (const ParseOnlyForm form : ParseOnlyForms(goal.kind)) {
         const std::string text = RealizeParseOnly(goal, phrasing, form);
         const ParseResult parsed = Parse(text);

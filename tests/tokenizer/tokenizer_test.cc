@@ -13,6 +13,8 @@ const Tokenizer& GrammarTokenizer() {
   return tokenizer;
 }
 
+// Every phrasing of the wider language fits the tokenizer of the core language (its max_length
+// too: EncodePadded throws past it) and reads back as written.
 TEST(Tokenizer, DecodeOfEncodeIsTheNormalisedTextForEveryPhrasing) {
   const Tokenizer& tokenizer = GrammarTokenizer();
   std::vector<int32_t> ids(tokenizer.max_length());
@@ -26,7 +28,26 @@ TEST(Tokenizer, DecodeOfEncodeIsTheNormalisedTextForEveryPhrasing) {
       ++checked;
     }
   }
-  EXPECT_EQ(checked, 145 * 72);
+  // 162 phrasings a goal: verb first with 9 verbs (81), fronted (36), statements (36), verbless (9).
+  EXPECT_EQ(checked, 145 * 162);
+}
+
+// Every form the parse-only split draws fits the agent's max_length too, so that the split can
+// be measured on any agent of the default config.
+TEST(Tokenizer, EveryParseOnlyFormFitsTheAgentsLength) {
+  const Tokenizer& tokenizer = GrammarTokenizer();
+  std::vector<int32_t> ids(tokenizer.max_length());
+  int longest = 0;
+  for (const Goal& goal : AllGoals()) {
+    for (const Phrasing& phrasing : AllPhrasings(goal.kind)) {
+      if (phrasing.template_id != 0 || phrasing.verb >= 4) continue;  // the core phrasings
+      for (const ParseOnlyForm form : ParseOnlyForms(goal.kind)) {
+        const std::string text = RealizeParseOnly(goal, phrasing, form);
+        longest = std::max(longest, tokenizer.EncodePadded(text, ids.data()));  // throws past max_length
+      }
+    }
+  }
+  EXPECT_LE(longest, tokenizer.max_length());
 }
 
 TEST(Tokenizer, PaddedEncodingHasBosEosAndPadding) {
