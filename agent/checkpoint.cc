@@ -19,13 +19,6 @@ std::string SectionHeader(const std::string& name, uint64_t size) {
 
 }  // namespace
 
-uint64_t Checksum(const char* data, size_t size, uint64_t hash) {
-  for (size_t i = 0; i < size; ++i) {
-    hash ^= static_cast<unsigned char>(data[i]);
-    hash *= 1099511628211ULL;
-  }
-  return hash;
-}
 
 void WriteCheckpoint(const std::string& path, const CheckpointSections& sections) {
   AtomicFile file(path);

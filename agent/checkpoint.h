@@ -11,11 +11,11 @@
 #include <utility>
 #include <vector>
 
+#include "base/bytes.h"
+
 namespace higher {
 
-// FNV-1a, 64 bit, continued from `hash`: the checkpoint's checksum.
-constexpr uint64_t kChecksumStart = 1469598103934665603ULL;
-uint64_t Checksum(const char* data, size_t size, uint64_t hash = kChecksumStart);
+// Checksum (FNV-1a, base/bytes.h) is the checkpoint's checksum.
 
 using CheckpointSections = std::vector<std::pair<std::string, std::string>>;
 

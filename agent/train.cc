@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 
 #include "agent/distributed.h"
@@ -82,11 +83,32 @@ int64_t AvailableMemoryBytes() {
   return available;
 }
 
+namespace {
+
+// A run directory this command made, refused before it held anything to resume (no checkpoint,
+// no metrics), goes again with the files the start wrote (#37: a refused start left it behind).
+// Only those names are removed, and the folder only when that leaves it empty.
+void RemoveUnstartedRun(const std::string& out) {
+  namespace fs = std::filesystem;
+  std::error_code ignored;
+  if (fs::exists(out + "/checkpoint.bin", ignored) || fs::exists(out + "/metrics.jsonl", ignored)) return;
+  for (const char* name : {".lock", "config.json", "tokenizer.model", "commands.txt"}) fs::remove(out + "/" + name, ignored);
+  fs::remove(out, ignored);  // fails, harmlessly, on a folder that is not empty
+}
+
+}  // namespace
+
 nlohmann::json Train(const TrainOptions& options) {
   // Before anything is allocated: a run the machine cannot hold is refused by name.
   CheckRunMemory(EstimateRunBytes(options), AvailableMemoryBytes());
-  TrainingRun run(options);
-  return run.Run();
+  const bool made_here = !options.resume && !std::filesystem::exists(options.out);
+  try {
+    TrainingRun run(options);
+    return run.Run();
+  } catch (...) {
+    if (made_here) RemoveUnstartedRun(options.out);
+    throw;
+  }
 }
 
 std::vector<nlohmann::json> ReadMetricsLines(const std::string& run) {

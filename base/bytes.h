@@ -11,6 +11,16 @@
 
 namespace higher {
 
+// FNV-1a, 64 bit, continued from `hash`: the checksum of checkpoints and of generator files.
+constexpr uint64_t kChecksumStart = 1469598103934665603ULL;
+inline uint64_t Checksum(const char* data, size_t size, uint64_t hash = kChecksumStart) {
+  for (size_t i = 0; i < size; ++i) {
+    hash ^= static_cast<unsigned char>(data[i]);
+    hash *= 1099511628211ULL;
+  }
+  return hash;
+}
+
 template <typename T>
 void PutValue(std::string* out, const T& value) {
   out->append(reinterpret_cast<const char*>(&value), sizeof(T));

@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <fstream>
 #include <limits>
+#include <set>
+#include <string>
 #include <vector>
 
 #include "base/file_util.h"
@@ -101,10 +104,36 @@ std::string Position(const std::string& path, const std::string& content, size_t
 }  // namespace
 
 nlohmann::json ReadJsonFile(const std::string& path) {
-  std::string content;
-  if (!ReadFile(path, &content)) throw ConfigError(path + ": cannot open file");
+  // Read to a bound: a config is a few kilobytes, and /dev/zero would never end (#37).
+  constexpr size_t kMaxConfigBytes = 1 << 20;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw ConfigError(path + ": cannot open file");
+  std::string content(kMaxConfigBytes + 1, '\0');
+  in.read(content.data(), static_cast<std::streamsize>(content.size()));
+  if (in.bad()) throw ConfigError(path + ": cannot read file");
+  content.resize(static_cast<size_t>(in.gcount()));
+  if (content.size() > kMaxConfigBytes) {
+    throw ConfigError(path + ": more than " + std::to_string(kMaxConfigBytes) + " bytes (expected a JSON config of a few kilobytes)");
+  }
+  // A key twice in one object is refused: JSON readers keep one of the two silently (#37).
+  std::vector<std::set<std::string>> keys_of_open_objects;
+  std::string duplicate;
+  const nlohmann::json::parser_callback_t check_keys = [&](int, nlohmann::json::parse_event_t event, nlohmann::json& value) {
+    using Event = nlohmann::json::parse_event_t;
+    if (event == Event::object_start) keys_of_open_objects.emplace_back();
+    if (event == Event::object_end && !keys_of_open_objects.empty()) keys_of_open_objects.pop_back();
+    if (event == Event::key && !keys_of_open_objects.empty() && !keys_of_open_objects.back().insert(value.get<std::string>()).second &&
+        duplicate.empty()) {
+      duplicate = value.get<std::string>();
+    }
+    return true;
+  };
   try {
-    return nlohmann::json::parse(content);
+    nlohmann::json parsed = nlohmann::json::parse(content, check_keys);
+    if (!duplicate.empty()) {
+      throw ConfigError(path + ": key " + Quoted(duplicate) + " appears twice in one object; keep one of them");
+    }
+    return parsed;
   } catch (const nlohmann::json::parse_error& e) {
     const std::string what = e.what();
     const size_t detail = what.find("syntax error");

@@ -659,6 +659,8 @@ int RunExport(const ExportOptions& options) {
       if (ReadFile(options.run + "/" + name, &bytes)) WriteFileAtomically((staging / name).string(), bytes);
     }
     if (fs::exists(options.run + "/generator/generator.json")) {
+      // The generator's files, each checked against generator.json's checksums as it loads.
+      LoadGeneratorDir(options.run + "/generator");
       fs::create_directories(staging / "generator");
       for (const auto& entry : fs::directory_iterator(options.run + "/generator")) {
         std::string bytes;
@@ -666,6 +668,7 @@ int RunExport(const ExportOptions& options) {
         if (!ReadFile(entry.path().string(), &bytes)) throw std::runtime_error(entry.path().string() + ": cannot read");
         WriteFileAtomically((staging / "generator" / entry.path().filename()).string(), bytes);
       }
+      RecordGeneratorChecksums((staging / "generator").string());
     }
     // The old model steps aside only once the new one is complete.
     // Checked again at the last moment: a run may have started in OUT since.

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 
 namespace higher {
@@ -31,9 +32,11 @@ Progress::Progress(std::string label, int64_t total)
 
 std::string Progress::Line(int64_t done, const std::string& status) const {
   const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
-  const double fraction = static_cast<double>(done) / total_;
+  // A run may end a little past its total (whole vector steps): the bar stops at 100% and the
+  // ETA at 0 (#37: 102% with "ETA -0s").
+  const double fraction = std::min(1.0, static_cast<double>(done) / total_);
   const double rate = elapsed > 0 ? done / elapsed : 0;
-  const double eta = rate > 0 ? (total_ - done) / rate : 0;
+  const double eta = rate > 0 ? std::max<double>(0, static_cast<double>(total_ - done)) / rate : 0;
   std::string bar;
   if (terminal_) {
     const int filled = static_cast<int>(fraction * kBarWidth);
@@ -61,13 +64,14 @@ void Progress::Update(int64_t done, const std::string& status) {
   std::fflush(stderr);
 }
 
-void Progress::Finish(const std::string& status) {
+void Progress::Finish(const std::string& status, int64_t done) {
   if (finished_) return;
   finished_ = true;
+  if (done < 0) done = total_;
   if (terminal_) {
-    std::fprintf(stderr, "\r%s\033[K\n", Line(total_, status).c_str());
-  } else if (last_decile_ != 10) {
-    std::fprintf(stderr, "%s\n", Line(total_, status).c_str());
+    std::fprintf(stderr, "\r%s\033[K\n", Line(done, status).c_str());
+  } else if (last_decile_ != static_cast<int>(10 * std::min(done, total_) / total_)) {
+    std::fprintf(stderr, "%s\n", Line(done, status).c_str());
   }
   std::fflush(stderr);
 }

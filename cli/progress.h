@@ -12,8 +12,9 @@ class Progress {
   Progress(std::string label, int64_t total);
   // done out of total; `status` is appended (e.g. "success 0.42").
   void Update(int64_t done, const std::string& status = "");
-  // Ends the bar's line.
-  void Finish(const std::string& status = "");
+  // Ends the bar's line at `done` (an interrupted run shows where it stopped, not 100%);
+  // by default at the total.
+  void Finish(const std::string& status = "", int64_t done = -1);
 
  private:
   std::string Line(int64_t done, const std::string& status) const;

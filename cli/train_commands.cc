@@ -63,7 +63,7 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   const nlohmann::json last = Train(options);
   char status[64];
   std::snprintf(status, sizeof(status), "recent success %.2f", last_success);
-  progress.Finish(status);
+  progress.Finish(status, last.value("env_steps", options.steps));
   return last;
 }
 
@@ -158,7 +158,13 @@ std::unique_ptr<RankGroup> JoinRanks(const TrainCommandOptions& command) {
     if (!ParseCount(text, value)) throw CLI::ValidationError(name, "expected a whole number, got " + Quoted(text));
   };
   if (ranks.rank < 0) from_environment("RANK", &ranks.rank);
-  if (ranks.world_size == 0) from_environment("WORLD_SIZE", &ranks.world_size);
+  if (ranks.world_size == 0) {
+    from_environment("WORLD_SIZE", &ranks.world_size);
+    // The bounds --world-size has (#37: WORLD_SIZE=0 trained as one process).
+    if (std::getenv("WORLD_SIZE") != nullptr && (ranks.world_size < 1 || ranks.world_size > 1024)) {
+      throw CLI::ValidationError("WORLD_SIZE", "expected 1 to 1024, got " + Quoted(std::getenv("WORLD_SIZE")));
+    }
+  }
   if (master.empty() && std::getenv("MASTER_ADDR") != nullptr) {
     master = std::string(std::getenv("MASTER_ADDR")) + ":" + (std::getenv("MASTER_PORT") ? std::getenv("MASTER_PORT") : "29500");
   }
@@ -238,7 +244,7 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
                              ->check(CLI::Range(1, 64))
                              ->default_str("");  // 0 is "not given": one process
   train_command->add_option("--rank", train->rank, "This process's rank in a group across machines (env RANK)")
-      ->check(CLI::NonNegativeNumber)
+      ->check(CLI::Range(0, 1023))  // a range CLI11 prints as it is (NonNegativeNumber printed a 300-digit bound)
       ->default_str("")  // -1 is "not given"
       ->excludes(workers);
   train_command->add_option("--world-size", train->world_size, "Ranks in the group (env WORLD_SIZE)")

@@ -2,11 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <numeric>
 #include <random>
 
+#include "base/bytes.h"
 #include "data/records.h"
 #include "base/file_util.h"
 #include "base/json_fields.h"
@@ -244,21 +246,39 @@ void GetPairs(ByteReader* in, PairSet* pairs) {
   }
 }
 
+namespace {
+
+// A file's FNV-1a checksum as generator.json records it: 16 hex digits.
+std::string ChecksumText(const std::string& bytes) {
+  char text[17];
+  std::snprintf(text, sizeof(text), "%016llx", static_cast<unsigned long long>(Checksum(bytes.data(), bytes.size())));
+  return text;
+}
+
+}  // namespace
+
 void SaveGeneratorDir(const std::string& dir, const GeneratorConfig& config, const EnvConfig& env,
                       const Tokenizer& tokenizer, const InstructionGenerator& generator, const nlohmann::json& report,
                       const PairSet* training_pairs) {
   std::filesystem::create_directories(dir);
-  WriteFileAtomically(dir + "/generator.bin", generator.Serialize());
+  // Each file's checksum goes into generator.json, which LoadGeneratorDir checks.
+  nlohmann::json checksums = nlohmann::json::object();
+  auto write = [&](const std::string& name, const std::string& bytes) {
+    WriteFileAtomically(dir + "/" + name, bytes);
+    checksums[name] = ChecksumText(bytes);
+  };
+  write("generator.bin", generator.Serialize());
   if (training_pairs != nullptr) {
     std::string bytes(kPairsMagic);
     PutPairs(&bytes, *training_pairs);
-    WriteFileAtomically(dir + "/pairs.bin", bytes);
+    write("pairs.bin", bytes);
   }
-  tokenizer.Save(dir + "/tokenizer.model");
+  write("tokenizer.model", tokenizer.bytes());
   const nlohmann::json meta = {{"format", kGeneratorFormat},
                                {"generator", GeneratorConfigToJson(config)},
                                {"num_blocks", env.num_blocks},
                                {"token_length", tokenizer.max_length()},
+                               {"checksums", checksums},
                                {"report", report}};
   WriteFileAtomically(dir + "/generator.json", meta.dump(2) + "\n");
 }
@@ -285,18 +305,42 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
   if (!meta["generator"].contains("describe_nothing")) out.config.describe_nothing = false;
   out.num_blocks = meta["num_blocks"];
   out.report = meta.value("report", nlohmann::json::object());
+  // A file whose bytes are not those generator.json recorded is named (#37: a generator.bin with
+  // a bad CRC loaded and described with changed probabilities). Directories written before the
+  // checksums were recorded are read as they are.
+  const nlohmann::json checksums = meta.value("checksums", nlohmann::json::object());
+  auto check = [&](const std::string& name, const std::string& bytes) {
+    if (checksums.contains(name) && checksums[name] != ChecksumText(bytes)) {
+      throw std::runtime_error(dir + "/" + name + ": its bytes differ from those generator.json records (corrupted, "
+                               "or replaced after it was written?)");
+    }
+  };
   if (!ReadFile(dir + "/tokenizer.model", &out.tokenizer_bytes)) throw std::runtime_error(dir + "/tokenizer.model: cannot open");
   if (!ReadFile(dir + "/generator.bin", &out.network_bytes)) throw std::runtime_error(dir + "/generator.bin: cannot open");
+  check("tokenizer.model", out.tokenizer_bytes);
+  check("generator.bin", out.network_bytes);
   const std::string pairs_path = dir + "/pairs.bin";
   if (std::filesystem::exists(pairs_path)) {
     std::string bytes;
     if (!ReadFile(pairs_path, &bytes)) throw std::runtime_error(pairs_path + ": cannot open");
+    check("pairs.bin", bytes);
     if (bytes.compare(0, std::strlen(kPairsMagic), kPairsMagic) != 0) {
       throw std::runtime_error(pairs_path + ": expected a file that starts \"" + kPairsMagic + "\"");
     }
     out.pairs_bytes = bytes.substr(std::strlen(kPairsMagic));
   }
   return out;
+}
+
+void RecordGeneratorChecksums(const std::string& dir) {
+  nlohmann::json meta = ReadJsonFile(dir + "/generator.json");
+  nlohmann::json checksums = nlohmann::json::object();
+  for (const char* name : {"generator.bin", "pairs.bin", "tokenizer.model"}) {
+    std::string bytes;
+    if (ReadFile(dir + "/" + name, &bytes)) checksums[name] = ChecksumText(bytes);
+  }
+  meta["checksums"] = checksums;
+  WriteFileAtomically(dir + "/generator.json", meta.dump(2) + "\n");
 }
 
 OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_length) {

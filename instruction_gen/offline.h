@@ -93,8 +93,12 @@ struct GeneratorDir {
   std::string pairs_bytes;  // pairs.bin, empty when the directory has none
   nlohmann::json report;
 };
-// Reads and checks one; throws std::runtime_error naming the file and what is wrong.
+// Reads and checks one (each file against the checksums generator.json records, where it
+// records them); throws std::runtime_error naming the file and what is wrong.
 GeneratorDir LoadGeneratorDir(const std::string& dir);
+// Records in DIR/generator.json the checksum of each of its files (generator.bin, pairs.bin,
+// tokenizer.model): export does, so that a shipped generator is checked as it loads.
+void RecordGeneratorChecksums(const std::string& dir);
 
 // A generator directory ready to decode: its tokenizer and network.
 struct OpenedGenerator {

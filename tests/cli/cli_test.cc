@@ -315,6 +315,32 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   EXPECT_NE(missing.text.find("not a generator directory"), std::string::npos);
 }
 
+// A start refused after the run directory was made leaves no directory behind (#37); one the
+// user made stays.
+TEST(Cli, ARefusedStartLeavesNoRunDirectory) {
+  const std::string run = testing::TempDir() + "/cli_refused_start";
+  std::filesystem::remove_all(run);
+  const std::string not_a_dataset = std::string(HIGHER_SOURCE_DIR) + "/bench/commands/everyday.txt";
+  const Output refused = RunHigher("train --steps 100 --dataset " + not_a_dataset + " --out " + run);
+  EXPECT_NE(refused.exit_code, 0) << refused.text;
+  EXPECT_FALSE(std::filesystem::exists(run)) << refused.text;
+  std::filesystem::create_directories(run);
+  EXPECT_NE(RunHigher("train --steps 100 --dataset " + not_a_dataset + " --out " + run).exit_code, 0);
+  EXPECT_TRUE(std::filesystem::is_directory(run));
+}
+
+// A run ends a little past its steps (whole vector steps: 104 of 100 with 8 envs); the progress
+// bar stops at 100% with no negative ETA (#37: "104% ... ETA -0s").
+TEST(Cli, TheProgressBarEndsAtItsTotal) {
+  const std::string run = testing::TempDir() + "/cli_progress";
+  std::filesystem::remove_all(run);
+  const Output trained = RunHigher("train --relabel none --steps 100 --set agent.eval_episodes=4 --out " + run);
+  ASSERT_EQ(trained.exit_code, 0) << trained.text;
+  EXPECT_NE(trained.text.find("100% 104/100"), std::string::npos) << trained.text;
+  EXPECT_EQ(trained.text.find("104%"), std::string::npos) << trained.text;
+  EXPECT_EQ(trained.text.find("ETA -"), std::string::npos) << trained.text;
+}
+
 // `higher train --relabel higher` with no flags starts from the shipped relation generator,
 // found from any working directory; an empty start_from starts from scratch.
 TEST(Cli, DefaultHigherTrainingStartsFromTheShippedGenerator) {
@@ -625,6 +651,25 @@ TEST(CliAgent, DescribeNamesATruncatedGeneratorFile) {
     EXPECT_NE(out.text.find(dir + "/" + file + ": "), std::string::npos) << out.text;
     EXPECT_EQ(Lines(out.text), 1) << out.text;
   }
+  // One byte changed, the size kept (#37: a generator.bin with a bad CRC loaded and described
+  // with changed probabilities): the checksum generator.json records names the file.
+  fs::remove_all(dir);
+  fs::copy(kModel + "/generator", dir);
+  std::string bytes = ReadText(dir + "/generator.bin");
+  bytes[bytes.size() / 2] ^= 0x01;
+  std::ofstream(dir + "/generator.bin", std::ios::binary | std::ios::trunc) << bytes;
+  const Output flipped = RunHigher("describe --run " + dir + " --seed 1");
+  EXPECT_NE(flipped.exit_code, 0) << flipped.text;
+  EXPECT_NE(flipped.text.find(dir + "/generator.bin: its bytes differ from those generator.json records"), std::string::npos)
+      << flipped.text;
+  // shell names it too, and goes on without it.
+  const std::string model = testing::TempDir() + "/cli_flipped_model";
+  fs::remove_all(model);
+  fs::copy(kModel, model, fs::copy_options::recursive);
+  fs::copy(dir + "/generator.bin", model + "/generator/generator.bin", fs::copy_options::overwrite_existing);
+  const Output shell = RunShellCommand("echo quit | " + std::string(HIGHER_BINARY) + " shell --run " + model + " 2>&1");
+  EXPECT_EQ(shell.exit_code, 0) << shell.text;
+  EXPECT_NE(shell.text.find("shell: " + model + "/generator/generator.bin: its bytes differ"), std::string::npos) << shell.text;
 }
 
 // bench compare on a tiny budget: its JSON alone on stdout, and the page of its runs, one group
@@ -857,10 +902,14 @@ TEST(CliDistributed, BadLaunchArgumentsAreRefusedBeforeTraining) {
       {"--workers 2 --rank 0", "excludes", 2},
       {"--workers 0", "--workers", 2},
       {"--rank 1 --world-size 2 --master 127.0.0.1:9 --rank-timeout 2", "rank 1 cannot reach the master at 127.0.0.1:9", 1},
+      // A bad rank is told in one short line (#37: a 300-digit range).
+      {"--rank -1 --world-size 2 --master 127.0.0.1:29500", "--rank: Value -1 not in range 0 to 1023", 2},
+      {"--rank abc --world-size 2 --master 127.0.0.1:29500", "--rank", 2},
   };
   for (const Case& c : cases) {
     const Output out = RunHigher(train + c.arguments);
     EXPECT_EQ(out.exit_code, c.exit_code) << c.arguments << "\n" << out.text;
+    EXPECT_LT(out.text.size(), 400u) << c.arguments << "\n" << out.text;
     EXPECT_NE(out.text.find(c.expected), std::string::npos) << c.arguments << "\n" << out.text;
     EXPECT_FALSE(std::filesystem::exists(dir)) << c.arguments;
   }
@@ -872,6 +921,13 @@ TEST(CliDistributed, BadLaunchArgumentsAreRefusedBeforeTraining) {
   unsetenv("WORLD_SIZE");
   EXPECT_EQ(environment.exit_code, 2) << environment.text;
   EXPECT_NE(environment.text.find("RANK: expected a whole number, got \"one\""), std::string::npos) << environment.text;
+  EXPECT_FALSE(std::filesystem::exists(dir));
+  // WORLD_SIZE has --world-size's bounds (#37: WORLD_SIZE=0 trained as one process).
+  setenv("WORLD_SIZE", "0", 1);
+  const Output zero = RunHigher(train);
+  unsetenv("WORLD_SIZE");
+  EXPECT_EQ(zero.exit_code, 2) << zero.text;
+  EXPECT_NE(zero.text.find("WORLD_SIZE: expected 1 to 1024, got \"0\""), std::string::npos) << zero.text;
   EXPECT_FALSE(std::filesystem::exists(dir));
 }
 

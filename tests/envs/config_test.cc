@@ -129,5 +129,27 @@ TEST(ReadJsonFile, NumbersOutOfRangeNameFileLineAndColumn) {
   }
 }
 
+// A key twice in one object is refused by name, where the last value was kept silently; a file
+// past 1 MiB (or endless, as /dev/zero) is refused unread (#37).
+TEST(ReadJsonFile, ADuplicateKeyOrAnEndlessFileIsRefused) {
+  const std::string path = testing::TempDir() + "/duplicate_config.json";
+  std::ofstream(path) << "{\"agent\": {\"gamma\": 0.5, \"gamma\": 0.7}, \"env\": {\"gamma\": 1}}\n";
+  try {
+    ReadJsonFile(path);
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(path + ": key \"gamma\" appears twice in one object"), std::string::npos) << e.what();
+  }
+  // The same key in two objects is no duplicate.
+  std::ofstream(path) << "{\"agent\": {\"gamma\": 0.5}, \"env\": {\"gamma\": 1}}\n";
+  EXPECT_NO_THROW(ReadJsonFile(path));
+  try {
+    ReadJsonFile("/dev/zero");
+    FAIL() << "no error";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("/dev/zero: more than 1048576 bytes"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace higher
