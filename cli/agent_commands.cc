@@ -197,6 +197,20 @@ bool ParseOrReport(const std::string& text, ParseResult* result, std::ostream& r
   return true;
 }
 
+// Whether the agent can read the command whole (its tokenizer's max_length), said before any
+// scene is drawn; a longer one gets the goal's shortest wording.
+bool FitsTheAgent(const Session& s, const ParseResult& parsed, std::ostream& report) {
+  std::vector<int32_t> ids(static_cast<size_t>(s.agent.tokenizer->max_length()));
+  try {
+    s.agent.tokenizer->EncodePadded(parsed.reading, ids.data());
+    return true;
+  } catch (const TokenizerError& e) {
+    report << "higher: " << e.what() << ": longer than this agent reads; say it shorter, e.g. \"" << Describe(parsed.goal)
+           << "\"\n";
+    return false;
+  }
+}
+
 }  // namespace
 
 int RunAgentCommand(const AgentRunOptions& options) {
@@ -207,6 +221,7 @@ int RunAgentCommand(const AgentRunOptions& options) {
   // The GIF's place is checked before the episode: a probe beside it, dropped.
   if (!options.render.empty()) { const AtomicFile probe(options.render); }
   Session s = OpenSession(options.run, options.max_steps);
+  if (!FitsTheAgent(s, parsed, std::cerr)) return 2;
   const int max_steps = s.model->config().max_steps;
 
   // The scene: the first from --seed on where the instruction is still open.
@@ -313,7 +328,7 @@ void DescribeShell(const Shell& shell) {
 void InstructShell(Shell* shell, const std::string& line) {
   Session& s = shell->s;
   ParseResult parsed;
-  if (!ParseOrReport(line, &parsed, std::cout)) return;
+  if (!ParseOrReport(line, &parsed, std::cout) || !FitsTheAgent(s, parsed, std::cout)) return;
   const Goal goal = parsed.goal;
   if (!GoalOpen(s.world->oracle(), goal, s.world->State())) {
     std::cout << (s.world->oracle().Satisfied(goal, s.world->State()) ? "already true: " : "not in this scene: ")

@@ -451,6 +451,17 @@ TEST(CliAgent, RunOnTheShippedModelAchievesAnInstruction) {
   EXPECT_NE(eval_unwritable.text.find("/proc/no/such"), std::string::npos) << eval_unwritable.text;
 }
 
+// A command that parses but is longer than the agent reads is refused before a scene is drawn,
+// with the goal's shortest wording (it failed after "scene N:" before).
+TEST(CliAgent, RunRefusesACommandLongerThanTheAgentReadsBeforeTheScene) {
+  const Output out = RunHigher("run --run " + kModel +
+                               " \"slide the red block so that it ends up on the left side of the blue block\"");
+  EXPECT_EQ(out.exit_code, 2) << out.text;
+  EXPECT_NE(out.text.find("longer than this agent reads; say it shorter, e.g. \"push the red block left of the blue block\""),
+            std::string::npos) << out.text;
+  EXPECT_EQ(out.text.find("scene "), std::string::npos) << out.text;
+}
+
 TEST(CliAgent, RunRefusesAMisspelledWordWithTheSuggestion) {
   const Output out = RunHigher("run --run " + kModel + " \"push the red blok left of the blue block\"");
   EXPECT_EQ(out.exit_code, 2);
