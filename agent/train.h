@@ -67,6 +67,10 @@ struct TrainOptions {
 // one-line message on bad inputs (datasets, checkpoints).
 nlohmann::json Train(const TrainOptions& options);
 
+// What RUN/config.json holds for a run of these options: the env, agent and tokenizer sections
+// and the source's extra keys (e.g. the generator's).
+nlohmann::json RunConfigFile(const TrainOptions& options);
+
 // The lines of RUN/metrics.jsonl, one object per evaluation; none when there is no such file.
 // Throws std::runtime_error naming FILE:LINE for a line that is not JSON.
 std::vector<nlohmann::json> ReadMetricsLines(const std::string& run);

@@ -229,6 +229,12 @@ const char* RelabelName(RelabelKind kind) {
 
 }  // namespace
 
+nlohmann::json RunConfigFile(const TrainOptions& options) {
+  nlohmann::json config = RunConfig(options);
+  config.update(options.extra_config);
+  return config;
+}
+
 // One helper thread that runs a job while the caller does other work; Wait() rethrows what the
 // job threw. It runs with one compute thread, as the caller does.
 class Helper {
@@ -512,9 +518,7 @@ void TrainingRun::Begin() {
   LoadDatasets();
   if (source_ != nullptr) source_->Publish();
   if (rank_ > 0) return;
-  nlohmann::json config = run_config_;
-  config.update(options_.extra_config);
-  WriteFileAtomically(options_.out + "/config.json", config.dump(2) + "\n");
+  WriteFileAtomically(options_.out + "/config.json", RunConfigFile(options_).dump(2) + "\n");
   tokenizer_.Save(options_.out + "/tokenizer.model");
 }
 

@@ -553,15 +553,23 @@ namespace {
 // once, so two processes may share the work and a later call only gathers.
 std::vector<nlohmann::json> FinishedRun(const BenchCompareOptions& command, const std::string& name, const Variant& variant,
                                         const ProjectConfig& config, uint64_t seed, const std::string& run) {
-  std::vector<nlohmann::json> lines = ReadMetricsLines(run);
-  if (!lines.empty() && lines.back()["env_steps"].get<int64_t>() >= command.steps) return lines;
-  std::filesystem::remove_all(run);
   // --generator replaces the start the config gives, not a start from scratch.
   const bool from_scratch = config.generator.start_from.empty();
   TrainOptions options = OptionsFromConfig(config, variant.relabel, from_scratch ? "" : command.generator);
   options.steps = command.steps;
   options.seed = seed;
   options.out = run;
+  // A finished run is reused only when it was trained with this config (#37: a gamma=0.5 run
+  // was reported as the gamma=0.7 one); another is trained again, and said so.
+  std::vector<nlohmann::json> lines = ReadMetricsLines(run);
+  if (!lines.empty() && lines.back()["env_steps"].get<int64_t>() >= command.steps) {
+    std::string recorded;
+    if (ReadFile(run + "/config.json", &recorded) && nlohmann::json::parse(recorded, nullptr, false) == RunConfigFile(options)) {
+      return lines;
+    }
+    std::cerr << "bench compare: " << run << " was trained with another config; training it again\n";
+  }
+  std::filesystem::remove_all(run);
   TrainWithProgress(options, name + " seed " + std::to_string(seed));
   return ReadMetricsLines(run);
 }

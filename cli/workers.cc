@@ -1,6 +1,7 @@
 // train --workers N: N ranks of the same command on this machine, meeting over loopback.
 #include <signal.h>
 #include <stdlib.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -64,11 +65,17 @@ int RunWorkers(const TrainCommandOptions& command) {
   // Start the ranks: copies of this executable; only rank 0 writes to stdout.
   std::cerr << "train: " << world << " workers, meeting at 127.0.0.1:" << port << "\n";
   setenv(kLaunchCommandVariable, ShellCommand(RememberedArguments()).c_str(), 1);
+  const pid_t launcher = getpid();
   for (int rank = 0; rank < world; ++rank) {
     std::vector<std::string> arguments = RankArguments(rank, world, port);
     const pid_t pid = fork();
     if (pid < 0) throw std::runtime_error(std::string("train --workers: cannot start a process: ") + std::strerror(errno));
     if (pid == 0) {
+      // A rank dies with its launcher: killed (even by SIGKILL), it sends the ranks SIGTERM,
+      // so they checkpoint, stop and free the run's lock (#37: they trained on as orphans). The
+      // launcher may have gone before this line: then the rank stops at once.
+      prctl(PR_SET_PDEATHSIG, SIGTERM);
+      if (getppid() != launcher) _exit(1);
       std::vector<char*> argv;
       for (std::string& argument : arguments) argv.push_back(argument.data());
       argv.push_back(nullptr);

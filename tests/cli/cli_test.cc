@@ -10,6 +10,7 @@
 #include <array>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -707,6 +708,20 @@ TEST(CliReport, BenchCompareWritesItsFiguresAndThePageOfItsRuns) {
   ASSERT_EQ(curves.size(), 2u);
   EXPECT_EQ(curves[0]["label"], "none: none/seed0");
   EXPECT_EQ(curves[1]["label"], "oracle: oracle/seed0");
+  // Run again into the same --out: the finished runs of this config are reused; with another
+  // config they are trained again (#37: a gamma=0.5 run was reported as the gamma=0.7 one).
+  const std::string settings = " --steps 1000 --seeds 0 --variants none --json --out " + dir +
+                               " --set agent.eval_every=500 --set agent.eval_episodes=8 --set env.num_blocks=2"
+                               " --set agent.learning_starts=200 --set agent.num_envs=4";
+  const Output again = RunShellCommand(std::string(HIGHER_BINARY) + " bench compare" + settings + " 2>&1 >/dev/null");
+  EXPECT_EQ(again.exit_code, 0) << again.text;
+  EXPECT_EQ(again.text.find("trained with another config"), std::string::npos) << again.text;
+  const Output other = RunShellCommand(std::string(HIGHER_BINARY) + " bench compare" + settings +
+                                       " --set agent.gamma=0.7 2>&1 >/dev/null");
+  EXPECT_EQ(other.exit_code, 0) << other.text;
+  EXPECT_NE(other.text.find(dir + "/none/seed0 was trained with another config; training it again"), std::string::npos)
+      << other.text;
+  EXPECT_NE(ReadText(dir + "/none/seed0/config.json").find("\"gamma\": 0.7"), std::string::npos);
 }
 
 TEST(CliAgent, CompareAndPlotReadRuns) {
@@ -895,6 +910,45 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   // On one process instead, the two-rank run is refused by name.
   const Output single = RunHigher("train --steps 8000 --resume --out " + dir);
   EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;
+}
+
+// No rank outlives its launcher: SIGKILL of `train --workers 2` stops both ranks (they
+// checkpoint on the SIGTERM their parent's death sends), and the run resumes to its end (#37:
+// they trained on as orphans and kept the lock).
+TEST(CliDistributed, RanksDieWithTheirLauncher) {
+  const std::string dir = testing::TempDir() + "/cli_workers_orphans";
+  const std::string errors = testing::TempDir() + "/cli_workers_orphans.stderr";
+  std::filesystem::remove_all(dir);
+  const std::vector<std::string> workers = {"--workers", "2", "--rank-timeout", "10"};
+  const pid_t launcher = StartTraining(dir, 1000000, false, workers, errors);
+  ASSERT_TRUE(WaitForMetrics(dir, 1));
+  const std::string started = ReadText(errors);
+  std::vector<pid_t> ranks;
+  for (const char* rank : {"rank 0 is PID ", "rank 1 is PID "}) {
+    const size_t at = started.find(rank);
+    ASSERT_NE(at, std::string::npos) << started;
+    ranks.push_back(std::stoi(started.substr(at + std::strlen(rank))));
+  }
+  kill(launcher, SIGKILL);
+  WaitExit(launcher);
+  // Both ranks end: no such process, or one left for its new parent to reap.
+  auto gone = [](pid_t pid) {
+    const std::string stat = ReadText("/proc/" + std::to_string(pid) + "/stat");
+    const size_t state = stat.rfind(") ");
+    return stat.empty() || (state != std::string::npos && stat[state + 2] == 'Z');
+  };
+  bool ended = false;
+  for (int i = 0; i < 300 && !ended; ++i) {
+    ended = gone(ranks[0]) && gone(ranks[1]);
+    if (!ended) usleep(100000);
+  }
+  ASSERT_TRUE(ended) << ReadText(errors);
+  // They checkpointed as they stopped: the run goes on from there to 2000 env steps more.
+  const std::string checkpoint = ReadText(dir + "/checkpoint.bin");
+  const size_t at = checkpoint.find("\"env_steps\":");
+  ASSERT_NE(at, std::string::npos);
+  const int64_t steps = std::stoll(checkpoint.substr(at + 12));
+  EXPECT_EQ(WaitExit(StartTraining(dir, steps + 2000, true, workers, errors)), 0) << ReadText(errors);
 }
 
 // Launch values are checked before anything trains: one line, and no run directory made.
