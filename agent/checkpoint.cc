@@ -2,6 +2,7 @@
 
 #include <cstdint>
 #include <cstring>
+#include <fstream>
 #include <stdexcept>
 
 #include "base/file_util.h"
@@ -51,6 +52,26 @@ std::map<std::string, std::string> ReadCheckpoint(const std::string& path) {
   }
 
   return UnpackSections(std::string_view(bytes).substr(magic, bytes.size() - 8 - magic), path);
+}
+
+std::string ReadCheckpointMeta(const std::string& path) {
+  constexpr uint64_t kMaxMetaBytes = 64 << 20;
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::runtime_error(path + ": cannot open checkpoint");
+  const size_t magic = std::strlen(kCheckpointMagic);
+  std::string head(magic, '\0');
+  uint64_t name_size = 0, size = 0;
+  std::string name(4, '\0');
+  in.read(head.data(), static_cast<std::streamsize>(magic));
+  in.read(reinterpret_cast<char*>(&name_size), 8);
+  if (!in || head != kCheckpointMagic || name_size != 4) throw std::runtime_error(path + ": not a higher checkpoint (or another format version)");
+  in.read(name.data(), 4);
+  in.read(reinterpret_cast<char*>(&size), 8);
+  if (!in || name != "meta" || size > kMaxMetaBytes) throw std::runtime_error(path + ": no meta section first");
+  std::string meta(size, '\0');
+  in.read(meta.data(), static_cast<std::streamsize>(size));
+  if (!in) throw std::runtime_error(path + ": truncated section header");
+  return meta;
 }
 
 std::string PackSections(const CheckpointSections& sections) {

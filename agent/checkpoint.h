@@ -29,6 +29,10 @@ std::map<std::string, std::string> ReadCheckpoint(const std::string& path);
 // one rank's state inside rank 0's checkpoint. Unpack throws naming `where` on bad bytes.
 std::string PackSections(const CheckpointSections& sections);
 std::map<std::string, std::string> UnpackSections(std::string_view bytes, const std::string& where);
+// The meta section of a checkpoint alone (the first section, as WriteCheckpoint writes it),
+// without reading the rest: what a resume takes from its run before anything is allocated. The
+// checksum is checked when the whole file is read. Throws std::runtime_error naming the path.
+std::string ReadCheckpointMeta(const std::string& path);
 // A section that must be present; throws std::runtime_error naming the path and the section.
 const std::string& RequireSection(const std::map<std::string, std::string>& sections, const std::string& name,
                                   const std::string& path);

@@ -117,6 +117,9 @@ struct TrainCommandOptions {
   int world_size = 0;
   std::string master;        // HOST:PORT of rank 0
   double rank_timeout = 30;  // seconds a collective waits for the other ranks
+  // Whether --seed and --relabel were given: a resume takes the run's where they were not.
+  bool seed_given = false;
+  bool relabel_given = false;
 };
 int RunTrain(const TrainCommandOptions& options);
 // train --workers N: starts N ranks of this same command line over loopback and waits for them.

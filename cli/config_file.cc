@@ -5,8 +5,11 @@
 namespace higher {
 
 ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::string>& overrides) {
-  nlohmann::json root = path.empty() ? nlohmann::json::object() : ReadJsonFile(path);
-  const std::string where = path.empty() ? "config" : path;
+  return ProjectConfigFromJson(path.empty() ? nlohmann::json::object() : ReadJsonFile(path), path.empty() ? "config" : path,
+                               overrides);
+}
+
+ProjectConfig ProjectConfigFromJson(nlohmann::json root, const std::string& where, const std::vector<std::string>& overrides) {
   if (!root.is_object()) throw ConfigError(where + ": expected a JSON object of sections");
 
   // --set section.key=value, on top of the file.

@@ -10,6 +10,7 @@
 #include <map>
 #include <memory>
 
+#include "agent/checkpoint.h"
 #include "agent/distributed.h"
 #include "agent/train.h"
 #include "cli/command_line.h"
@@ -185,12 +186,56 @@ std::unique_ptr<RankGroup> JoinRanks(const TrainCommandOptions& command) {
 
 }  // namespace
 
+namespace {
+
+// What a command trains with. On --resume, what it does not give again is the run's own (#37:
+// a resume without --seed took the default seed, and without its --set the default eval
+// schedule): the config from RUN/config.json unless --config is given (--set still applies on
+// top), and the seed and relabel source from the checkpoint. A given --seed that differs is
+// refused here; a given config value or source that differs, by the run's own checks.
+struct TrainChoice {
+  ProjectConfig config;
+  std::string relabel;
+  uint64_t seed = 0;
+};
+TrainChoice ChooseTraining(const TrainCommandOptions& command) {
+  namespace fs = std::filesystem;
+  TrainChoice choice{{}, command.relabel, command.seed};
+  const std::string checkpoint = command.out + "/checkpoint.bin", config_path = command.out + "/config.json";
+  if (command.resume && fs::exists(checkpoint)) {
+    const nlohmann::json meta = nlohmann::json::parse(ReadCheckpointMeta(checkpoint), nullptr, false);
+    if (meta.is_object() && meta.contains("seed")) {
+      const uint64_t started = meta["seed"].get<uint64_t>();
+      if (!command.seed_given) choice.seed = started;
+      if (command.seed_given && command.seed != started) {
+        throw CLI::ValidationError("--seed", "is " + std::to_string(command.seed) + " but " + command.out +
+                                                 " was started with --seed " + std::to_string(started) +
+                                                 "; drop --seed to continue it");
+      }
+    }
+    if (meta.is_object() && !command.relabel_given) choice.relabel = meta.value("relabel", command.relabel);
+  }
+  if (command.resume && command.config.empty() && fs::exists(config_path)) {
+    const nlohmann::json run = ReadJsonFile(config_path);
+    nlohmann::json sections = nlohmann::json::object();
+    for (const char* section : {"env", "agent", "tokenizer", "generator"}) {
+      if (run.contains(section)) sections[section] = run[section];
+    }
+    choice.config = ProjectConfigFromJson(sections, config_path, command.overrides);
+  } else {
+    choice.config = LoadProjectConfig(command.config, command.overrides);
+  }
+  return choice;
+}
+
+}  // namespace
+
 int RunTrain(const TrainCommandOptions& command) {
   if (command.workers > 0) return RunWorkers(command);
-  TrainOptions options =
-      OptionsFromConfig(LoadProjectConfig(command.config, command.overrides), ParseRelabel(command.relabel), command.generator);
+  const TrainChoice choice = ChooseTraining(command);
+  TrainOptions options = OptionsFromConfig(choice.config, ParseRelabel(choice.relabel), command.generator);
   options.steps = command.steps;
-  options.seed = command.seed;
+  options.seed = choice.seed;
   options.out = command.out;
   options.resume = command.resume;
   const char* launched_as = std::getenv(kLaunchCommandVariable);
@@ -223,10 +268,10 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
   const auto train = std::make_shared<TrainCommandOptions>();
   CLI::App* train_command = app->add_subcommand("train", "Train a language-conditioned agent with hindsight replay");
   AddConfig(train_command, &train->config);
-  train_command->add_option("--relabel", train->relabel, "Hindsight relabelling: none, oracle or higher")
-      ->check(CLI::IsMember({"none", "oracle", "higher"}));
+  CLI::Option* relabel = train_command->add_option("--relabel", train->relabel, "Hindsight relabelling: none, oracle or higher")
+                            ->check(CLI::IsMember({"none", "oracle", "higher"}));
   train_command->add_option("--steps", train->steps, "Environment steps")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
-  AddSeed(train_command, &train->seed, "Seed");
+  CLI::Option* seed = AddSeed(train_command, &train->seed, "Seed");
   train_command->add_option("--out", train->out, "Run directory")->required();
   train_command->add_flag("--resume", train->resume, "Continue the run in --out from its last checkpoint");
   train_command->add_option("--instructions", train->instructions, "Train on these instructions, one a line")
@@ -256,7 +301,11 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
   train_command->add_option("--rank-timeout", train->rank_timeout,
                             "Seconds a rank waits for the others before it stops with an error")
       ->check(CLI::Range(1.0, 3600.0));
-  train_command->callback([=] { *exit_code = RunTrain(*train); });
+  train_command->callback([=] {
+    train->seed_given = seed->count() > 0;
+    train->relabel_given = relabel->count() > 0;
+    *exit_code = RunTrain(*train);
+  });
 }
 
 }  // namespace higher

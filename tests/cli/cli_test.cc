@@ -316,6 +316,26 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
   EXPECT_NE(missing.text.find("not a generator directory"), std::string::npos);
 }
 
+// A resume continues the run it names, as a user types it: without --seed and without the
+// --set the run started with, it takes them from the run, and its metrics are the uninterrupted
+// run's; a --seed that differs is refused by name (#37: 217 episodes at 2000 steps against 220,
+// and the default eval schedule).
+TEST(Cli, AResumeTakesTheRunsSeedAndSettings) {
+  const std::string straight = testing::TempDir() + "/cli_resume_straight", resumed = testing::TempDir() + "/cli_resume_resumed";
+  std::filesystem::remove_all(straight);
+  std::filesystem::remove_all(resumed);
+  const std::string settings = " --seed 3 --set agent.eval_every=1000 --set agent.eval_episodes=30 --set agent.num_envs=4";
+  ASSERT_EQ(RunHigher("train --steps 2000" + settings + " --out " + straight).exit_code, 0);
+  ASSERT_EQ(RunHigher("train --steps 1000" + settings + " --out " + resumed).exit_code, 0);
+  const Output other_seed = RunHigher("train --steps 2000 --resume --seed 5 --out " + resumed);
+  EXPECT_EQ(other_seed.exit_code, 2) << other_seed.text;
+  EXPECT_NE(other_seed.text.find("--seed: is 5 but " + resumed + " was started with --seed 3"), std::string::npos)
+      << other_seed.text;
+  const Output continued = RunHigher("train --steps 2000 --resume --out " + resumed);
+  ASSERT_EQ(continued.exit_code, 0) << continued.text;
+  EXPECT_EQ(higher::MetricsWithoutWallTime(resumed), higher::MetricsWithoutWallTime(straight));
+}
+
 // A start refused after the run directory was made leaves no directory behind (#37); one the
 // user made stays.
 TEST(Cli, ARefusedStartLeavesNoRunDirectory) {
