@@ -322,18 +322,21 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
 // and the default eval schedule).
 TEST(Cli, AResumeTakesTheRunsSeedAndSettings) {
   const std::string straight = testing::TempDir() + "/cli_resume_straight", resumed = testing::TempDir() + "/cli_resume_resumed";
-  std::filesystem::remove_all(straight);
-  std::filesystem::remove_all(resumed);
-  const std::string settings = " --seed 3 --set agent.eval_every=1000 --set agent.eval_episodes=30 --set agent.num_envs=4";
-  ASSERT_EQ(RunHigher("train --steps 2000" + settings + " --out " + straight).exit_code, 0);
-  ASSERT_EQ(RunHigher("train --steps 1000" + settings + " --out " + resumed).exit_code, 0);
-  const Output other_seed = RunHigher("train --steps 2000 --resume --seed 5 --out " + resumed);
+  // Oracle with the actor thread, HIGhER on one thread, and no relabelling.
+  for (const std::string source : {"--relabel oracle", "--relabel higher --set agent.actor_thread=false", "--relabel none"}) {
+    std::filesystem::remove_all(straight);
+    std::filesystem::remove_all(resumed);
+    const std::string settings = " --seed 3 " + source + " --set agent.eval_every=1000 --set agent.eval_episodes=30 --set agent.num_envs=4";
+    ASSERT_EQ(RunHigher("train --steps 2000" + settings + " --out " + straight).exit_code, 0) << source;
+    ASSERT_EQ(RunHigher("train --steps 1000" + settings + " --out " + resumed).exit_code, 0) << source;
+    const Output continued = RunHigher("train --steps 2000 --resume --out " + resumed);
+    ASSERT_EQ(continued.exit_code, 0) << source << ": " << continued.text;
+    EXPECT_EQ(higher::MetricsWithoutWallTime(resumed), higher::MetricsWithoutWallTime(straight)) << source;
+  }
+  const Output other_seed = RunHigher("train --steps 3000 --resume --seed 5 --out " + resumed);
   EXPECT_EQ(other_seed.exit_code, 2) << other_seed.text;
   EXPECT_NE(other_seed.text.find("--seed: is 5 but " + resumed + " was started with --seed 3"), std::string::npos)
       << other_seed.text;
-  const Output continued = RunHigher("train --steps 2000 --resume --out " + resumed);
-  ASSERT_EQ(continued.exit_code, 0) << continued.text;
-  EXPECT_EQ(higher::MetricsWithoutWallTime(resumed), higher::MetricsWithoutWallTime(straight));
 }
 
 // A start refused after the run directory was made leaves no directory behind (#37); one the
