@@ -162,23 +162,22 @@ std::array<Category, kNumSlots> BuildCategories() {
     add_list(&categories[kRegionName], {RegionName(static_cast<Region>(r))}, r);
     add_list(&categories[kRegionName], kRegionAlternatives[r], r);
   }
-  // The parse-only names after the grammar's, longest first within a region, so that "back
-  // right" is tried before "back" alone.
+  // The parse-only names after the grammar's (the parser backtracks, so "back right" is found
+  // after "back" fails).
   for (int r = 0; r < kNumRegions; ++r) add_list(&categories[kRegionName], kParseOnlyRegionNames[r], r);
-  categories[kRegionTail] = {"\"of the table\"", {}, true, true};
-  add_list(&categories[kRegionTail], kRegionTails, 0);
-  categories[kPolite] = {"\"please\"", {}, true, true};
-  add_list(&categories[kPolite], kPoliteOpenings, 0);
-  categories[kThanks] = {"\"please\" or \"thanks\"", {}, true, true};
-  add_list(&categories[kThanks], kPoliteEndings, 0);
-  categories[kFiller] = {"\"over\"", {}, true, true};
-  add_list(&categories[kFiller], kFillers, 0);
-  categories[kWish] = {"\"i want\"", {}, true, true};
-  add_list(&categories[kWish], kWishes, 0);
-  categories[kModal] = {"\"should be\"", {}, true, true};
-  add_list(&categories[kModal], kModals, 0);
-  categories[kHedge] = {"\"just\"", {}, true, true};
-  add_list(&categories[kHedge], kHedges, 0);
+  // Optional words that say nothing of the goal: a wrong word there is reported as what the
+  // next slot expected.
+  auto quiet = [&](Slot slot, const std::string& label, const std::vector<std::string>& phrases) {
+    categories[slot] = {label, {}, true, true};
+    add_list(&categories[slot], phrases, 0);
+  };
+  quiet(kRegionTail, "\"of the table\"", kRegionTails);
+  quiet(kPolite, "\"please\"", kPoliteOpenings);
+  quiet(kThanks, "\"please\" or \"thanks\"", kPoliteEndings);
+  quiet(kFiller, "\"over\"", kFillers);
+  quiet(kWish, "\"i want\"", kWishes);
+  quiet(kModal, "\"should be\"", kModals);
+  quiet(kHedge, "\"just\"", kHedges);
   return categories;
 }
 
@@ -317,6 +316,9 @@ ParseResult Failure(const std::vector<Word>& words, size_t position, std::string
   return result;
 }
 
+// A side is "on the left side"; the other regions are "in" (or "at") theirs.
+bool IsSide(Region region) { return region == Region::kLeftSide || region == Region::kRightSide; }
+
 std::string NounPhrase(Color color, const Phrasing& phrasing) {
   return std::string("the ") + ColorName(color) + " " + kNouns[phrasing.noun];
 }
@@ -375,7 +377,7 @@ std::string Realize(const Goal& goal, const Phrasing& phrasing) {
     // then the other of "in" and "on").
     std::string target = TargetPhrase(goal, phrasing);
     if (goal.kind == GoalKind::kRegion) {
-      const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+      const bool side = IsSide(goal.region);
       const char* prepositions[] = {side ? "on" : "in", "at", side ? "in" : "on"};
       target = std::string(prepositions[phrasing.paraphrase]) + " the " + RegionName(goal.region);
     }
@@ -469,7 +471,7 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
       break;
     case GoalKind::kRegion: {
       const int region = static_cast<int>(goal.region);
-      const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+      const bool side = IsSide(goal.region);
       const std::string preposition = form == F::kOtherPreposition || placed ? (side ? "on" : "at")
                                                                              : kRegionPrepositions[phrasing.paraphrase];
       std::string name = RegionName(goal.region);
@@ -500,7 +502,7 @@ std::string RealizeParseOnly(const Goal& goal, const Phrasing& phrasing, ParseOn
     const std::vector<std::string>& choices = goal.kind == GoalKind::kRegion ? region_fillers : fillers;
     std::string filler = choices[pick % choices.size()];
     if (goal.kind == GoalKind::kRegion && filler == "so that it is") {
-      const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+      const bool side = IsSide(goal.region);
       target = std::string(side ? "on" : "in") + " the " + RegionName(goal.region);
     }
     return verb + " " + noun_phrase(goal.subject) + " " + filler + " " + target;
@@ -565,7 +567,7 @@ std::string Statement(const Goal& goal) {
   const Phrasing plain;
   std::string target = TargetPhrase(goal, plain);
   if (goal.kind == GoalKind::kRegion) {
-    const bool side = goal.region == Region::kLeftSide || goal.region == Region::kRightSide;
+    const bool side = IsSide(goal.region);
     target = (side ? "on the " : "in the ") + std::string(RegionName(goal.region));
   }
   return NounPhrase(goal.subject, plain) + " is " + target;
