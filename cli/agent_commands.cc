@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstring>
@@ -303,10 +304,17 @@ void RenderShell(const Shell& shell, const std::string& line) {
     std::cout << "render: expected a file name\n";
     return;
   }
+  // A name with control bytes is refused: it would reach the terminal and the file system as
+  // they are (#37).
+  const std::string path = line.substr(at);
+  if (std::any_of(path.begin(), path.end(), [](char c) { return static_cast<unsigned char>(c) < 0x20 || c == 0x7f; })) {
+    std::cout << "render: expected a file name without control bytes, got " << Quoted(path) << "\n";
+    return;
+  }
   try {
     Renderer renderer(*shell.s.model, 640, 480);
-    WritePng(line.substr(at), renderer.Render(*shell.s.world, ""));
-    std::cout << "wrote " << line.substr(at) << "\n";
+    WritePng(path, renderer.Render(*shell.s.world, ""));
+    std::cout << "wrote " << Quoted(path) << "\n";
   } catch (const std::runtime_error& e) {
     std::cout << "render: " << e.what() << "\n";
   }

@@ -502,13 +502,14 @@ TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
     std::ofstream out(script);
     // "quit now" is not quit (#37: a line that began with "quit" ended the session).
     out << "help\nquit now\n\ndescribe\nmove the red block into the centre\npush the red blok\nrender " << png
-        << "\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\n\x01\xff\xfe binary\x7f\nquit\nhelp\n";
+        << "\nrender bad\x1b[2Jname.png\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\n\x01\xff\xfe binary\x7f\nquit\nhelp\n";
   }
   const Output out = RunHigher("shell --run " + kModel + " --seed 3 < " + script);
   ASSERT_EQ(out.exit_code, 0) << out.text;
   for (const char* expected : {"scene 3:", "reset [SEED]", "true now:", "step  1", "did you mean \"block\"",
                                "wrote " , "scene 7:", "reset: expected a seed",
-                               "a line of 5000 bytes (expected at most 4096)"}) {
+                               "a line of 5000 bytes (expected at most 4096)",
+                               "render: expected a file name without control bytes, got \"bad\\x1b[2Jname.png\""}) {
     EXPECT_NE(out.text.find(expected), std::string::npos) << expected << "\n" << out.text;
   }
   EXPECT_EQ(ReadText(png).substr(1, 3), "PNG");
