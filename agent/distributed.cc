@@ -16,9 +16,14 @@
 #include <cerrno>
 #include <charconv>
 #include <chrono>
+#include <condition_variable>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <map>
+#include <mutex>
+#include <string>
+#include <thread>
 #include <vector>
 
 namespace higher {
@@ -109,11 +114,50 @@ struct RankGroup::Impl {
   }
 };
 
+namespace {
+
+// Ends the process with a one-line error when the rendezvous outlasts its time: a master that
+// accepts connections but never answers leaves c10d waiting past every timeout it was given
+// (#37: the rank hung). Nothing is written before the rendezvous, so nothing is lost.
+class RendezvousWatchdog {
+ public:
+  RendezvousWatchdog(double seconds, std::string message) : thread_([this, seconds, message] {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!done_cv_.wait_for(lock, std::chrono::duration<double>(seconds), [this] { return done_; })) {
+      std::fprintf(stderr, "higher: error: %s\n", message.c_str());
+      std::fflush(stderr);
+      std::_Exit(1);
+    }
+  }) {}
+  ~RendezvousWatchdog() {
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      done_ = true;
+    }
+    done_cv_.notify_one();
+    thread_.join();
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable done_cv_;
+  bool done_ = false;
+  std::thread thread_;  // last: it starts once the members it uses exist
+};
+
+}  // namespace
+
 RankGroup::RankGroup(const RankOptions& options) : options_(options), impl_(std::make_unique<Impl>()) {
   // c10d logs its retries and failures through glog on stderr; the errors below say them in one line.
   FLAGS_minloglevel = google::GLOG_FATAL;
   const std::string master = options.master_host + ":" + std::to_string(options.master_port);
   const auto timeout = std::chrono::milliseconds(static_cast<int64_t>(options.timeout_s * 1000));
+  // The store's wait and the mesh's each have the timeout; past both, and a margin, it is a hang.
+  const RendezvousWatchdog watchdog(
+      2 * options.timeout_s + 5,
+      "rank " + std::to_string(options.rank) + ": the rendezvous at " + master + " did not finish within " +
+          std::to_string(static_cast<int>(2 * options.timeout_s + 5)) +
+          " s (something at that address accepts connections but does not answer: is it rank 0 of this run?)");
 
   // The store: rank 0 serves it and waits for every rank to connect.
   c10d::TCPStoreOptions store_options;

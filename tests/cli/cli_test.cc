@@ -1,8 +1,11 @@
 // The higher executable, driven as a user would drive it.
 #include <gtest/gtest.h>
+#include <arpa/inet.h>
 #include <fcntl.h>
+#include <netinet/in.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -934,6 +937,31 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   // On one process instead, the two-rank run is refused by name.
   const Output single = RunHigher("train --steps 8000 --resume --out " + dir);
   EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;
+}
+
+// A master that accepts connections but never answers (here a socket that listens and is never
+// read) stops the rank with a one-line error after the rendezvous's time (#37: it hung past
+// --rank-timeout).
+TEST(CliDistributed, AMasterThatNeverAnswersIsNamedWithinTheTimeout) {
+  const int listener = socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(listener, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  ASSERT_EQ(bind(listener, reinterpret_cast<sockaddr*>(&address), sizeof(address)), 0);
+  ASSERT_EQ(listen(listener, 8), 0);
+  socklen_t length = sizeof(address);
+  getsockname(listener, reinterpret_cast<sockaddr*>(&address), &length);
+  const std::string master = "127.0.0.1:" + std::to_string(ntohs(address.sin_port));
+  const auto started = std::chrono::steady_clock::now();
+  const Output out = RunHigher("train --rank 1 --world-size 2 --master " + master + " --rank-timeout 2 --steps 100 --out " +
+                               testing::TempDir() + "/cli_silent_master");
+  const auto took = std::chrono::steady_clock::now() - started;
+  close(listener);
+  EXPECT_EQ(out.exit_code, 1) << out.text;
+  EXPECT_NE(out.text.find("rank 1: the rendezvous at " + master + " did not finish within 9 s"), std::string::npos) << out.text;
+  EXPECT_EQ(Lines(out.text), 1) << out.text;
+  EXPECT_LT(took, std::chrono::seconds(30));
 }
 
 // No rank outlives its launcher: SIGKILL of `train --workers 2` stops both ranks (they
