@@ -131,11 +131,17 @@ nlohmann::json RunConfig(const TrainOptions& options) {
           {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
 }
 
+// The --instructions a run trains on, as the agent reads them (empty: the grammar's goals).
+std::vector<std::string> InstructionTexts(const TrainOptions& options) {
+  std::vector<std::string> texts;
+  for (const auto& instruction : options.instructions) texts.push_back(instruction.first);
+  return texts;
+}
+
 // What every rank of a group must have been started with: the config and the options that shape
 // the run (not where it is written).
 nlohmann::json RankAgreement(const TrainOptions& options) {
-  std::vector<std::string> instructions;
-  for (const auto& instruction : options.instructions) instructions.push_back(instruction.first);
+  const std::vector<std::string> instructions = InstructionTexts(options);
   nlohmann::json agreement = RunConfig(options);
   agreement["extra_config"] = options.extra_config;
   agreement["options"] = {{"relabel", static_cast<int>(options.relabel)},
@@ -957,6 +963,8 @@ void TrainingRun::Checkpoint(double wall) {
                                {"wall_s", wall},
                                {"seed", options_.seed},
                                {"relabel", relabel_name_},
+                               {"offline", options_.offline},
+                               {"instructions", InstructionTexts(options_)},
                                {"first_relabel_env_steps", first_relabel_step_},
                                {"rng", RngState(learner_rng_)},
                                {"actor_rng", RngState(actor_rng_)},

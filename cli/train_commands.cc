@@ -197,10 +197,13 @@ struct TrainChoice {
   ProjectConfig config;
   std::string relabel;
   uint64_t seed = 0;
+  bool offline = false;
+  std::vector<std::pair<std::string, Goal>> instructions;  // empty: the grammar's goals
 };
 TrainChoice ChooseTraining(const TrainCommandOptions& command) {
   namespace fs = std::filesystem;
-  TrainChoice choice{{}, command.relabel, command.seed};
+  TrainChoice choice{{}, command.relabel, command.seed, command.offline, {}};
+  if (!command.instructions.empty()) choice.instructions = ReadInstructionFile(command.instructions);
   const std::string checkpoint = command.out + "/checkpoint.bin", config_path = command.out + "/config.json";
   if (command.resume && fs::exists(checkpoint)) {
     const nlohmann::json meta = nlohmann::json::parse(ReadCheckpointMeta(checkpoint), nullptr, false);
@@ -214,6 +217,27 @@ TrainChoice ChooseTraining(const TrainCommandOptions& command) {
       }
     }
     if (meta.is_object() && !command.relabel_given) choice.relabel = meta.value("relabel", command.relabel);
+    // The mode and the instructions it trains on: the run's, or refused when given otherwise.
+    if (meta.is_object() && meta.contains("offline")) {
+      const bool offline = meta["offline"].get<bool>();
+      if (command.offline && !offline) {
+        throw CLI::ValidationError("--offline", command.out + " was trained online; resume it without --offline");
+      }
+      choice.offline = offline;
+    }
+    if (meta.is_object() && meta.contains("instructions")) {
+      const std::vector<std::string> trained_on = meta["instructions"].get<std::vector<std::string>>();
+      std::vector<std::string> given;
+      for (const auto& instruction : choice.instructions) given.push_back(instruction.first);
+      if (command.instructions.empty()) {
+        for (const std::string& text : trained_on) choice.instructions.emplace_back(text, Parse(text).goal);
+      } else if (given != trained_on) {
+        throw CLI::ValidationError("--instructions", command.instructions + " holds other instructions (" +
+                                                         std::to_string(given.size()) + ") than " + command.out +
+                                                         " was trained on (" + std::to_string(trained_on.size()) +
+                                                         "); resume without --instructions to keep the run's");
+      }
+    }
   }
   if (command.resume && command.config.empty() && fs::exists(config_path)) {
     const nlohmann::json run = ReadJsonFile(config_path);
@@ -240,9 +264,9 @@ int RunTrain(const TrainCommandOptions& command) {
   options.resume = command.resume;
   const char* launched_as = std::getenv(kLaunchCommandVariable);
   options.command = launched_as != nullptr ? launched_as : ShellCommand(RememberedArguments());
-  if (!command.instructions.empty()) options.instructions = ReadInstructionFile(command.instructions);
+  options.instructions = choice.instructions;
   options.datasets = command.datasets;
-  options.offline = command.offline;
+  options.offline = choice.offline;
   options.stop = &g_stop_requested;
   const std::unique_ptr<RankGroup> ranks = JoinRanks(command);
   options.ranks = ranks.get();

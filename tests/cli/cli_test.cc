@@ -325,8 +325,11 @@ TEST(Cli, TrainGeneratorReportsAndDescribeReadsItsDirectory) {
 // and the default eval schedule).
 TEST(Cli, AResumeTakesTheRunsSeedAndSettings) {
   const std::string straight = testing::TempDir() + "/cli_resume_straight", resumed = testing::TempDir() + "/cli_resume_resumed";
-  // Oracle with the actor thread, HIGhER on one thread, and no relabelling.
-  for (const std::string source : {"--relabel oracle", "--relabel higher --set agent.actor_thread=false", "--relabel none"}) {
+  const std::string instructions = testing::TempDir() + "/cli_resume_instructions.txt";
+  std::ofstream(instructions) << "push the red block to the centre\nput the blue block left of the green block\n";
+  // Oracle with the actor thread, HIGhER on one thread, no relabelling, and given instructions.
+  for (const std::string& source : std::vector<std::string>{"--relabel oracle", "--relabel higher --set agent.actor_thread=false",
+                                                            "--relabel none", "--relabel oracle --instructions " + instructions}) {
     std::filesystem::remove_all(straight);
     std::filesystem::remove_all(resumed);
     const std::string settings = " --seed 3 " + source + " --set agent.eval_every=1000 --set agent.eval_episodes=30 --set agent.num_envs=4";
@@ -336,6 +339,12 @@ TEST(Cli, AResumeTakesTheRunsSeedAndSettings) {
     ASSERT_EQ(continued.exit_code, 0) << source << ": " << continued.text;
     EXPECT_EQ(higher::MetricsWithoutWallTime(resumed), higher::MetricsWithoutWallTime(straight)) << source;
   }
+  // Given again, --instructions must be the run's.
+  std::ofstream(instructions) << "push the red block to the centre\n";
+  const Output other_instructions = RunHigher("train --steps 3000 --resume --instructions " + instructions + " --out " + resumed);
+  EXPECT_EQ(other_instructions.exit_code, 2) << other_instructions.text;
+  EXPECT_NE(other_instructions.text.find("holds other instructions (1) than " + resumed + " was trained on (2)"),
+            std::string::npos) << other_instructions.text;
   const Output other_seed = RunHigher("train --steps 3000 --resume --seed 5 --out " + resumed);
   EXPECT_EQ(other_seed.exit_code, 2) << other_seed.text;
   EXPECT_NE(other_seed.text.find("--seed: is 5 but " + resumed + " was started with --seed 3"), std::string::npos)
