@@ -569,6 +569,7 @@ int RunEval(const EvalOptions& options) {
                          " greedy episodes per split, at " + std::to_string(report["env_steps"].get<int64_t>()) +
                          " env steps of training (relabel " + report["relabel"].get<std::string>() + ").\n\n";
   int filmed = 0;
+  std::vector<std::string> film_errors;  // GIFs that could not be written
   for (const auto& [name, spec] : specs) {
     std::vector<EvalEpisode> episodes;
     const nlohmann::json result = Evaluate(*s.agent.learner, s.model, *s.agent.tokenizer, spec, &episodes).ToJson();
@@ -585,9 +586,15 @@ int RunEval(const EvalOptions& options) {
     std::filesystem::create_directories(options.render_failures);
     for (size_t e = 0; e < episodes.size() && filmed < options.max_failures; ++e) {
       if (episodes[e].success) continue;
-      FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif",
+      // A GIF that cannot be written is said, and the reports below are written all the same.
+      try {
+        FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif",
                     FrameOf(options.render_size));
-      ++filmed;
+        ++filmed;
+      } catch (const std::runtime_error& error) {
+        film_errors.push_back(error.what());
+        break;
+      }
     }
   }
 
@@ -602,7 +609,8 @@ int RunEval(const EvalOptions& options) {
     if (filmed > 0) std::cout << ", " << filmed << " failure GIFs in " << options.render_failures;
     std::cout << "\n";
   }
-  return 0;
+  for (const std::string& error : film_errors) std::cerr << "higher: eval: a failure GIF was not written: " << error << "\n";
+  return film_errors.empty() ? 0 : 1;
 }
 
 namespace {

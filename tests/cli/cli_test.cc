@@ -584,6 +584,22 @@ TEST(CliAgent, EvalLeavesAnExportedModelAsShipped) {
   EXPECT_TRUE(std::filesystem::exists(dir + "/runs/eval-model/eval.json"));
 }
 
+// A failure GIF that cannot be written loses neither the reports nor the figures: eval writes
+// eval.json and eval.md, names the GIF, and exits 1 (#37: one output's failure lost the others).
+TEST(CliAgent, EvalWritesItsReportsWhenAGifCannotBeWritten) {
+  namespace fs = std::filesystem;
+  const std::string dir = testing::TempDir() + "/cli_eval_gif_fails";
+  fs::remove_all(dir);
+  // Every GIF name this evaluation could use is taken by a folder, so no GIF can be renamed into place.
+  for (int e = 0; e < 20; ++e) fs::create_directories(dir + "/gifs/train_" + std::to_string(e) + ".gif");
+  const Output out = RunHigher("eval --run " + kModel + " --episodes 20 --split train --max-failures 1 --render-failures " +
+                               dir + "/gifs --out " + dir + "/reports");
+  EXPECT_EQ(out.exit_code, 1) << out.text;
+  EXPECT_NE(out.text.find("a failure GIF was not written"), std::string::npos) << out.text;
+  EXPECT_TRUE(fs::exists(dir + "/reports/eval.json")) << out.text;
+  EXPECT_TRUE(fs::exists(dir + "/reports/eval.md"));
+}
+
 TEST(CliAgent, ShippedModelReachesItsRecordedHeldOutSuccess) {
   const nlohmann::json recorded = nlohmann::json::parse(ReadText(kModel + "/eval.json"));
   ASSERT_EQ(recorded["episodes_per_split"], 300);
