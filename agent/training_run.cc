@@ -437,7 +437,7 @@ void TrainingRun::Restore() {
     const std::vector<int> recent = meta["recent_outcomes"].get<std::vector<int>>();
     recent_.assign(recent.begin(), recent.end());
   }
-  // Checkpoints before session 11 lack these: those runs begin new episodes on resume.
+  // Older checkpoints (before exact resume) lack these: those runs begin new episodes on resume.
   if (meta.contains("in_flight")) in_flight_ = meta["in_flight"];
   if (meta.contains("since_evaluation")) {
     const nlohmann::json& since = meta["since_evaluation"];

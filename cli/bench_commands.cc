@@ -516,7 +516,7 @@ const std::map<std::string, Variant>& Variants() {
          "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
          "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
          "generator.paraphrase=false"}}},
-      // Session 6's labelling: failures only, each state described from the episode's start.
+      // The earlier labelling: failures only, each state described from the episode's start.
       {"higher-episode-start",
        {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
       {"higher-failures-only", {RelabelKind::kHigher, {"generator.label_successes=false"}}},

@@ -89,7 +89,7 @@ struct GeneratorConfig {
   // A relabel whose goal state the generator described as "nothing achieved" (or with only
   // goals that held already) takes another later state of the episode that it did describe,
   // instead of keeping the agent's own instruction (which oracle HER keeps). Off: it did not
-  // lift held-out success (docs/higher.md, session 8, has the figures).
+  // lift held-out success (docs/higher.md has the figures).
   bool redraw_goal_state = false;
   // Candidates per described state: "argmax" (greedy), "sample" (num_candidates draws from the
   // decoder) or "beam" (the num_candidates best beams); a relabel draws one of its goal state's
@@ -118,7 +118,7 @@ struct GeneratorConfig {
   // A relabel says its label's goal in a training phrasing of the grammar drawn at random for
   // each sampled transition, as oracle hindsight does, instead of the one text the generator
   // wrote (one phrasing per start state and goal). With one text per transition, held-out
-  // relation success at 20k env steps was 0.12 instead of 0.57 (docs/higher.md, session 10).
+  // relation success at 20k env steps was 0.12 instead of 0.57 (docs/higher.md).
   // The reward still compares the generator's own texts. Text the grammar does not parse is
   // kept as written.
   bool paraphrase = true;
