@@ -198,18 +198,25 @@ bool ParseOrReport(const std::string& text, ParseResult* result, std::ostream& r
   return true;
 }
 
+// The tokenizer's error for a text longer than its max_length; "" when the text fits.
+std::string LengthError(const Tokenizer& tokenizer, const std::string& text) {
+  std::vector<int32_t> ids(static_cast<size_t>(tokenizer.max_length()));
+  try {
+    tokenizer.EncodePadded(text, ids.data());
+    return "";
+  } catch (const TokenizerError& e) {
+    return e.what();
+  }
+}
+
 // Whether the agent can read the command whole (its tokenizer's max_length), said before any
 // scene is drawn; a longer one gets the goal's shortest wording.
 bool FitsTheAgent(const Session& s, const ParseResult& parsed, std::ostream& report) {
-  std::vector<int32_t> ids(static_cast<size_t>(s.agent.tokenizer->max_length()));
-  try {
-    s.agent.tokenizer->EncodePadded(parsed.reading, ids.data());
-    return true;
-  } catch (const TokenizerError& e) {
-    report << "higher: " << e.what() << ": longer than this agent reads; say it shorter, e.g. \"" << Describe(parsed.goal)
-           << "\"\n";
-    return false;
-  }
+  const std::string too_long = LengthError(*s.agent.tokenizer, parsed.reading);
+  if (too_long.empty()) return true;
+  report << "higher: " << too_long << ": longer than this agent reads; say it shorter, e.g. \"" << Describe(parsed.goal)
+         << "\"\n";
+  return false;
 }
 
 }  // namespace
@@ -524,14 +531,13 @@ int RunEval(const EvalOptions& options) {
     std::vector<std::string> bad_lines;
     spec.instructions = ReadInstructionFile(options.instructions, &bad_lines);
     // A command longer than this agent reads is a bad line too, found before any episode runs.
-    std::vector<int32_t> ids(static_cast<size_t>(s.agent.tokenizer->max_length()));
     std::vector<std::pair<std::string, Goal>> fitting;
     for (auto& instruction : spec.instructions) {
-      try {
-        s.agent.tokenizer->EncodePadded(instruction.first, ids.data());
+      const std::string too_long = LengthError(*s.agent.tokenizer, instruction.first);
+      if (too_long.empty()) {
         fitting.push_back(std::move(instruction));
-      } catch (const TokenizerError& e) {
-        bad_lines.push_back(options.instructions + ": " + e.what() + " (longer than this agent reads)");
+      } else {
+        bad_lines.push_back(options.instructions + ": " + too_long + " (longer than this agent reads)");
       }
     }
     spec.instructions = std::move(fitting);

@@ -60,7 +60,6 @@ int64_t PeakOfChild(const std::vector<std::string>& arguments, const std::string
 
 int RunBenchMemory(const BenchMemoryOptions& command) {
   namespace fs = std::filesystem;
-  const ProjectConfig config = LoadProjectConfig(command.config, command.overrides);
   nlohmann::json rows = nlohmann::json::array();
   for (const std::string& relabel : command.relabels) {
     for (const int capacity : command.capacities) {

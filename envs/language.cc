@@ -110,6 +110,9 @@ const std::map<std::string, std::string> kReadingNotes = {
 
 using Word = TextWord;
 
+// What a complete command expects next: nothing (a word there could be a second goal).
+constexpr char kEndOfInstruction[] = "the end of the instruction";
+
 std::vector<std::string> SplitSpaces(const std::string& phrase) {
   std::vector<std::string> words;
   for (const Word& word : SplitWords(phrase)) words.push_back(word.text);
@@ -213,7 +216,7 @@ class Matcher {
   bool MatchFrom(const std::vector<Slot>& slots, size_t slot_index, size_t pos) {
     if (slot_index == slots.size()) {
       if (pos == words_.size()) return true;
-      Fail(pos, "the end of the instruction", "");
+      Fail(pos, kEndOfInstruction, "");
       return false;
     }
     const Slot slot = slots[slot_index];
@@ -632,7 +635,7 @@ ParseResult Parse(std::string_view text) {
                                 matcher.expected_words);
   if (matcher.fail_position < words.size()) {
     const bool could_end = std::find(matcher.expected_labels.begin(), matcher.expected_labels.end(),
-                                     "the end of the instruction") != matcher.expected_labels.end();
+                                     kEndOfInstruction) != matcher.expected_labels.end();
     failure.error.message += WhyNotAGoal(words[matcher.fail_position].text, could_end);
   }
   return failure;
