@@ -4,7 +4,7 @@
 #   agent_torch:   the Q-network and learner; torch stays in these files, behind a
 #                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)
 #   agent_relabel: the oracle relabel source and its instruction token tables (SentencePiece)
-add_library(agent_core STATIC config.cc replay.cc)
+add_library(agent_core STATIC config.cc replay.cc action_likelihood.cc)
 target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
 

@@ -17,6 +17,9 @@ struct Batch {
   std::vector<int64_t> actions;
   std::vector<float> returns;       // n-step discounted reward sum
   std::vector<float> discounts;     // gamma^n, or 0 where the episode terminated
+  // 1 where the row's goal is reached later in its episode (its own instruction in a successful
+  // episode, or a hindsight goal of a later state): the rows behaviour cloning imitates.
+  std::vector<float> imitable;
   int relabelled = 0;               // rows whose goal was replaced
 
   void Resize(int rows, int obs_size, int tokens_per_row) {
@@ -30,6 +33,7 @@ struct Batch {
     actions.resize(rows);
     returns.resize(rows);
     discounts.resize(rows);
+    imitable.resize(rows);
     relabelled = 0;
   }
 };

@@ -43,6 +43,8 @@ const std::vector<ConfigField<AgentConfig>>& AgentConfigFields() {
       IntKey("batch_size", &C::batch_size, 1, 65536),
       NumberKey("grad_clip", &C::grad_clip, 1e-6, 1e6),
       NumberKey("huber_delta", &C::huber_delta, 1e-6, 1e6),
+      TextKey("loss", &C::loss, {"dqn", "cql", "bc"}),
+      NumberKey("cql_weight", &C::cql_weight, 0.0, 1e3),
       EnumKey<C>("target_update", TargetUpdateText, SetTargetUpdate, {"polyak", "hard"}),
       NumberKey("tau", &C::tau, 1e-6, 1.0),
       IntKey("target_every", &C::target_every, 1, 1000000000),

@@ -52,6 +52,13 @@ struct AgentConfig {
   int batch_size = 128;
   double grad_clip = 10.0;          // global gradient-norm clip
   double huber_delta = 1.0;
+  // What the update minimises (docs/agent.md, "Learning from datasets"): "dqn" (the TD loss),
+  // "cql" (the TD loss plus cql_weight x the log-sum-exp of Q over actions minus the data
+  // action's Q: conservative Q-learning for discrete actions, against the values offline DQN
+  // extrapolates to actions the data never took) or "bc" (behaviour cloning: that cross-entropy
+  // alone, on the rows whose goal is reached later in their episode, own or relabelled).
+  std::string loss = "dqn";
+  double cql_weight = 1.0;
   TargetUpdate target_update = TargetUpdate::kPolyak;
   double tau = 0.005;               // Polyak rate per update
   int target_every = 500;           // hard copy period, in updates

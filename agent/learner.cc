@@ -11,6 +11,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "agent/action_likelihood.h"
 #include "agent/q_network.h"
 #include "base/random_state.h"
 
@@ -126,9 +127,28 @@ struct Learner::Impl {
   std::function<void(float*, int64_t)> sum_gradients;
   int ranks = 1;
 
+  // What the update minimises (agent.loss).
+  enum class Objective { kTd, kConservative, kCloning } objective = Objective::kTd;
+
   // The batch's double-DQN loss; its gradient into online_grads (which it zeroes first).
   UpdateStats TorchLossAndGradients(const Batch& batch);
   UpdateStats KernelLossAndGradients(const Batch& batch);
+  // Adds the gradient of agent.loss's action-likelihood term to d_q (rows x actions, dLoss/dQ)
+  // and returns the term: none for dqn, cql_weight x its batch mean for cql, its mean over the
+  // imitable rows for bc.
+  double AddOfflineTerm(const float* q, const Batch& batch, int num_actions, float* d_q) const {
+    const int n = batch.size;
+    if (objective == Objective::kConservative) {
+      const double scale = config.cql_weight / n;
+      return scale * AddActionLikelihoodTerm(q, n, num_actions, batch.actions.data(), nullptr, scale, d_q);
+    }
+    if (objective != Objective::kCloning) return 0;
+    double imitable = 0;
+    for (int b = 0; b < n; ++b) imitable += batch.imitable[b];
+    if (imitable == 0) return 0;
+    return AddActionLikelihoodTerm(q, n, num_actions, batch.actions.data(), batch.imitable.data(), 1.0 / imitable, d_q) /
+           imitable;
+  }
   // The target clip: the returns the rewards allow, [min(0, r)/(1-gamma), max(0, r)/(1-gamma)].
   double TargetLow() const {
     return std::min({0.0, config.success_reward, config.step_reward}) / (1.0 - config.gamma);
@@ -162,6 +182,9 @@ Learner::Learner(const AgentConfig& config, int observation_size, int num_action
   m.optimizer = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.online_flat},
                                                      torch::optim::AdamOptions(config.learning_rate));
   m.use_kernel = m.online->KernelLayout(&m.layout);
+  m.objective = config.loss == "bc" ? Impl::Objective::kCloning
+                : config.loss == "cql" ? Impl::Objective::kConservative
+                                       : Impl::Objective::kTd;
 }
 
 Learner::~Learner() = default;
@@ -249,33 +272,46 @@ UpdateStats Learner::Impl::TorchLossAndGradients(const Batch& batch) {
   const torch::Tensor discounts = torch::from_blob(const_cast<float*>(batch.discounts.data()), {n}, torch::kFloat32);
 
   // Target: r + discount * Q_target(s', argmax_a Q_online(s', a)) (double DQN), clipped to the
-  // returns the rewards allow, so Q stays bounded.
-  torch::Tensor target_q;
+  // returns the rewards allow, so Q stays bounded. Behaviour cloning has none.
   const InstructionCode codes = online->EncodeInstruction(tokens, lengths);
-  {
-    torch::NoGradGuard no_grad;
-    const torch::Tensor next_target = target->forward(next_obs, tokens, lengths);
-    torch::Tensor next_action;
-    if (c.double_dqn) {
-      next_action = online->Head(next_obs, codes.Detached()).argmax(1, true);
-    } else {
-      next_action = next_target.argmax(1, true);
+  const torch::Tensor all_q = online->Head(obs, codes);
+  const torch::Tensor q = all_q.gather(1, actions).squeeze(1);
+  torch::Tensor loss = torch::zeros({});
+  if (objective != Objective::kCloning) {
+    torch::Tensor target_q;
+    {
+      torch::NoGradGuard no_grad;
+      const torch::Tensor next_target = target->forward(next_obs, tokens, lengths);
+      torch::Tensor next_action;
+      if (c.double_dqn) {
+        next_action = online->Head(next_obs, codes.Detached()).argmax(1, true);
+      } else {
+        next_action = next_target.argmax(1, true);
+      }
+      target_q = returns + discounts * next_target.gather(1, next_action).squeeze(1);
+      if (c.clip_target) target_q = target_q.clamp(TargetLow(), TargetHigh());
     }
-    target_q = returns + discounts * next_target.gather(1, next_action).squeeze(1);
-    if (c.clip_target) target_q = target_q.clamp(TargetLow(), TargetHigh());
+    loss = torch::nn::functional::huber_loss(q, target_q, torch::nn::functional::HuberLossFuncOptions().delta(c.huber_delta));
   }
-  const torch::Tensor q = online->Head(obs, codes).gather(1, actions).squeeze(1);
-  const torch::Tensor loss = torch::nn::functional::huber_loss(
-      q, target_q, torch::nn::functional::HuberLossFuncOptions().delta(c.huber_delta));
+  // The action-likelihood term (cql, bc) through its gradient: sum(d_q * Q) has dLoss/dQ = d_q.
+  double term = 0;
+  torch::Tensor surrogate = torch::zeros({});
+  if (objective != Objective::kTd) {
+    const torch::Tensor values = all_q.detach().contiguous();
+    const int num_actions = static_cast<int>(values.size(1));
+    std::vector<float> d_q(static_cast<size_t>(n) * num_actions, 0.0f);
+    term = AddOfflineTerm(values.data_ptr<float>(), batch, num_actions, d_q.data());
+    surrogate = (all_q * torch::from_blob(d_q.data(), {n, num_actions}, torch::kFloat32).clone()).sum();
+  }
 
   UpdateStats stats;
-  stats.loss = loss.item<float>();
+  stats.loss = static_cast<float>(loss.item<double>() + term);
   stats.mean_q = q.mean().item<float>();
   stats.finite = std::isfinite(stats.loss) && std::isfinite(stats.mean_q);
   if (!stats.finite) return stats;
   // The parameters' gradients accumulate into online_grads, in place.
   online_grads.zero_();
-  loss.backward();
+  (loss + surrogate).backward();
   return stats;
 }
 
@@ -288,19 +324,22 @@ UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
   const float* online_weights = online_flat.data_ptr<float>();
   const float* target_weights = target_flat.data_ptr<float>();
 
-  // Target: as TorchLossAndGradients. The online network encodes the instructions once for
-  // both of its forwards.
-  BlocksEncode(layout, target_weights, next, &target_code);
-  BlocksForward(layout, target_weights, next, target_code, &target_head);
+  // Target: as TorchLossAndGradients (behaviour cloning has none). The online network encodes
+  // the instructions once for both of its forwards.
+  const bool cloning = objective == Objective::kCloning;
+  if (!cloning) {
+    BlocksEncode(layout, target_weights, next, &target_code);
+    BlocksForward(layout, target_weights, next, target_code, &target_head);
+  }
   BlocksEncode(layout, online_weights, now, &online_code);
   const BlocksHead* chooser = &target_head;
-  if (c.double_dqn) {
+  if (c.double_dqn && !cloning) {
     BlocksForward(layout, online_weights, next, online_code, &next_head);
     chooser = &next_head;
   }
   BlocksForward(layout, online_weights, now, online_code, &head);
 
-  // Huber loss of Q(s, a) against the target, and its gradient per row.
+  // Huber loss of Q(s, a) against the target, and its gradient per row (not for bc).
   d_q.assign(static_cast<size_t>(n) * num_actions, 0.0f);
   const float delta = static_cast<float>(c.huber_delta);
   double loss = 0, sum_q = 0;
@@ -310,27 +349,46 @@ UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
       throw std::out_of_range("batch row " + std::to_string(b) + ": action " + std::to_string(action) +
                               " is outside 0.." + std::to_string(num_actions - 1));
     }
+    const float q = head.q[static_cast<size_t>(b) * num_actions + action];
+    sum_q += q;
+    if (cloning) continue;
     const float* choice = chooser->q.data() + static_cast<size_t>(b) * num_actions;
     const int64_t next_action = std::max_element(choice, choice + num_actions) - choice;
     float target_q = batch.returns[b] + batch.discounts[b] * target_head.q[static_cast<size_t>(b) * num_actions + next_action];
     if (c.clip_target) {
       target_q = std::clamp(target_q, static_cast<float>(TargetLow()), static_cast<float>(TargetHigh()));
     }
-    const float q = head.q[static_cast<size_t>(b) * num_actions + action];
     const float error = q - target_q;
     const float size = std::fabs(error);
     loss += size <= delta ? 0.5 * error * error : delta * (size - 0.5 * delta);
-    sum_q += q;
     d_q[static_cast<size_t>(b) * num_actions + action] = (size <= delta ? error : std::copysign(delta, error)) / n;
   }
+  loss = loss / n + AddOfflineTerm(head.q.data(), batch, num_actions, d_q.data());
   UpdateStats stats;
-  stats.loss = static_cast<float>(loss / n);
+  stats.loss = static_cast<float>(loss);
   stats.mean_q = static_cast<float>(sum_q / n);
   stats.finite = std::isfinite(stats.loss) && std::isfinite(stats.mean_q);
   if (!stats.finite) return stats;
   online_grads.zero_();
   BlocksBackward(layout, online_weights, now, online_code, head, d_q.data(), &scratch, online_grads.data_ptr<float>());
   return stats;
+}
+
+UpdateStats Learner::LossAndGradient(const Batch& batch, std::vector<float>* gradient) {
+  Impl& m = *impl_;
+  const UpdateStats stats = m.use_kernel ? m.KernelLossAndGradients(batch) : m.TorchLossAndGradients(batch);
+  gradient->assign(m.online_grads.data_ptr<float>(), m.online_grads.data_ptr<float>() + m.online_grads.numel());
+  return stats;
+}
+
+void Learner::SetOnlineWeights(const std::vector<float>& weights) {
+  Impl& m = *impl_;
+  if (static_cast<int64_t>(weights.size()) != m.online_flat.numel()) {
+    throw std::invalid_argument("SetOnlineWeights: " + std::to_string(weights.size()) + " values for " +
+                                std::to_string(m.online_flat.numel()) + " parameters");
+  }
+  torch::NoGradGuard no_grad;
+  std::copy(weights.begin(), weights.end(), m.online_flat.data_ptr<float>());
 }
 
 void Learner::CopyOnlineFrom(const Learner& other) {

@@ -39,6 +39,9 @@ class Learner {
                      int n, int token_length, int* actions) const;
 
   UpdateStats Update(const Batch& batch);
+  // The batch's loss (agent.loss) and its gradient over the online network's parameters, in
+  // Weights()' order, without a step: for checks of the update's gradient.
+  UpdateStats LossAndGradient(const Batch& batch, std::vector<float>* gradient);
   // Data-parallel training: each update's gradient is summed over `ranks` processes by `sum`
   // (in place, the same on every rank) and divided by ranks before the optimizer steps.
   void SumGradientsWith(std::function<void(float*, int64_t)> sum, int ranks);
@@ -50,6 +53,8 @@ class Learner {
   // The online then the target network's parameters, as one copy: ranks of a data-parallel run
   // compare them (Serialize's bytes differ between processes: Adam's state is keyed by address).
   std::vector<float> Weights() const;
+  // Sets the online network's parameters (the first half of Weights()).
+  void SetOnlineWeights(const std::vector<float>& weights);
 
   // Networks, optimizer and update count as bytes (a torch archive), and back.
   std::string Serialize() const;

@@ -150,6 +150,7 @@ void ReplayBuffer::FillRow(const EpisodeView& episode, int t, const HindsightGoa
   std::memcpy(batch->next_observations.data() + row * obs, episode.state(t + steps), sizeof(float) * obs);
   batch->returns[row] = static_cast<float>(total);
   batch->discounts[row] = static_cast<float>(discount);
+  batch->imitable[row] = (goal != nullptr ? goal->goal_state > t : episode.terminated) ? 1.0f : 0.0f;
 
   const int32_t* tokens = goal != nullptr ? goal->tokens : episode.tokens;
   const int count = goal != nullptr ? goal->token_count : episode.token_count;
@@ -178,10 +179,12 @@ void ReplayBuffer::Sample(const SampleOptions& options, RelabelSource* source, s
     }
     const EpisodeView episode = Episode(id);
 
-    // Hindsight: a goal state by the strategy, and the source's goal for it.
+    // Hindsight: a goal state by the strategy, and the source's goal for it (always for an
+    // unlabelled episode, whose tokens are BOS and EOS alone).
     HindsightGoal goal;
     bool relabel = false;
-    if (source != nullptr && options.relabel_k > 0 && unit(rng) < relabel_share) {
+    const bool unlabelled = episode.token_count <= 2;
+    if (source != nullptr && ((options.relabel_k > 0 && unit(rng) < relabel_share) || unlabelled)) {
       int goal_state = episode.length;  // final
       if (options.strategy == GoalStrategy::kFuture) {
         goal_state = std::uniform_int_distribution<int>(t + 1, episode.length)(rng);

@@ -24,6 +24,7 @@ using Clock = std::chrono::steady_clock;
 namespace {
 
 constexpr int kRecentEpisodes = 200;  // window of the training success shown
+constexpr int64_t kOfflineUpdatesPerStep = 8;
 
 double Epsilon(const AgentConfig& c, int64_t env_steps) {
   const double progress = std::min(1.0, static_cast<double>(env_steps) / c.epsilon_steps);
@@ -384,9 +385,7 @@ nlohmann::json TrainingRun::Run() {
     Begin();
   }
   RecordCommand();
-  if (options_.offline && replay_.transitions() == 0) {
-    throw std::runtime_error("--offline needs --dataset with at least one episode");
-  }
+  if (options_.offline) CheckOfflineData();
   if (!options_.offline) {
     if (in_flight_.is_array()) {
       RestoreEpisodes();
@@ -454,7 +453,7 @@ void TrainingRun::Restore() {
   if (source_ != nullptr) source_->Publish();
   if (options_.steps <= env_steps_ && !evaluation_due_) {
     throw std::runtime_error("--resume --steps " + std::to_string(options_.steps) + ": " + options_.out +
-                             " is already at " + std::to_string(env_steps_) + " env steps; give more steps to continue");
+                             " is already at " + std::to_string(env_steps_) + " " + Unit() + "; give more steps to continue");
   }
 
   // Evaluations after the checkpoint (a killed run wrote them) are done again, so their lines go.
@@ -463,8 +462,10 @@ void TrainingRun::Restore() {
     return;
   }
   int dropped = 0;
+  const char* position = options_.offline ? "updates" : "env_steps";
+  const int64_t checkpointed = options_.offline ? learner_.updates() : env_steps_;
   for (const nlohmann::json& line : ReadMetricsLines(options_.out)) {
-    if (line.value("env_steps", int64_t{0}) <= env_steps_) {
+    if (line.value(position, int64_t{0}) <= checkpointed) {
       metric_lines_.push_back(line.dump());
     } else {
       ++dropped;
@@ -472,7 +473,7 @@ void TrainingRun::Restore() {
   }
   if (dropped > 0 && options_.on_message) {
     options_.on_message(std::to_string(dropped) + " line" + (dropped == 1 ? "" : "s") + " of " + metrics_path_ +
-                        " came after the checkpoint (at " + std::to_string(env_steps_) + " env steps) and " +
+                        " came after the checkpoint (at " + std::to_string(env_steps_) + " " + Unit() + ") and " +
                         (dropped == 1 ? "is" : "are") + " dropped: evaluations run again");
   }
   sections_.clear();  // restored: the replay section alone can be hundreds of MB
@@ -538,7 +539,7 @@ void TrainingRun::RecordCommand() const {
   std::strftime(when, sizeof(when), "%Y-%m-%d %H:%M:%S UTC", std::gmtime(&now));
   std::error_code unknown;
   const std::string where = std::filesystem::current_path(unknown).string();
-  commands += std::string("# ") + when + (options_.resume ? ", resumed at " + std::to_string(env_steps_) + " env steps" : "") +
+  commands += std::string("# ") + when + (options_.resume ? ", resumed at " + std::to_string(env_steps_) + " " + Unit() : "") +
               (where.empty() ? "" : ", in " + where) + "\n" + options_.command + "\n";
   WriteFileAtomically(path, commands);
 }
@@ -562,6 +563,12 @@ void TrainingRun::LoadDatasets() {
                                  std::to_string(e.num_blocks) + " blocks, the config " +
                                  std::to_string(options_.env.num_blocks));
       }
+      if (e.instruction.empty() && source_ == nullptr) {
+        throw std::runtime_error(path + ":" + std::to_string(reader.line()) +
+                                 ": an unlabelled episode (no instruction), and --relabel none learns from the episodes' "
+                                 "own instructions: label the file first (higher data label) or train with --relabel "
+                                 "oracle or higher");
+      }
       const int count = tokenizer_.EncodePadded(e.instruction, tokens.data());
       std::vector<float> rewards(e.steps(), 0.0f);
       if (e.success) rewards.back() = 1.0f;
@@ -577,6 +584,35 @@ void TrainingRun::LoadDatasets() {
       options_.on_message("--dataset " + path + ": " + std::to_string(pairs) + " pair records skipped (the agent reads the " +
                           std::to_string(episodes) + " episodes)");
     }
+  }
+}
+
+// Offline, the datasets are all there is: a run that could not learn from them is refused
+// before its first update, saying what to change.
+void TrainingRun::CheckOfflineData() {
+  int64_t successes = 0, episodes = 0;
+  for (int64_t id = 0; id < replay_.episodes_stored(); ++id) {
+    if (!replay_.Valid(id)) continue;
+    ++episodes;
+    successes += replay_.Episode(id).terminated ? 1 : 0;
+  }
+  if (episodes == 0) throw std::runtime_error("--offline needs --dataset with at least one episode");
+  const int64_t transitions = replay_.transitions();
+  if (transitions < c_.batch_size) {
+    throw std::runtime_error("--offline: the datasets hold " + std::to_string(transitions) +
+                             " transitions" + (world_ > 1 ? " on this rank" : "") + ", fewer than agent.batch_size " +
+                             std::to_string(c_.batch_size) + ": give more episodes or lower agent.batch_size");
+  }
+  if (successes > 0) return;
+  if (source_ == nullptr) {
+    throw std::runtime_error("--offline --relabel none: none of the " + std::to_string(episodes) +
+                             " episodes in the datasets reached its instruction, so every reward is 0 and there is "
+                             "nothing to learn: relabel in hindsight (--relabel oracle or higher), or give episodes "
+                             "that succeed");
+  }
+  if (options_.on_message) {
+    options_.on_message("no episode of the " + std::to_string(episodes) +
+                        " in the datasets reached its instruction: the agent learns from hindsight labels alone");
   }
 }
 
@@ -673,13 +709,15 @@ void TrainingRun::DescribeStored(int64_t id) {
 }
 
 void TrainingRun::Step() {
-  const double updates = static_cast<double>(num_envs_) * c_.updates_per_step;
+  // Offline, the run counts updates (a few a step: the loop checks for a stop between them).
   if (options_.offline) {
-    Learn(updates);
-  } else {
-    RunBoth(helper_.get(), [&] { Learn(updates); }, [&] { Collect(); });
-    Meet();
+    const int64_t updates = std::min<int64_t>(kOfflineUpdatesPerStep, options_.steps - env_steps_);
+    Learn(static_cast<double>(updates));
+    env_steps_ += updates;
+    return;
   }
+  RunBoth(helper_.get(), [&] { Learn(static_cast<double>(num_envs_) * c_.updates_per_step); }, [&] { Collect(); });
+  Meet();
   env_steps_ += static_cast<int64_t>(num_envs_) * world_;  // every rank steps as many
 }
 
@@ -731,7 +769,7 @@ void TrainingRun::Learn(double updates) {
       ++nonfinite_;
       if (++nonfinite_in_a_row_ >= c_.max_nonfinite_in_a_row) {
         throw std::runtime_error(std::to_string(nonfinite_in_a_row_) + " updates in a row had a non-finite loss or Q (at " +
-                                 std::to_string(env_steps_) + " env steps; agent.max_nonfinite_in_a_row is " +
+                                 std::to_string(env_steps_) + " " + Unit() + "; agent.max_nonfinite_in_a_row is " +
                                  std::to_string(c_.max_nonfinite_in_a_row) +
                                  "): lower agent.learning_rate or check the rewards; the last checkpoint is intact");
       }
@@ -750,7 +788,7 @@ void TrainingRun::Learn(double updates) {
 // learning_starts and replay_capacity count transitions over all ranks, each rank holding its
 // share. Agreed between ranks, so that all make the same updates (each sums gradients over them).
 bool TrainingRun::ReadyToLearn() {
-  if (learning_ready_) return true;
+  if (learning_ready_ || options_.offline) return true;  // offline, the whole dataset is there from the start
   double not_ready = replay_.transitions() < (c_.learning_starts + world_ - 1) / world_ ? 1 : 0;
   if (ranks_ != nullptr) ranks_->Sum(&not_ready, 1);
   learning_ready_ = not_ready == 0;
@@ -877,7 +915,7 @@ nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wal
   const nlohmann::json train_json = evaluation.train.ToJson(), heldout_json = evaluation.heldout.ToJson(),
                        phrasings_json = evaluation.phrasings.ToJson();
   return {
-      {"env_steps", env_steps_},
+      {"env_steps", options_.offline ? 0 : env_steps_},  // offline, the run steps no env
       {"updates", learner_.updates()},
       {"episodes", evaluation.episodes},
       {"wall_s", wall},
@@ -1021,7 +1059,8 @@ void TrainingRun::Checkpoint(double wall) {
 
 nlohmann::json TrainingRun::Interrupted() {
   Checkpoint(WallSeconds());
-  return nlohmann::json{{"interrupted", true}, {"env_steps", env_steps_}};
+  return nlohmann::json{
+      {"interrupted", true}, {"env_steps", options_.offline ? 0 : env_steps_}, {"updates", learner_.updates()}};
 }
 
 double TrainingRun::WallSeconds() const {

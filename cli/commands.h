@@ -86,12 +86,16 @@ struct DataOptions {
   std::vector<std::string> prefer;  // goal kind names, first preferred first
   bool named_states = false;
   bool spans = false;  // with pairs: from a random span of each episode
-  std::string file;  // check
+  bool unlabelled = false;  // episodes with no instruction (play data)
+  std::string file;  // check, label: the dataset read
+  std::string generator;  // label: the generator directory
+  double min_probability = 0.15;  // label
   bool skip_bad = false;
   bool json = false;
 };
 int RunDataGenerate(const DataOptions& options);
 int RunDataCheck(const DataOptions& options);
+int RunDataLabel(const DataOptions& options);
 
 }  // namespace higher
 

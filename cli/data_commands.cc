@@ -1,4 +1,5 @@
 // higher tokenizer train | encode, higher data generate | check
+#include <algorithm>
 #include <fstream>
 #include <iostream>
 #include <memory>
@@ -10,6 +11,7 @@
 #include "data/dataset_tools.h"
 #include "base/file_util.h"
 #include "envs/language.h"
+#include "instruction_gen/label.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -69,6 +71,8 @@ int RunDataGenerate(const DataOptions& options) {
   generate.pairs = options.pairs;
   generate.form = options.named_states ? StateForm::kNamed : StateForm::kVector;
   generate.spans = options.spans;
+  generate.unlabelled = options.unlabelled;
+  if (options.unlabelled && options.pairs) throw std::runtime_error("data generate: --unlabelled writes episodes, not --pairs");
   if (!options.prefer.empty() && !options.pairs) throw std::runtime_error("data generate: --prefer needs --pairs");
   if (options.spans && !options.pairs) throw std::runtime_error("data generate: --spans needs --pairs");
   for (const std::string& name : options.prefer) {
@@ -112,6 +116,45 @@ int RunDataCheck(const DataOptions& options) {
     std::cout << stats.ToText();
   }
   return stats.skipped > 0 ? 1 : 0;
+}
+
+namespace {
+
+// Lines in a file (for a progress bar's total), read in blocks.
+int64_t CountLines(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::vector<char> block(1 << 20);
+  int64_t lines = 0;
+  while (in.read(block.data(), static_cast<std::streamsize>(block.size())) || in.gcount() > 0) {
+    lines += std::count(block.begin(), block.begin() + in.gcount(), '\n');
+  }
+  return std::max<int64_t>(lines, 1);
+}
+
+}  // namespace
+
+int RunDataLabel(const DataOptions& options) {
+  const ProjectConfig config = LoadProjectConfig(options.config);
+  const EnvConfig& env = config.env;
+  const OpenedGenerator generator = OpenGenerator(options.generator, env.num_blocks, config.tokenizer.max_length);
+  LabelOptions label;
+  label.min_probability = options.min_probability;
+  AtomicFile out(options.out);
+  Progress progress("label", CountLines(options.file));
+  const LabelSummary summary = LabelEpisodes(generator, env, options.file, label, &out, [&](int64_t done) { progress.Update(done); });
+  progress.Finish();
+  out.Commit();
+  nlohmann::json report = summary.ToJson();
+  report["out"] = options.out;
+  report["generator"] = generator.dir;
+  if (options.json) {
+    std::cout << report.dump() << "\n";
+  } else {
+    std::cout << "wrote " << summary.episodes << " episodes to " << options.out << ", " << summary.labelled
+              << " labelled by " << generator.dir << " (the oracle's verdict on the labels, for this report only):\n"
+              << report["by_kind"].dump(2) << "\n";
+  }
+  return 0;
 }
 
 void AddDataCommands(CLI::App* app, int* exit_code) {
@@ -161,6 +204,8 @@ void AddDataCommands(CLI::App* app, int* exit_code) {
       ->check(CLI::IsMember({"relation", "region", "near"}));
   generate->add_flag("--spans", data->spans,
                      "With --pairs: each pair from a random span of its episode (a state and a later one), not start to end");
+  generate->add_flag("--unlabelled", data->unlabelled,
+                     "Write play episodes with no instruction, goal or achieved list (label them with data label)");
   generate->add_flag("--named-states", data->named_states, "Write states as named objects instead of vectors");
   generate->add_flag("--json", data->json, "Print the summary as JSON");
   generate->callback([=] { *exit_code = RunDataGenerate(*data); });
@@ -169,6 +214,18 @@ void AddDataCommands(CLI::App* app, int* exit_code) {
   check_data->add_flag("--skip-bad", data->skip_bad, "Count and report bad lines instead of stopping at the first");
   check_data->add_flag("--json", data->json, "Print JSON");
   check_data->callback([=] { *exit_code = RunDataCheck(*data); });
+  CLI::App* label = data_command->add_subcommand(
+      "label", "Label episodes in hindsight with a generator: each gets its description of what the episode achieved");
+  AddConfig(label, &data->config);
+  label->add_option("file", data->file, "Episode JSONL (labelled or not)")->required()->check(CLI::ExistingFile);
+  label->add_option("--generator", data->generator, "Generator directory (or a run directory holding generator/)")
+      ->required()
+      ->check(CLI::ExistingDirectory);
+  label->add_option("--min-probability", data->min_probability, "Leave an episode unlabelled when no description is this likely")
+      ->check(CLI::Range(0.0, 1.0));
+  label->add_option("--out", data->out, "JSONL file to write")->required();
+  label->add_flag("--json", data->json, "Print the summary as JSON");
+  label->callback([=] { *exit_code = RunDataLabel(*data); });
 }
 
 }  // namespace higher

@@ -43,18 +43,25 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   // In a group, rank 0 speaks for all (its env steps count every rank's).
   if (options.ranks != nullptr && options.ranks->rank() > 0) return Train(options);
   Progress progress(label, options.steps);
+  // Offline the run counts updates, and no episode is played between evaluations.
+  const bool offline = options.offline;
+  const char* unit = offline ? "updates" : "env steps";
   double last_success = 0;
-  options.on_step = [&](int64_t steps, double recent) {
-    last_success = recent;
+  auto status_of = [&](double recent) {
+    if (offline) return std::string("updates");
     char status[64];
     std::snprintf(status, sizeof(status), "recent success %.2f", recent);
-    progress.Update(steps, status);
+    return std::string(status);
+  };
+  options.on_step = [&](int64_t steps, double recent) {
+    last_success = recent;
+    progress.Update(steps, status_of(recent));
   };
   options.on_eval = [&](const nlohmann::json& line) {
     char text[200];
     std::snprintf(text, sizeof(text),
-                  "\n%s: %lld env steps: success train %.3f, held-out %.3f (relation %.3f), held-out phrasings %.3f, mean Q %.3f",
-                  label.c_str(), static_cast<long long>(line["env_steps"].get<int64_t>()),
+                  "\n%s: %lld %s: success train %.3f, held-out %.3f (relation %.3f), held-out phrasings %.3f, mean Q %.3f",
+                  label.c_str(), static_cast<long long>(line[offline ? "updates" : "env_steps"].get<int64_t>()), unit,
                   line["success_train"].get<double>(), line["success_heldout"].get<double>(),
                   line["success_heldout_by_kind"].value("relation", 0.0),
                   line["success_heldout_phrasings"].get<double>(), line["mean_q"].get<double>());
@@ -62,9 +69,7 @@ nlohmann::json TrainWithProgress(TrainOptions options, const std::string& label)
   };
   options.on_message = [&](const std::string& message) { std::cerr << label << ": " << message << "\n"; };
   const nlohmann::json last = Train(options);
-  char status[64];
-  std::snprintf(status, sizeof(status), "recent success %.2f", last_success);
-  progress.Finish(status, last.value("env_steps", options.steps));
+  progress.Finish(status_of(last_success), last.value(offline ? "updates" : "env_steps", options.steps));
   return last;
 }
 
@@ -294,7 +299,7 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
   AddConfig(train_command, &train->config);
   CLI::Option* relabel = train_command->add_option("--relabel", train->relabel, "Hindsight relabelling: none, oracle or higher")
                             ->check(CLI::IsMember({"none", "oracle", "higher"}));
-  train_command->add_option("--steps", train->steps, "Environment steps")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
+  train_command->add_option("--steps", train->steps, "Environment steps (with --offline: updates, and agent.eval_every counts updates too)")->check(CLI::Range(int64_t{1}, int64_t{1000000000}));
   CLI::Option* seed = AddSeed(train_command, &train->seed, "Seed");
   train_command->add_option("--out", train->out, "Run directory")->required();
   train_command->add_flag("--resume", train->resume, "Continue the run in --out from its last checkpoint");

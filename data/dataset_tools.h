@@ -36,6 +36,10 @@ struct GenerateOptions {
   // nothing was: the pairs HIGhER describes from each transition's start
   // (generator.describe_from "transition_start"), many of which achieve nothing.
   bool spans = false;
+  // Episodes only: play data with no label, the policy acting for env.max_steps pushes with no
+  // task (the random policy) or toward a task it is not told of (the expert), and the record
+  // keeping no instruction, goal or achieved list (`data label` labels them).
+  bool unlabelled = false;
   StateForm form = StateForm::kVector;
 };
 

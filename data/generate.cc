@@ -55,7 +55,8 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
     episode.instruction = RealizeRandom(world.goal(), options.phrasing, rng);
     episode.actions.clear();
 
-    // Roll out until the goal holds or the step limit.
+    // Roll out until the goal holds or the step limit (unlabelled: the step limit, as there is
+    // no goal to hold).
     std::uniform_int_distribution<int> random_action(0, world.num_actions() - 1);
     StepResult result;
     if (options.spans) world_states.assign(1, start);
@@ -66,8 +67,8 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
       episode.states.resize(episode.states.size() + size);
       world.Step(action, episode.states.data() + episode.states.size() - size, &result);
       if (options.spans) world_states.push_back(world.State());
-    } while (!result.terminated && !result.truncated);
-    episode.success = result.terminated;
+    } while (options.unlabelled ? episode.steps() < config.max_steps : !result.terminated && !result.truncated);
+    episode.success = result.terminated && !options.unlabelled;
     const std::vector<Goal> achieved = oracle.Achieved(start, world.State());
     episode.achieved.clear();
     for (const Goal& goal : achieved) episode.achieved.push_back(Describe(goal));
@@ -87,6 +88,11 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
       pair->goal = goals[std::uniform_int_distribution<size_t>(0, goals.size() - 1)(rng)];
       pair->instruction = RealizeRandom(*pair->goal, options.phrasing, rng);
     };
+    if (options.unlabelled) {
+      episode.instruction.clear();
+      episode.goal.reset();
+      episode.achieved.clear();
+    }
     if (!options.pairs) {
       out->Write(EpisodeToJson(episode, options.form) + "\n");
       ++summary.records;

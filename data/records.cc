@@ -233,7 +233,14 @@ std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
     episode->seed = seed->get<uint64_t>();
   }
 
-  if (std::string error = ReadInstruction(json, &episode->instruction, &episode->goal); !error.empty()) {
+  // An empty instruction: an unlabelled episode (play), which names no goal and succeeds at nothing.
+  const auto text = json.find("instruction");
+  const bool unlabelled = text != json.end() && text->is_string() && text->get<std::string>().empty();
+  if (unlabelled) {
+    if (const auto given = json.find("goal"); given != json.end() && !given->is_null()) {
+      return "goal: an unlabelled episode (empty instruction) names no goal";
+    }
+  } else if (std::string error = ReadInstruction(json, &episode->instruction, &episode->goal); !error.empty()) {
     return error;
   }
 
@@ -268,6 +275,7 @@ std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
   const auto success = json.find("success");
   if (success == json.end() || !success->is_boolean()) return "expected \"success\": true or false";
   episode->success = success->get<bool>();
+  if (unlabelled && episode->success) return "success: an unlabelled episode (empty instruction) has nothing to succeed at";
   if (const auto achieved = json.find("achieved"); achieved != json.end()) {
     if (!achieved->is_array()) return "achieved: expected an array of instructions";
     for (size_t i = 0; i < achieved->size(); ++i) {
@@ -366,8 +374,9 @@ std::string EpisodeToJson(const EpisodeRecord& episode, StateForm form) {
                          {"instruction", episode.instruction},
                          {"states", states},
                          {"actions", episode.actions},
-                         {"success", episode.success},
-                         {"achieved", episode.achieved}};
+                         {"success", episode.success}};
+  // The oracle's list, when there is one: a labelled copy (data label) or play carries none.
+  if (!episode.achieved.empty()) json["achieved"] = episode.achieved;
   if (episode.goal) json["goal"] = GoalToJson(*episode.goal);
   return json.dump();
 }

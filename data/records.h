@@ -28,7 +28,7 @@ struct EpisodeRecord {
   int num_blocks = 0;
   std::vector<Color> colors;     // per block slot
   std::optional<uint64_t> seed;  // the scene seed, when known
-  std::string instruction;
+  std::string instruction;       // "": unlabelled (play), with no goal, success or achieved list
   std::optional<Goal> goal;      // the structured goal, when known
   std::vector<float> states;     // (T + 1) observation vectors, ObservationSize(num_blocks) each
   std::vector<int> actions;      // T discrete push actions

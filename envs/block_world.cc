@@ -16,6 +16,10 @@ constexpr double kBlockMass = 0.1;         // kg
 constexpr double kFriction = 0.4;          // sliding friction of blocks and table
 constexpr double kWallThickness = 0.02;    // m
 constexpr double kWallHeight = 0.06;       // m
+// m/s: no push moves a block this fast (the pusher moves at 0.5 m/s), and at it a block could
+// cross a wall in one physics step. The contact solver once threw a block resting against a wall
+// at 14 m/s, over the table's edge (about one random-policy episode in 9,000).
+constexpr double kMaxBlockSpeed = 2.0;
 constexpr int kPlacementTries = 10000;     // rejection-sampling budget for one reset
 constexpr int kTaskTries = 100;            // scenes drawn before giving up on finding a task
 constexpr double kPi = 3.14159265358979323846;
@@ -257,7 +261,6 @@ WorldState BlockWorld::State() const {
 void BlockWorld::Observe(float* observation) const { EncodeObservation(State(), observation); }
 
 void BlockWorld::Step(int action, float* observation, StepResult* result) {
-  const mjModel* m = model_->model();
   const EnvConfig& c = config();
   if (c.action_mode != ActionMode::kDiscretePush) {
     throw std::logic_error("block world: Step(action) needs action_mode \"push\"");
@@ -284,7 +287,7 @@ void BlockWorld::Step(int action, float* observation, StepResult* result) {
     for (int axis = 0; axis < 2; ++axis) {
       data_->ctrl[model_->pusher_actuator(axis)] = speed * direction[axis];
     }
-    mj_step(m, data_);
+    PhysicsStep();
     if (physics_observer_) physics_observer_();
   }
   for (int axis = 0; axis < 2; ++axis) data_->ctrl[model_->pusher_actuator(axis)] = 0;
@@ -293,7 +296,6 @@ void BlockWorld::Step(int action, float* observation, StepResult* result) {
 }
 
 void BlockWorld::StepContinuous(const float velocity[2], float* observation, StepResult* result) {
-  const mjModel* m = model_->model();
   const EnvConfig& c = config();
   if (c.action_mode != ActionMode::kContinuous) {
     throw std::logic_error("block world: StepContinuous needs action_mode \"continuous\"");
@@ -302,9 +304,25 @@ void BlockWorld::StepContinuous(const float velocity[2], float* observation, Ste
     const float v = std::isfinite(velocity[axis]) ? std::clamp(velocity[axis], -1.0f, 1.0f) : 0.0f;
     data_->ctrl[model_->pusher_actuator(axis)] = v * c.max_speed;
   }
-  for (int i = 0; i < c.control_steps; ++i) mj_step(m, data_);
+  for (int i = 0; i < c.control_steps; ++i) PhysicsStep();
   result->physics_steps = c.control_steps;
   FinishStep(observation, result);
+}
+
+void BlockWorld::PhysicsStep() {
+  const int blocks = config().num_blocks;
+  block_qpos_before_.resize(static_cast<size_t>(blocks) * 7);
+  for (int slot = 0; slot < blocks; ++slot) {
+    std::copy_n(data_->qpos + model_->block_qpos(slot), 7, block_qpos_before_.data() + slot * 7);
+  }
+  mj_step(model_->model(), data_);
+  for (int slot = 0; slot < blocks; ++slot) {
+    mjtNum* velocity = data_->qvel + model_->block_qvel(slot);
+    const double speed = std::sqrt(velocity[0] * velocity[0] + velocity[1] * velocity[1] + velocity[2] * velocity[2]);
+    if (speed <= kMaxBlockSpeed) continue;
+    std::copy_n(block_qpos_before_.data() + slot * 7, 7, data_->qpos + model_->block_qpos(slot));
+    std::fill_n(velocity, 6, 0.0);
+  }
 }
 
 void BlockWorld::FinishStep(float* observation, StepResult* result) {

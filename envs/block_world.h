@@ -8,6 +8,7 @@
 #include <memory>
 #include <random>
 #include <string>
+#include <vector>
 
 #include <mujoco/mujoco.h>
 
@@ -109,6 +110,9 @@ class BlockWorld {
 
  private:
   void PlaceBlocks(std::mt19937_64& rng);
+  // One mj_step, after which a block the contact solver threw (faster than kMaxBlockSpeed: no
+  // push moves a block that fast) is put back where it was, at rest.
+  void PhysicsStep();
   void FinishStep(float* observation, StepResult* result);
 
   std::shared_ptr<const WorldModel> model_;
@@ -118,6 +122,7 @@ class BlockWorld {
   std::array<Color, kMaxBlocks> colors_{};
   Goal goal_;
   int steps_ = 0;
+  std::vector<mjtNum> block_qpos_before_;  // PhysicsStep's copy of the blocks' positions
   std::function<void()> physics_observer_;
 };
 

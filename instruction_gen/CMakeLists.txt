@@ -9,5 +9,5 @@ target_link_libraries(instruction_gen_models PUBLIC envs tokenizer agent_relabel
 target_compile_options(instruction_gen_models PRIVATE ${TORCH_CXX_FLAGS})
 target_precompile_headers(instruction_gen_models PRIVATE <torch/torch.h>)
 
-add_library(instruction_gen STATIC config.cc higher_relabel.cc offline.cc)
+add_library(instruction_gen STATIC config.cc higher_relabel.cc offline.cc label.cc)
 target_link_libraries(instruction_gen PUBLIC instruction_gen_models agent_core data)

@@ -11,6 +11,7 @@
 
 #include "agent/checkpoint.h"
 #include "envs/goal.h"
+#include "data/dataset_tools.h"
 #include "data/records.h"
 #include "envs/block_world.h"
 #include "base/file_util.h"
@@ -221,6 +222,65 @@ TEST(Train, ADatasetOfPairsAloneIsRefused) {
   } catch (const std::runtime_error& e) {
     EXPECT_NE(std::string(e.what()).find("2 pair records and no episodes"), std::string::npos) << e.what();
   }
+}
+
+// A dataset of expert episodes in the quick options' world; with `failed`, each is written as
+// having missed its instruction.
+std::string ExpertDataset(const TrainOptions& options, const std::string& name, int episodes, bool failed = false) {
+  const std::string generated = testing::TempDir() + "/train_test_" + name + "_generated.jsonl";
+  GenerateOptions generate;
+  generate.episodes = episodes;
+  generate.policy = DataPolicy::kExpert;
+  AtomicFile out(generated);
+  GenerateDataset(options.env, generate, &out, nullptr);
+  out.Commit();
+  const std::string path = testing::TempDir() + "/train_test_" + name + ".jsonl";
+  std::ofstream written(path);
+  RecordReader reader(generated, false);
+  for (Record record; reader.Next(&record);) {
+    if (failed) record.episode.success = false;
+    written << EpisodeToJson(record.episode) << "\n";
+  }
+  return path;
+}
+
+// Offline, updates start at once (the dataset is all there is), even when it holds fewer
+// transitions than agent.learning_starts; --steps counts updates.
+TEST(Train, OfflineLearnsFromADatasetSmallerThanLearningStarts) {
+  const std::string run = TempRun("offline_small");
+  TrainOptions options = CheckpointedOptions(run, 200);
+  options.agent.eval_every = 200;
+  options.offline = true;
+  options.datasets = {ExpertDataset(options, "offline_small", 60)};
+  const nlohmann::json last = Train(options);
+  EXPECT_EQ(last["updates"], 200);
+  EXPECT_EQ(last["env_steps"], 0);  // no env was stepped
+  EXPECT_LT(last["replay_transitions"].get<int64_t>(), options.agent.learning_starts);
+}
+
+TEST(Train, OfflineRefusesDatasetsItCannotLearnFrom) {
+  const std::string run = TempRun("offline_refused");
+  TrainOptions options = CheckpointedOptions(run, 200);
+  options.offline = true;
+  auto refusal = [&] {
+    try {
+      std::filesystem::remove_all(run);
+      Train(options);
+    } catch (const std::runtime_error& e) {
+      return std::string(e.what());
+    }
+    return std::string("accepted");
+  };
+  // Fewer transitions than a batch.
+  options.datasets = {ExpertDataset(options, "offline_tiny", 3)};
+  EXPECT_NE(refusal().find("fewer than agent.batch_size 64"), std::string::npos) << refusal();
+  // Not one success, and nothing relabelled in hindsight.
+  options.datasets = {ExpertDataset(options, "offline_failed", 60, true)};
+  options.relabel = RelabelKind::kNone;
+  EXPECT_NE(refusal().find("none of the 60 episodes in the datasets reached its instruction"), std::string::npos) << refusal();
+  // With hindsight, the same failures teach: the run learns.
+  options.relabel = RelabelKind::kOracle;
+  EXPECT_EQ(refusal(), "accepted");
 }
 
 // After a kill, metrics.jsonl may hold evaluations newer than the checkpoint: the resumed run

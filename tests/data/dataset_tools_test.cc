@@ -69,6 +69,25 @@ TEST(GenerateDataset, EpisodesAreLabelledByTheOracle) {
   EXPECT_GE(successes, 25);  // the expert solves nearly all
 }
 
+// Play data: every episode runs the step limit, with no instruction, goal, achieved list or success.
+TEST(GenerateDataset, UnlabelledEpisodesCarryNoLabel) {
+  GenerateOptions options;
+  options.episodes = 20;
+  options.unlabelled = true;
+  const std::string path = Generate("unlabelled.jsonl", options);
+  RecordReader reader(path, false);
+  int episodes = 0;
+  for (Record record; reader.Next(&record); ++episodes) {
+    EXPECT_EQ(record.episode.instruction, "");
+    EXPECT_FALSE(record.episode.goal.has_value());
+    EXPECT_TRUE(record.episode.achieved.empty());
+    EXPECT_FALSE(record.episode.success);
+    EXPECT_EQ(record.episode.steps(), EnvConfig{}.max_steps);
+  }
+  EXPECT_EQ(episodes, 20);
+  EXPECT_EQ(Read(path).find("achieved"), std::string::npos);
+}
+
 TEST(GenerateDataset, PairsDescribeWhatWasAchieved) {
   GenerateOptions options;
   options.episodes = 40;

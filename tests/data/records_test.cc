@@ -104,6 +104,32 @@ TEST(Records, APairWithAnEmptyInstructionSaysNothingWasAchieved) {
   EXPECT_NE(ErrorOf(with_goal.dump()).find("instruction:"), std::string::npos) << "only the empty text says nothing";
 }
 
+// An episode with an empty instruction is unlabelled play: no goal, no achieved list, and no
+// success it could claim.
+TEST(Records, AnUnlabelledEpisodeHasNoGoalAchievedListOrSuccess) {
+  EpisodeRecord play = SampleEpisode();
+  play.instruction = "";
+  play.goal.reset();
+  play.achieved.clear();
+  play.success = false;
+  const std::string line = EpisodeToJson(play);
+  EXPECT_EQ(nlohmann::json::parse(line).count("achieved"), 0u);
+  Record record;
+  ASSERT_EQ(ParseRecord(line, &record), "");
+  EXPECT_EQ(record.episode.instruction, "");
+  EXPECT_FALSE(record.episode.goal.has_value());
+  EXPECT_EQ(record.episode.states, play.states);
+
+  nlohmann::json claimed = nlohmann::json::parse(line);
+  claimed["success"] = true;
+  EXPECT_NE(ErrorOf(claimed.dump()).find("an unlabelled episode (empty instruction) has nothing to succeed at"),
+            std::string::npos) << ErrorOf(claimed.dump());
+  nlohmann::json with_goal = nlohmann::json::parse(EpisodeToJson(SampleEpisode()));
+  with_goal["instruction"] = "";
+  EXPECT_NE(ErrorOf(with_goal.dump()).find("an unlabelled episode (empty instruction) names no goal"), std::string::npos)
+      << ErrorOf(with_goal.dump());
+}
+
 TEST(Records, NamedStatesAreReadable) {
   const std::string line =
       R"({"format": "higher.pair/1", "instruction": "push the red block to the centre",

@@ -126,6 +126,23 @@ TEST(BlockWorld, BlocksPushedIntoAWallStayOnTheTable) {
   EXPECT_GT(world.State().positions[0].x(), 0.3);
 }
 
+// In this scene, pushing the purple block right against the wall once made the contact solver
+// throw it at 14 m/s as the pusher retreated: over the table's edge, then on through the
+// opposite wall (data generate wrote a state its own reader refused). It now stays against
+// the wall, and the scene's next push is an ordinary one.
+TEST(BlockWorld, ABlockTheContactSolverThrowsIsPutBackAtRest) {
+  BlockWorld world(Model());
+  std::vector<float> observation(world.observation_size());
+  world.Reset(10482266679331858790ULL, observation.data());
+  ASSERT_NEAR(world.State().positions[1].x(), 0.297, 1e-3);
+  StepResult result;
+  for (const int action : {PushAction(1, 0), PushAction(2, 6)}) {
+    world.Step(action, observation.data(), &result);
+    EXPECT_GT(world.State().positions[1].x(), 0.35);
+    EXPECT_LE(world.State().positions[1].x(), world.config().table_size / 2);
+  }
+}
+
 TEST(BlockWorld, TerminatedWhenTheGoalHolds) {
   BlockWorld world(Model());
   std::vector<float> observation(world.observation_size());
