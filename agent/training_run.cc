@@ -814,6 +814,9 @@ void TrainingRun::Meet() {
 }
 
 bool TrainingRun::Evaluate() {
+  // Half of each split is played on the actor's copy of the network: it must be the learner's
+  // (online, every meeting refreshes it; offline nothing else does).
+  if (actor_ != &learner_) actor_->CopyOnlineFrom(learner_);
   Evaluation evaluation;
   {
     AddTime timed(&times_.evaluate);

@@ -10,6 +10,8 @@
 #include <thread>
 
 #include "agent/checkpoint.h"
+#include "agent/evaluate.h"
+#include "agent/trained_agent.h"
 #include "envs/goal.h"
 #include "data/dataset_tools.h"
 #include "data/records.h"
@@ -256,6 +258,26 @@ TEST(Train, OfflineLearnsFromADatasetSmallerThanLearningStarts) {
   EXPECT_EQ(last["updates"], 200);
   EXPECT_EQ(last["env_steps"], 0);  // no env was stepped
   EXPECT_LT(last["replay_transitions"].get<int64_t>(), options.agent.learning_starts);
+}
+
+// The success an offline run reports is its trained network's: the checkpoint, evaluated on
+// the same episodes, scores the same (half of each split is played on the actor's copy, which
+// offline once kept its initial weights).
+TEST(Train, AnOfflineRunReportsItsTrainedNetworksSuccess) {
+  const std::string run = TempRun("offline_reported");
+  TrainOptions options = CheckpointedOptions(run, 300);
+  options.agent.eval_every = 300;
+  options.agent.eval_episodes = 40;
+  options.agent.loss = "bc";
+  options.offline = true;
+  options.datasets = {ExpertDataset(options, "offline_reported", 200)};
+  const nlohmann::json last = Train(options);
+  const TrainedAgent agent = LoadTrainedAgent(run);
+  EvalSpec spec;
+  spec.episodes = options.agent.eval_episodes;
+  const EvalResult result = Evaluate(*agent.learner, std::make_shared<const WorldModel>(agent.env), *agent.tokenizer, spec);
+  EXPECT_DOUBLE_EQ(last["success_train"].get<double>(), result.success());
+  EXPECT_GT(result.success(), 0.5);  // the expert's pushes, cloned: far above the random policy's
 }
 
 TEST(Train, OfflineRefusesDatasetsItCannotLearnFrom) {
