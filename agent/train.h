@@ -40,6 +40,9 @@ struct TrainOptions {
   std::vector<std::pair<std::string, Goal>> instructions;
   std::vector<std::string> datasets;  // episode JSONL files loaded into the replay buffer
   bool offline = false;
+  // A trained agent (a run directory, an exported model or a checkpoint file) whose networks and
+  // optimizer a new run starts from, e.g. an offline run continued online; empty: fresh weights.
+  std::string from;
   // Further config sections for the run's config.json (e.g. "generator"); the checkpoint keeps
   // only env, agent and tokenizer.
   nlohmann::json extra_config = nlohmann::json::object();

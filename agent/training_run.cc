@@ -13,6 +13,7 @@
 
 #include "agent/checkpoint.h"
 #include "agent/distributed.h"
+#include "agent/trained_agent.h"
 #include "base/random_state.h"
 #include "data/records.h"
 #include "envs/language.h"
@@ -150,6 +151,7 @@ nlohmann::json RankAgreement(const TrainOptions& options) {
                           {"seed", options.seed},
                           {"resume", options.resume},
                           {"offline", options.offline},
+                          {"from", options.from},
                           {"datasets", options.datasets},
                           {"instructions", instructions},
                           {"world_size", options.ranks->size()}};
@@ -514,6 +516,8 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
 }
 
 void TrainingRun::Begin() {
+  // The networks: fresh, or a trained agent's (--from).
+  if (!options_.from.empty() && rank_ == 0) StartFrom(options_.from);
   // In a group, every rank's networks start as rank 0's (the same seed draws the same weights
   // only when no other thread draws from torch's generator meanwhile).
   if (ranks_ != nullptr && rank_ == 0) {
@@ -527,6 +531,23 @@ void TrainingRun::Begin() {
   if (rank_ > 0) return;
   WriteFileAtomically(options_.out + "/config.json", RunConfigFile(options_).dump(2) + "\n");
   tokenizer_.Save(options_.out + "/tokenizer.model");
+}
+
+void TrainingRun::StartFrom(const std::string& path) {
+  const TrainedAgent trained = LoadTrainedAgent(path);
+  if (trained.env.num_blocks != options_.env.num_blocks) {
+    throw std::runtime_error("--from " + path + ": the agent acts on " + std::to_string(trained.env.num_blocks) +
+                             " blocks, this run's world has " + std::to_string(options_.env.num_blocks));
+  }
+  if (trained.tokenizer->bytes() != tokenizer_.bytes()) {
+    throw std::runtime_error("--from " + path + ": its tokenizer differs from this run's (train both with the same tokenizer section)");
+  }
+  try {
+    learner_.Deserialize(trained.learner->Serialize());
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error("--from " + path + ": " + e.what() + " (start with the agent section it was trained with)");
+  }
+  if (actor_ != &learner_) actor_->CopyOnlineFrom(learner_);
 }
 
 void TrainingRun::RecordCommand() const {
@@ -1005,6 +1026,7 @@ void TrainingRun::Checkpoint(double wall) {
                                {"seed", options_.seed},
                                {"relabel", relabel_name_},
                                {"offline", options_.offline},
+                               {"from", options_.from},
                                {"instructions", InstructionTexts(options_)},
                                {"first_relabel_env_steps", first_relabel_step_},
                                {"rng", RngState(learner_rng_)},

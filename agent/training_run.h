@@ -103,7 +103,8 @@ class TrainingRun {
   };
 
   void LoadDatasets();
-  void CheckOfflineData();  // refuses datasets an offline run cannot learn from
+  void CheckOfflineData();
+  void StartFrom(const std::string& path);  // --from: a trained agent's networks and optimizer  // refuses datasets an offline run cannot learn from
   const char* Unit() const { return options_.offline ? "updates" : "env steps"; }  // what the run counts
   bool ReadyToLearn();   // the buffer holds learning_starts transitions (on every rank)
   bool StopRequested();  // a stop (Ctrl-C) here or on any other rank

@@ -111,6 +111,7 @@ struct TrainCommandOptions {
   std::string instructions;
   std::vector<std::string> datasets;
   bool offline = false;
+  std::string from;                    // a trained agent whose networks the new run starts from
   std::vector<std::string> overrides;  // --set section.key=value
   std::string generator;               // a pretrained generator directory
   // Data-parallel training: --workers N ranks of this command on this machine, or this process

@@ -272,6 +272,7 @@ int RunTrain(const TrainCommandOptions& command) {
   options.instructions = choice.instructions;
   options.datasets = command.datasets;
   options.offline = choice.offline;
+  options.from = command.from;
   options.stop = &g_stop_requested;
   const std::unique_ptr<RankGroup> ranks = JoinRanks(command);
   options.ranks = ranks.get();
@@ -283,7 +284,9 @@ int RunTrain(const TrainCommandOptions& command) {
   std::signal(SIGTERM, SIG_DFL);
   if (last.value("interrupted", false)) {
     if (!speaks) return 130;
-    std::cerr << "\ntrain: interrupted at " << last["env_steps"] << " env steps; checkpoint saved in " << command.out
+    const bool offline = options.offline;
+    std::cerr << "\ntrain: interrupted at " << last[offline ? "updates" : "env_steps"] << (offline ? " updates" : " env steps")
+              << "; checkpoint saved in " << command.out
               << "/checkpoint.bin (continue with --resume)\n";
     return 130;
   }
@@ -309,6 +312,11 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
       ->delimiter(',')
       ->check(CLI::ExistingFile);
   train_command->add_flag("--offline", train->offline, "Learn from the datasets alone (the env only evaluates)");
+  train_command->add_option("--from", train->from,
+                            "Start a new run from a trained agent's networks (a run directory, exported model or checkpoint), "
+                            "e.g. online after --offline")
+      ->check(CLI::ExistingPath)
+      ->excludes(train_command->get_option("--resume"));
   AddOverrides(train_command, &train->overrides);
   train_command->add_option("--generator", train->generator,
                             "With --relabel higher: start from this generator directory instead of generator.start_from")

@@ -280,6 +280,39 @@ TEST(Train, AnOfflineRunReportsItsTrainedNetworksSuccess) {
   EXPECT_GT(result.success(), 0.5);  // the expert's pushes, cloned: far above the random policy's
 }
 
+// --from: a new online run starts with a trained agent's networks. Before its first update
+// (the buffer is short of learning_starts) it plays as that agent: the same success.
+TEST(Train, ARunFromAnOfflineAgentStartsAsThatAgent) {
+  const std::string offline_run = TempRun("from_offline");
+  TrainOptions offline = CheckpointedOptions(offline_run, 300);
+  offline.agent.eval_every = 300;
+  offline.agent.eval_episodes = 40;
+  offline.agent.loss = "bc";
+  offline.offline = true;
+  offline.datasets = {ExpertDataset(offline, "from_offline", 200)};
+  const nlohmann::json trained = Train(offline);
+
+  const std::string online_run = TempRun("from_online");
+  TrainOptions online = CheckpointedOptions(online_run, 100);
+  online.agent.eval_every = 100;
+  online.agent.eval_episodes = 40;
+  online.from = offline_run;
+  const nlohmann::json first = Train(online);
+  EXPECT_EQ(first["updates"], trained["updates"]);  // none of its own yet
+  EXPECT_DOUBLE_EQ(first["success_train"].get<double>(), trained["success_train"].get<double>());
+
+  // An agent for another world is refused by name.
+  TrainOptions wider = CheckpointedOptions(TempRun("from_wider"), 100);
+  wider.env.num_blocks = 3;
+  wider.from = offline_run;
+  try {
+    Train(wider);
+    FAIL() << "a 2-block agent started a 3-block run";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("the agent acts on 2 blocks, this run's world has 3"), std::string::npos) << e.what();
+  }
+}
+
 TEST(Train, OfflineRefusesDatasetsItCannotLearnFrom) {
   const std::string run = TempRun("offline_refused");
   TrainOptions options = CheckpointedOptions(run, 200);
