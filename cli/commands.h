@@ -90,12 +90,16 @@ struct DataOptions {
   std::string file;  // check, label: the dataset read
   std::string generator;  // label: the generator directory
   double min_probability = 0.15;  // label
+  std::string minari;             // export: the Minari dataset directory written
+  std::string dataset_id = "higher/blocks-v0";  // export: Minari's dataset id
   bool skip_bad = false;
   bool json = false;
 };
 int RunDataGenerate(const DataOptions& options);
 int RunDataCheck(const DataOptions& options);
 int RunDataLabel(const DataOptions& options);
+int RunDataExport(const DataOptions& options);
+int RunDataImport(const DataOptions& options);
 
 }  // namespace higher
 

@@ -9,6 +9,7 @@
 #include "cli/config_file.h"
 #include "cli/progress.h"
 #include "data/dataset_tools.h"
+#include "data/minari.h"
 #include "base/file_util.h"
 #include "envs/language.h"
 #include "instruction_gen/label.h"
@@ -157,6 +158,21 @@ int RunDataLabel(const DataOptions& options) {
   return 0;
 }
 
+int RunDataExport(const DataOptions& options) {
+  const MinariSummary summary = ExportMinari(options.file, options.minari, options.dataset_id);
+  std::cout << "wrote " << summary.episodes << " episodes (" << summary.steps << " steps) to " << options.minari
+            << "/data/main_data.hdf5 (Minari " << kMinariVersion << " layout, dataset id " << options.dataset_id << ")\n";
+  return 0;
+}
+
+int RunDataImport(const DataOptions& options) {
+  AtomicFile out(options.out);
+  const MinariSummary summary = ImportMinari(options.file, &out);
+  out.Commit();
+  std::cout << "wrote " << summary.episodes << " episode records (" << summary.steps << " steps) to " << options.out << "\n";
+  return 0;
+}
+
 void AddDataCommands(CLI::App* app, int* exit_code) {
   const auto tokenizer = std::make_shared<TokenizerOptions>();
   CLI::App* tokenizer_command = app->add_subcommand("tokenizer", "Train and inspect SentencePiece tokenizers");
@@ -226,6 +242,16 @@ void AddDataCommands(CLI::App* app, int* exit_code) {
   label->add_option("--out", data->out, "JSONL file to write")->required();
   label->add_flag("--json", data->json, "Print the summary as JSON");
   label->callback([=] { *exit_code = RunDataLabel(*data); });
+  CLI::App* export_command = data_command->add_subcommand(
+      "export", "Write episode records as a Minari dataset (HDF5), for offline-RL tools in Python");
+  export_command->add_option("file", data->file, "Episode JSONL")->required()->check(CLI::ExistingFile);
+  export_command->add_option("--minari", data->minari, "Dataset directory to write (DIR/data/main_data.hdf5)")->required();
+  export_command->add_option("--dataset-id", data->dataset_id, "Minari's dataset id");
+  export_command->callback([=] { *exit_code = RunDataExport(*data); });
+  CLI::App* import_command = data_command->add_subcommand("import", "Read a Minari dataset of this world into episode records");
+  import_command->add_option("dir", data->file, "Minari dataset directory (or its main_data.hdf5)")->required()->check(CLI::ExistingPath);
+  import_command->add_option("--out", data->out, "JSONL file to write")->required();
+  import_command->callback([=] { *exit_code = RunDataImport(*data); });
 }
 
 }  // namespace higher

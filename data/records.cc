@@ -12,9 +12,6 @@
 namespace higher {
 namespace {
 
-// Largest |x| or |y| a state's block or pusher may have: well past any table a config makes.
-constexpr double kMaxPositionMetres = 10.0;
-
 // A float as the double with its shortest decimal form, so 0.1f is written "0.1" and reads
 // back as exactly 0.1f.
 double Shortest(float value) {
@@ -153,12 +150,12 @@ std::string ReadState(const nlohmann::json& json, const std::string& where, int*
   for (int slot = 0; slot <= *num_blocks; ++slot) {
     const bool pusher = slot == *num_blocks;
     const Eigen::Vector2d p = pusher ? decoded.pusher : decoded.positions[slot];
-    if (std::abs(p.x()) > kMaxPositionMetres || std::abs(p.y()) > kMaxPositionMetres) {
+    if (std::abs(p.x()) > kMaxRecordCoordinate || std::abs(p.y()) > kMaxRecordCoordinate) {
       char position[96];
       std::snprintf(position, sizeof(position), "(%g, %g) m", p.x(), p.y());
       return where + ": " + (pusher ? std::string("the pusher") : "block " + std::to_string(slot)) + " is at " +
              position + ", off any table (expected |x| and |y| of at most " +
-             std::to_string(static_cast<int>(kMaxPositionMetres)) + " m)";
+             std::to_string(static_cast<int>(kMaxRecordCoordinate)) + " m)";
     }
   }
   if (colors->empty()) {

@@ -20,6 +20,8 @@ namespace higher {
 
 constexpr const char* kEpisodeFormat = "higher.episode/1";
 constexpr const char* kPairFormat = "higher.pair/1";
+// Largest |x| or |y| (metres) a state's block or pusher may have: well past any table a config makes.
+constexpr double kMaxRecordCoordinate = 10.0;
 
 // States are written as observation vectors or as named objects (both are read).
 enum class StateForm { kVector, kNamed };

@@ -22,6 +22,7 @@ packages=(
   gnuplot-nox           # higher plot draws its curves with gnuplot
   libedit-dev           # line editing and history in higher shell
   libgloo-dev           # the headers libtorch's c10d ProcessGroupGloo needs (train --workers)
+  libhdf5-dev           # data export --minari / data import: Minari's HDF5 layout
   chromium              # the test that opens higher report's page in a headless browser
 )
 

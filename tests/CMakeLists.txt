@@ -22,7 +22,8 @@ higher_test(envs_test LIBRARIES envs GIF::GIF SOURCES
 )
 
 higher_test(tokenizer_test LIBRARIES tokenizer envs SOURCES tokenizer/tokenizer_test.cc)
-higher_test(data_test LIBRARIES data SOURCES data/records_test.cc data/dataset_tools_test.cc)
+higher_test(data_test LIBRARIES data ${HDF5_C_LIBRARIES} SOURCES data/records_test.cc data/dataset_tools_test.cc data/minari_test.cc)
+target_include_directories(data_test PRIVATE ${HDF5_INCLUDE_DIRS})  # minari_test reads the file's layout itself
 if(HIGHER_SANITIZE)
   return()  # the torch modules are not in the sanitizer build
 endif()
