@@ -255,6 +255,32 @@ TEST(Cli, DataGenerateThenCheck) {
   EXPECT_NE(unknown_kind.text.find("--prefer"), std::string::npos) << unknown_kind.text;
 }
 
+// Play data through the dataset commands as a user chains them: generated unlabelled,
+// labelled by the shipped generator, exported to Minari and imported back unchanged.
+TEST(Cli, PlayDataIsLabelledExportedAndImported) {
+  const std::string dir = testing::TempDir();
+  const std::string play = dir + "/cli_play.jsonl", labelled = dir + "/cli_labelled.jsonl", back = dir + "/cli_back.jsonl";
+  ASSERT_EQ(RunHigher("data generate --episodes 8 --unlabelled --seed 4 --out " + play).exit_code, 0);
+  const Output label = RunHigher("data label " + play + " --generator " + std::string(HIGHER_SOURCE_DIR) +
+                                 "/models/relation_generator --json --out " + labelled);
+  ASSERT_EQ(label.exit_code, 0) << label.text;
+  const nlohmann::json report = nlohmann::json::parse(label.text.substr(label.text.rfind("{\"by_kind\"")));
+  EXPECT_EQ(report["episodes"], 8);
+  EXPECT_EQ(report["labelled"].get<int>() + report["unlabelled"].get<int>(), 8);
+  const Output exported = RunHigher("data export " + labelled + " --minari " + dir + "/cli_minari");
+  ASSERT_EQ(exported.exit_code, 0) << exported.text;
+  ASSERT_EQ(RunHigher("data import " + dir + "/cli_minari --out " + back).exit_code, 0);
+  std::ifstream a(labelled), b(back);
+  std::stringstream left, right;
+  left << a.rdbuf();
+  right << b.rdbuf();
+  EXPECT_EQ(left.str(), right.str());
+  // A path that holds no dataset is named.
+  const Output missing = RunHigher("data import " + dir + " --out " + back);
+  EXPECT_EQ(missing.exit_code, 1);
+  EXPECT_NE(missing.text.find("no Minari dataset there"), std::string::npos) << missing.text;
+}
+
 }  // namespace
 
 namespace {
