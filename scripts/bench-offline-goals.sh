@@ -25,7 +25,7 @@ mkdir -p "$out/goals"
 # One run per line: NAME then the train arguments; runs already done are skipped.
 run_all() {
   grep . | xargs -P "$jobs" -L 1 bash -c '
-    name=$0; shift
+    name=$0
     [ -f "'"$out"'/goals/$name/metrics.jsonl" ] && exit 0
     rm -rf "'"$out"'/goals/$name"
     ./build/higher train "$@" --out "'"$out"'/goals/$name" > "'"$out"'/goals/$name.log" 2>&1 ||

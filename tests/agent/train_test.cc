@@ -260,17 +260,23 @@ TEST(Train, OfflineLearnsFromADatasetSmallerThanLearningStarts) {
   EXPECT_LT(last["replay_transitions"].get<int64_t>(), options.agent.learning_starts);
 }
 
-// The success an offline run reports is its trained network's: the checkpoint, evaluated on
-// the same episodes, scores the same (half of each split is played on the actor's copy, which
-// offline once kept its initial weights).
-TEST(Train, AnOfflineRunReportsItsTrainedNetworksSuccess) {
-  const std::string run = TempRun("offline_reported");
+// 300 updates of behaviour cloning on 200 expert episodes, evaluated once on 40 per split.
+TrainOptions OfflineCloning(const std::string& run, const std::string& name) {
   TrainOptions options = CheckpointedOptions(run, 300);
   options.agent.eval_every = 300;
   options.agent.eval_episodes = 40;
   options.agent.loss = "bc";
   options.offline = true;
-  options.datasets = {ExpertDataset(options, "offline_reported", 200)};
+  options.datasets = {ExpertDataset(options, name, 200)};
+  return options;
+}
+
+// The success an offline run reports is its trained network's: the checkpoint, evaluated on
+// the same episodes, scores the same (half of each split is played on the actor's copy, which
+// offline once kept its initial weights).
+TEST(Train, AnOfflineRunReportsItsTrainedNetworksSuccess) {
+  const std::string run = TempRun("offline_reported");
+  const TrainOptions options = OfflineCloning(run, "offline_reported");
   const nlohmann::json last = Train(options);
   const TrainedAgent agent = LoadTrainedAgent(run);
   EvalSpec spec;
@@ -284,13 +290,7 @@ TEST(Train, AnOfflineRunReportsItsTrainedNetworksSuccess) {
 // (the buffer is short of learning_starts) it plays as that agent: the same success.
 TEST(Train, ARunFromAnOfflineAgentStartsAsThatAgent) {
   const std::string offline_run = TempRun("from_offline");
-  TrainOptions offline = CheckpointedOptions(offline_run, 300);
-  offline.agent.eval_every = 300;
-  offline.agent.eval_episodes = 40;
-  offline.agent.loss = "bc";
-  offline.offline = true;
-  offline.datasets = {ExpertDataset(offline, "from_offline", 200)};
-  const nlohmann::json trained = Train(offline);
+  const nlohmann::json trained = Train(OfflineCloning(offline_run, "from_offline"));
 
   const std::string online_run = TempRun("from_online");
   TrainOptions online = CheckpointedOptions(online_run, 100);
