@@ -7,8 +7,9 @@
 #              (scripts/bench-offline.sh's play data), labels by the shipped generator,
 #              PLAY_UPDATES updates (default 40000);
 #   online:    on ONLINE_SEEDS (default 0,1,2), online HIGhER for 80k env steps from scratch and
-#              from the play20k agent (train --from), evaluated every 5k env steps, and the first
-#              evaluation at which held-out relation success reaches 0.9.
+#              from the play20k agent (train --from), with the default learner (dqn) and with
+#              LEARNER's loss, evaluated every 5k env steps, and the first evaluation at which
+#              held-out relation success reaches 0.9.
 # OUT (default runs/bench-offline) holds the runs (its data/ the datasets); JSON is printed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -40,6 +41,7 @@ for seed in ${online_seeds//,/ }; do
   online="--relabel higher --steps 80000 --set agent.eval_every=5000 --set agent.eval_episodes=200 --seed $seed"
   echo "online_scratch_seed$seed $online"
   echo "online_from_play20k_seed$seed $online --from $out/goals/play20k_${learner}_seed$seed"
+  echo "online_from_play20k_same_loss_seed$seed $online --from $out/goals/play20k_${learner}_seed$seed --set agent.loss=$learner"
 done | run_all
 
 /usr/bin/python3 - "$out/goals" <<'PY'
