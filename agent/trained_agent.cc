@@ -36,6 +36,28 @@ void ReadMeta(const std::map<std::string, std::string>& sections, TrainedAgent* 
   }
 }
 
+// A world of num_blocks blocks is one this agent can act in: a valid count, and a network
+// that does not fix it.
+void CheckBlocksFor(const TrainedAgent& agent, int num_blocks) {
+  if (num_blocks < 2 || num_blocks > kMaxBlocks) {
+    throw std::runtime_error("blocks: expected a count from 2 to " + std::to_string(kMaxBlocks) + ", got " +
+                             std::to_string(num_blocks));
+  }
+  if (agent.agent.state_net != "blocks") {
+    throw std::runtime_error(agent.path + ": agent.state_net \"" + agent.agent.state_net +
+                             "\" reads the whole observation in its first layer, so it acts only with the " +
+                             std::to_string(agent.env.num_blocks) +
+                             " blocks it was trained with (the \"blocks\" network takes any count)");
+  }
+}
+
+// An untrained learner for this agent's configs in a world of num_blocks blocks.
+std::unique_ptr<Learner> MakeLearner(const TrainedAgent& agent, int num_blocks) {
+  return std::make_unique<Learner>(agent.agent, ObservationSize(num_blocks), num_blocks * kNumDirections,
+                                   agent.tokenizer->vocab_size(), agent.tokenizer->max_length(), 0,
+                                   ColourTokenIds(*agent.tokenizer));
+}
+
 }  // namespace
 
 int TrainedAgent::Act(const float* observation, const std::string& instruction) const {
@@ -46,24 +68,30 @@ int TrainedAgent::Act(const float* observation, const std::string& instruction) 
   return action;
 }
 
-TrainedAgent LoadTrainedAgent(const std::string& path) {
+TrainedAgent LoadTrainedAgent(const std::string& path, int num_blocks) {
   TrainedAgent agent;
   agent.path = CheckpointPath(path);
   const auto sections = ReadCheckpoint(agent.path);
   ReadMeta(sections, &agent);
+  const int trained_blocks = agent.trained_blocks = agent.env.num_blocks;
+  if (num_blocks > 0 && num_blocks != trained_blocks) CheckBlocksFor(agent, num_blocks);
 
-  // The tokenizer and the network, shaped by the configs.
+  // The tokenizer and the network as trained, shaped by the configs.
   agent.tokenizer = std::make_unique<Tokenizer>(
       Tokenizer::FromBytes(RequireSection(sections, "tokenizer", agent.path), agent.tokenizer_config.max_length));
-  const int observation_size = ObservationSize(agent.env.num_blocks);
-  const int num_actions = agent.env.num_blocks * kNumDirections;
-  agent.learner = std::make_unique<Learner>(agent.agent, observation_size, num_actions, agent.tokenizer->vocab_size(),
-                                            agent.tokenizer->max_length(), 0, ColourTokenIds(*agent.tokenizer));
+  agent.learner = MakeLearner(agent, trained_blocks);
   try {
     agent.learner->Deserialize(RequireSection(sections, "learner", agent.path));
   } catch (const std::runtime_error& e) {
     throw std::runtime_error(agent.path + ": " + e.what());
   }
+  if (num_blocks <= 0 || num_blocks == trained_blocks) return agent;
+
+  // The same weights on num_blocks slots: only the observation's size and the pushes change.
+  std::unique_ptr<Learner> resized = MakeLearner(agent, num_blocks);
+  resized->CopyOnlineFrom(*agent.learner);
+  agent.learner = std::move(resized);
+  agent.env.num_blocks = num_blocks;
   return agent;
 }
 

@@ -17,7 +17,8 @@ namespace higher {
 
 struct TrainedAgent {
   std::string path;  // the checkpoint file read
-  EnvConfig env;
+  EnvConfig env;        // the world it acts in (see LoadTrainedAgent's num_blocks)
+  int trained_blocks = 0;  // the block count of the world it was trained in
   AgentConfig agent;
   TokenizerConfig tokenizer_config;
   nlohmann::json meta;  // env_steps, episodes, seed, relabel, wall_s, ...
@@ -30,7 +31,12 @@ struct TrainedAgent {
 
 // `path`: a run directory (its checkpoint.bin), an exported model directory (its agent.bin) or a
 // checkpoint file. Throws std::runtime_error with a one-line message naming the file.
-TrainedAgent LoadTrainedAgent(const std::string& path);
+// `num_blocks` > 0 puts the agent in a world of that many blocks (2..kMaxBlocks): the blocks
+// network's weights hold for any count (one network shared by the slots, means and maxima over
+// them), so the same weights run on num_blocks slots and num_blocks x 8 pushes, and `env` says
+// the new count. Another count for an MLP state network, whose first layer reads the whole
+// observation, is refused.
+TrainedAgent LoadTrainedAgent(const std::string& path, int num_blocks = 0);
 
 // Writes OUT (atomically) with the meta, tokenizer and learner sections of `run`'s checkpoint.
 void ExportAgent(const std::string& run, const std::string& out);

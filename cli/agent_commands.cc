@@ -76,9 +76,10 @@ struct Session {
   std::vector<float> observation;
 };
 
-Session OpenSession(const std::string& run, int max_steps) {
+// blocks > 0: a world of that many blocks, whatever the agent was trained with.
+Session OpenSession(const std::string& run, int max_steps, int blocks) {
   Session s;
-  s.agent = LoadTrainedAgent(run);
+  s.agent = LoadTrainedAgent(run, blocks);
   EnvConfig env = s.agent.env;
   if (max_steps > 0) env.max_steps = max_steps;
   s.model = std::make_shared<const WorldModel>(env);
@@ -228,7 +229,7 @@ int RunAgentCommand(const AgentRunOptions& options) {
   const std::string& instruction = parsed.reading;  // what the agent reads
   // The GIF's place is checked before the episode: a probe beside it, dropped.
   if (!options.render.empty()) { const AtomicFile probe(options.render); }
-  Session s = OpenSession(options.run, options.max_steps);
+  Session s = OpenSession(options.run, options.max_steps, options.blocks);
   if (!FitsTheAgent(s, parsed, std::cerr)) return 2;
   const int max_steps = s.model->config().max_steps;
 
@@ -380,7 +381,7 @@ bool ReadShellLine(bool interactive, std::string* line) {
 }  // namespace
 
 int RunShell(const ShellOptions& options) {
-  Shell shell{OpenSession(options.run, 0), {}, options.seed, {}};
+  Shell shell{OpenSession(options.run, 0, options.blocks), {}, options.seed, {}};
   try {
     shell.generator =
         OpenGenerator(options.run, shell.s.agent.env.num_blocks, shell.s.agent.tokenizer->max_length());
@@ -478,12 +479,17 @@ void FilmEpisode(Session* s, const EvalEpisode& episode, const std::string& path
 
 // Where eval writes without --out: beside a run's checkpoint; but an exported model (agent.bin,
 // e.g. the shipped models/default) stays as it was shipped, so its reports go to
-// runs/eval-NAME instead, and the command says so.
-std::string EvalReportDirectory(const EvalOptions& options, const std::string& agent_path) {
+// runs/eval-NAME instead, and the command says so. In a world of another block count than the
+// agent's own, the reports go one folder down, blocks-N, and never replace the agent's own.
+std::string EvalReportDirectory(const EvalOptions& options, const TrainedAgent& agent) {
   if (!options.out.empty()) return options.out;
-  const std::filesystem::path model = std::filesystem::path(agent_path).parent_path();
-  if (std::filesystem::path(agent_path).filename() != "agent.bin") return model.string();
-  const std::string out = "runs/eval-" + std::filesystem::absolute(model).lexically_normal().filename().string();
+  const std::filesystem::path model = std::filesystem::path(agent.path).parent_path();
+  const std::string count = agent.env.num_blocks == agent.trained_blocks
+                                ? std::string()
+                                : "/blocks-" + std::to_string(agent.env.num_blocks);
+  if (std::filesystem::path(agent.path).filename() != "agent.bin") return model.string() + count;
+  const std::string out =
+      "runs/eval-" + std::filesystem::absolute(model).lexically_normal().filename().string() + count;
   std::cerr << "eval: " << model.string() << " is an exported model and stays as shipped; the reports go to " << out
             << " (--out to choose)\n";
   return out;
@@ -492,7 +498,7 @@ std::string EvalReportDirectory(const EvalOptions& options, const std::string& a
 }  // namespace
 
 std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std::string& dir, int successes, int failures) {
-  Session s = OpenSession(run, 0);
+  Session s = OpenSession(run, 0, 0);
   EvalSpec spec;
   spec.goals = GoalSplit::kHeldout;
   spec.episodes = 60;
@@ -512,8 +518,8 @@ std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std:
 }
 
 int RunEval(const EvalOptions& options) {
-  Session s = OpenSession(options.run, 0);
-  const std::string out_dir = EvalReportDirectory(options, s.agent.path);
+  Session s = OpenSession(options.run, 0, options.blocks);
+  const std::string out_dir = EvalReportDirectory(options, s.agent);
   // Where the reports and GIFs go is checked before any episode: probes, dropped.
   for (const std::string& dir : {out_dir, options.render_failures}) {
     if (dir.empty()) continue;
@@ -567,13 +573,17 @@ int RunEval(const EvalOptions& options) {
                            {"run", options.run},
                            {"checkpoint", s.agent.path},
                            {"env_steps", s.agent.meta.value("env_steps", 0)},
+                           {"blocks", s.agent.env.num_blocks},
+                           {"trained_blocks", s.agent.trained_blocks},
                            {"relabel", s.agent.meta.value("relabel", "")},
                            {"episodes_per_split", options.episodes},
                            {"splits", nlohmann::json::object()}};
   if (!options.instructions.empty()) report["instructions"] = options.instructions;
   std::string markdown = "# Evaluation of " + options.run + "\n\n" + std::to_string(options.episodes) +
-                         " greedy episodes per split, at " + std::to_string(report["env_steps"].get<int64_t>()) +
-                         " env steps of training (relabel " + report["relabel"].get<std::string>() + ").\n\n";
+                         " greedy episodes per split in scenes of " + std::to_string(s.agent.env.num_blocks) +
+                         " blocks (trained with " + std::to_string(s.agent.trained_blocks) + "), at " +
+                         std::to_string(report["env_steps"].get<int64_t>()) + " env steps of training (relabel " +
+                         report["relabel"].get<std::string>() + ").\n\n";
   int filmed = 0;
   std::vector<std::string> film_errors;  // GIFs that could not be written
   for (const auto& [name, spec] : specs) {
@@ -743,6 +753,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   AddSeed(run_command, &run_options->seed, "First scene tried (scenes where the instruction holds are skipped)");
   run_command->add_option("--max-steps", run_options->max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
+  AddBlocks(run_command, &run_options->blocks, "Blocks in the scene (default: as trained; the blocks network takes 2 to 5)");
   run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
   run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (width 64 to 1280, height 64 to 960)")->check(FrameSizeText());
   run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
@@ -752,12 +763,16 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   CLI::App* shell_command = app->add_subcommand("shell", "An interactive session with a trained agent in one scene (reads stdin)");
   AddTrainedAgentOption(shell_command, &shell_options->run);
   AddSeed(shell_command, &shell_options->seed, "The first scene");
+  AddBlocks(shell_command, &shell_options->blocks, "Blocks in the scene (default: as trained; the blocks network takes 2 to 5)");
   shell_command->callback([=] { *exit_code = RunShell(*shell_options); });
 
   const auto eval_options = std::make_shared<EvalOptions>();
   CLI::App* eval_command = app->add_subcommand("eval", "Greedy success of a trained agent with Wilson 95% intervals; writes eval.json and eval.md");
   AddTrainedAgentOption(eval_command, &eval_options->run);
   eval_command->add_option("--episodes", eval_options->episodes, "Episodes per split")->check(CLI::Range(1, 1000000));
+  AddBlocks(eval_command, &eval_options->blocks,
+            "Blocks in the scenes (default: as trained; the blocks network takes 2 to 5). With another count than "
+            "the agent's own, the default report folder is blocks-N inside the usual one");
   eval_command
       ->add_option("--split", eval_options->split,
                    "train, heldout-goals, heldout-phrasings, heldout-combinations (trained words and templates in "

@@ -65,7 +65,7 @@ int RandomSuccesses(std::shared_ptr<const WorldModel> model, GoalKind kind, uint
 }  // namespace
 
 int RunBenchRandom(const BenchOptions& options) {
-  const EnvConfig config = LoadProjectConfig(options.config).env;
+  const EnvConfig config = LoadProjectConfig(options.config, options.blocks).env;
   auto model = std::make_shared<const WorldModel>(config);
   const auto start = Clock::now();
 
@@ -89,6 +89,7 @@ int RunBenchRandom(const BenchOptions& options) {
       {"success_rate", weighted / total_weight},
       {"by_kind", by_kind},
       {"episodes_per_kind", options.episodes},
+      {"blocks", config.num_blocks},
       {"max_steps", config.max_steps},
       {"relation_cos", config.relation_cos},
       {"relation_distance", config.relation_distance},
@@ -669,6 +670,7 @@ void AddBenchCommands(CLI::App* app, int* exit_code) {
   CLI::App* random = bench_command->add_subcommand(
       "random", "Success of a uniformly random policy per goal kind (the difficulty guard)");
   AddConfig(random, &bench->config);
+  AddBlocks(random, &bench->blocks, kBlocksHelp);
   random->add_option("--episodes", bench->episodes, "Episodes per goal kind")->check(CLI::Range(2, 10000000));
   AddSeed(random, &bench->seed, "Seed");
   random->add_flag("--json", bench->json, "One-line JSON");

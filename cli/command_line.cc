@@ -1,6 +1,7 @@
 #include "cli/command_line.h"
 
 #include "base/text_util.h"  // ParseSeed, Quoted
+#include "envs/goal.h"        // kMaxBlocks
 
 namespace higher {
 
@@ -36,6 +37,17 @@ const CLI::Validator& SeedText() {
 
 CLI::Option* AddSeed(CLI::App* command, uint64_t* seed, const std::string& description) {
   return command->add_option("--seed", *seed, description)->check(SeedText());
+}
+
+CLI::Option* AddBlocks(CLI::App* command, int* blocks, const std::string& description) {
+  static const CLI::Validator validator(
+      [](std::string& text) {
+        const bool count = text.size() == 1 && text[0] >= '2' && text[0] <= '0' + kMaxBlocks;
+        return count ? std::string()
+                     : "expected a block count from 2 to " + std::to_string(kMaxBlocks) + ", got " + Quoted(text);
+      },
+      "N");
+  return command->add_option("--blocks", *blocks, description)->check(validator);
 }
 
 }  // namespace higher

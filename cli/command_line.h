@@ -20,6 +20,12 @@ const CLI::Validator& SeedText();
 // A --seed option: every command's seed goes through SeedText.
 CLI::Option* AddSeed(CLI::App* command, uint64_t* seed, const std::string& description);
 
+// --blocks N, for the commands that make a world: its block count, 2 to kMaxBlocks (checked as
+// written, so "5-2" or "9" is refused by name). *blocks stays 0 when the option is not given.
+CLI::Option* AddBlocks(CLI::App* command, int* blocks, const std::string& description);
+// Its description for the commands that read the world from --config.
+inline constexpr char kBlocksHelp[] = "Blocks in the scene, 2 to 5 (default: the config's env.num_blocks)";
+
 // The process's own arguments, as main got them (train --workers starts copies of itself).
 void RememberArguments(int argc, char** argv);
 const std::vector<std::string>& RememberedArguments();

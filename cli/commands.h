@@ -10,12 +10,14 @@ namespace higher {
 
 struct SceneOptions {
   std::string config;
+  int blocks = 0;  // --blocks: the world's block count (0: the config's)
   bool xml = false;
 };
 int RunScene(const SceneOptions& options);
 
 struct RenderOptions {
   std::string config;
+  int blocks = 0;  // --blocks: the world's block count (0: the config's)
   uint64_t seed = 0;
   std::string out;
   std::string instruction;  // empty: the scene's sampled task
@@ -26,6 +28,7 @@ int RunRender(const RenderOptions& options);
 
 struct OracleOptions {
   std::string config;
+  int blocks = 0;  // --blocks: the world's block count (0: the config's)
   uint64_t seed = 0;
   std::string instruction;  // for check
   bool json = false;
@@ -36,6 +39,7 @@ int RunOracleCheck(const OracleOptions& options);
 
 struct BenchOptions {
   std::string config;
+  int blocks = 0;  // --blocks: the world's block count (0: the config's)
   uint64_t seed = 0;
   int episodes = 1000;   // bench random: per goal kind
   double seconds = 2.0;  // bench env: time per measured round
@@ -76,6 +80,7 @@ int RunTokenizerEncode(const TokenizerOptions& options);
 
 struct DataOptions {
   std::string config;
+  int blocks = 0;  // --blocks: the world's block count (0: the config's)
   int episodes = 1000;
   std::string policy = "random";
   uint64_t seed = 0;
@@ -164,6 +169,7 @@ int RunTrainGenerator(const GeneratorCommandOptions& options);
 
 struct DescribeOptions {
   std::string config;
+  int blocks = 0;  // --blocks: the world's block count (0: the config's)
   std::string run;  // a run directory (its generator/) or a generator directory
   uint64_t seed = 0;
   int top = 3;
@@ -191,6 +197,7 @@ struct AgentRunOptions {
   std::string instruction;
   uint64_t seed = 0;        // the first scene tried
   int max_steps = 0;        // pushes allowed (0: the run's env.max_steps)
+  int blocks = 0;           // blocks in the scene (0: as trained)
   std::string render;       // a GIF path, or ""
   std::string render_size = "320x240";  // the GIF's frame, WxH
   bool json = false;
@@ -201,12 +208,14 @@ int RunAgentCommand(const AgentRunOptions& options);
 struct ShellOptions {
   std::string run;
   uint64_t seed = 0;
+  int blocks = 0;  // blocks in the scene (0: as trained)
 };
 int RunShell(const ShellOptions& options);
 
 struct EvalOptions {
   std::string run;
   int episodes = 300;           // per split
+  int blocks = 0;               // blocks in the scenes (0: as trained)
   std::string split = "all";    // train, heldout-goals, heldout-phrasings, parse-only or all
   std::string instructions;     // a file of instruction lines instead of the splits
   bool skip_bad = false;        // evaluate the lines that parse, after reporting the others

@@ -9,6 +9,11 @@ ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::
                                overrides);
 }
 
+ProjectConfig LoadProjectConfig(const std::string& path, int blocks) {
+  return LoadProjectConfig(path, blocks > 0 ? std::vector<std::string>{"env.num_blocks=" + std::to_string(blocks)}
+                                            : std::vector<std::string>{});
+}
+
 ProjectConfig ProjectConfigFromJson(nlohmann::json root, const std::string& where, const std::vector<std::string>& overrides) {
   if (!root.is_object()) throw ConfigError(where + ": expected a JSON object of sections");
 

@@ -23,6 +23,8 @@ struct ProjectConfig {
 // Each override "section.key=value" (value as JSON, else as a string) is applied on top and
 // checked like the file's own keys.
 ProjectConfig LoadProjectConfig(const std::string& path, const std::vector<std::string>& overrides = {});
+// The same with a command's --blocks N on top (blocks > 0: env.num_blocks = N).
+ProjectConfig LoadProjectConfig(const std::string& path, int blocks);
 // The same from a JSON object of sections (e.g. a run's config.json), named `where` in errors.
 ProjectConfig ProjectConfigFromJson(nlohmann::json root, const std::string& where,
                                     const std::vector<std::string>& overrides = {});

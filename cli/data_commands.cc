@@ -62,7 +62,7 @@ int RunTokenizerEncode(const TokenizerOptions& options) {
 }
 
 int RunDataGenerate(const DataOptions& options) {
-  const EnvConfig config = LoadProjectConfig(options.config).env;
+  const EnvConfig config = LoadProjectConfig(options.config, options.blocks).env;
   GenerateOptions generate;
   generate.episodes = options.episodes;
   generate.policy = options.policy == "expert" ? DataPolicy::kExpert : DataPolicy::kRandom;
@@ -206,6 +206,7 @@ void AddDataCommands(CLI::App* app, int* exit_code) {
   data_command->require_subcommand(1);
   CLI::App* generate = data_command->add_subcommand("generate", "Roll out a policy and write oracle-labelled records");
   AddConfig(generate, &data->config);
+  AddBlocks(generate, &data->blocks, kBlocksHelp);
   generate->add_option("--episodes", data->episodes, "Episodes to roll out")->check(CLI::Range(1, 100000000));
   generate->add_option("--policy", data->policy, "random or expert")->check(CLI::IsMember({"random", "expert"}));
   AddSeed(generate, &data->seed, "Seed");

@@ -118,7 +118,7 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
 }
 
 int RunDescribe(const DescribeOptions& command) {
-  const ProjectConfig config = LoadProjectConfig(command.config);
+  const ProjectConfig config = LoadProjectConfig(command.config, command.blocks);
   const OpenedGenerator opened = OpenGenerator(command.run, config.env.num_blocks, config.tokenizer.max_length);
   const Tokenizer& tokenizer = *opened.tokenizer;
   const InstructionGenerator& generator = *opened.network;
@@ -200,6 +200,7 @@ void AddGeneratorCommands(CLI::App* app, int* exit_code) {
   CLI::App* describe_command = app->add_subcommand(
       "describe", "A random episode, the generator's best descriptions of it and the oracle's achieved goals");
   AddConfig(describe_command, &describe_options->config);
+  AddBlocks(describe_command, &describe_options->blocks, kBlocksHelp);
   describe_command->add_option("--run", describe_options->run, "A run directory (with generator/) or a generator directory")
       ->required()
       ->check(CLI::ExistingDirectory);

@@ -22,9 +22,9 @@ struct Scene {
   std::vector<float> observation;
 };
 
-Scene DrawScene(const std::string& config_path, uint64_t seed) {
+Scene DrawScene(const std::string& config_path, int blocks, uint64_t seed) {
   Scene scene;
-  scene.model = std::make_shared<const WorldModel>(LoadProjectConfig(config_path).env);
+  scene.model = std::make_shared<const WorldModel>(LoadProjectConfig(config_path, blocks).env);
   scene.world = std::make_unique<BlockWorld>(scene.model);
   scene.observation.resize(scene.world->observation_size());
   scene.world->Reset(seed, scene.observation.data());
@@ -60,7 +60,7 @@ std::string Explain(const Goal& goal, const WorldState& state, const EnvConfig& 
 }  // namespace
 
 int RunScene(const SceneOptions& options) {
-  const EnvConfig config = LoadProjectConfig(options.config).env;
+  const EnvConfig config = LoadProjectConfig(options.config, options.blocks).env;
   const WorldModel model(config);
   if (options.xml) {
     std::cout << model.xml();
@@ -76,7 +76,7 @@ int RunScene(const SceneOptions& options) {
 }
 
 int RunRender(const RenderOptions& options) {
-  Scene scene = DrawScene(options.config, options.seed);
+  Scene scene = DrawScene(options.config, options.blocks, options.seed);
   std::string overlay = options.instruction;
   if (overlay.empty()) overlay = Describe(scene.world->goal());
   Renderer renderer(*scene.model, options.width, options.height);
@@ -87,7 +87,7 @@ int RunRender(const RenderOptions& options) {
 }
 
 int RunOracleDescribe(const OracleOptions& options) {
-  Scene scene = DrawScene(options.config, options.seed);
+  Scene scene = DrawScene(options.config, options.blocks, options.seed);
   const WorldState state = scene.world->State();
   const Oracle& oracle = scene.world->oracle();
   const std::vector<Goal> truths = oracle.Enumerate(state);
@@ -128,7 +128,7 @@ int RunOracleCheck(const OracleOptions& options) {
               << "\n";
     return 2;
   }
-  Scene scene = DrawScene(options.config, options.seed);
+  Scene scene = DrawScene(options.config, options.blocks, options.seed);
   const WorldState state = scene.world->State();
   const bool holds = scene.world->oracle().Satisfied(parsed.goal, state);
   std::cout << (holds ? "true" : "false") << ": " << Statement(parsed.goal) << " — "
@@ -141,12 +141,14 @@ void AddWorldCommands(CLI::App* app, int* exit_code) {
   const auto scene = std::make_shared<SceneOptions>();
   CLI::App* scene_command = app->add_subcommand("scene", "Describe the block world's model; --xml prints its MJCF");
   AddConfig(scene_command, &scene->config);
+  AddBlocks(scene_command, &scene->blocks, kBlocksHelp);
   scene_command->add_flag("--xml", scene->xml, "Print the generated MJCF (open it in MuJoCo's simulate)");
   scene_command->callback([=] { *exit_code = RunScene(*scene); });
 
   const auto render = std::make_shared<RenderOptions>();
   CLI::App* render_command = app->add_subcommand("render", "Render a scene headless to a PNG");
   AddConfig(render_command, &render->config);
+  AddBlocks(render_command, &render->blocks, kBlocksHelp);
   AddSeed(render_command, &render->seed, "Scene seed")->required();
   render_command->add_option("--out", render->out, "Output PNG path")->required();
   render_command->add_option("--instruction", render->instruction,
@@ -160,12 +162,14 @@ void AddWorldCommands(CLI::App* app, int* exit_code) {
   oracle_command->require_subcommand(1);
   CLI::App* describe = oracle_command->add_subcommand("describe", "List every true statement of a scene");
   AddConfig(describe, &oracle->config);
+  AddBlocks(describe, &oracle->blocks, kBlocksHelp);
   AddSeed(describe, &oracle->seed, "Scene seed")->required();
   describe->add_flag("--json", oracle->json, "Print JSON");
   describe->callback([=] { *exit_code = RunOracleDescribe(*oracle); });
   CLI::App* check = oracle_command->add_subcommand(
       "check", "Whether an instruction holds in a scene (exit 0 true, 1 false, 2 unparseable)");
   AddConfig(check, &oracle->config);
+  AddBlocks(check, &oracle->blocks, kBlocksHelp);
   AddSeed(check, &oracle->seed, "Scene seed")->required();
   check->add_option("instruction", oracle->instruction, "e.g. \"push the red block left of the blue block\"")
       ->required();

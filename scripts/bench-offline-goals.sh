@@ -20,7 +20,7 @@ learner=${LEARNER:-dqn}
 expert_updates=${EXPERT_UPDATES:-6000}
 play_updates=${PLAY_UPDATES:-40000}
 jobs=${JOBS:-2}
-mkdir -p "$out/goals"
+mkdir -p "$out/goals" "$out/data"
 [ -f "$out/data/play_20000.jsonl" ] || ./build/higher data generate --episodes 20000 --unlabelled --seed 5 --out "$out/data/play_20000.jsonl" > /dev/null
 
 # One run per line: NAME then the train arguments; runs already done are skipped.

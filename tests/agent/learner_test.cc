@@ -166,6 +166,64 @@ TEST(Learner, BlocksNetworkFollowsABlockAcrossSlots) {
   }
 }
 
+// The default network's weights hold for any block count: a 3-block learner's weights, copied
+// into learners of 2 to 5 blocks, score every slot's pushes as one shared network, so that
+// reversing the slots reverses the Q-values, and on 3 blocks they are the original's.
+TEST(Learner, BlocksNetworkWeightsActOnAnyBlockCount) {
+  UseOneComputeThread();
+  const AgentConfig config;  // the default: blocks network, slot attention, colour-free code
+  const std::vector<int32_t> colour_tokens = {3, 4, 5, 6, 7};
+  Learner three(config, ObservationSize(3), 3 * 8, kVocab, kTokens, 5, colour_tokens);
+  const std::vector<int32_t> tokens = {2, 5, 3, 6, 0, 0, 2, 4, 7, 3, 0, 0};
+  const std::vector<int32_t> lengths = {4, 4};
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> position(-0.35, 0.35);
+  for (int n = 2; n <= kMaxBlocks; ++n) {
+    SCOPED_TRACE(std::to_string(n) + " blocks");
+    Learner resized(config, ObservationSize(n), n * 8, kVocab, kTokens, 9, colour_tokens);
+    resized.CopyOnlineFrom(three);
+    WorldState state, reversed;
+    state.num_blocks = reversed.num_blocks = n;
+    for (int i = 0; i < n; ++i) {
+      state.colors[i] = static_cast<Color>((i + 2) % kNumColors);
+      state.positions[i] = Eigen::Vector2d(position(rng), position(rng));
+    }
+    state.pusher = reversed.pusher = Eigen::Vector2d(0.3, -0.3);
+    for (int i = 0; i < n; ++i) {
+      reversed.colors[i] = state.colors[n - 1 - i];
+      reversed.positions[i] = state.positions[n - 1 - i];
+    }
+    const int obs_size = ObservationSize(n), actions = n * 8;
+    std::vector<float> observations(2 * obs_size);
+    EncodeObservation(state, observations.data());
+    EncodeObservation(reversed, observations.data() + obs_size);
+    // Row 0: the scene and the first instruction; row 1: the reversed scene and the same.
+    const std::vector<int32_t> same_tokens = {tokens.begin(), tokens.begin() + kTokens};
+    std::vector<int32_t> both(same_tokens);
+    both.insert(both.end(), same_tokens.begin(), same_tokens.end());
+    std::vector<float> q(2 * actions);
+    resized.QValues(observations.data(), both.data(), lengths.data(), 2, kTokens, q.data());
+    for (int slot = 0; slot < n; ++slot) {
+      for (int d = 0; d < 8; ++d) {
+        EXPECT_NEAR(q[slot * 8 + d], q[actions + (n - 1 - slot) * 8 + d], 1e-5) << "slot " << slot << " direction " << d;
+      }
+    }
+    if (n == 3) {
+      std::vector<float> original(2 * actions);
+      three.QValues(observations.data(), tokens.data(), lengths.data(), 2, kTokens, original.data());
+      std::vector<float> copied(2 * actions);
+      resized.QValues(observations.data(), tokens.data(), lengths.data(), 2, kTokens, copied.data());
+      for (int a = 0; a < 2 * actions; ++a) EXPECT_EQ(copied[a], original[a]) << a;
+    }
+  }
+  // A network that reads the whole observation has no such copy.
+  AgentConfig mlp = config;
+  mlp.state_net = "mlp";
+  Learner mlp3(mlp, ObservationSize(3), 24, kVocab, kTokens, 5, colour_tokens);
+  Learner mlp4(mlp, ObservationSize(4), 32, kVocab, kTokens, 5, colour_tokens);
+  EXPECT_THROW(mlp4.CopyOnlineFrom(mlp3), std::logic_error);
+}
+
 // A random batch for the default (blocks) network: one-hot colours, 2 to 5 real tokens.
 Batch BlocksBatch(int rows, uint32_t seed) {
   constexpr int kBlocks = 3;

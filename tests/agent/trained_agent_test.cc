@@ -38,6 +38,52 @@ TEST(TrainedAgent, ExportedModelActsAsTheRunAndIsSmall) {
     const std::string text = "move the " + std::string(ColorName(world.State().colors[0])) + " block into the centre";
     EXPECT_EQ(exported.Act(observation.data(), text), from_run.Act(observation.data(), text)) << seed;
   }
+
+  // The same weights in a world of 4 blocks: 32 pushes, any of them a block of that world's.
+  const TrainedAgent four = LoadTrainedAgent(model, 4);
+  EXPECT_EQ(four.env.num_blocks, 4);
+  EXPECT_EQ(four.trained_blocks, 2);
+  EXPECT_EQ(four.learner->num_actions(), 32);
+  EXPECT_EQ(four.learner->observation_size(), ObservationSize(4));
+  const std::vector<float> trained_weights = exported.learner->Weights(), four_weights = four.learner->Weights();
+  ASSERT_EQ(four_weights.size(), trained_weights.size());
+  EXPECT_TRUE(std::equal(trained_weights.begin(), trained_weights.begin() + trained_weights.size() / 2, four_weights.begin()));
+  BlockWorld world4(std::make_shared<const WorldModel>(four.env));
+  std::vector<float> observation4(world4.observation_size());
+  world4.Reset(3, observation4.data());
+  const int action = four.Act(observation4.data(), "move the " + std::string(ColorName(world4.State().colors[3])) + " block into the centre");
+  EXPECT_GE(action, 0);
+  EXPECT_LT(action, 32);
+  // Its own count is no change at all.
+  EXPECT_EQ(LoadTrainedAgent(model, 2).learner->Weights(), exported.learner->Weights());
+  try {
+    LoadTrainedAgent(model, 6);
+    FAIL() << "6 blocks loaded";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("expected a count from 2 to 5, got 6"), std::string::npos) << e.what();
+  }
+}
+
+// An agent whose first layer reads the whole observation acts only in its own world, and says so.
+TEST(TrainedAgent, AnMlpAgentIsRefusedAnotherBlockCount) {
+  const std::string run = testing::TempDir() + "/trained_agent_mlp";
+  std::filesystem::remove_all(run);
+  TrainOptions options = QuickOptions(run);
+  options.agent.state_net = "mlp";
+  options.agent.slot_attention = false;
+  options.agent.colour_free_code = false;
+  options.steps = 600;
+  options.agent.eval_every = 600;
+  options.agent.eval_episodes = 4;
+  Train(options);
+  EXPECT_EQ(LoadTrainedAgent(run, 2).env.num_blocks, 2);
+  try {
+    LoadTrainedAgent(run, 3);
+    FAIL() << "an MLP agent loaded for 3 blocks";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("agent.state_net \"mlp\" reads the whole observation"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("acts only with the 2 blocks it was trained with"), std::string::npos) << e.what();
+  }
 }
 
 TEST(TrainedAgent, BadPathsGiveOneLineErrors) {

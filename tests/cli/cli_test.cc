@@ -471,6 +471,24 @@ std::string ReadText(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
+// Block counts the world does not take are refused by name on every command that makes a
+// world, before anything is written.
+TEST(CliAgent, BadBlockCountsAreNamed) {
+  const std::vector<std::string> commands = {"oracle describe --seed 1", "render --seed 1 --out a.png", "bench random",
+                                             "data generate --out a.jsonl", "eval --run " + kModel,
+                                             "run --run " + kModel + " \"push the red block\""};
+  for (const std::string count : {"1", "9", "5-2", "3.5", "03"}) {
+    // The one-digit counts on every command, the others on one.
+    for (size_t c = 0; c < (count.size() == 1 ? commands.size() : 1); ++c) {
+      const Output out = RunHigher(commands[c] + " --blocks " + count);
+      EXPECT_EQ(out.exit_code, 2) << commands[c] << " --blocks " << count;
+      EXPECT_NE(out.text.find("--blocks: expected a block count from 2 to 5, got \"" + count + "\""), std::string::npos)
+          << commands[c] << ":\n" << out.text;
+    }
+  }
+  EXPECT_FALSE(std::filesystem::exists("a.jsonl"));
+}
+
 TEST(CliAgent, RunOnTheShippedModelAchievesAnInstruction) {
   const std::string gif = testing::TempDir() + "/cli_run.gif";
   const Output out = RunHigher("run --run " + kModel + " \"move the red block into the centre\" --seed 3 --json --render " + gif);
@@ -608,6 +626,18 @@ TEST(CliAgent, EvalLeavesAnExportedModelAsShipped) {
       << text;
   EXPECT_EQ(ReadText(dir + "/model/eval.md"), shipped);
   EXPECT_TRUE(std::filesystem::exists(dir + "/runs/eval-model/eval.json"));
+
+  // The 3-block model in scenes of 5 blocks: its report says so, in a folder of its own.
+  const Output five =
+      RunShellCommand("cd " + dir + " && " + HIGHER_BINARY + " eval --run model --blocks 5 --episodes 4 --split train 2>&1");
+  ASSERT_EQ(five.exit_code, 0) << five.text;
+  EXPECT_NE(five.text.find("the reports go to runs/eval-model/blocks-5"), std::string::npos) << five.text;
+  const nlohmann::json report = nlohmann::json::parse(ReadText(dir + "/runs/eval-model/blocks-5/eval.json"));
+  EXPECT_EQ(report["blocks"], 5);
+  EXPECT_EQ(report["trained_blocks"], 3);
+  EXPECT_EQ(report["splits"]["train"]["episodes"], 4);
+  EXPECT_NE(ReadText(dir + "/runs/eval-model/blocks-5/eval.md").find("scenes of 5 blocks (trained with 3)"), std::string::npos);
+  EXPECT_EQ(nlohmann::json::parse(ReadText(dir + "/runs/eval-model/eval.json"))["blocks"], 3);
 }
 
 // A failure GIF that cannot be written loses neither the reports nor the figures: eval writes
