@@ -7,8 +7,9 @@
 #              (scripts/bench-offline.sh's play data), labels by the shipped generator,
 #              PLAY_UPDATES updates (default 40000);
 #   online:    on ONLINE_SEEDS (default 0,1,2), online HIGhER for 80k env steps from scratch and
-#              from the play20k agent (train --from), with the default learner (dqn) and with
-#              LEARNER's loss, evaluated every 5k env steps, and the first evaluation at which
+#              from the play20k agent (train --from): with the default learner (dqn), with
+#              LEARNER's loss, and with LEARNER's loss and the play data kept in its replay buffer
+#              (--dataset); evaluated every 5k env steps, with the first evaluation at which
 #              held-out relation success reaches 0.9.
 # OUT (default runs/bench-offline) holds the runs (its data/ the datasets); JSON is printed.
 set -euo pipefail
@@ -42,6 +43,7 @@ for seed in ${online_seeds//,/ }; do
   echo "online_scratch_seed$seed $online"
   echo "online_from_play20k_seed$seed $online --from $out/goals/play20k_${learner}_seed$seed"
   echo "online_from_play20k_same_loss_seed$seed $online --from $out/goals/play20k_${learner}_seed$seed --set agent.loss=$learner"
+  echo "online_from_play20k_with_data_seed$seed $online --from $out/goals/play20k_${learner}_seed$seed --set agent.loss=$learner --dataset $out/data/play_20000.jsonl"
 done | run_all
 
 /usr/bin/python3 - "$out/goals" <<'PY'
