@@ -1,0 +1,66 @@
+#!/usr/bin/env bash
+# Zero-shot block counts (docs/agent.md, "Any number of blocks"): on SEEDS (default
+# 0,1,2,20,21,22), the default config trained with 3 blocks for STEPS env steps (default 80000),
+# then evaluated on EPISODES (default 300) held-out-goal episodes in scenes of 3, 4 and 5 blocks
+# (eval --blocks N). Runs already trained in OUT (default runs/zero-shot) are reused. Prints one
+# JSON object a run, then the summary: each count's held-out success over the seeds, and its
+# ratio to the 3-block success (mean, 95% Student-t interval, median).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+out=${OUT:-runs/zero-shot}
+seeds=${SEEDS:-0,1,2,20,21,22}
+steps=${STEPS:-80000}
+episodes=${EPISODES:-300}
+jobs=${JOBS:-2}
+mkdir -p "$out"
+
+# Training, JOBS runs at a time; a run with a checkpoint is kept.
+echo "${seeds//,/ }" | tr ' ' '\n' | grep . | xargs -P "$jobs" -I{} bash -c '
+  run="'"$out"'/seed{}"
+  [ -f "$run/checkpoint.bin" ] && exit 0
+  rm -rf "$run"
+  ./build/higher train --relabel higher --steps '"$steps"' --seed {} --out "$run" > "$run.log" 2>&1 ||
+    { echo "seed {} failed: see $run.log" >&2; exit 1; }
+'
+# Evaluation on each count, into RUN/blocks-N/eval.json (3: the agent's own count).
+for seed in ${seeds//,/ }; do
+  for blocks in 3 4 5; do echo "$seed $blocks"; done
+done | xargs -P "$jobs" -L 1 bash -c '
+  ./build/higher eval --run "'"$out"'/seed$0" --blocks $1 --split heldout-goals --episodes '"$episodes"' \
+    --out "'"$out"'/seed$0/blocks-$1" --json > /dev/null
+'
+
+/usr/bin/python3 - "$out" "$seeds" "$episodes" "$steps" <<'PY'
+import json, math, pathlib, statistics, sys
+out, seeds = pathlib.Path(sys.argv[1]), [int(s) for s in sys.argv[2].split(",")]
+T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
+
+def interval(values):
+    mean = statistics.mean(values)
+    if len(values) < 2:
+        return {"mean": round(mean, 3), "median": round(mean, 3)}
+    half = T95.get(len(values) - 1, 1.96) * statistics.stdev(values) / math.sqrt(len(values))
+    return {"mean": round(mean, 3), "ci95": [round(mean - half, 3), round(mean + half, 3)],
+            "median": round(statistics.median(values), 3)}
+
+per_count = {b: {"success": [], "relation": [], "ratio": [], "relation_ratio": []} for b in (3, 4, 5)}
+for seed in seeds:
+    run = {"seed": seed}
+    for blocks in (3, 4, 5):
+        report = json.loads((out / f"seed{seed}" / f"blocks-{blocks}" / "eval.json").read_text())
+        assert report["blocks"] == blocks and report["trained_blocks"] == 3
+        split = report["splits"]["heldout-goals"]
+        run[f"blocks{blocks}"] = {"success": round(split["success"], 3),
+                                  "by_kind": {k: round(v, 3) for k, v in split["by_kind"].items()}}
+        per_count[blocks]["success"].append(split["success"])
+        per_count[blocks]["relation"].append(split["by_kind"].get("relation", 0.0))
+    for blocks in (3, 4, 5):
+        per_count[blocks]["ratio"].append(per_count[blocks]["success"][-1] / per_count[3]["success"][-1])
+        per_count[blocks]["relation_ratio"].append(per_count[blocks]["relation"][-1] / per_count[3]["relation"][-1])
+    print(json.dumps(run))
+summary = {"trained_blocks": 3, "train_env_steps": int(sys.argv[4]), "episodes_per_count": int(sys.argv[3]),
+           "seeds": seeds}
+for blocks in (3, 4, 5):
+    summary[f"blocks{blocks}"] = {name: interval(values) for name, values in per_count[blocks].items()}
+print(json.dumps({"summary": summary}))
+PY
