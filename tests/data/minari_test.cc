@@ -14,9 +14,10 @@
 namespace higher {
 namespace {
 
-// Oracle-labelled episodes (with seeds and achieved lists) and unlabelled ones, in one file.
-std::string MixedEpisodes() {
-  const std::string path = testing::TempDir() + "/minari_test_in.jsonl";
+// Oracle-labelled episodes (with seeds and achieved lists) and unlabelled ones, in one file of
+// the test's own (ctest runs the tests as parallel processes).
+std::string MixedEpisodes(const std::string& test) {
+  const std::string path = testing::TempDir() + "/minari_test_" + test + "_in.jsonl";
   AtomicFile out(path);
   GenerateOptions options;
   options.episodes = 6;
@@ -38,7 +39,7 @@ std::vector<EpisodeRecord> Episodes(const std::string& path) {
 }
 
 TEST(Minari, ARoundTripKeepsEveryField) {
-  const std::string in = MixedEpisodes();
+  const std::string in = MixedEpisodes("round_trip");
   const std::string dir = testing::TempDir() + "/minari_test_round_trip";
   std::filesystem::remove_all(dir);
   const MinariSummary written = ExportMinari(in, dir, "higher/test-v0");
@@ -72,7 +73,7 @@ TEST(Minari, ARoundTripKeepsEveryField) {
 // The file holds what Minari's layout documents, read here with HDF5 itself: the dataset's
 // attributes, and per episode its attributes and five arrays of the documented shapes and types.
 TEST(Minari, TheFileHasTheLayoutsDocumentedFields) {
-  const std::string in = MixedEpisodes();
+  const std::string in = MixedEpisodes("layout");
   const std::string dir = testing::TempDir() + "/minari_test_layout";
   std::filesystem::remove_all(dir);
   ExportMinari(in, dir, "higher/test-v0");
@@ -91,10 +92,13 @@ TEST(Minari, TheFileHasTheLayoutsDocumentedFields) {
   auto text = [](hid_t object, const char* name) {
     const hid_t attribute = H5Aopen(object, name, H5P_DEFAULT);
     EXPECT_GE(attribute, 0) << name;
+    // Read as h5py writes and reads str: variable length, UTF-8 (HDF5 does not convert
+    // between ASCII and UTF-8 strings).
     const hid_t type = H5Tcopy(H5T_C_S1);
     H5Tset_size(type, H5T_VARIABLE);
+    H5Tset_cset(type, H5T_CSET_UTF8);
     char* chars = nullptr;
-    H5Aread(attribute, type, &chars);
+    EXPECT_GE(H5Aread(attribute, type, &chars), 0) << name;
     std::string value = chars != nullptr ? chars : "";
     H5free_memory(chars);
     H5Tclose(type);
