@@ -31,16 +31,15 @@ done | xargs -P "$jobs" -L 1 bash -c '
 '
 
 /usr/bin/python3 - "$out" "$seeds" "$episodes" "$steps" <<'PY'
-import json, math, pathlib, statistics, sys
+import importlib.util, json, pathlib, statistics, sys
+spec = importlib.util.spec_from_file_location("summarize_evals", "scripts/summarize-evals.py")
+summarize_evals = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(summarize_evals)
 out, seeds = pathlib.Path(sys.argv[1]), [int(s) for s in sys.argv[2].split(",")]
-T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262}
 
 def interval(values):
-    mean = statistics.mean(values)
-    if len(values) < 2:
-        return {"mean": round(mean, 3), "median": round(mean, 3)}
-    half = T95.get(len(values) - 1, 1.96) * statistics.stdev(values) / math.sqrt(len(values))
-    return {"mean": round(mean, 3), "ci95": [round(mean - half, 3), round(mean + half, 3)],
+    mean, (low, high) = summarize_evals.interval(values)
+    return {"mean": round(mean, 3), "ci95": [round(low, 3), round(high, 3)],
             "median": round(statistics.median(values), 3)}
 
 per_count = {b: {"success": [], "relation": [], "ratio": [], "relation_ratio": []} for b in (3, 4, 5)}
