@@ -39,10 +39,9 @@ void ReadMeta(const std::map<std::string, std::string>& sections, TrainedAgent* 
 // A world of num_blocks blocks is one this agent can act in: a valid count, and a network
 // that does not fix it.
 void CheckBlocksFor(const TrainedAgent& agent, int num_blocks) {
-  if (num_blocks < 2 || num_blocks > kMaxBlocks) {
-    throw std::runtime_error("blocks: expected a count from 2 to " + std::to_string(kMaxBlocks) + ", got " +
-                             std::to_string(num_blocks));
-  }
+  EnvConfig resized = agent.env;
+  resized.num_blocks = num_blocks;
+  ValidateEnvConfig(resized);  // the count's range, as a config's (env.num_blocks)
   if (agent.agent.state_net != "blocks") {
     throw std::runtime_error(agent.path + ": agent.state_net \"" + agent.agent.state_net +
                              "\" reads the whole observation in its first layer, so it acts only with the " +

@@ -736,6 +736,9 @@ int RunExport(const ExportOptions& options) {
 
 namespace {
 
+// --blocks for the commands that act with a trained agent (run, shell, eval).
+constexpr char kAgentBlocksHelp[] = "Blocks in the scene (default: as trained; the blocks network takes 2 to 5)";
+
 // --run for the commands that act with a trained agent (shell, eval).
 void AddTrainedAgentOption(CLI::App* command, std::string* run) {
   command->add_option("--run", *run, "A run or model directory, or a checkpoint")->required()->check(CLI::ExistingPath);
@@ -753,7 +756,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   AddSeed(run_command, &run_options->seed, "First scene tried (scenes where the instruction holds are skipped)");
   run_command->add_option("--max-steps", run_options->max_steps, "Pushes allowed (default: the run's env.max_steps)")
       ->check(CLI::Range(1, 1000));
-  AddBlocks(run_command, &run_options->blocks, "Blocks in the scene (default: as trained; the blocks network takes 2 to 5)");
+  AddBlocks(run_command, &run_options->blocks, kAgentBlocksHelp);
   run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
   run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (width 64 to 1280, height 64 to 960)")->check(FrameSizeText());
   run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
@@ -763,7 +766,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   CLI::App* shell_command = app->add_subcommand("shell", "An interactive session with a trained agent in one scene (reads stdin)");
   AddTrainedAgentOption(shell_command, &shell_options->run);
   AddSeed(shell_command, &shell_options->seed, "The first scene");
-  AddBlocks(shell_command, &shell_options->blocks, "Blocks in the scene (default: as trained; the blocks network takes 2 to 5)");
+  AddBlocks(shell_command, &shell_options->blocks, kAgentBlocksHelp);
   shell_command->callback([=] { *exit_code = RunShell(*shell_options); });
 
   const auto eval_options = std::make_shared<EvalOptions>();

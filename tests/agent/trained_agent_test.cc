@@ -60,7 +60,7 @@ TEST(TrainedAgent, ExportedModelActsAsTheRunAndIsSmall) {
     LoadTrainedAgent(model, 6);
     FAIL() << "6 blocks loaded";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find("expected a count from 2 to 5, got 6"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("env.num_blocks: expected a whole number from 2 to 5, got 6"), std::string::npos) << e.what();
   }
 }
 
