@@ -2,8 +2,9 @@
 # Zero-shot block counts (docs/agent.md, "Any number of blocks"): on SEEDS (default
 # 0,1,2,20,21,22), the default config trained with 3 blocks for STEPS env steps (default 80000),
 # then evaluated on EPISODES (default 300) held-out-goal episodes in scenes of 3, 4 and 5 blocks
-# (eval --blocks N). Runs already trained in OUT (default runs/zero-shot) are reused. Prints one
-# JSON object a run, then the summary: each count's held-out success over the seeds, and its
+# (eval --blocks N). Checkpoints and reports already in OUT (default runs/zero-shot) are reused:
+# remove RUN/blocks-N to evaluate again with other EPISODES. Prints one JSON object a run, then
+# the summary: each count's held-out success over the seeds, and its
 # ratio to the 3-block success (mean, 95% Student-t interval, median).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -26,6 +27,7 @@ echo "${seeds//,/ }" | tr ' ' '\n' | grep . | xargs -P "$jobs" -I{} bash -c '
 for seed in ${seeds//,/ }; do
   for blocks in 3 4 5; do echo "$seed $blocks"; done
 done | xargs -P "$jobs" -L 1 bash -c '
+  [ -f "'"$out"'/seed$0/blocks-$1/eval.json" ] && exit 0
   ./build/higher eval --run "'"$out"'/seed$0" --blocks $1 --split heldout-goals --episodes '"$episodes"' \
     --out "'"$out"'/seed$0/blocks-$1" --json > /dev/null
 '
