@@ -1,9 +1,11 @@
 #include "agent/evaluate.h"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
 #include "base/text_util.h"
+#include "envs/vec_env.h"
 
 namespace higher {
 namespace {
@@ -31,6 +33,10 @@ void AddBreakdown(const std::array<int, N>& episodes, const std::array<int, N>& 
 }
 
 const char* KindName(int kind) { return GoalKindName(static_cast<GoalKind>(kind)); }
+const char* BlocksKey(int blocks) {
+  static const char* const kKeys[kMaxBlocks + 1] = {"0", "1", "2", "3", "4", "5"};
+  return kKeys[blocks];
+}
 const char* RelationKey(int relation) { return RelationName(static_cast<Relation>(relation)); }
 
 }  // namespace
@@ -47,6 +53,10 @@ void EvalResult::Add(const EvalResult& other) {
     episodes_by_relation[r] += other.episodes_by_relation[r];
     successes_by_relation[r] += other.successes_by_relation[r];
   }
+  for (int n = 0; n <= kMaxBlocks; ++n) {
+    episodes_by_blocks[n] += other.episodes_by_blocks[n];
+    successes_by_blocks[n] += other.successes_by_blocks[n];
+  }
   steps_of_successes += other.steps_of_successes;
 }
 
@@ -58,24 +68,31 @@ nlohmann::json EvalResult::ToJson() const {
                         {"mean_steps_to_success", mean_steps_to_success()}};
   AddBreakdown(episodes_by_kind, successes_by_kind, KindName, "by_kind", &out);
   AddBreakdown(episodes_by_relation, successes_by_relation, RelationKey, "by_relation", &out);
+  if (std::count_if(episodes_by_blocks.begin(), episodes_by_blocks.end(), [](int e) { return e > 0; }) > 1) {
+    AddBreakdown(episodes_by_blocks, successes_by_blocks, BlocksKey, "by_blocks", &out);
+  }
   return out;
 }
 
 EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
                     const EvalSpec& spec, std::vector<EvalEpisode>* records) {
+  return Evaluate(learner, WorldModels{model}, tokenizer, spec, records);
+}
+
+EvalResult Evaluate(const Learner& learner, const WorldModels& models, const Tokenizer& tokenizer, const EvalSpec& spec,
+                    std::vector<EvalEpisode>* records) {
   // Sampled tasks come in equal shares of the kinds the config weights.
   std::vector<GoalKind> kinds;
   for (int k = 0; k < kNumGoalKinds; ++k) {
-    if (model->config().task_weights[k] > 0) kinds.push_back(static_cast<GoalKind>(k));
+    if (models[0]->config().task_weights[k] > 0) kinds.push_back(static_cast<GoalKind>(k));
   }
   const int num_envs = std::max(1, std::min(kEvalEnvs, spec.episodes));
-  std::vector<std::unique_ptr<BlockWorld>> worlds;
-  for (int i = 0; i < num_envs; ++i) worlds.push_back(std::make_unique<BlockWorld>(model, spec.goals));
-  const int obs_size = worlds[0]->observation_size();
+  VecEnv envs(models, num_envs, spec.goals);
+  const int obs_size = envs.observation_size();  // a row: the largest count's observation
   const int token_length = tokenizer.max_length();
   std::vector<float> observations(num_envs * obs_size);
   std::vector<int32_t> tokens(num_envs * token_length), lengths(num_envs);
-  std::vector<int> actions(num_envs), episode_of(num_envs, -1);
+  std::vector<int> actions(num_envs), episode_of(num_envs, -1), observation_sizes(num_envs, obs_size);
   std::vector<EvalEpisode> episodes(spec.episodes);
   int started = 0, finished = 0;
 
@@ -88,14 +105,15 @@ EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldMod
     }
     const int episode = started++;
     EvalEpisode& record = episodes[episode];
-    BlockWorld& world = *worlds[i];
     float* observation = observations.data() + i * obs_size;
+    BlockWorld* world = nullptr;
     if (spec.instructions.empty()) {
       record.seed = spec.seed_base + episode;
-      world.mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
-      world.Reset(record.seed, observation);
+      world = &envs.Select(i, record.seed);  // the world of the seed's count
+      world->mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
+      world->Reset(record.seed, observation);
       std::mt19937_64 rng(record.seed);
-      record.text = RealizeRandom(world.goal(), spec.phrasings, rng);
+      record.text = RealizeRandom(world->goal(), spec.phrasings, rng);
     } else {
       const auto& [text, goal] = spec.instructions[episode % spec.instructions.size()];
       for (int attempt = 0;; ++attempt) {
@@ -104,13 +122,15 @@ EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldMod
                                    " leaves it open (its blocks present and the goal not yet true)");
         }
         record.seed = spec.seed_base + static_cast<uint64_t>(episode) * kSceneAttempts + attempt;
-        world.Reset(record.seed, observation);
-        if (GoalOpen(world.oracle(), goal, world.State())) break;
+        world = &envs.Reset(i, record.seed, observation);
+        if (GoalOpen(world->oracle(), goal, world->State())) break;
       }
-      world.SetGoal(goal);
+      world->SetGoal(goal);
       record.text = text;
     }
-    record.goal = world.goal();
+    record.goal = world->goal();
+    record.num_blocks = world->config().num_blocks;
+    observation_sizes[i] = world->observation_size();
     lengths[i] = tokenizer.EncodePadded(record.text, tokens.data() + i * token_length);
     episode_of[i] = episode;
   };
@@ -123,12 +143,13 @@ EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldMod
       result.interrupted = true;
       return result;
     }
-    learner.GreedyActions(observations.data(), tokens.data(), lengths.data(), num_envs, token_length, actions.data());
+    GreedyActionsByRow(learner, observations.data(), obs_size, observation_sizes.data(), tokens.data(), lengths.data(),
+                       num_envs, token_length, actions.data());
     for (int i = 0; i < num_envs; ++i) {
       if (episode_of[i] < 0) continue;
       EvalEpisode& record = episodes[episode_of[i]];
       StepResult step;
-      worlds[i]->Step(actions[i], observations.data() + i * obs_size, &step);
+      envs.env(i).Step(actions[i], observations.data() + i * obs_size, &step);
       record.actions.push_back(actions[i]);
       if (!step.terminated && !step.truncated) continue;
       // Tally the finished episode.
@@ -140,9 +161,11 @@ EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldMod
         result.episodes_by_relation[static_cast<int>(goal.relation)] += 1;
         result.successes_by_relation[static_cast<int>(goal.relation)] += step.terminated;
       }
+      result.episodes_by_blocks[record.num_blocks] += 1;
+      result.successes_by_blocks[record.num_blocks] += step.terminated;
       result.episodes += 1;
       result.successes += step.terminated;
-      if (step.terminated) result.steps_of_successes += worlds[i]->steps();
+      if (step.terminated) result.steps_of_successes += envs.env(i).steps();
       ++finished;
       start(i);
     }

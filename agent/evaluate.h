@@ -43,6 +43,7 @@ struct EvalEpisode {
   Goal goal;
   std::vector<int> actions;
   bool success = false;
+  int num_blocks = 0;  // its scene's (a mixed world's episodes differ)
 };
 
 // Counts of one evaluation; rates and intervals derive from them.
@@ -51,6 +52,7 @@ struct EvalResult {
   int successes = 0;
   std::array<int, kNumGoalKinds> episodes_by_kind{}, successes_by_kind{};
   std::array<int, kNumRelations> episodes_by_relation{}, successes_by_relation{};
+  std::array<int, kMaxBlocks + 1> episodes_by_blocks{}, successes_by_blocks{};  // by the scene's block count
   int64_t steps_of_successes = 0;  // summed over successful episodes
   bool interrupted = false;         // spec.stop ended it early: the counts are partial
 
@@ -60,7 +62,8 @@ struct EvalResult {
   double mean_steps_to_success() const { return successes > 0 ? static_cast<double>(steps_of_successes) / successes : 0; }
   // {"success", "success_ci95", "episodes", "by_kind", "by_kind_ci95", "episodes_by_kind",
   //  "by_relation", "by_relation_ci95", "episodes_by_relation", "mean_steps_to_success"}; kinds
-  // and relations without episodes are left out.
+  // and relations without episodes are left out. Episodes of several block counts add
+  // "by_blocks", "by_blocks_ci95" and "episodes_by_blocks", keyed by the count.
   nlohmann::json ToJson() const;
 };
 
@@ -69,5 +72,8 @@ struct EvalResult {
 // open in none of 1000 scenes.
 EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
                     const EvalSpec& spec, std::vector<EvalEpisode>* episodes = nullptr);
+// In a mixed world: each episode's scene seed picks its block count (ModelForEpisode).
+EvalResult Evaluate(const Learner& learner, const WorldModels& models, const Tokenizer& tokenizer, const EvalSpec& spec,
+                    std::vector<EvalEpisode>* episodes = nullptr);
 
 }  // namespace higher

@@ -13,6 +13,7 @@
 
 #include "agent/action_likelihood.h"
 #include "agent/q_network.h"
+#include "envs/goal.h"
 #include "base/random_state.h"
 
 namespace higher {
@@ -119,6 +120,9 @@ struct Learner::Impl {
   // buffers are kept between updates.
   bool use_kernel = false;
   BlocksLayout layout;
+  // The same layout for each block count (its slots and observation scale; the parameters are
+  // the same for every count), indexed by count.
+  std::vector<BlocksLayout> layouts;
   BlocksCode online_code, target_code;
   BlocksHead head, next_head, target_head;
   BlocksScratch scratch;
@@ -126,6 +130,12 @@ struct Learner::Impl {
   // Data-parallel: the sum of every rank's gradient (SumGradientsWith), and how many ranks.
   std::function<void(float*, int64_t)> sum_gradients;
   int ranks = 1;
+
+  // The kernel's layout for rows of this observation size.
+  const BlocksLayout& LayoutFor(int observation_size) const {
+    const int n = (observation_size - 2) / kFloatsPerBlock;
+    return observation_size == layout.observation_size() ? layout : layouts.at(n);
+  }
 
   // What the update minimises (agent.loss).
   enum class Objective { kTd, kConservative, kCloning } objective = Objective::kTd;
@@ -182,6 +192,13 @@ Learner::Learner(const AgentConfig& config, int observation_size, int num_action
   m.optimizer = std::make_unique<torch::optim::Adam>(std::vector<torch::Tensor>{m.online_flat},
                                                      torch::optim::AdamOptions(config.learning_rate));
   m.use_kernel = m.online->KernelLayout(&m.layout);
+  if (m.use_kernel) {
+    m.layouts.assign(kMaxBlocks + 1, m.layout);
+    for (int n = 1; n <= kMaxBlocks; ++n) {
+      m.layouts[n].num_blocks = n;
+      m.layouts[n].observation_scale = ObservationScale(ObservationSize(n), static_cast<float>(config.position_scale));
+    }
+  }
   m.objective = config.loss == "bc" ? Impl::Objective::kCloning
                 : config.loss == "cql" ? Impl::Objective::kConservative
                                        : Impl::Objective::kTd;
@@ -198,35 +215,82 @@ int64_t Learner::updates() const { return impl_->updates; }
 int Learner::num_actions() const { return impl_->shape.num_actions; }
 int Learner::observation_size() const { return impl_->shape.observation_size; }
 
+int Learner::ActionsFor(int observation_size) const {
+  const Impl& m = *impl_;
+  if (observation_size == m.shape.observation_size) return m.shape.num_actions;
+  const int n = (observation_size - 2) / kFloatsPerBlock, own = (m.shape.observation_size - 2) / kFloatsPerBlock;
+  if (m.config.state_net != "blocks" || n < 1 || n > kMaxBlocks || ObservationSize(n) != observation_size) {
+    throw std::invalid_argument("the agent's network reads observations of " + std::to_string(m.shape.observation_size) +
+                                " floats, not " + std::to_string(observation_size) +
+                                (m.config.state_net == "blocks" ? "" : " (agent.state_net \"mlp\" reads one block count)"));
+  }
+  return m.shape.num_actions / own * n;
+}
+
 void Learner::QValues(const float* observations, const int32_t* tokens, const int32_t* lengths,
-                      int n, int token_length, float* q) const {
+                      int n, int token_length, float* q, int observation_size) const {
   Impl& m = *impl_;  // forward() is not const in torch, though it changes nothing here
+  if (observation_size == 0) observation_size = m.shape.observation_size;
+  const int num_actions = ActionsFor(observation_size);
   if (m.use_kernel) {
     // Buffers of this call's own: evaluation may ask from several threads.
     BlocksCode code;
     BlocksHead head;
     const BlocksInput input{n, observations, tokens, lengths, token_length};
-    BlocksEncode(m.layout, m.online_flat.data_ptr<float>(), input, &code);
-    BlocksForward(m.layout, m.online_flat.data_ptr<float>(), input, code, &head);
-    std::copy_n(head.q.data(), static_cast<size_t>(n) * m.shape.num_actions, q);
+    const BlocksLayout& layout = m.LayoutFor(observation_size);
+    BlocksEncode(layout, m.online_flat.data_ptr<float>(), input, &code);
+    BlocksForward(layout, m.online_flat.data_ptr<float>(), input, code, &head);
+    std::copy_n(head.q.data(), static_cast<size_t>(n) * num_actions, q);
     return;
   }
   torch::NoGradGuard no_grad;
   torch::Tensor length_tensor;
   const torch::Tensor token_tensor = InstructionTokens(tokens, lengths, n, token_length, &length_tensor);
-  const torch::Tensor obs =
-      torch::from_blob(const_cast<float*>(observations), {n, m.shape.observation_size}, torch::kFloat32);
+  const torch::Tensor obs = torch::from_blob(const_cast<float*>(observations), {n, observation_size}, torch::kFloat32);
   const torch::Tensor values = m.online->forward(obs, token_tensor, length_tensor).contiguous();
-  std::copy_n(values.data_ptr<float>(), static_cast<size_t>(n) * m.shape.num_actions, q);
+  std::copy_n(values.data_ptr<float>(), static_cast<size_t>(n) * num_actions, q);
 }
 
 void Learner::GreedyActions(const float* observations, const int32_t* tokens, const int32_t* lengths,
-                            int n, int token_length, int* actions) const {
-  std::vector<float> q(static_cast<size_t>(n) * impl_->shape.num_actions);
-  QValues(observations, tokens, lengths, n, token_length, q.data());
-  const int a = impl_->shape.num_actions;
+                            int n, int token_length, int* actions, int observation_size) const {
+  const int a = ActionsFor(observation_size == 0 ? impl_->shape.observation_size : observation_size);
+  std::vector<float> q(static_cast<size_t>(n) * a);
+  QValues(observations, tokens, lengths, n, token_length, q.data(), observation_size);
   for (int i = 0; i < n; ++i) {
     actions[i] = static_cast<int>(std::max_element(q.begin() + i * a, q.begin() + (i + 1) * a) - (q.begin() + i * a));
+  }
+}
+
+void GreedyActionsByRow(const Learner& learner, const float* observations, int stride, const int* observation_sizes,
+                        const int32_t* tokens, const int32_t* lengths, int n, int token_length, int* actions) {
+  if (std::all_of(observation_sizes, observation_sizes + n, [&](int size) { return size == stride; })) {
+    learner.GreedyActions(observations, tokens, lengths, n, token_length, actions, stride);
+    return;
+  }
+  // Gather each count's rows, act on them together, and put their actions back.
+  std::vector<int> sizes(observation_sizes, observation_sizes + n);
+  std::sort(sizes.begin(), sizes.end());
+  sizes.erase(std::unique(sizes.begin(), sizes.end()), sizes.end());
+  std::vector<float> rows;
+  std::vector<int32_t> row_tokens, row_lengths;
+  std::vector<int> members, chosen;
+  for (const int size : sizes) {
+    rows.clear();
+    row_tokens.clear();
+    row_lengths.clear();
+    members.clear();
+    for (int i = 0; i < n; ++i) {
+      if (observation_sizes[i] != size) continue;
+      members.push_back(i);
+      rows.insert(rows.end(), observations + static_cast<size_t>(i) * stride, observations + static_cast<size_t>(i) * stride + size);
+      row_tokens.insert(row_tokens.end(), tokens + static_cast<size_t>(i) * token_length,
+                        tokens + static_cast<size_t>(i + 1) * token_length);
+      row_lengths.push_back(lengths[i]);
+    }
+    chosen.resize(members.size());
+    learner.GreedyActions(rows.data(), row_tokens.data(), row_lengths.data(), static_cast<int>(members.size()),
+                          token_length, chosen.data(), size);
+    for (size_t j = 0; j < members.size(); ++j) actions[members[j]] = chosen[j];
   }
 }
 
@@ -317,7 +381,8 @@ UpdateStats Learner::Impl::TorchLossAndGradients(const Batch& batch) {
 
 UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
   const AgentConfig& c = config;
-  const int n = batch.size, num_actions = layout.num_actions();
+  const BlocksLayout& batch_layout = LayoutFor(batch.observation_size);
+  const int n = batch.size, num_actions = batch_layout.num_actions();
   const BlocksInput now{n, batch.observations.data(), batch.tokens.data(), batch.lengths.data(), batch.token_length};
   BlocksInput next = now;
   next.observations = batch.next_observations.data();
@@ -328,16 +393,16 @@ UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
   // the instructions once for both of its forwards.
   const bool cloning = objective == Objective::kCloning;
   if (!cloning) {
-    BlocksEncode(layout, target_weights, next, &target_code);
-    BlocksForward(layout, target_weights, next, target_code, &target_head);
+    BlocksEncode(batch_layout, target_weights, next, &target_code);
+    BlocksForward(batch_layout, target_weights, next, target_code, &target_head);
   }
-  BlocksEncode(layout, online_weights, now, &online_code);
+  BlocksEncode(batch_layout, online_weights, now, &online_code);
   const BlocksHead* chooser = &target_head;
   if (c.double_dqn && !cloning) {
-    BlocksForward(layout, online_weights, next, online_code, &next_head);
+    BlocksForward(batch_layout, online_weights, next, online_code, &next_head);
     chooser = &next_head;
   }
-  BlocksForward(layout, online_weights, now, online_code, &head);
+  BlocksForward(batch_layout, online_weights, now, online_code, &head);
 
   // Huber loss of Q(s, a) against the target, and its gradient per row (not for bc).
   d_q.assign(static_cast<size_t>(n) * num_actions, 0.0f);
@@ -370,7 +435,7 @@ UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
   stats.finite = std::isfinite(stats.loss) && std::isfinite(stats.mean_q);
   if (!stats.finite) return stats;
   online_grads.zero_();
-  BlocksBackward(layout, online_weights, now, online_code, head, d_q.data(), &scratch, online_grads.data_ptr<float>());
+  BlocksBackward(batch_layout, online_weights, now, online_code, head, d_q.data(), &scratch, online_grads.data_ptr<float>());
   return stats;
 }
 

@@ -31,13 +31,16 @@ class Learner {
   Learner(const Learner&) = delete;
   Learner& operator=(const Learner&) = delete;
 
-  // Q-values [n x num_actions] of the online network.
+  // Q-values [n x num_actions] of the online network. The blocks network reads any block count:
+  // `observation_size` (0: the learner's own) gives the rows' count, and num_actions is then
+  // that count x its pushes per block (ActionsFor).
   void QValues(const float* observations, const int32_t* tokens, const int32_t* lengths, int n,
-               int token_length, float* q) const;
+               int token_length, float* q, int observation_size = 0) const;
   // Greedy actions (argmax Q) for n rows.
   void GreedyActions(const float* observations, const int32_t* tokens, const int32_t* lengths,
-                     int n, int token_length, int* actions) const;
+                     int n, int token_length, int* actions, int observation_size = 0) const;
 
+  // A batch may hold any block count the network reads (its observation_size says which).
   UpdateStats Update(const Batch& batch);
   // The batch's loss (agent.loss) and its gradient over the online network's parameters, in
   // Weights()' order, without a step: for checks of the update's gradient.
@@ -62,11 +65,19 @@ class Learner {
 
   int num_actions() const;
   int observation_size() const;
+  // The actions of a row of this observation size; throws std::invalid_argument for a size the
+  // network cannot read (another count for the MLP state network, or not a block world's).
+  int ActionsFor(int observation_size) const;
 
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
+
+// Greedy actions for rows of several block counts (a mixed world's envs): row i starts at
+// observations + i * stride and has observation_sizes[i] floats. One forward per count.
+void GreedyActionsByRow(const Learner& learner, const float* observations, int stride, const int* observation_sizes,
+                        const int32_t* tokens, const int32_t* lengths, int n, int token_length, int* actions);
 
 // One torch thread (and one OpenBLAS thread): for these small networks more threads ran
 // 4x slower on a 2-core machine, and the other core steps the environments.

@@ -27,6 +27,7 @@ QNetworkImpl::QNetworkImpl(const AgentConfig& config, const QNetworkShape& shape
       blocks_(config.state_net == "blocks"),
       slot_attention_(blocks_ && config.slot_attention),
       num_blocks_((shape.observation_size - 2) / kFloatsPerBlock),
+      position_scale_(static_cast<float>(config.position_scale)),
       token_length_(shape.token_length) {
   // Instruction encoder
   embedding_ = register_module(
@@ -299,8 +300,12 @@ torch::Tensor QNetworkImpl::MlpHead(const torch::Tensor& observations, const tor
 torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const InstructionCode& instruction) {
   const torch::Tensor& codes = instruction.code;
   const int64_t batch = observations.size(0);
-  const int64_t n = num_blocks_;
-  const torch::Tensor x = observations * observation_scale_;
+  // Any block count: the weights are shared over slots, the rows' width gives their count.
+  const int64_t width = observations.size(1), n = (width - 2) / kFloatsPerBlock;
+  const torch::Tensor x =
+      observations * (width == observation_scale_.size(0)
+                          ? observation_scale_
+                          : torch::tensor(ObservationScale(static_cast<int>(width), position_scale_)));
 
   // Each slot's own features: position, colour, and the pusher relative to it.
   const torch::Tensor slots = x.narrow(1, 0, n * kFloatsPerBlock).view({batch, n, kFloatsPerBlock});

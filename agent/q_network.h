@@ -68,7 +68,8 @@ class QNetworkImpl : public torch::nn::Module {
   bool bag_;  // encoder "bag": nothing the network reads depends on a word's position
   bool blocks_;
   bool slot_attention_;
-  int num_blocks_;  // with blocks_: slots in the observation (envs/goal.h layout)
+  int num_blocks_;  // with blocks_: slots in the observation (envs/goal.h layout) it was made for
+  float position_scale_;  // AgentConfig::position_scale, for the scale of another block count
   int token_length_;  // ids per instruction, padded
   torch::Tensor observation_scale_;  // [D], see AgentConfig::position_scale
   torch::nn::Linear flat_layer_{nullptr};

@@ -47,7 +47,6 @@ class OracleRelabel : public RelabelSource {
 
  private:
   Oracle oracle_;
-  int num_blocks_;
   bool balance_kinds_;
   const InstructionTable& table_;
 };

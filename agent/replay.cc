@@ -9,6 +9,8 @@ namespace higher {
 namespace {
 
 constexpr char kReplayMagic[8] = {'H', 'R', 'E', 'P', 'L', 'A', 'Y', '1'};
+// The same, then each episode slot's observation size: a buffer of several block counts.
+constexpr char kMixedReplayMagic[8] = {'H', 'R', 'E', 'P', 'L', 'A', 'Y', '2'};
 
 }  // namespace
 
@@ -47,7 +49,8 @@ SampleOptions SampleOptionsFor(const AgentConfig& c) {
 
 size_t ReplayBuffer::bytes() const {
   return states_.size() * sizeof(float) + actions_.size() * sizeof(int) + rewards_.size() * sizeof(float) +
-         row_episode_.size() * sizeof(int64_t) + slots_.size() * sizeof(EpisodeSlot) + tokens_.size() * sizeof(int32_t);
+         row_episode_.size() * sizeof(int64_t) + slots_.size() * sizeof(EpisodeSlot) + tokens_.size() * sizeof(int32_t) +
+         slot_observation_sizes_.size() * sizeof(int);
 }
 
 bool ReplayBuffer::Valid(int64_t id) const { return Slot(id) != nullptr; }
@@ -67,8 +70,13 @@ void ReplayBuffer::Invalidate(int64_t id) {
 }
 
 int64_t ReplayBuffer::Add(const float* states, int length, const int* actions, const float* rewards,
-                          bool terminated, const int32_t* tokens, int token_count) {
+                          bool terminated, const int32_t* tokens, int token_count, int episode_observation_size) {
   const int rows = length + 1;
+  const int size = episode_observation_size > 0 ? episode_observation_size : observation_size_;
+  if (size > observation_size_) {
+    throw std::invalid_argument("replay: states of " + std::to_string(size) + " floats do not fit rows of " +
+                                std::to_string(observation_size_));
+  }
   if (length < 1 || rows > capacity_) {
     throw std::invalid_argument("replay: an episode of " + std::to_string(length) +
                                 " steps does not fit a buffer of " + std::to_string(capacity_) + " states");
@@ -85,9 +93,19 @@ int64_t ReplayBuffer::Add(const float* states, int length, const int* actions, c
   const int64_t id = next_id_++;
   if (id >= max_episodes_) Invalidate(id - max_episodes_);  // the slot's previous tenant, if any
 
-  // Copy rows, actions, rewards and the instruction.
-  std::memcpy(states_.data() + static_cast<size_t>(write_row_) * observation_size_, states,
-              sizeof(float) * rows * observation_size_);
+  // Copy rows (each state at the start of its row), actions, rewards and the instruction.
+  if (size == observation_size_) {
+    std::memcpy(states_.data() + static_cast<size_t>(write_row_) * observation_size_, states,
+                sizeof(float) * rows * observation_size_);
+  } else {
+    for (int t = 0; t < rows; ++t) {
+      float* row = states_.data() + static_cast<size_t>(write_row_ + t) * observation_size_;
+      std::memcpy(row, states + static_cast<size_t>(t) * size, sizeof(float) * size);
+      std::fill(row + size, row + observation_size_, 0.0f);
+    }
+  }
+  if (size != observation_size_ && slot_observation_sizes_.empty()) slot_observation_sizes_.assign(max_episodes_, observation_size_);
+  if (!slot_observation_sizes_.empty()) slot_observation_sizes_[id % max_episodes_] = size;
   std::memcpy(actions_.data() + write_row_, actions, sizeof(int) * length);
   std::memcpy(rewards_.data() + write_row_, rewards, sizeof(float) * length);
   for (int row = write_row_; row < write_row_ + rows; ++row) row_episode_[row] = id;
@@ -109,7 +127,8 @@ EpisodeView ReplayBuffer::Episode(int64_t id) const {
   EpisodeView view;
   view.id = id;
   view.length = slot->length;
-  view.observation_size = observation_size_;
+  view.observation_size = SlotObservationSize(id);
+  view.row_stride = observation_size_;
   view.states = states_.data() + static_cast<size_t>(slot->start_row) * observation_size_;
   view.actions = actions_.data() + slot->start_row;
   view.rewards = rewards_.data() + slot->start_row;
@@ -121,7 +140,7 @@ EpisodeView ReplayBuffer::Episode(int64_t id) const {
 
 void ReplayBuffer::FillRow(const EpisodeView& episode, int t, const HindsightGoal* goal, RelabelSource* source,
                            const SampleOptions& options, Batch* batch, int row) const {
-  const size_t obs = static_cast<size_t>(observation_size_);
+  const size_t obs = static_cast<size_t>(episode.observation_size);
   std::memcpy(batch->observations.data() + row * obs, episode.state(t), sizeof(float) * obs);
   batch->actions[row] = episode.actions[t];
 
@@ -161,23 +180,25 @@ void ReplayBuffer::FillRow(const EpisodeView& episode, int t, const HindsightGoa
 void ReplayBuffer::Sample(const SampleOptions& options, RelabelSource* source, std::mt19937_64& rng,
                           Batch* batch) const {
   if (transitions_ == 0) throw std::logic_error("replay: sampling from an empty buffer");
-  batch->Resize(options.batch_size, observation_size_, token_length_);
   std::uniform_int_distribution<int> pick_row(0, filled_rows_ - 1);
   std::uniform_real_distribution<double> unit(0, 1);
   const double relabel_share = options.relabel_k / (options.relabel_k + 1.0);
 
   for (int row = 0; row < options.batch_size; ++row) {
-    // A uniformly random stored transition: rows of final states and gaps are redrawn.
+    // A uniformly random stored transition: rows of final states and gaps are redrawn, and so
+    // are rows of another block count than the batch's first.
     int64_t id;
     int t;
     for (;;) {
       const int r = pick_row(rng);
       id = row_episode_[r];
       if (id < 0) continue;
+      if (row > 0 && SlotObservationSize(id) != batch->observation_size) continue;
       t = r - Slot(id)->start_row;
       if (t < Slot(id)->length) break;
     }
     const EpisodeView episode = Episode(id);
+    if (row == 0) batch->Resize(options.batch_size, episode.observation_size, token_length_);
 
     // Hindsight: a goal state by the strategy, and the source's goal for it (always for an
     // unlabelled episode, whose tokens are BOS and EOS alone).
@@ -199,7 +220,8 @@ void ReplayBuffer::Sample(const SampleOptions& options, RelabelSource* source, s
 }
 
 std::string ReplayBuffer::Serialize() const {
-  std::string out(kReplayMagic, sizeof(kReplayMagic));
+  const bool mixed = !slot_observation_sizes_.empty();
+  std::string out(mixed ? kMixedReplayMagic : kReplayMagic, sizeof(kReplayMagic));
   out.reserve(sizeof(kReplayMagic) + 128 + bytes());  // one allocation: growing would hold two copies at once
   PutValue(&out, capacity_);
   PutValue(&out, observation_size_);
@@ -214,11 +236,15 @@ std::string ReplayBuffer::Serialize() const {
   PutVector(&out, row_episode_);
   PutVector(&out, slots_);
   PutVector(&out, tokens_);
+  if (mixed) PutVector(&out, slot_observation_sizes_);
   return out;
 }
 
 void ReplayBuffer::Deserialize(const std::string& bytes) {
-  if (bytes.size() < sizeof(kReplayMagic) || std::memcmp(bytes.data(), kReplayMagic, sizeof(kReplayMagic)) != 0) {
+  const bool mixed = bytes.size() >= sizeof(kReplayMagic) &&
+                     std::memcmp(bytes.data(), kMixedReplayMagic, sizeof(kMixedReplayMagic)) == 0;
+  if (bytes.size() < sizeof(kReplayMagic) ||
+      (!mixed && std::memcmp(bytes.data(), kReplayMagic, sizeof(kReplayMagic)) != 0)) {
     throw std::runtime_error("not replay buffer bytes (bad magic)");
   }
   ByteReader in(bytes, sizeof(kReplayMagic), "replay buffer bytes");
@@ -239,6 +265,8 @@ void ReplayBuffer::Deserialize(const std::string& bytes) {
   in.GetVector(&row_episode_, static_cast<int64_t>(row_episode_.size()));
   in.GetVector(&slots_, static_cast<int64_t>(slots_.size()));
   in.GetVector(&tokens_, static_cast<int64_t>(tokens_.size()));
+  slot_observation_sizes_.clear();
+  if (mixed) in.GetVector(&slot_observation_sizes_, static_cast<int64_t>(max_episodes_));
 }
 
 }  // namespace higher

@@ -23,14 +23,17 @@ namespace higher {
 struct EpisodeView {
   int64_t id = -1;
   int length = 0;                 // T transitions
-  int observation_size = 0;
+  int observation_size = 0;       // its own block count's
+  int row_stride = 0;             // floats from one state to the next (0: observation_size)
   const float* states = nullptr;  // T + 1 rows
   const int* actions = nullptr;   // T
   const float* rewards = nullptr; // T, under the episode's own instruction
   bool terminated = false;        // its last step satisfied its instruction
   const int32_t* tokens = nullptr;  // its instruction, token_length ids
   int token_count = 0;              // BOS and EOS included
-  const float* state(int t) const { return states + static_cast<size_t>(t) * observation_size; }
+  const float* state(int t) const {
+    return states + static_cast<size_t>(t) * (row_stride > 0 ? row_stride : observation_size);
+  }
 };
 
 // A replacement goal for hindsight, chosen for one state of an episode.
@@ -92,13 +95,19 @@ struct SampleOptions {
 // The sampling settings of an agent config.
 SampleOptions SampleOptionsFor(const AgentConfig& config);
 
+// Episodes of several block counts (a mixed world) share one buffer: a row holds the largest
+// count's observation, and an episode of fewer blocks fills the start of its rows. A batch holds
+// one count (that of its first row, drawn like any row, so counts come in proportion to their
+// transitions): the network's slots then need no padding and no mask (docs/performance.md).
 class ReplayBuffer {
  public:
+  // observation_size: the largest a stored episode may have.
   ReplayBuffer(int capacity_states, int observation_size, int token_length);
 
-  // Stores a finished episode: T + 1 states, T actions and rewards; returns its id.
+  // Stores a finished episode: T + 1 states, T actions and rewards; returns its id. Its states
+  // have `episode_observation_size` floats each (0: the buffer's own).
   int64_t Add(const float* states, int length, const int* actions, const float* rewards,
-              bool terminated, const int32_t* tokens, int token_count);
+              bool terminated, const int32_t* tokens, int token_count, int episode_observation_size = 0);
 
   // A batch of transitions; with a source, a share k/(k+1) of rows is relabelled by it.
   // `future` draws the goal state uniformly from t+1 .. T: the current transition's own
@@ -148,6 +157,12 @@ class ReplayBuffer {
   int filled_rows_ = 0;              // rows ever written (sampling range)
   int64_t next_id_ = 0;
   int64_t transitions_ = 0;          // valid transitions stored
+  // Per episode slot, its observation size: empty until an episode of another size than the
+  // buffer's own is stored (then checkpoints record it too).
+  std::vector<int> slot_observation_sizes_;
+  int SlotObservationSize(int64_t id) const {
+    return slot_observation_sizes_.empty() ? observation_size_ : slot_observation_sizes_[id % max_episodes_];
+  }
 };
 
 }  // namespace higher

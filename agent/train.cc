@@ -96,11 +96,27 @@ void RemoveUnstartedRun(const std::string& out) {
   fs::remove(out, ignored);  // fails, harmlessly, on a folder that is not empty
 }
 
+// A world of several block counts needs a network that reads any count, and a relabel source
+// that describes any count (the learned generator describes one).
+void CheckMixedWorld(const TrainOptions& options) {
+  if (!MixedBlocks(options.env)) return;
+  const std::string counts = "env.num_blocks \"" + BlockCountsText(options.env.block_counts) + "\"";
+  if (options.agent.state_net != "blocks") {
+    throw std::runtime_error(counts + " is a world of several block counts: agent.state_net \"" + options.agent.state_net +
+                             "\" reads one; use \"blocks\"");
+  }
+  if (options.relabel == RelabelKind::kHigher) {
+    throw std::runtime_error(counts + " is a world of several block counts, and --relabel higher's generator describes "
+                                      "one: train it with --relabel oracle or none, or give one count");
+  }
+}
+
 }  // namespace
 
 nlohmann::json Train(const TrainOptions& options) {
   // Before anything is allocated: a run the machine cannot hold is refused by name.
   CheckRunMemory(EstimateRunBytes(options), AvailableMemoryBytes());
+  CheckMixedWorld(options);
   const bool made_here = !options.resume && !std::filesystem::exists(options.out);
   try {
     TrainingRun run(options);

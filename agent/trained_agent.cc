@@ -73,6 +73,8 @@ TrainedAgent LoadTrainedAgent(const std::string& path, int num_blocks) {
   const auto sections = ReadCheckpoint(agent.path);
   ReadMeta(sections, &agent);
   const int trained_blocks = agent.trained_blocks = agent.env.num_blocks;
+  agent.trained_counts = BlockCountsText(BlockCounts(agent.env));
+  agent.env = WithBlocks(agent.env, trained_blocks);  // a mixed agent acts in one count at a time
   if (num_blocks > 0 && num_blocks != trained_blocks) CheckBlocksFor(agent, num_blocks);
 
   // The tokenizer and the network as trained, shaped by the configs.
@@ -90,7 +92,7 @@ TrainedAgent LoadTrainedAgent(const std::string& path, int num_blocks) {
   std::unique_ptr<Learner> resized = MakeLearner(agent, num_blocks);
   resized->CopyOnlineFrom(*agent.learner);
   agent.learner = std::move(resized);
-  agent.env.num_blocks = num_blocks;
+  agent.env = WithBlocks(agent.env, num_blocks);
   return agent;
 }
 

@@ -18,7 +18,8 @@ namespace higher {
 struct TrainedAgent {
   std::string path;  // the checkpoint file read
   EnvConfig env;        // the world it acts in (see LoadTrainedAgent's num_blocks)
-  int trained_blocks = 0;  // the block count of the world it was trained in
+  int trained_blocks = 0;  // the block count of the world it was trained in (a mixed world's largest)
+  std::string trained_counts;  // the same as text: "3", or a mixed world's "2-5"
   AgentConfig agent;
   TokenizerConfig tokenizer_config;
   nlohmann::json meta;  // env_steps, episodes, seed, relabel, wall_s, ...
@@ -35,7 +36,8 @@ struct TrainedAgent {
 // network's weights hold for any count (one network shared by the slots, means and maxima over
 // them), so the same weights run on num_blocks slots and num_blocks x 8 pushes, and `env` says
 // the new count. Another count for an MLP state network, whose first layer reads the whole
-// observation, is refused.
+// observation, is refused. An agent trained in a mixed world acts in one count: num_blocks, or
+// its largest.
 TrainedAgent LoadTrainedAgent(const std::string& path, int num_blocks = 0);
 
 // Writes OUT (atomically) with the meta, tokenizer and learner sections of `run`'s checkpoint.

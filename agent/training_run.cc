@@ -2,6 +2,7 @@
 
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <condition_variable>
 #include <ctime>
 #include <filesystem>
@@ -336,10 +337,10 @@ TrainingRun::TrainingRun(const TrainOptions& options)
       directory_ready_(PrepareRunDirectory(options)),
       lock_(rank_ == 0 ? std::make_unique<DirectoryLock>(options.out) : nullptr),
       sections_(JoinRun(options, checkpoint_path_)),
-      model_(std::make_shared<const WorldModel>(options.env)),
+      models_(MakeWorldModels(options.env)),
       tokenizer_(RunTokenizer(options, sections_, checkpoint_path_)),
       token_length_(tokenizer_.max_length()),
-      envs_(model_, c_.num_envs, GoalSplit::kTrain, c_.env_threads),
+      envs_(models_, c_.num_envs, GoalSplit::kTrain, c_.env_threads),
       obs_size_(envs_.observation_size()),
       num_envs_(c_.num_envs),
       learner_(c_, obs_size_, envs_.num_actions(), tokenizer_.vocab_size(), token_length_, options.seed,
@@ -366,6 +367,7 @@ TrainingRun::TrainingRun(const TrainOptions& options)
       lengths_(num_envs_),
       episode_seeds_(num_envs_),
       chosen_(num_envs_),
+      observation_sizes_(num_envs_, obs_size_),
       results_(num_envs_),
       judge_(options.env) {
   if (options.relabel == RelabelKind::kOracle) source_ = &oracle_relabel_;
@@ -535,9 +537,9 @@ void TrainingRun::Begin() {
 
 void TrainingRun::StartFrom(const std::string& path) {
   const TrainedAgent trained = LoadTrainedAgent(path);
-  if (trained.env.num_blocks != options_.env.num_blocks) {
-    throw std::runtime_error("--from " + path + ": the agent acts on " + std::to_string(trained.env.num_blocks) +
-                             " blocks, this run's world has " + std::to_string(options_.env.num_blocks));
+  if (BlockCounts(trained.env) != BlockCounts(options_.env)) {
+    throw std::runtime_error("--from " + path + ": the agent acts on " + BlockCountsText(BlockCounts(trained.env)) +
+                             " blocks, this run's world has " + BlockCountsText(BlockCounts(options_.env)));
   }
   if (trained.tokenizer->bytes() != tokenizer_.bytes()) {
     throw std::runtime_error("--from " + path + ": its tokenizer differs from this run's (train both with the same tokenizer section)");
@@ -579,10 +581,11 @@ void TrainingRun::LoadDatasets() {
       if (record.kind != Record::Kind::kEpisode || record.episode.steps() == 0) continue;
       if (episodes++ % world_ != rank_) continue;  // each rank its share
       const EpisodeRecord& e = record.episode;
-      if (e.num_blocks != options_.env.num_blocks) {
+      const std::vector<int> counts = BlockCounts(options_.env);
+      if (std::find(counts.begin(), counts.end(), e.num_blocks) == counts.end()) {
         throw std::runtime_error(path + ":" + std::to_string(reader.line()) + ": episode has " +
-                                 std::to_string(e.num_blocks) + " blocks, the config " +
-                                 std::to_string(options_.env.num_blocks));
+                                 std::to_string(e.num_blocks) + " blocks, the config " + BlockCountsText(counts) +
+                                 " (env.num_blocks)");
       }
       if (e.instruction.empty() && source_ == nullptr) {
         throw std::runtime_error(path + ":" + std::to_string(reader.line()) +
@@ -594,7 +597,7 @@ void TrainingRun::LoadDatasets() {
       std::vector<float> rewards(e.steps(), 0.0f);
       if (e.success) rewards.back() = 1.0f;
       DescribeStored(replay_.Add(e.states.data(), e.steps(), e.actions.data(), rewards.data(), e.success,
-                                 tokens.data(), count));
+                                 tokens.data(), count, ObservationSize(e.num_blocks)));
     }
     if (episodes == 0 && pairs > 0) {
       throw std::runtime_error("--dataset " + path + ": " + std::to_string(pairs) +
@@ -659,10 +662,10 @@ void TrainingRun::RestoreEpisodes() {
   for (int i = 0; i < num_envs_; ++i) {
     // The scene, the task and the instruction as they were.
     const nlohmann::json& episode = in_flight_[i];
-    BlockWorld& world = envs_.env(i);
     float* observation = observations_.data() + static_cast<size_t>(i) * obs_size_;
     episode_seeds_[i] = episode.at("seed").get<uint64_t>();
-    world.Reset(episode_seeds_[i], observation);
+    BlockWorld& world = envs_.Reset(i, episode_seeds_[i], observation);
+    const int size = world.observation_size();
     world.SetGoal(GoalFromIndex(episode.at("goal").get<int>()));
     const std::vector<int32_t> tokens = episode.at("tokens").get<std::vector<int32_t>>();
     if (tokens.size() > static_cast<size_t>(token_length_)) throw std::runtime_error(checkpoint_path_ + ": instruction too long");
@@ -671,7 +674,7 @@ void TrainingRun::RestoreEpisodes() {
     lengths_[i] = static_cast<int32_t>(tokens.size());
 
     // Its pushes so far, replayed: the same states, and the same rewards (checked).
-    states_[i].assign(observation, observation + obs_size_);
+    states_[i].assign(observation, observation + size);
     actions_[i] = episode.at("actions").get<std::vector<int>>();
     rewards_[i] = episode.at("rewards").get<std::vector<float>>();
     for (size_t t = 0; t < actions_[i].size(); ++t) {
@@ -681,7 +684,7 @@ void TrainingRun::RestoreEpisodes() {
         throw std::runtime_error(checkpoint_path_ + ": env " + std::to_string(i) +
                                  "'s episode does not replay as it was recorded (another build or machine?)");
       }
-      states_[i].insert(states_[i].end(), observation, observation + obs_size_);
+      states_[i].insert(states_[i].end(), observation, observation + size);
     }
   }
   in_flight_ = nlohmann::json();
@@ -693,20 +696,20 @@ void TrainingRun::BeginEpisodes() {
 
 void TrainingRun::BeginEpisode(int i) {
   // New scene and task (or a given instruction) from a seed derived from the episode count.
-  BlockWorld& world = envs_.env(i);
   std::string text;
+  BlockWorld* world = nullptr;
   for (int attempt = 0;; ++attempt) {
     episode_seeds_[i] = stream_seed_ * 1000003ULL + static_cast<uint64_t>(episodes_++) * 7919ULL + attempt;
-    world.Reset(episode_seeds_[i], observations_.data() + i * obs_size_);
+    world = &envs_.Reset(i, episode_seeds_[i], observations_.data() + i * obs_size_);
     if (options_.instructions.empty()) {
-      text = RealizeRandom(world.goal(), PhrasingSplit::kTrain, actor_rng_);
+      text = RealizeRandom(world->goal(), PhrasingSplit::kTrain, actor_rng_);
       break;
     }
-    if (PickGivenGoal(options_.instructions, &world, actor_rng_, &text)) break;
+    if (PickGivenGoal(options_.instructions, world, actor_rng_, &text)) break;
     if (attempt > 1000) throw std::runtime_error("no scene leaves any of the given instructions open");
   }
   lengths_[i] = tokenizer_.EncodePadded(text, tokens_.data() + i * token_length_);
-  states_[i].assign(observations_.begin() + i * obs_size_, observations_.begin() + (i + 1) * obs_size_);
+  states_[i].assign(observations_.begin() + i * obs_size_, observations_.begin() + i * obs_size_ + world->observation_size());
   actions_[i].clear();
   rewards_[i].clear();
 }
@@ -723,7 +726,8 @@ void TrainingRun::DescribeStored(int64_t id) {
     const EpisodeView episode = replay_.Episode(label.episode);
     const DescriptionVerdict verdict =
         JudgeDescription(judge_, tokenizer_.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())),
-                         episode.state(label.from_state), episode.state(label.state), options_.env.num_blocks);
+                         episode.state(label.from_state), episode.state(label.state),
+                         (episode.observation_size - 2) / kFloatsPerBlock);
     judged_[verdict.kind] += 1;
     correct_[verdict.kind] += verdict.achieved;
   }
@@ -752,17 +756,21 @@ void TrainingRun::Collect() {
   // Act: greedy on the actor's network, or at random.
   const double epsilon = Epsilon(c_, env_steps_);
   std::uniform_real_distribution<double> unit(0, 1);
-  std::uniform_int_distribution<int> random_action(0, envs_.num_actions() - 1);
-  actor_->GreedyActions(observations_.data(), tokens_.data(), lengths_.data(), num_envs_, token_length_, chosen_.data());
+  for (int i = 0; i < num_envs_; ++i) observation_sizes_[i] = envs_.observation_size(i);
+  GreedyActionsByRow(*actor_, observations_.data(), obs_size_, observation_sizes_.data(), tokens_.data(), lengths_.data(),
+                     num_envs_, token_length_, chosen_.data());
   for (int i = 0; i < num_envs_; ++i) {
-    if (unit(actor_rng_) < epsilon) chosen_[i] = random_action(actor_rng_);
+    // A random push of one of the env's own blocks.
+    if (unit(actor_rng_) < epsilon) {
+      chosen_[i] = std::uniform_int_distribution<int>(0, envs_.env(i).num_actions() - 1)(actor_rng_);
+    }
   }
 
   // Step the envs, record, and stage the finished episodes for the meeting.
   envs_.Step(chosen_.data(), next_observations_.data(), results_.data());
   for (int i = 0; i < num_envs_; ++i) {
     const float* next = next_observations_.data() + i * obs_size_;
-    states_[i].insert(states_[i].end(), next, next + obs_size_);
+    states_[i].insert(states_[i].end(), next, next + observation_sizes_[i]);
     actions_[i].push_back(chosen_[i]);
     rewards_[i].push_back(results_[i].reward);
     std::copy(next, next + obs_size_, observations_.data() + i * obs_size_);
@@ -770,7 +778,7 @@ void TrainingRun::Collect() {
     finished_.push_back({std::move(states_[i]), std::move(rewards_[i]), std::move(actions_[i]),
                          std::vector<int32_t>(tokens_.begin() + i * token_length_,
                                               tokens_.begin() + i * token_length_ + lengths_[i]),
-                         results_[i].terminated});
+                         results_[i].terminated, observation_sizes_[i]});
     recent_.push_back(results_[i].terminated ? 1 : 0);
     if (recent_.size() > kRecentEpisodes) recent_.pop_front();
     BeginEpisode(i);
@@ -827,7 +835,8 @@ void TrainingRun::Meet() {
   AddTime timed(&times_.meet);
   for (const Finished& e : finished_) {
     stored_ids_.push_back(replay_.Add(e.states.data(), static_cast<int>(e.actions.size()), e.actions.data(),
-                                      e.rewards.data(), e.terminated, e.tokens.data(), static_cast<int>(e.tokens.size())));
+                                      e.rewards.data(), e.terminated, e.tokens.data(), static_cast<int>(e.tokens.size()),
+                                      e.observation_size));
   }
   finished_.clear();
   if (source_ != nullptr) source_->Publish();
@@ -878,8 +887,8 @@ EvalResult TrainingRun::EvaluateSplit(GoalSplit goals, PhrasingSplit phrasings) 
   second.seed_base = first.seed_base + first.episodes;
   EvalResult result, other;
   RunBoth(
-      helper_.get(), [&] { if (first.episodes > 0) result = higher::Evaluate(learner_, model_, tokenizer_, first); },
-      [&] { if (second.episodes > 0) other = higher::Evaluate(*actor_, model_, tokenizer_, second); });
+      helper_.get(), [&] { if (first.episodes > 0) result = higher::Evaluate(learner_, models_, tokenizer_, first); },
+      [&] { if (second.episodes > 0) other = higher::Evaluate(*actor_, models_, tokenizer_, second); });
   result.Add(other);
   return result;
 }
@@ -894,6 +903,7 @@ void AppendCounts(const EvalResult& r, std::vector<double>* counts) {
   for (const auto* array : {&r.episodes_by_relation, &r.successes_by_relation}) {
     counts->insert(counts->end(), array->begin(), array->end());
   }
+  for (const auto* array : {&r.episodes_by_blocks, &r.successes_by_blocks}) counts->insert(counts->end(), array->begin(), array->end());
 }
 
 EvalResult CountsAt(const double** at) {
@@ -907,6 +917,9 @@ EvalResult CountsAt(const double** at) {
     for (int& count : *array) count = static_cast<int>(*p++);
   }
   for (auto* array : {&r.episodes_by_relation, &r.successes_by_relation}) {
+    for (int& count : *array) count = static_cast<int>(*p++);
+  }
+  for (auto* array : {&r.episodes_by_blocks, &r.successes_by_blocks}) {
     for (int& count : *array) count = static_cast<int>(*p++);
   }
   *at = p;
@@ -938,7 +951,7 @@ TrainingRun::Evaluation TrainingRun::EvaluateSplits() {
 nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wall) const {
   const nlohmann::json train_json = evaluation.train.ToJson(), heldout_json = evaluation.heldout.ToJson(),
                        phrasings_json = evaluation.phrasings.ToJson();
-  return {
+  nlohmann::json line = {
       {"env_steps", options_.offline ? 0 : env_steps_},  // offline, the run steps no env
       {"updates", learner_.updates()},
       {"episodes", evaluation.episodes},
@@ -970,6 +983,15 @@ nlohmann::json TrainingRun::MetricsLine(const Evaluation& evaluation, double wal
       {"time_s", TimesJson()},
       {"peak_rss_mb", PeakResidentMegabytes()},
   };
+  // A mixed world: success per block count too (keys "2" ... "5").
+  if (MixedBlocks(options_.env)) {
+    for (const char* split : {"train", "heldout"}) {
+      const nlohmann::json& json = std::string(split) == "train" ? train_json : heldout_json;
+      line[std::string("success_") + split + "_by_blocks"] = json.value("by_blocks", nlohmann::json::object());
+      line[std::string("episodes_") + split + "_by_blocks"] = json.value("episodes_by_blocks", nlohmann::json::object());
+    }
+  }
+  return line;
 }
 
 // Where the time went; in a group, also the seconds in collectives (communication, and waiting

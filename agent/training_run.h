@@ -94,6 +94,7 @@ class TrainingRun {
     std::vector<int> actions;
     std::vector<int32_t> tokens;
     bool terminated = false;
+    int observation_size = 0;  // its scene's block count's
   };
   // The three splits' results of one evaluation.
   struct Evaluation {
@@ -134,7 +135,7 @@ class TrainingRun {
   std::map<std::string, std::string> sections_;  // the checkpoint's, on --resume, until restored
 
   // The world, the language and the networks.
-  const std::shared_ptr<const WorldModel> model_;
+  const WorldModels models_;  // one per block count of the world (one unless it is mixed)
   const Tokenizer tokenizer_;
   const int token_length_;
   VecEnv envs_;
@@ -171,6 +172,7 @@ class TrainingRun {
   std::vector<uint64_t> episode_seeds_;  // each episode's scene, so a resume can replay it
   nlohmann::json in_flight_;            // restored episodes under way, until RestoreEpisodes
   std::vector<int> chosen_;
+  std::vector<int> observation_sizes_;  // per env, its scene's (the envs' rows hold the largest)
   std::vector<StepResult> results_;
   std::vector<Finished> finished_;
   std::vector<int64_t> stored_ids_;  // episodes added at the last meeting, to be described

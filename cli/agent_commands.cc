@@ -574,14 +574,16 @@ int RunEval(const EvalOptions& options) {
                            {"checkpoint", s.agent.path},
                            {"env_steps", s.agent.meta.value("env_steps", 0)},
                            {"blocks", s.agent.env.num_blocks},
-                           {"trained_blocks", s.agent.trained_blocks},
+                           {"trained_blocks", s.agent.trained_counts == std::to_string(s.agent.trained_blocks)
+                                                  ? nlohmann::json(s.agent.trained_blocks)
+                                                  : nlohmann::json(s.agent.trained_counts)},
                            {"relabel", s.agent.meta.value("relabel", "")},
                            {"episodes_per_split", options.episodes},
                            {"splits", nlohmann::json::object()}};
   if (!options.instructions.empty()) report["instructions"] = options.instructions;
   std::string markdown = "# Evaluation of " + options.run + "\n\n" + std::to_string(options.episodes) +
                          " greedy episodes per split in scenes of " + std::to_string(s.agent.env.num_blocks) +
-                         " blocks (trained with " + std::to_string(s.agent.trained_blocks) + "), at " +
+                         " blocks (trained with " + s.agent.trained_counts + "), at " +
                          std::to_string(report["env_steps"].get<int64_t>()) + " env steps of training (relabel " +
                          report["relabel"].get<std::string>() + ").\n\n";
   int filmed = 0;

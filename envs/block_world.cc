@@ -122,6 +122,20 @@ std::string GenerateMjcf(const EnvConfig& c) {
   return xml.str();
 }
 
+WorldModels MakeWorldModels(const EnvConfig& config) {
+  WorldModels models;
+  for (const int n : BlockCounts(config)) models.push_back(std::make_shared<const WorldModel>(WithBlocks(config, n)));
+  return models;
+}
+
+int ModelForEpisode(const WorldModels& models, uint64_t seed) {
+  if (models.size() == 1) return 0;
+  std::vector<int> counts;
+  for (const auto& model : models) counts.push_back(model->config().num_blocks);
+  const int n = EpisodeBlocks(counts, seed);
+  return static_cast<int>(std::find(counts.begin(), counts.end(), n) - counts.begin());
+}
+
 WorldModel::WorldModel(const EnvConfig& config) : config_(config) {
   ValidateEnvConfig(config_);
   xml_ = GenerateMjcf(config_);

@@ -68,6 +68,12 @@ struct StepResult {
   int physics_steps = 0;    // mj_step calls this step made
 };
 
+// The compiled models of a config's block counts, in BlockCounts order: one for a fixed count.
+using WorldModels = std::vector<std::shared_ptr<const WorldModel>>;
+WorldModels MakeWorldModels(const EnvConfig& config);
+// Which of them the episode with this scene seed plays in (EpisodeBlocks).
+int ModelForEpisode(const WorldModels& models, uint64_t seed);
+
 class BlockWorld {
  public:
   // Tasks are drawn from `split`; the config's task weights choose the goal kind.

@@ -1,7 +1,11 @@
 #include "envs/config.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <set>
+
+#include "base/text_util.h"
 
 namespace higher {
 namespace {
@@ -63,8 +67,15 @@ const std::vector<ConfigField<EnvConfig>>& EnvConfigFields() {
   return fields;
 }
 
-EnvConfig EnvConfigFromJson(const nlohmann::json& env, const std::string& where) {
+EnvConfig EnvConfigFromJson(const nlohmann::json& json, const std::string& where) {
   EnvConfig config;
+  // num_blocks as text ("2-5", "2,3,5") is a mixed world: the table reads its largest count.
+  nlohmann::json env = json;
+  if (env.is_object() && env.contains("num_blocks") && env["num_blocks"].is_string()) {
+    const std::vector<int> counts = ParseBlockCounts(env["num_blocks"].get<std::string>(), where + ".num_blocks");
+    if (counts.size() > 1) config.block_counts = counts;
+    env["num_blocks"] = counts.back();
+  }
   JsonFields fields(env, where);
   // The task mix is an object of weights keyed by goal kind, read before the table's check of
   // unknown keys.
@@ -80,6 +91,7 @@ EnvConfig EnvConfigFromJson(const nlohmann::json& env, const std::string& where)
 
 nlohmann::json EnvConfigToJson(const EnvConfig& config) {
   nlohmann::json json = FieldsToJson(EnvConfigFields(), config);
+  if (MixedBlocks(config)) json["num_blocks"] = BlockCountsText(config.block_counts);
   for (int kind = 0; kind < 3; ++kind) json["task_weights"][kGoalKindKeys[kind]] = config.task_weights[kind];
   return json;
 }
@@ -88,7 +100,67 @@ void ValidateEnvConfig(const EnvConfig& c, const std::string& where) {
   // Each key's own range (a config built in code has not been read through the table), then
   // the limits that depend on other keys.
   CheckFieldRanges(EnvConfigFields(), c, where);
+  if (!c.block_counts.empty()) {
+    const std::string text = BlockCountsText(c.block_counts);
+    Require(ParseBlockCounts(text, where + ".num_blocks") == c.block_counts && c.block_counts.back() == c.num_blocks,
+            where + ".num_blocks", "the mixed counts " + text + " must ascend and end at num_blocks " +
+                                       std::to_string(c.num_blocks));
+  }
   CheckEnvRelations(c, where);
+}
+
+std::vector<int> BlockCounts(const EnvConfig& config) {
+  return MixedBlocks(config) ? config.block_counts : std::vector<int>{config.num_blocks};
+}
+
+EnvConfig WithBlocks(EnvConfig config, int num_blocks) {
+  config.num_blocks = num_blocks;
+  config.block_counts.clear();
+  return config;
+}
+
+int EpisodeBlocks(const std::vector<int>& counts, uint64_t seed) {
+  if (counts.size() == 1) return counts[0];
+  // SplitMix64's finaliser: the scene's own draws (from the seed itself) stay independent of it.
+  uint64_t z = seed + 0x9E3779B97F4A7C15ULL;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  z ^= z >> 31;
+  return counts[z % counts.size()];
+}
+
+std::vector<int> ParseBlockCounts(const std::string& text, const std::string& name) {
+  const std::string expected = "expected a block count from 2 to 5, a range like \"2-5\" or a set like \"2,3,5\", got " +
+                               Quoted(text, 32);
+  auto count = [&](const std::string& part) {
+    Require(part.size() == 1 && part[0] >= '2' && part[0] <= '5', name, expected);
+    return part[0] - '0';
+  };
+  std::set<int> counts;
+  const size_t dash = text.find('-');
+  if (dash != std::string::npos) {
+    const int low = count(text.substr(0, dash)), high = count(text.substr(dash + 1));
+    Require(low < high, name, expected + " (a range goes from the smaller count to the larger)");
+    for (int n = low; n <= high; ++n) counts.insert(n);
+  } else {
+    size_t begin = 0;
+    for (;;) {
+      const size_t comma = text.find(',', begin);
+      const int n = count(text.substr(begin, comma == std::string::npos ? std::string::npos : comma - begin));
+      Require(counts.insert(n).second, name, expected + " (" + std::to_string(n) + " twice)");
+      if (comma == std::string::npos) break;
+      begin = comma + 1;
+    }
+  }
+  return std::vector<int>(counts.begin(), counts.end());
+}
+
+std::string BlockCountsText(const std::vector<int>& counts) {
+  const bool run = counts.size() > 2 && counts.back() - counts.front() + 1 == static_cast<int>(counts.size());
+  if (run) return std::to_string(counts.front()) + "-" + std::to_string(counts.back());
+  std::string text;
+  for (const int n : counts) text += (text.empty() ? "" : ",") + std::to_string(n);
+  return text;
 }
 
 }  // namespace higher

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <array>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -18,6 +19,9 @@ enum class ActionMode { kDiscretePush, kContinuous };
 struct EnvConfig {
   // Scene
   int num_blocks = 3;               // cubes on the table, 2..5 (each a distinct palette colour)
+  // A mixed world: the counts its episodes draw from, ascending (EpisodeBlocks), with num_blocks
+  // the largest; empty when every episode has num_blocks. JSON: "2-5" or "2,3,5" for num_blocks.
+  std::vector<int> block_counts;
   double table_size = 0.8;          // m, side of the square table; walls stand at its edge
   double block_size = 0.05;         // m, cube edge
   double min_separation = 0.1;      // m, least distance between block centres at reset
@@ -46,5 +50,18 @@ EnvConfig EnvConfigFromJson(const nlohmann::json& env, const std::string& where 
 nlohmann::json EnvConfigToJson(const EnvConfig& config);
 // Throws ConfigError naming the first invalid field.
 void ValidateEnvConfig(const EnvConfig& config, const std::string& where = "env");
+
+// The block counts of a config's episodes: block_counts, or num_blocks alone.
+std::vector<int> BlockCounts(const EnvConfig& config);
+inline bool MixedBlocks(const EnvConfig& config) { return config.block_counts.size() > 1; }
+// The world of one of those counts (a mixed config's scenes of n blocks).
+EnvConfig WithBlocks(EnvConfig config, int num_blocks);
+// The count of the episode with scene seed `seed`: one of BlockCounts, drawn from a stream of
+// its own (a hash of the seed), so the seed alone gives the scene, its count included.
+int EpisodeBlocks(const std::vector<int>& counts, uint64_t seed);
+// "3", "2-5" or "2,3,5" as ascending counts from 2 to 5; ConfigError naming `name` otherwise.
+std::vector<int> ParseBlockCounts(const std::string& text, const std::string& name);
+// Counts as a config writes them: "3", "2-5" (a run of counts) or "2,3,5".
+std::string BlockCountsText(const std::vector<int>& counts);
 
 }  // namespace higher

@@ -1,15 +1,28 @@
 #include "envs/vec_env.h"
 
+#include <algorithm>
 #include <stdexcept>
 #include <utility>
 
 namespace higher {
 
 VecEnv::VecEnv(std::shared_ptr<const WorldModel> model, int num_envs, GoalSplit split,
-               int num_threads) {
+               int num_threads)
+    : VecEnv(WorldModels{std::move(model)}, num_envs, split, num_threads) {}
+
+VecEnv::VecEnv(WorldModels models, int num_envs, GoalSplit split, int num_threads) : models_(std::move(models)) {
   if (num_envs < 1) throw std::invalid_argument("VecEnv: num_envs must be at least 1");
   if (num_threads < 0) throw std::invalid_argument("VecEnv: num_threads must be 0 or more");
-  for (int i = 0; i < num_envs; ++i) envs_.push_back(std::make_unique<BlockWorld>(model, split));
+  if (models_.empty()) throw std::invalid_argument("VecEnv: no world model");
+  worlds_.resize(num_envs);
+  active_.assign(num_envs, static_cast<int>(models_.size()) - 1);
+  for (auto& worlds : worlds_) {
+    for (const auto& model : models_) worlds.push_back(std::make_unique<BlockWorld>(model, split));
+  }
+  for (const auto& world : worlds_[0]) {
+    observation_size_ = std::max(observation_size_, world->observation_size());
+    num_actions_ = std::max(num_actions_, world->num_actions());
+  }
   num_workers_ = std::min(num_threads, num_envs);
   for (int worker = 0; worker < num_workers_; ++worker) {
     workers_.emplace_back(&VecEnv::WorkerLoop, this, worker);
@@ -25,13 +38,24 @@ VecEnv::~VecEnv() {
   for (std::thread& worker : workers_) worker.join();
 }
 
+BlockWorld& VecEnv::Select(int index, uint64_t seed) {
+  active_[index] = ModelForEpisode(models_, seed);
+  return env(index);
+}
+
+BlockWorld& VecEnv::Reset(int index, uint64_t seed, float* observation) {
+  BlockWorld& world = Select(index, seed);
+  world.Reset(seed, observation);
+  return world;
+}
+
 void VecEnv::RunRange(const Job& job, int begin, int end) {
   const int stride = observation_size();
   for (int i = begin; i < end; ++i) {
     if (job.seeds != nullptr) {
-      envs_[i]->Reset(job.seeds[i], job.observations + i * stride);
+      Reset(i, job.seeds[i], job.observations + i * stride);
     } else {
-      envs_[i]->Step(job.actions[i], job.observations + i * stride, &job.results[i]);
+      env(i).Step(job.actions[i], job.observations + i * stride, &job.results[i]);
     }
   }
 }

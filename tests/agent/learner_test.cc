@@ -225,8 +225,7 @@ TEST(Learner, BlocksNetworkWeightsActOnAnyBlockCount) {
 }
 
 // A random batch for the default (blocks) network: one-hot colours, 2 to 5 real tokens.
-Batch BlocksBatch(int rows, uint32_t seed) {
-  constexpr int kBlocks = 3;
+Batch BlocksBatch(int rows, uint32_t seed, int kBlocks = 3) {
   Batch batch;
   batch.Resize(rows, ObservationSize(kBlocks), kTokens);
   std::mt19937 rng(seed);
@@ -336,6 +335,66 @@ void ExpectNear(const std::vector<float>& a, const std::vector<float>& b) {
 
 // The learner keeps each network's parameters in one tensor, so that Adam, clipping and the
 // Polyak average are one operation each: its updates must follow the per-parameter ones.
+// A mixed world's batches hold one block count each, of any count: the learner made for 3 blocks
+// gives every count's batch the loss and gradient of a learner made for that count, with the
+// kernel (the default network) and with torch's autograd (no FiLM).
+TEST(Learner, UpdatesOnBatchesOfAnyBlockCountAreThoseOfThatCountsLearner) {
+  UseOneComputeThread();
+  for (const bool kernel : {true, false}) {
+    SCOPED_TRACE(kernel ? "kernel" : "torch");
+    AgentConfig config;  // the default network
+    config.film = kernel;
+    const std::vector<int32_t> colour_tokens = {3, 4, 5, 6, 7};
+    Learner three(config, ObservationSize(3), 24, kVocab, kTokens, 5, colour_tokens);
+    for (int n = 2; n <= kMaxBlocks; ++n) {
+      SCOPED_TRACE(std::to_string(n) + " blocks");
+      Learner own(config, ObservationSize(n), n * 8, kVocab, kTokens, 5, colour_tokens);
+      ASSERT_EQ(own.Weights(), three.Weights());  // the same seed draws the same weights for any count
+      const Batch batch = BlocksBatch(32, 11 + n, n);
+      std::vector<float> mixed_gradient, own_gradient;
+      const UpdateStats mixed = three.LossAndGradient(batch, &mixed_gradient);
+      const UpdateStats expected = own.LossAndGradient(batch, &own_gradient);
+      EXPECT_NEAR(mixed.loss, expected.loss, 1e-6);
+      ASSERT_EQ(mixed_gradient.size(), own_gradient.size());
+      for (size_t k = 0; k < own_gradient.size(); ++k) ASSERT_NEAR(mixed_gradient[k], own_gradient[k], 1e-6) << k;
+      EXPECT_EQ(three.ActionsFor(ObservationSize(n)), n * 8);
+    }
+  }
+}
+
+// Rows of several counts in one call (a mixed world's envs) act as each count's rows alone.
+TEST(Learner, GreedyActionsByRowActsOnEachRowsOwnCount) {
+  UseOneComputeThread();
+  AgentConfig config;
+  Learner learner(config, ObservationSize(5), 40, kVocab, kTokens, 5, {3, 4, 5, 6, 7});
+  const int stride = ObservationSize(5);
+  std::vector<float> rows;
+  std::vector<int32_t> tokens, lengths;
+  std::vector<int> sizes, expected;
+  for (int i = 0; i < 8; ++i) {
+    const int n = 2 + i % 4;
+    const Batch one = BlocksBatch(1, 40 + i, n);
+    std::vector<float> row(one.observations);
+    row.resize(stride, 0.0f);
+    rows.insert(rows.end(), row.begin(), row.end());
+    tokens.insert(tokens.end(), one.tokens.begin(), one.tokens.end());
+    lengths.push_back(one.lengths[0]);
+    sizes.push_back(one.observation_size);
+    int action = -1;
+    learner.GreedyActions(one.observations.data(), one.tokens.data(), one.lengths.data(), 1, kTokens, &action,
+                          one.observation_size);
+    expected.push_back(action);
+  }
+  std::vector<int> actions(8, -1);
+  GreedyActionsByRow(learner, rows.data(), stride, sizes.data(), tokens.data(), lengths.data(), 8, kTokens, actions.data());
+  EXPECT_EQ(actions, expected);
+  // A count the MLP state network was not made for is refused by name.
+  AgentConfig mlp;
+  mlp.state_net = "mlp";
+  Learner flat(mlp, ObservationSize(3), 24, kVocab, kTokens, 5);
+  EXPECT_THROW(flat.ActionsFor(ObservationSize(4)), std::invalid_argument);
+}
+
 TEST(Learner, UpdatesMatchThePerParameterUpdateAndLoadItsCheckpoints) {
   UseOneComputeThread();
   AgentConfig config;

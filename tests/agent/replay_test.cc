@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <random>
+#include <vector>
 
 namespace higher {
 namespace {
@@ -184,6 +186,64 @@ TEST(ReplayBuffer, SerializeRoundTrip) {
   ReplayBuffer other(60, kObs, kTokens);
   EXPECT_THROW(other.Deserialize(replay.Serialize()), std::runtime_error);
   EXPECT_THROW(copy.Deserialize(replay.Serialize().substr(0, 100)), std::runtime_error);
+}
+
+// A mixed world's buffer: rows of the largest observation, each episode's states at the start
+// of its rows. Every batch holds one count (the row width it says), drawn in proportion to the
+// counts' transitions, and a checkpoint keeps each episode's size.
+TEST(ReplayBuffer, EpisodesOfSeveralSizesSampleInBatchesOfOneSize) {
+  constexpr int kWide = 5;
+  ReplayBuffer replay(400, kWide, kTokens);
+  const int32_t tokens[kTokens] = {2, 7, 3, 0};
+  for (int e = 0; e < 30; ++e) {
+    // Sizes 3 and 5 in turn, the 5s twice as long: 2/3 of transitions are of size 5.
+    const int size = e % 2 == 0 ? 3 : kWide, length = size == 3 ? 3 : 6;
+    std::vector<float> states;
+    for (int t = 0; t <= length; ++t) {
+      for (int f = 0; f < size; ++f) states.push_back(static_cast<float>(size * 100 + f));
+    }
+    std::vector<int> actions(length, 0);
+    std::vector<float> rewards(length, 0.0f);
+    replay.Add(states.data(), length, actions.data(), rewards.data(), false, tokens, 3, size);
+  }
+  EXPECT_THROW(replay.Add(std::vector<float>(2 * 6).data(), 1, std::vector<int>(1).data(), std::vector<float>(1).data(),
+                          false, tokens, 3, 6),
+               std::invalid_argument);
+  std::mt19937_64 rng(3);
+  SampleOptions options = Options(GoalStrategy::kFuture, 0);
+  options.batch_size = 32;
+  int wide_batches = 0;
+  Batch batch;
+  for (int draw = 0; draw < 300; ++draw) {
+    replay.Sample(options, nullptr, rng, &batch);
+    ASSERT_TRUE(batch.observation_size == 3 || batch.observation_size == kWide);
+    ASSERT_EQ(batch.observations.size(), static_cast<size_t>(32 * batch.observation_size));
+    // Every row is an episode of the batch's size, read at that size.
+    for (int row = 0; row < 32; ++row) {
+      for (int f = 0; f < batch.observation_size; ++f) {
+        ASSERT_EQ(batch.observations[row * batch.observation_size + f], batch.observation_size * 100 + f);
+        ASSERT_EQ(batch.next_observations[row * batch.observation_size + f], batch.observation_size * 100 + f);
+      }
+    }
+    wide_batches += batch.observation_size == kWide;
+  }
+  EXPECT_NEAR(wide_batches / 300.0, 2.0 / 3.0, 0.08);
+  EXPECT_EQ(replay.Episode(0).observation_size, 3);
+  EXPECT_EQ(replay.Episode(1).observation_size, kWide);
+  EXPECT_EQ(replay.Episode(0).state(1)[0], 300);
+
+  ReplayBuffer copy(400, kWide, kTokens);
+  copy.Deserialize(replay.Serialize());
+  EXPECT_EQ(copy.Serialize(), replay.Serialize());
+  EXPECT_EQ(copy.Episode(0).observation_size, 3);
+  EXPECT_EQ(copy.Episode(1).observation_size, kWide);
+}
+
+// A buffer of one size writes the checkpoint bytes it always wrote.
+TEST(ReplayBuffer, OneSizeKeepsItsCheckpointFormat) {
+  ReplayBuffer replay(50, kObs, kTokens);
+  for (int i = 0; i < 4; ++i) AddEpisode(&replay, 4, false, i);
+  EXPECT_EQ(replay.Serialize().substr(0, 8), "HREPLAY1");
 }
 
 }  // namespace

@@ -117,6 +117,46 @@ TEST(Train, AResumedRunIsTheUninterruptedRun) {
   }
 }
 
+// A mixed world (2 or 3 blocks an episode): the run draws both counts, reports success per count,
+// and a resume replays the episodes under way in their own count, so it is the uninterrupted run.
+TEST(Train, AMixedWorldRunReportsEachCountAndResumesExactly) {
+  TrainOptions options = CheckpointedOptions(TempRun("mixed_straight"), 2000);
+  options.env.block_counts = {2, 3};
+  options.env.num_blocks = 3;
+  options.agent.eval_episodes = 40;
+  Train(options);
+  const std::vector<nlohmann::json> lines = Metrics(options.out);
+  ASSERT_EQ(lines.size(), 2u);
+  const nlohmann::json& episodes = lines.back().at("episodes_heldout_by_blocks");
+  EXPECT_GT(episodes.at("2").get<int>(), 0);
+  EXPECT_GT(episodes.at("3").get<int>(), 0);
+  EXPECT_EQ(episodes.at("2").get<int>() + episodes.at("3").get<int>(), 40);
+  EXPECT_TRUE(lines.back().at("success_heldout_by_blocks").contains("3"));
+  const std::string straight = options.out;
+  options.out = TempRun("mixed_resumed");
+  for (const int64_t stop : {1000, 2000}) {
+    options.steps = stop;
+    options.resume = stop > 1000;
+    Train(options);
+  }
+  EXPECT_EQ(MetricsWithoutWallTime(options.out), MetricsWithoutWallTime(straight));
+  // The learned generator describes one count, the MLP state network reads one: refused by name.
+  options.resume = false;
+  options.out = TempRun("mixed_refused");
+  options.relabel = RelabelKind::kHigher;
+  EXPECT_THROW(
+      try { Train(options); } catch (const std::runtime_error& e) {
+        EXPECT_NE(std::string(e.what()).find("env.num_blocks \"2,3\" is a world of several block counts"),
+                  std::string::npos) << e.what();
+        throw;
+      },
+      std::runtime_error);
+  options.relabel = RelabelKind::kOracle;
+  options.agent.state_net = "mlp";
+  EXPECT_THROW(Train(options), std::runtime_error);
+  EXPECT_FALSE(std::filesystem::exists(options.out));
+}
+
 // A run the machine cannot hold is refused before anything is allocated (issue #19: a huge
 // replay gave std::bad_alloc, many envs under a memory cap "Could not allocate memory").
 TEST(Train, ARunTooBigForTheMachineIsRefusedByName) {

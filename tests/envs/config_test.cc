@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <map>
 
 namespace higher {
 namespace {
@@ -56,6 +57,33 @@ TEST(EnvConfig, AWrongTypeIsShownCutAndInvalidUtf8DoesNotThrow) {
   }
 }
 
+// A mixed world: num_blocks as a range or a set, drawn per episode from the scene seed.
+TEST(EnvConfig, NumBlocksTakesARangeOrASetOfCounts) {
+  const EnvConfig range = EnvConfigFromJson(nlohmann::json::parse(R"({"num_blocks": "2-5"})"));
+  EXPECT_EQ(range.block_counts, (std::vector<int>{2, 3, 4, 5}));
+  EXPECT_EQ(range.num_blocks, 5);
+  EXPECT_EQ(EnvConfigToJson(range)["num_blocks"], "2-5");
+  const EnvConfig set = EnvConfigFromJson(nlohmann::json::parse(R"({"num_blocks": "3,5"})"));
+  EXPECT_EQ(set.block_counts, (std::vector<int>{3, 5}));
+  EXPECT_EQ(EnvConfigFromJson(EnvConfigToJson(set)).block_counts, set.block_counts);
+  // One count as text is a fixed world, written back as a number.
+  const EnvConfig one = EnvConfigFromJson(nlohmann::json::parse(R"({"num_blocks": "4"})"));
+  EXPECT_TRUE(one.block_counts.empty());
+  EXPECT_EQ(EnvConfigToJson(one)["num_blocks"], 4);
+  for (const char* bad : {"5-2", "1-5", "2-9", "2,2", "2,,3", "", "2-"}) {
+    const std::string error = ErrorFor(std::string(R"({"num_blocks": ")") + bad + "\"}");
+    EXPECT_NE(error.find("env.num_blocks: expected a block count from 2 to 5, a range like \"2-5\""), std::string::npos)
+        << bad << ": " << error;
+    EXPECT_NE(error.find(std::string("got \"") + bad + "\""), std::string::npos) << error;
+  }
+  // Every count comes up, each from its own seeds, and the same seed always gives the same one.
+  std::map<int, int> drawn;
+  for (uint64_t seed = 0; seed < 4000; ++seed) drawn[EpisodeBlocks(range.block_counts, seed)] += 1;
+  ASSERT_EQ(drawn.size(), 4u);
+  for (const auto& [count, times] : drawn) EXPECT_NEAR(times, 1000, 120) << count;
+  EXPECT_EQ(EpisodeBlocks(range.block_counts, 77), EpisodeBlocks(range.block_counts, 77));
+}
+
 TEST(EnvConfig, NumBlocksOutOfRange) {
   EXPECT_NE(ErrorFor(R"({"num_blocks": 0})").find("env.num_blocks: expected a whole number from 2 to 5, got 0"),
             std::string::npos);
@@ -94,7 +122,8 @@ TEST(EnvConfig, UnknownKeysNameTheNearestValidOne) {
 }
 
 TEST(EnvConfig, WrongTypes) {
-  EXPECT_NE(ErrorFor(R"({"num_blocks": "three"})").find("env.num_blocks: expected an integer"),
+  EXPECT_NE(ErrorFor(R"({"max_steps": "three"})").find("env.max_steps: expected an integer"), std::string::npos);
+  EXPECT_NE(ErrorFor(R"({"num_blocks": "three"})").find("env.num_blocks: expected a block count from 2 to 5"),
             std::string::npos);
   EXPECT_NE(ErrorFor(R"({"num_blocks": 3.5})").find("expected an integer"), std::string::npos);
   EXPECT_NE(ErrorFor(R"({"table_size": true})").find("expected a number"), std::string::npos);
