@@ -1,5 +1,7 @@
 #include <algorithm>
 #include <chrono>
+#include <memory>
+#include <vector>
 
 #include "data/dataset_tools.h"
 #include "envs/expert.h"
@@ -32,11 +34,14 @@ std::vector<Goal> PreferredGoals(const std::vector<Goal>& achieved, const std::v
 GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& options,
                                 AtomicFile* out, const std::function<void(int64_t)>& progress) {
   const auto start_time = std::chrono::steady_clock::now();
-  auto model = std::make_shared<const WorldModel>(config);
-  BlockWorld world(model, options.split);
-  const ExpertPolicy expert(*model);
-  const Oracle& oracle = world.oracle();
-  const int size = world.observation_size();
+  // A world and an expert per block count: a mixed config's episodes draw theirs from the seed.
+  const WorldModels models = MakeWorldModels(config);
+  std::vector<std::unique_ptr<BlockWorld>> worlds;
+  std::vector<std::unique_ptr<ExpertPolicy>> experts;
+  for (const auto& model : models) {
+    worlds.push_back(std::make_unique<BlockWorld>(model, options.split));
+    experts.push_back(std::make_unique<ExpertPolicy>(*model));
+  }
   GenerateSummary summary;
 
   EpisodeRecord episode;
@@ -44,12 +49,17 @@ GenerateSummary GenerateDataset(const EnvConfig& config, const GenerateOptions& 
   for (int64_t index = 0; index < options.episodes; ++index) {
     // Scene, task and its wording, all from the episode's own seed.
     const uint64_t seed = EpisodeSeed(options.seed, index);
+    const int model = ModelForEpisode(models, seed);
+    BlockWorld& world = *worlds[model];
+    const ExpertPolicy& expert = *experts[model];
+    const Oracle& oracle = world.oracle();
+    const int size = world.observation_size();
     std::mt19937_64 rng(seed);
     episode.states.resize(size);
     world.Reset(seed, episode.states.data());
-    episode.num_blocks = config.num_blocks;
+    episode.num_blocks = world.config().num_blocks;
     const WorldState start = world.State();
-    episode.colors.assign(start.colors.begin(), start.colors.begin() + config.num_blocks);
+    episode.colors.assign(start.colors.begin(), start.colors.begin() + episode.num_blocks);
     episode.seed = seed;
     episode.goal = world.goal();
     episode.instruction = RealizeRandom(world.goal(), options.phrasing, rng);

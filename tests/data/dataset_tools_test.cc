@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <map>
 #include <sstream>
 
 namespace higher {
@@ -15,10 +16,10 @@ std::string Read(const std::string& path) {
   return text.str();
 }
 
-std::string Generate(const std::string& name, GenerateOptions options) {
+std::string Generate(const std::string& name, GenerateOptions options, const EnvConfig& config = EnvConfig{}) {
   const std::string path = testing::TempDir() + "/" + name;
   AtomicFile out(path);
-  GenerateDataset(EnvConfig{}, options, &out, nullptr);
+  GenerateDataset(config, options, &out, nullptr);
   out.Commit();
   return path;
 }
@@ -67,6 +68,35 @@ TEST(GenerateDataset, EpisodesAreLabelledByTheOracle) {
   }
   EXPECT_EQ(episodes, 30);
   EXPECT_GE(successes, 25);  // the expert solves nearly all
+}
+
+// A mixed world's dataset: each episode has the count its seed draws, its states that count's
+// observations, and each line reads back to the same record.
+TEST(GenerateDataset, AMixedWorldsEpisodesHaveTheirOwnCountsAndRoundTrip) {
+  EnvConfig mixed;
+  mixed.block_counts = {2, 3, 5};
+  mixed.num_blocks = 5;
+  GenerateOptions options;
+  options.episodes = 30;
+  options.policy = DataPolicy::kExpert;
+  const std::string path = Generate("mixed.jsonl", options, mixed);
+  std::istringstream lines(Read(path));
+  std::map<int, int> counts;
+  int successes = 0;
+  for (std::string line; std::getline(lines, line);) {
+    Record record;
+    ASSERT_EQ(ParseRecord(line, &record), "") << line.substr(0, 80);
+    const EpisodeRecord& episode = record.episode;
+    EXPECT_EQ(episode.num_blocks, EpisodeBlocks(mixed.block_counts, episode.seed.value()));
+    EXPECT_EQ(episode.states.size(), static_cast<size_t>(episode.steps() + 1) * ObservationSize(episode.num_blocks));
+    WorldState end;
+    ASSERT_EQ(DecodeObservation(episode.state(episode.steps()), episode.num_blocks, &end), "");
+    EXPECT_EQ(EpisodeToJson(episode), line);
+    counts[episode.num_blocks] += 1;
+    successes += episode.success;
+  }
+  EXPECT_EQ(counts.size(), 3u);
+  EXPECT_GE(successes, 25);  // the expert acts in every count
 }
 
 // Play data: every episode runs the step limit, with no instruction, goal, achieved list or success.
