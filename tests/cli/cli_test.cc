@@ -931,14 +931,15 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
   const Output evaluated = RunHigher("eval --run " + dir + " --episodes 4 --split train --out " + dir + "/e");
   EXPECT_EQ(evaluated.exit_code, 0) << evaluated.text;
 
-  // Killed twice, mid-run (sometimes mid-checkpoint: checkpoints follow each evaluation).
-  for (int round = 0; round < 2; ++round) {
+  // Stopped by SIGTERM (it checkpoints as SIGINT does), then killed twice, mid-run (sometimes
+  // mid-checkpoint: checkpoints follow each evaluation).
+  for (const int signal : {SIGTERM, SIGKILL, SIGKILL}) {
     const int before = MetricLines(dir);
     pid = StartTraining(dir, 1000000, true);
     ASSERT_TRUE(WaitForMetrics(dir, before + 1));
-    usleep(50000 * (round + 1));
-    kill(pid, SIGKILL);
-    EXPECT_EQ(WaitExit(pid), 128 + SIGKILL);
+    usleep(50000 * (before % 3 + 1));
+    kill(pid, signal);
+    EXPECT_EQ(WaitExit(pid), signal == SIGTERM ? 130 : 128 + SIGKILL);
   }
   pid = StartTraining(dir, 8000, true);
   EXPECT_EQ(WaitExit(pid), 0);
@@ -962,8 +963,8 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
       EXPECT_NE(line.find("higher train --relabel oracle --steps "), std::string::npos) << line;
     }
   }
-  EXPECT_EQ(starts, 4) << commands;
-  EXPECT_EQ(resumes, 3) << commands;
+  EXPECT_EQ(starts, 5) << commands;
+  EXPECT_EQ(resumes, 4) << commands;
 
   // And the run is the one that was never stopped: the same metrics, wall time aside.
   const std::string straight = dir + "_straight";
@@ -1082,6 +1083,22 @@ TEST(CliDistributed, RanksDieWithTheirLauncher) {
   ASSERT_NE(at, std::string::npos);
   const int64_t steps = std::stoll(checkpoint.substr(at + 12));
   EXPECT_EQ(WaitExit(StartTraining(dir, steps + 2000, true, workers, errors)), 0) << ReadText(errors);
+}
+
+// A group run resumes as typed: `train --resume --workers 2 --out RUN --steps M` takes the seed,
+// the relabel source and every --set from the run, and its metrics are the uninterrupted group
+// run's (#37).
+TEST(CliDistributed, AGroupRunResumedAsTypedIsTheUninterruptedRun) {
+  const std::string straight = testing::TempDir() + "/cli_group_straight", resumed = testing::TempDir() + "/cli_group_resumed";
+  std::filesystem::remove_all(straight);
+  std::filesystem::remove_all(resumed);
+  const std::string settings = " --workers 2 --seed 3 --relabel oracle --set env.num_blocks=2 --set agent.eval_every=1000"
+                               " --set agent.eval_episodes=16 --set agent.num_envs=4 --set agent.learning_starts=200";
+  ASSERT_EQ(RunHigher("train --steps 2000" + settings + " --out " + straight).exit_code, 0);
+  ASSERT_EQ(RunHigher("train --steps 1000" + settings + " --out " + resumed).exit_code, 0);
+  const Output continued = RunHigher("train --resume --workers 2 --steps 2000 --out " + resumed);
+  ASSERT_EQ(continued.exit_code, 0) << continued.text;
+  EXPECT_EQ(higher::MetricsWithoutWallTime(resumed), higher::MetricsWithoutWallTime(straight));
 }
 
 // Launch values are checked before anything trains: one line, and no run directory made.
