@@ -10,6 +10,8 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
 add_compile_options(-Wall -Wextra)
+# Position-independent code throughout: the Python module (python/) links the same libraries.
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 # HIGHER_SANITIZE: an AddressSanitizer + UndefinedBehaviorSanitizer build of the modules without
 # torch (envs, tokenizer, data) and their tests, for scripts/sanitize.sh. libtorch is not built
@@ -52,6 +54,7 @@ if(NOT HIGHER_SANITIZE)
   add_subdirectory(agent)
   add_subdirectory(instruction_gen)
   add_subdirectory(cli)
+  add_subdirectory(python)
   add_subdirectory(bench)
 endif()
 

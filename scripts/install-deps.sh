@@ -24,6 +24,11 @@ packages=(
   libgloo-dev           # the headers libtorch's c10d ProcessGroupGloo needs (train --workers)
   libhdf5-dev           # data export --minari / data import: Minari's HDF5 layout
   chromium              # the test that opens higher report's page in a headless browser
+  pybind11-dev          # the Python module (python/)
+  python3-dev           # its headers and libpython
+  python3-numpy         # its arrays
+  python3-pytest        # its tests, run by ctest
+  python3-torch         # examples/python: a DQN written in PyTorch over the module
 )
 
 missing=()

@@ -49,3 +49,8 @@ higher_test(instruction_gen_test LIBRARIES instruction_gen agent_train
             SOURCES instruction_gen/config_test.cc instruction_gen/models_test.cc instruction_gen/offline_test.cc
                     instruction_gen/higher_relabel_test.cc instruction_gen/label_test.cc)
 target_compile_definitions(instruction_gen_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# The Python module, through pytest with Debian's interpreter (python/: PYTHONPATH=build/python).
+add_test(NAME python COMMAND /usr/bin/python3 -m pytest -q -p no:cacheprovider ${CMAKE_CURRENT_SOURCE_DIR}/python)
+set_tests_properties(python PROPERTIES ENVIRONMENT
+  "PYTHONPATH=${CMAKE_BINARY_DIR}/python;HIGHER_BINARY=$<TARGET_FILE:higher>;OMP_NUM_THREADS=1")
