@@ -56,21 +56,43 @@ def test_compute_reward_is_batched_and_equals_the_steps_reward():
     assert env.compute_reward(achieved[0], desired[0], {}) == rewards[0]
 
 
-def test_a_python_rollout_is_the_cpp_worlds_rollout():
-    # The CLI's oracle describes the scene of a seed as the world draws it: the same positions.
-    env = higher.BlockWorld()
-    obs, _ = env.reset(seed=7)
+def test_a_python_rollout_is_the_cpp_worlds_rollout(tmp_path):
+    """The CLI's scripted expert's episodes (seed, pushes, states), replayed in Python from the
+    same seeds and pushes: the same observations float for float, the same success."""
     if not HIGHER_BINARY:
         pytest.skip("HIGHER_BINARY not set")
-    out = subprocess.run([HIGHER_BINARY, "oracle", "describe", "--seed", "7", "--json"], capture_output=True, text=True,
-                         check=True)
-    import json
+    path = tmp_path / "expert.jsonl"
+    subprocess.run([HIGHER_BINARY, "data", "generate", "--episodes", "8", "--policy", "expert", "--seed", "4",
+                    "--out", str(path)], check=True, capture_output=True)
+    env = higher.BlockWorld()
+    successes = 0
+    for episode in higher.read_episodes(str(path)):
+        obs, info = env.reset(seed=episode["seed"])
+        assert np.array_equal(obs["observation"], episode["states"][0])
+        assert info["instruction"] == episode["instruction"]
+        for t, action in enumerate(episode["actions"]):
+            obs, reward, terminated, truncated, info = env.step(int(action))
+            assert np.array_equal(obs["observation"], episode["states"][t + 1]), t
+        assert terminated == episode["success"]
+        successes += terminated
+    assert successes >= 6  # the expert's episodes mostly succeed: rewards of 1 are compared too
 
-    blocks = json.loads(out.stdout)["blocks"]
-    for block in blocks:
-        slot = block["slot"]
-        assert obs["observation"][7 * slot] == pytest.approx(block["x"], abs=1e-6)
-        assert obs["observation"][7 * slot + 1] == pytest.approx(block["y"], abs=1e-6)
+
+def test_the_generator_describes_what_changed():
+    generator = higher.Generator.load(os.path.join(higher._SOURCE_DIR, "models", "relation_generator"))
+    env = higher.BlockWorld(seed=2)
+    obs, _ = env.reset()
+    start = obs["observation"]
+    for action in range(0, 24, 5):
+        obs, *_ = env.step(action)
+    described = generator.describe(start, obs["observation"], k=3)
+    assert len(described) == 3
+    assert all(isinstance(text, str) and 0 <= p <= 1 for text, p in described)
+    assert described[0][1] >= described[1][1] >= described[2][1]
+    with pytest.raises(ValueError, match="start"):
+        generator.describe(np.zeros(5, np.float32), obs["observation"])
+    with pytest.raises(FileNotFoundError):
+        higher.Generator.load("/nonexistent/generator")
 
 
 def test_the_vector_world_steps_as_single_worlds_and_resets_itself():
