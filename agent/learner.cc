@@ -133,8 +133,7 @@ struct Learner::Impl {
 
   // The kernel's layout for rows of this observation size.
   const BlocksLayout& LayoutFor(int observation_size) const {
-    const int n = (observation_size - 2) / kFloatsPerBlock;
-    return observation_size == layout.observation_size() ? layout : layouts.at(n);
+    return observation_size == layout.observation_size() ? layout : layouts.at(BlockCountOf(observation_size));
   }
 
   // What the update minimises (agent.loss).
@@ -218,7 +217,7 @@ int Learner::observation_size() const { return impl_->shape.observation_size; }
 int Learner::ActionsFor(int observation_size) const {
   const Impl& m = *impl_;
   if (observation_size == m.shape.observation_size) return m.shape.num_actions;
-  const int n = (observation_size - 2) / kFloatsPerBlock, own = (m.shape.observation_size - 2) / kFloatsPerBlock;
+  const int n = BlockCountOf(observation_size), own = BlockCountOf(m.shape.observation_size);
   if (m.config.state_net != "blocks" || n < 1 || n > kMaxBlocks || ObservationSize(n) != observation_size) {
     throw std::invalid_argument("the agent's network reads observations of " + std::to_string(m.shape.observation_size) +
                                 " floats, not " + std::to_string(observation_size) +

@@ -301,7 +301,7 @@ torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const 
   const torch::Tensor& codes = instruction.code;
   const int64_t batch = observations.size(0);
   // Any block count: the weights are shared over slots, the rows' width gives their count.
-  const int64_t width = observations.size(1), n = (width - 2) / kFloatsPerBlock;
+  const int64_t width = observations.size(1), n = BlockCountOf(static_cast<int>(width));
   const torch::Tensor x =
       observations * (width == observation_scale_.size(0)
                           ? observation_scale_

@@ -50,16 +50,11 @@ std::vector<int32_t> ColourTokenIds(const Tokenizer& tokenizer) {
 OracleRelabel::OracleRelabel(const EnvConfig& config, const InstructionTable& table, bool balance_kinds)
     : oracle_(config), balance_kinds_(balance_kinds), table_(table) {}
 
-namespace {
-// The blocks of an episode's scenes (a mixed world's episodes differ).
-int EpisodeBlockCount(const EpisodeView& episode) { return (episode.observation_size - 2) / kFloatsPerBlock; }
-}  // namespace
-
 bool OracleRelabel::Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
                            HindsightGoal* goal) {
   WorldState from, to;
-  DecodeObservation(episode.state(from_state), EpisodeBlockCount(episode), &from);
-  DecodeObservation(episode.state(goal_state), EpisodeBlockCount(episode), &to);
+  DecodeObservation(episode.state(from_state), BlockCountOf(episode.observation_size), &from);
+  DecodeObservation(episode.state(goal_state), BlockCountOf(episode.observation_size), &to);
   // Held-out goals are never trained on, relabels included: they measure generalisation.
   std::vector<Goal> achieved = oracle_.Achieved(from, to);
   achieved.erase(std::remove_if(achieved.begin(), achieved.end(),
@@ -86,7 +81,7 @@ bool OracleRelabel::Choose(const EpisodeView& episode, int from_state, int goal_
 
 bool OracleRelabel::Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) {
   WorldState world;
-  DecodeObservation(episode.state(state), EpisodeBlockCount(episode), &world);
+  DecodeObservation(episode.state(state), BlockCountOf(episode.observation_size), &world);
   return oracle_.Satisfied(GoalFromIndex(static_cast<int>(goal.label)), world);
 }
 

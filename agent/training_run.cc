@@ -727,7 +727,7 @@ void TrainingRun::DescribeStored(int64_t id) {
     const DescriptionVerdict verdict =
         JudgeDescription(judge_, tokenizer_.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())),
                          episode.state(label.from_state), episode.state(label.state),
-                         (episode.observation_size - 2) / kFloatsPerBlock);
+                         BlockCountOf(episode.observation_size));
     judged_[verdict.kind] += 1;
     correct_[verdict.kind] += verdict.achieved;
   }

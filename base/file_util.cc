@@ -86,7 +86,7 @@ bool ReadFile(const std::string& path, std::string* content) {
   return !in.bad();
 }
 
-bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size_t* length) {
+bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size_t* length, size_t max_scan) {
   line->clear();
   *length = 0;
   std::istream::sentry ready(in, /*noskipws=*/true);
@@ -101,7 +101,7 @@ bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size
     }
     if (c == '\n') return true;
     if (line->size() < max_bytes) line->push_back(static_cast<char>(c));
-    ++*length;
+    if (++*length == max_scan) return true;
   }
 }
 

@@ -23,7 +23,10 @@ bool ReadFile(const std::string& path, std::string* content);
 // One line of `in`, without its '\n', into *line. Of a line longer than max_bytes only the first
 // max_bytes are kept and the rest is read past, so a 50 MB line costs max_bytes of memory; *length
 // is the line's whole length (callers refuse the line when it exceeds *line's). False at the end.
-bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size_t* length);
+// max_scan bounds the reading past: a line that reaches it (an endless one, /dev/zero) returns
+// with *length = max_scan and the rest unread.
+bool ReadLineBounded(std::istream& in, size_t max_bytes, std::string* line, size_t* length,
+                     size_t max_scan = static_cast<size_t>(-1));
 
 }  // namespace higher
 

@@ -185,14 +185,15 @@ void PrintStep(int t, const ActedStep& step) {
   std::printf("  step %2d  %-34s %s\n", t, step.text.c_str(), step.done ? "done" : "not yet");
 }
 
-// Parses, or reports the parser's error (word, position, suggestion) and the nearest whole
-// instruction; false when it does not parse.
+// Parses, or reports in one line the parser's error (word, position, suggestion) and the nearest
+// whole instruction; false when it does not parse.
 bool ParseOrReport(const std::string& text, ParseResult* result, std::ostream& report) {
   const ParseResult& parsed = *result = Parse(text);
   if (!parsed.ok) {
-    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message << "\n";
+    report << "higher: cannot parse " << Quoted(text) << ": " << parsed.error.message;
     const std::string closest = ClosestInstruction(text);
-    if (!closest.empty()) report << "higher: did you mean: \"" << closest << "\"?\n";
+    if (!closest.empty()) report << "; did you mean: \"" << closest << "\"?";
+    report << "\n";
     return false;
   }
   for (const std::string& note : parsed.notes) report << "higher: note: " << note << "\n";

@@ -420,8 +420,13 @@ RecordReader::RecordReader(std::string path, bool skip_bad)
 
 bool RecordReader::Next(Record* record) {
   size_t length = 0;
-  while (ReadLineBounded(in_, kMaxLineBytes, &text_, &length)) {
+  while (ReadLineBounded(in_, kMaxLineBytes, &text_, &length, kMaxScanBytes)) {
     ++line_;
+    // A line with no end in sight (e.g. /dev/zero) stops the file, skipping or not.
+    if (length == kMaxScanBytes) {
+      throw DataError(path_ + ":" + std::to_string(line_) + ": a line of more than " + std::to_string(kMaxScanBytes) +
+                      " bytes (expected a record of at most " + std::to_string(kMaxLineBytes) + "); the rest is not read");
+    }
     if (text_.find_first_not_of(" \t\r") == std::string::npos && length == text_.size()) continue;
     const std::string error = length > text_.size()
                                   ? "a line of " + std::to_string(length) + " bytes (expected a record of at most " +

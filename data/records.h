@@ -84,6 +84,8 @@ class RecordReader {
   // The longest record line read: the longest episode the world makes (5 blocks, 10,000 steps:
   // 10,001 states of 37 numbers) is about 5 MB.
   static constexpr size_t kMaxLineBytes = 16u << 20;
+  // Past this a line is taken to have no end, and the file is not read further.
+  static constexpr size_t kMaxScanBytes = 4 * kMaxLineBytes;
 
  private:
   std::string path_;

@@ -33,6 +33,8 @@ struct WorldState {
 // [x, y, one-hot colour (5)] at offset 7 i; then pusher [x, y] at offset 7 num_blocks.
 constexpr int kFloatsPerBlock = 2 + kNumColors;
 inline int ObservationSize(int num_blocks) { return num_blocks * kFloatsPerBlock + 2; }
+// The block count of an observation of this size (the inverse of ObservationSize).
+inline int BlockCountOf(int observation_size) { return (observation_size - 2) / kFloatsPerBlock; }
 // Per observation float, a factor for networks that read observations: `position_scale` for
 // block and pusher positions (metres within +-0.4), 1 for the one-hot colours.
 std::vector<float> ObservationScale(int observation_size, float position_scale);

@@ -323,35 +323,24 @@ class Agent {
  public:
   Agent(const std::string& path, int blocks) : agent_(LoadTrainedAgent(path, blocks)) {}
   py::array_t<int64_t> Act(const FloatArray& observations, const IdArray& tokens) const {
-    int rows = 0;
-    const float* obs = Rows(observations, observation_size(), "observation", &rows);
-    const int length = agent_.tokenizer->max_length();
-    const int32_t* ids = IdRows(tokens, length, "tokens", rows);
-    CheckIds(ids, static_cast<size_t>(rows) * length, agent_.tokenizer->vocab_size(), "tokens");
-    std::vector<int32_t> lengths(rows);
-    for (int r = 0; r < rows; ++r) lengths[r] = IdCount(ids + static_cast<size_t>(r) * length, length);
-    std::vector<int> chosen(rows);
+    const Inputs in = Read(observations, tokens);
+    std::vector<int> chosen(in.rows);
     {
       py::gil_scoped_release release;
-      agent_.learner->GreedyActions(obs, ids, lengths.data(), rows, length, chosen.data(), observation_size());
+      agent_.learner->GreedyActions(in.observations, in.ids, in.lengths.data(), in.rows, in.length, chosen.data(),
+                                    observation_size());
     }
-    py::array_t<int64_t> out(rows);
+    py::array_t<int64_t> out(in.rows);
     std::copy(chosen.begin(), chosen.end(), out.mutable_data());
     return out;
   }
   py::array_t<float> QValues(const FloatArray& observations, const IdArray& tokens) const {
-    int rows = 0;
-    const float* obs = Rows(observations, observation_size(), "observation", &rows);
-    const int length = agent_.tokenizer->max_length(), actions = agent_.learner->ActionsFor(observation_size());
-    const int32_t* ids = IdRows(tokens, length, "tokens", rows);
-    CheckIds(ids, static_cast<size_t>(rows) * length, agent_.tokenizer->vocab_size(), "tokens");
-    std::vector<int32_t> lengths(rows);
-    for (int r = 0; r < rows; ++r) lengths[r] = IdCount(ids + static_cast<size_t>(r) * length, length);
-    py::array_t<float> out({rows, actions});
+    const Inputs in = Read(observations, tokens);
+    py::array_t<float> out({in.rows, agent_.learner->ActionsFor(observation_size())});
     float* q = out.mutable_data();
     {
       py::gil_scoped_release release;
-      agent_.learner->QValues(obs, ids, lengths.data(), rows, length, q, observation_size());
+      agent_.learner->QValues(in.observations, in.ids, in.lengths.data(), in.rows, in.length, q, observation_size());
     }
     return out;
   }
@@ -360,6 +349,23 @@ class Agent {
   int observation_size() const { return ObservationSize(agent_.env.num_blocks); }
 
  private:
+  // N observations and N instructions' ids, checked, with the instructions' lengths.
+  struct Inputs {
+    int rows = 0, length = 0;
+    const float* observations = nullptr;
+    const int32_t* ids = nullptr;
+    std::vector<int32_t> lengths;
+  };
+  Inputs Read(const FloatArray& observations, const IdArray& tokens) const {
+    Inputs in;
+    in.observations = Rows(observations, observation_size(), "observation", &in.rows);
+    in.length = agent_.tokenizer->max_length();
+    in.ids = IdRows(tokens, in.length, "tokens", in.rows);
+    CheckIds(in.ids, static_cast<size_t>(in.rows) * in.length, agent_.tokenizer->vocab_size(), "tokens");
+    for (int r = 0; r < in.rows; ++r) in.lengths.push_back(IdCount(in.ids + static_cast<size_t>(r) * in.length, in.length));
+    return in;
+  }
+
   TrainedAgent agent_;
 };
 

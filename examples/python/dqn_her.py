@@ -3,8 +3,8 @@ from the env, torch for the network, no C++ learner. The default task is region 
 blocks ("push the red block to the front-left corner").
 
 Hindsight: a stored transition (s, a, s') of an episode that started at s0 gets, with
-probability 0.8, a new instruction: one the oracle says is true at a later state of the episode
-and was false at s0 (oracle_describe), in the env's tokens (encode). Its reward is the env's own
+probability 0.8, a new instruction: one of the task's kind that the oracle says is true at a
+later state of the episode and was false at s0 (oracle_describe), in the env's tokens (encode). Its reward is the env's own
 compute_reward on (s0, s') for that instruction, batched over the minibatch.
 
     PYTHONPATH=build/python /usr/bin/python3 examples/python/dqn_her.py --steps 20000 --seed 0
@@ -25,16 +25,24 @@ REGIONS = ['env.task_weights={"relation": 0, "region": 1, "near": 0}']
 
 
 class QNetwork(torch.nn.Module):
-    """Q(s, instruction): the sum of the instruction's token embeddings beside the state, an MLP."""
+    """Q(s, instruction) per block slot: each slot's own features (position, colour, the pusher
+    from it) beside the instruction's code (the sum of its token embeddings) through one MLP
+    that scores the slot's 8 pushes, so a slot reads whether its colour is the one named."""
 
-    def __init__(self, observation_size, vocab_size, actions, hidden=256):
+    def __init__(self, vocab_size, hidden=128, directions=8):
         super().__init__()
         self.embedding = torch.nn.EmbeddingBag(vocab_size, 64, mode="sum", padding_idx=0)
-        self.net = torch.nn.Sequential(torch.nn.Linear(observation_size + 64, hidden), torch.nn.ReLU(),
-                                       torch.nn.Linear(hidden, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, actions))
+        self.net = torch.nn.Sequential(torch.nn.Linear(7 + 2 + 64, hidden), torch.nn.ReLU(),
+                                       torch.nn.Linear(hidden, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, directions))
 
     def forward(self, observations, tokens):
-        return self.net(torch.cat([observations, self.embedding(tokens)], 1))
+        batch, blocks = observations.shape[0], (observations.shape[1] - 2) // 7
+        slots = observations[:, :7 * blocks].view(batch, blocks, 7)
+        positions, pusher = slots[..., :2], observations[:, 7 * blocks:].unsqueeze(1)
+        code = self.embedding(tokens).unsqueeze(1).expand(-1, blocks, -1)
+        # Positions are metres within +-0.4: scaled to about +-1, as the C++ network does.
+        x = torch.cat([positions * 4, slots[..., 2:], (pusher - positions) * 4, code], 2)
+        return self.net(x).reshape(batch, -1)  # action = slot * 8 + direction
 
 
 def evaluate(env, q, episodes, seed):
@@ -67,11 +75,11 @@ def main():
     heldout = higher.BlockWorld(blocks=args.blocks, overrides=REGIONS, heldout=True)
     size, actions = env.env_config["observation_size"], env.action_space.n
     vocab = 128
-    q = QNetwork(size, vocab, actions)
-    target = QNetwork(size, vocab, actions)
+    q = QNetwork(vocab)
+    target = QNetwork(vocab)
     target.load_state_dict(q.state_dict())
-    optimizer = torch.optim.Adam(q.parameters(), lr=1e-3)
-    gamma, batch_size = 0.9, 128
+    optimizer = torch.optim.Adam(q.parameters(), lr=5e-4)
+    gamma, batch_size = 0.5, 128  # the C++ agent's defaults (agent/config.h)
 
     episodes = []  # each: starts, states (T+1, D), actions (T), tokens, the oracle's hindsight goals per state
     obs, _ = env.reset()
@@ -84,12 +92,15 @@ def main():
         else:
             with torch.no_grad():
                 action = int(q(torch.from_numpy(obs["observation"][None]), torch.from_numpy(obs["desired_goal"][None]).long()).argmax())
-        obs, _, terminated, truncated, _ = env.step(action)
+        obs, _, terminated, truncated, info = env.step(action)
         states.append(obs["observation"])
         taken.append(action)
         if terminated or truncated:
             s = np.stack(states)
-            later = [[t["instruction"] for t in env.oracle_describe(s[0], s[k]) if t["achieved"]] for k in range(len(s))]
+            # Hindsight goals of the task's own kind (region goals for region tasks).
+            kind = info["goal"].split(":")[0]
+            later = [[t["instruction"] for t in env.oracle_describe(s[0], s[k]) if t["achieved"] and t["goal"].startswith(kind)]
+                     for k in range(len(s))]
             episodes.append((s, np.array(taken), obs["desired_goal"].copy(), later))
             obs, _ = env.reset()
             states, taken = [obs["observation"]], []

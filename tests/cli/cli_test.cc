@@ -548,7 +548,7 @@ TEST(CliAgent, RunRefusesAMisspelledWordWithTheSuggestion) {
   EXPECT_NE(out.text.find("did you mean \"block\""), std::string::npos) << out.text;
   // And the whole command it would take.
   EXPECT_NE(out.text.find("did you mean: \"push the red block left of the blue block\"?"), std::string::npos) << out.text;
-  EXPECT_EQ(Lines(out.text), 2) << out.text;
+  EXPECT_EQ(Lines(out.text), 1) << out.text;  // one line, as instruction files say it
 }
 
 TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {

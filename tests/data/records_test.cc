@@ -245,6 +245,23 @@ TEST_F(RecordReaderTest, AnOverlongLineIsRefusedByLengthAndTheRestIsRead) {
                        std::to_string(RecordReader::kMaxLineBytes) + ")");
 }
 
+// A line with no end (/dev/zero) stops the reading at a bound, with or without skipping, where
+// it was read forever.
+TEST_F(RecordReaderTest, AnEndlessLineStopsTheFileAtABound) {
+  for (const bool skip_bad : {false, true}) {
+    RecordReader reader("/dev/zero", skip_bad);
+    Record record;
+    try {
+      reader.Next(&record);
+      FAIL() << "no error";
+    } catch (const DataError& e) {
+      EXPECT_EQ(std::string(e.what()), "/dev/zero:1: a line of more than " + std::to_string(RecordReader::kMaxScanBytes) +
+                                           " bytes (expected a record of at most " +
+                                           std::to_string(RecordReader::kMaxLineBytes) + "); the rest is not read");
+    }
+  }
+}
+
 TEST_F(RecordReaderTest, MissingFileIsAnError) {
   EXPECT_THROW(RecordReader(testing::TempDir() + "/no_such.jsonl", false), DataError);
 }
