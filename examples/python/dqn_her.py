@@ -2,10 +2,10 @@
 from the env, torch for the network, no C++ learner. The default task is region goals with two
 blocks ("push the red block to the front-left corner").
 
-Hindsight: a stored transition (s, a, s') of an episode that started at s0 gets, with
-probability 0.8, a new instruction: one of the task's kind that the oracle says is true at a
-later state of the episode and was false at s0 (oracle_describe), in the env's tokens (encode). Its reward is the env's own
-compute_reward on (s0, s') for that instruction, batched over the minibatch.
+Hindsight: a stored transition (s, a, s') at step t gets, with probability 0.8, a new
+instruction: one of the task's kind that the oracle says is true at a later state of the
+episode and was not at s (oracle_describe), in the env's tokens (encode). Its reward is the
+env's own compute_reward on (s0, s') for that instruction, batched over the minibatch.
 
     PYTHONPATH=build/python /usr/bin/python3 examples/python/dqn_her.py --steps 20000 --seed 0
 
@@ -26,22 +26,26 @@ REGIONS = ['env.task_weights={"relation": 0, "region": 1, "near": 0}']
 
 class QNetwork(torch.nn.Module):
     """Q(s, instruction) per block slot: each slot's own features (position, colour, the pusher
-    from it) beside the instruction's code (the sum of its token embeddings) through one MLP
-    that scores the slot's 8 pushes, so a slot reads whether its colour is the one named."""
+    from it), whether the instruction names its colour (the code's score for that colour), and
+    the instruction's code (the sum of its token embeddings) through one MLP that scores the
+    slot's 8 pushes."""
 
     def __init__(self, vocab_size, hidden=128, directions=8):
         super().__init__()
         self.embedding = torch.nn.EmbeddingBag(vocab_size, 64, mode="sum", padding_idx=0)
-        self.net = torch.nn.Sequential(torch.nn.Linear(7 + 2 + 64, hidden), torch.nn.ReLU(),
+        self.named = torch.nn.Linear(64, 5)  # a score per palette colour: is it the one named
+        self.net = torch.nn.Sequential(torch.nn.Linear(7 + 2 + 1 + 64, hidden), torch.nn.ReLU(),
                                        torch.nn.Linear(hidden, hidden), torch.nn.ReLU(), torch.nn.Linear(hidden, directions))
 
     def forward(self, observations, tokens):
         batch, blocks = observations.shape[0], (observations.shape[1] - 2) // 7
         slots = observations[:, :7 * blocks].view(batch, blocks, 7)
         positions, pusher = slots[..., :2], observations[:, 7 * blocks:].unsqueeze(1)
-        code = self.embedding(tokens).unsqueeze(1).expand(-1, blocks, -1)
+        code = self.embedding(tokens)
+        named = (slots[..., 2:] * self.named(code).unsqueeze(1)).sum(2, keepdim=True)  # [batch, blocks, 1]
         # Positions are metres within +-0.4: scaled to about +-1, as the C++ network does.
-        x = torch.cat([positions * 4, slots[..., 2:], (pusher - positions) * 4, code], 2)
+        x = torch.cat([positions * 4, slots[..., 2:], (pusher - positions) * 4, named,
+                       code.unsqueeze(1).expand(-1, blocks, -1)], 2)
         return self.net(x).reshape(batch, -1)  # action = slot * 8 + direction
 
 
@@ -97,9 +101,10 @@ def main():
         taken.append(action)
         if terminated or truncated:
             s = np.stack(states)
-            # Hindsight goals of the task's own kind (region goals for region tasks).
+            # What the oracle says is true at each state, of the task's own kind (region goals
+            # for region tasks): a goal achieved between t and k is true at k and not at t.
             kind = info["goal"].split(":")[0]
-            later = [[t["instruction"] for t in env.oracle_describe(s[0], s[k]) if t["achieved"] and t["goal"].startswith(kind)]
+            later = [{t["goal"]: t["instruction"] for t in env.oracle_describe(s[k], s[k]) if t["goal"].startswith(kind)}
                      for k in range(len(s))]
             episodes.append((s, np.array(taken), obs["desired_goal"].copy(), later))
             obs, _ = env.reset()
@@ -111,10 +116,11 @@ def main():
             for _ in range(batch_size):
                 s, a, tokens, later = episodes[rng.randrange(len(episodes))]
                 t = rng.randrange(len(a))
-                future = [k for k in range(t + 1, len(s)) if later[k]]
-                if future and rng.random() < 0.8:
-                    k = rng.choice(future)
-                    tokens = env.encode(rng.choice(later[k]))
+                if rng.random() < 0.8:
+                    k = rng.randrange(t + 1, len(s))  # "future": a later state of the episode
+                    achieved = sorted(set(later[k]) - set(later[t]))
+                    if achieved:
+                        tokens = env.encode(later[k][rng.choice(achieved)])
                 rows_s.append(s[t])
                 rows_next.append(s[t + 1])
                 rows_a.append(a[t])
