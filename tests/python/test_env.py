@@ -30,6 +30,8 @@ def test_reset_and_step_follow_the_goal_env_convention():
         if terminated or truncated:
             break
     assert terminated or truncated
+    image = env.render(160, 120)
+    assert image.shape == (120, 160, 3) and image.dtype == np.uint8 and image.std() > 0
     # The same seed gives the same scene and instruction.
     again, again_info = env.reset(seed=5)
     first, first_info = higher.BlockWorld(seed=5).reset()
