@@ -571,6 +571,7 @@ void TrainingRun::LoadDatasets() {
   // Episode records go into the replay buffer before the first step. Pair records are not
   // the agent's (train-generator learns from them): a file of pairs alone is refused, and
   // pairs beside episodes are said to be skipped.
+  const std::vector<int> counts = BlockCounts(options_.env);
   for (const std::string& path : options_.datasets) {
     RecordReader reader(path, false);
     Record record;
@@ -581,7 +582,6 @@ void TrainingRun::LoadDatasets() {
       if (record.kind != Record::Kind::kEpisode || record.episode.steps() == 0) continue;
       if (episodes++ % world_ != rank_) continue;  // each rank its share
       const EpisodeRecord& e = record.episode;
-      const std::vector<int> counts = BlockCounts(options_.env);
       if (std::find(counts.begin(), counts.end(), e.num_blocks) == counts.end()) {
         throw std::runtime_error(path + ":" + std::to_string(reader.line()) + ": episode has " +
                                  std::to_string(e.num_blocks) + " blocks, the config " + BlockCountsText(counts) +

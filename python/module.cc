@@ -87,14 +87,10 @@ Goal ParsedGoal(const std::string& instruction) {
   return parsed.goal;
 }
 
-py::array_t<float> Copy(const float* data, int n) {
-  py::array_t<float> out(n);
-  std::copy_n(data, n, out.mutable_data());
-  return out;
-}
-
-py::array_t<int32_t> Copy(const int32_t* data, int n) {
-  py::array_t<int32_t> out(n);
+// A fresh numpy array of n values (what BlockWorld returns, so nothing aliases its buffers).
+template <typename T>
+py::array_t<T> Copy(const T* data, int n) {
+  py::array_t<T> out(n);
   std::copy_n(data, n, out.mutable_data());
   return out;
 }

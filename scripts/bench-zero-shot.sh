@@ -15,34 +15,17 @@ episodes=${EPISODES:-300}
 jobs=${JOBS:-2}
 mkdir -p "$out"
 
-# Training, JOBS runs at a time; a run with a checkpoint is kept.
-echo "${seeds//,/ }" | tr ' ' '\n' | grep . | xargs -P "$jobs" -I{} bash -c '
-  run="'"$out"'/seed{}"
-  [ -f "$run/checkpoint.bin" ] && exit 0
-  rm -rf "$run"
-  ./build/higher train --relabel higher --steps '"$steps"' --seed {} --out "$run" > "$run.log" 2>&1 ||
-    { echo "seed {} failed: see $run.log" >&2; exit 1; }
-'
-# Evaluation on each count, into RUN/blocks-N/eval.json (3: the agent's own count).
-for seed in ${seeds//,/ }; do
-  for blocks in 3 4 5; do echo "$seed $blocks"; done
-done | xargs -P "$jobs" -L 1 bash -c '
-  [ -f "'"$out"'/seed$0/blocks-$1/eval.json" ] && exit 0
-  ./build/higher eval --run "'"$out"'/seed$0" --blocks $1 --split heldout-goals --episodes '"$episodes"' \
-    --out "'"$out"'/seed$0/blocks-$1" --json > /dev/null
-'
+source scripts/bench-blocks-runs.sh
+train_seeds "$out" "$seeds" "$jobs" --relabel higher --steps "$steps"
+eval_counts "$out" "$seeds" 3,4,5 "$episodes" "$jobs"  # 3: the agent's own count
 
 /usr/bin/python3 - "$out" "$seeds" "$episodes" "$steps" <<'PY'
-import importlib.util, json, pathlib, statistics, sys
+import importlib.util, json, pathlib, sys
 spec = importlib.util.spec_from_file_location("summarize_evals", "scripts/summarize-evals.py")
 summarize_evals = importlib.util.module_from_spec(spec)
 spec.loader.exec_module(summarize_evals)
 out, seeds = pathlib.Path(sys.argv[1]), [int(s) for s in sys.argv[2].split(",")]
-
-def interval(values):
-    mean, (low, high) = summarize_evals.interval(values)
-    return {"mean": round(mean, 3), "ci95": [round(low, 3), round(high, 3)],
-            "median": round(statistics.median(values), 3)}
+interval = summarize_evals.summary
 
 per_count = {b: {"success": [], "relation": [], "ratio": [], "relation_ratio": []} for b in (3, 4, 5)}
 for seed in seeds:

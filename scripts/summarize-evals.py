@@ -7,6 +7,7 @@ values; each --ratio A/B adds the ratio of split A's mean to split B's (overall 
 """
 import json
 import math
+import statistics
 import sys
 
 # Two-sided 95% critical values of Student's t by degrees of freedom (1..30).
@@ -23,6 +24,12 @@ def interval(values):
     sd = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1))
     half = T95[min(n - 1, len(T95)) - 1] * sd / math.sqrt(n)
     return mean, [mean - half, mean + half]
+
+
+def summary(values):
+    """The mean, its interval and the median, rounded to 3 places (the benchmarks' summaries)."""
+    mean, (low, high) = interval(values)
+    return {"mean": round(mean, 3), "ci95": [round(low, 3), round(high, 3)], "median": round(statistics.median(values), 3)}
 
 
 def main(argv):
