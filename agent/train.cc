@@ -105,9 +105,13 @@ void CheckMixedWorld(const TrainOptions& options) {
     throw std::runtime_error(counts + " is a world of several block counts: agent.state_net \"" + options.agent.state_net +
                              "\" reads one; use \"blocks\"");
   }
-  if (options.relabel == RelabelKind::kHigher) {
-    throw std::runtime_error(counts + " is a world of several block counts, and --relabel higher's generator describes "
-                                      "one: train it with --relabel oracle or none, or give one count");
+  // The generator describes any count; its achievement checker reads one count's observation.
+  const nlohmann::json generator = options.extra_config.value("generator", nlohmann::json::object());
+  for (const char* key : {"checker_abstain", "checker_reward"}) {
+    if (options.relabel == RelabelKind::kHigher && generator.value(key, false)) {
+      throw std::runtime_error(counts + " is a world of several block counts, and generator." + key +
+                               "'s achievement checker reads one count's observation: leave it false, or give one count");
+    }
   }
 }
 

@@ -29,11 +29,12 @@ Tokenizer GrammarTokenizer(const ProjectConfig& config) { return Tokenizer::Trai
 
 // The training pairs of --data (the first --max-pairs) and the report's: --validation, or else
 // every tenth pair of --data.
-void ReadTrainingAndReportPairs(const GeneratorCommandOptions& command, const Tokenizer& tokenizer, int num_blocks,
-                                PairSet* train, PairSet* validation, int* heldout_dropped) {
-  *train = ReadPairs(command.data, tokenizer, num_blocks, 0, heldout_dropped);
+void ReadTrainingAndReportPairs(const GeneratorCommandOptions& command, const Tokenizer& tokenizer,
+                                const std::vector<int>& block_counts, PairSet* train, PairSet* validation,
+                                int* heldout_dropped) {
+  *train = ReadPairs(command.data, tokenizer, block_counts, 0, heldout_dropped);
   if (!command.validation.empty()) {
-    *validation = ReadPairs(command.validation, tokenizer, num_blocks, 0, heldout_dropped);
+    *validation = ReadPairs(command.validation, tokenizer, block_counts, 0, heldout_dropped);
   } else {
     PairSet kept(train->observation_size, train->token_length);
     const int every = static_cast<int>(std::lround(1 / kHeldOutShare));
@@ -61,7 +62,7 @@ int RunTrainGenerator(const GeneratorCommandOptions& command) {
   const Tokenizer tokenizer = GrammarTokenizer(config);
   int heldout_dropped = 0;
   PairSet train(ObservationSize(config.env.num_blocks), tokenizer.max_length()), validation = train;
-  ReadTrainingAndReportPairs(command, tokenizer, config.env.num_blocks, &train, &validation, &heldout_dropped);
+  ReadTrainingAndReportPairs(command, tokenizer, BlockCounts(config.env), &train, &validation, &heldout_dropped);
   if (train.size() == 0) throw std::runtime_error("no training pairs in --data");
   if (command.epochs == 0 && command.from.empty()) throw std::runtime_error("--epochs 0 needs --from DIR (a report only)");
 

@@ -100,29 +100,30 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel,
   options.tokenizer = config.tokenizer;
   options.relabel = relabel;
   GeneratorConfig generator = config.generator;
-  std::string network_bytes, tokenizer_bytes, pairs_bytes;
+  std::string network_bytes, tokenizer_bytes;
+  std::shared_ptr<const PairSet> rehearsal;  // the pretrained generator's pairs.bin
   const std::string start_from = pretrained.empty() ? generator.start_from : pretrained;
   if (relabel == RelabelKind::kHigher && !start_from.empty()) {
     const std::string dir_path = ResolveGeneratorDir(start_from);
+    // (Of any block counts: the generator's weights hold for every count.)
     const GeneratorDir dir = LoadGeneratorDir(dir_path);
-    if (dir.num_blocks != config.env.num_blocks) {
-      throw std::runtime_error(pretrained + ": the generator was trained for " + std::to_string(dir.num_blocks) +
-                               " blocks, the config has " + std::to_string(config.env.num_blocks));
-    }
     // The network's shape is the pretrained one's; the schedule and the relabelling are the run's.
     CopyNetworkShape(dir.config, &generator);
     generator.start_from = start_from;
     network_bytes = dir.network_bytes;
     tokenizer_bytes = dir.tokenizer_bytes;
-    pairs_bytes = dir.pairs_bytes;
+    if (!dir.pairs_bytes.empty()) {
+      rehearsal = std::make_shared<const PairSet>(PairsOfDir(dir, config.tokenizer.max_length, dir_path + "/pairs.bin"));
+    }
     options.extra_config["generator_dir"] = dir_path;
   } else {
     generator.start_from = "";
   }
   options.extra_config["generator"] = GeneratorConfigToJson(generator);
-  options.make_learned_source = [generator, network_bytes, tokenizer_bytes, pairs_bytes](
+  const std::vector<int> block_counts = MixedBlocks(config.env) ? config.env.block_counts : std::vector<int>{};
+  options.make_learned_source = [generator, network_bytes, tokenizer_bytes, rehearsal, block_counts](
                                     const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed) {
-    auto source = std::make_unique<HigherRelabel>(generator, tokenizer, replay, seed);
+    auto source = std::make_unique<HigherRelabel>(generator, tokenizer, replay, seed, block_counts);
     if (!network_bytes.empty()) {
       if (tokenizer_bytes != tokenizer.bytes()) {
         throw std::runtime_error(generator.start_from + ": its tokenizer differs from the run's (train both with this config)");
@@ -132,10 +133,7 @@ TrainOptions OptionsFromConfig(const ProjectConfig& config, RelabelKind relabel,
       } catch (const std::runtime_error& e) {
         throw std::runtime_error(generator.start_from + "/generator.bin: " + e.what());
       }
-      if (!pairs_bytes.empty()) {
-        source->SetRehearsalPairs(PairsFromBytes(pairs_bytes, replay.observation_size(), replay.token_length(),
-                                                 generator.start_from + "/pairs.bin"));
-      }
+      if (rehearsal != nullptr) source->SetRehearsalPairs(*rehearsal);
     }
     return std::unique_ptr<RelabelSource>(std::move(source));
   };

@@ -19,6 +19,7 @@ constexpr int kRoundChunk = 50;           // training steps between accuracy che
 constexpr int kMaxValidationRows = 512;   // pairs the token accuracy is measured on
 constexpr int kMaxCheckerExamples = 50000;
 constexpr int kEraseChunk = 2000;         // oldest rows dropped at once when a store is full
+constexpr char kMagicWithSizes[] = "HIGHER-RELABEL/4";  // pairs of several block counts
 constexpr char kMagic[] = "HIGHER-RELABEL/3";
 constexpr char kMagicWithoutLabels[] = "HIGHER-RELABEL/2";  // before labels and the stream were kept
 constexpr char kMagicWithoutRounds[] = "HIGHER-RELABEL/1";  // before rounds ran in slices
@@ -26,13 +27,14 @@ constexpr char kMagicWithoutRounds[] = "HIGHER-RELABEL/1";  // before rounds ran
 }  // namespace
 
 HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay,
-                             uint64_t seed)
+                             uint64_t seed, std::vector<int> block_counts)
     : config_(config),
       tokenizer_(tokenizer),
       phrasings_(tokenizer, PhrasingSplit::kTrain),
       replay_(replay),
       observation_size_(replay.observation_size()),
       token_length_(replay.token_length()),
+      block_counts_(std::move(block_counts)),
       generator_(config, replay.observation_size(), tokenizer.vocab_size(), replay.token_length(), seed),
       checker_(config, replay.observation_size(), tokenizer.vocab_size(), replay.token_length(), seed),
       rng_(seed * 0x2545F4914F6CDD1DULL + 3),
@@ -51,14 +53,13 @@ void HigherRelabel::LoadGenerator(const std::string& network_bytes) {
 }
 
 int HigherRelabel::SetRehearsalPairs(const PairSet& pairs) {
-  if (pairs.observation_size != observation_size_ || pairs.token_length != token_length_) {
-    throw std::runtime_error("rehearsal pairs are of another shape than this run makes");
-  }
+  if (pairs.token_length != token_length_) throw std::runtime_error("rehearsal pairs are of another shape than this run makes");
   rehearsal_ = PairSet(observation_size_, token_length_);
   int dropped = 0;
   for (int i = 0; i < pairs.size(); ++i) {
     const ParseResult parsed = Parse(tokenizer_.Decode(pairs.ids(i), pairs.counts[i]));
-    if (parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain) {
+    // Held-out goals stay out; so do scenes of more blocks than this run's rows hold.
+    if ((parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain) || pairs.row_size(i) > observation_size_) {
       ++dropped;
       continue;
     }
@@ -199,7 +200,7 @@ void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
     const int kind = KindOfText(tokenizer_.Decode(episode.tokens, episode.token_count));
     const int last_from = config_.describe_from == "transition_start" ? episode.length - 1 : 0;
     for (int f = 0; f <= last_from; ++f) {
-      pairs_.Add(episode.state(f), end, episode.tokens, episode.token_count, kind);
+      pairs_.Add(episode.state(f), end, episode.tokens, episode.token_count, kind, episode.observation_size);
       pair_serials_.push_back(next_serial_++);
     }
     ++new_pairs_;
@@ -210,10 +211,11 @@ void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
     }
   }
   if (config_.checker_abstain || config_.checker_reward) {
-    checker_examples_.Add(start, end, episode.tokens, episode.token_count, episode.terminated ? 1 : 0);
+    checker_examples_.Add(start, end, episode.tokens, episode.token_count, episode.terminated ? 1 : 0,
+                          episode.observation_size);
     if (episode.length > 1) {
       const int t = std::uniform_int_distribution<int>(1, episode.length - 1)(rng_);
-      checker_examples_.Add(start, episode.state(t), episode.tokens, episode.token_count, 0);
+      checker_examples_.Add(start, episode.state(t), episode.tokens, episode.token_count, 0, episode.observation_size);
     }
     if (checker_examples_.size() > kMaxCheckerExamples + kEraseChunk) checker_examples_.EraseFront(kEraseChunk);
   }
@@ -267,17 +269,20 @@ std::vector<HigherRelabel::DescribedPair> HigherRelabel::PairsToDescribe(int T) 
 }
 
 Descriptions HigherRelabel::DescribePairs(const EpisodeView& episode, const std::vector<DescribedPair>& described) {
-  const int n = static_cast<int>(described.size());
-  std::vector<float> starts(static_cast<size_t>(n) * observation_size_), states(starts.size());
+  // The episode's states in its own block count's size.
+  const int n = static_cast<int>(described.size()), D = episode.observation_size;
+  std::vector<float> starts(static_cast<size_t>(n) * D), states(starts.size());
   for (int i = 0; i < n; ++i) {
-    std::copy_n(episode.state(described[i].from), observation_size_, starts.data() + static_cast<size_t>(i) * observation_size_);
-    std::copy_n(episode.state(described[i].state), observation_size_, states.data() + static_cast<size_t>(i) * observation_size_);
+    std::copy_n(episode.state(described[i].from), D, starts.data() + static_cast<size_t>(i) * D);
+    std::copy_n(episode.state(described[i].state), D, states.data() + static_cast<size_t>(i) * D);
   }
   if (config_.candidates == "beam") {
-    return generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates);
+    return generator_.Beam(starts.data(), states.data(), n, config_.num_candidates, config_.num_candidates, D);
   }
-  if (config_.candidates == "sample") return generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_());
-  return generator_.Greedy(starts.data(), states.data(), n);
+  if (config_.candidates == "sample") {
+    return generator_.Sample(starts.data(), states.data(), n, config_.num_candidates, rng_(), D);
+  }
+  return generator_.Greedy(starts.data(), states.data(), n, D);
 }
 
 std::vector<HigherRelabel::LabelCandidate> HigherRelabel::KeptCandidates(const EpisodeView& episode,
@@ -526,10 +531,12 @@ HigherRelabel::EpisodeLabels HigherRelabel::GetLabels(ByteReader* in) {
 }
 
 std::string HigherRelabel::Serialize() const {
-  std::string out(kMagic);
-  PutPairs(&out, pairs_);
+  // A run of one block count writes the bytes it always wrote.
+  const bool with_sizes = !pairs_.sizes.empty() || !checker_examples_.sizes.empty();
+  std::string out(with_sizes ? kMagicWithSizes : kMagic);
+  PutPairs(&out, pairs_, with_sizes);
   PutVector(&out, pair_serials_);
-  PutPairs(&out, checker_examples_);
+  PutPairs(&out, checker_examples_, with_sizes);
   PutValue(&out, next_serial_);
   PutValue(&out, static_cast<int32_t>(new_pairs_));
   PutValue(&out, static_cast<uint8_t>(active_));
@@ -554,15 +561,16 @@ std::string HigherRelabel::Serialize() const {
 }
 
 void HigherRelabel::Deserialize(const std::string& bytes) {
-  const bool with_labels = bytes.compare(0, std::strlen(kMagic), kMagic) == 0;
+  const bool with_sizes = bytes.compare(0, std::strlen(kMagicWithSizes), kMagicWithSizes) == 0;
+  const bool with_labels = with_sizes || bytes.compare(0, std::strlen(kMagic), kMagic) == 0;
   const bool with_rounds = with_labels || bytes.compare(0, std::strlen(kMagicWithoutLabels), kMagicWithoutLabels) == 0;
   if (!with_rounds && bytes.compare(0, std::strlen(kMagicWithoutRounds), kMagicWithoutRounds) != 0) {
     throw std::runtime_error("not relabel state (bad magic)");
   }
   ByteReader in(bytes, std::strlen(kMagic), "relabel state bytes");
-  GetPairs(&in, &pairs_);
+  GetPairs(&in, &pairs_, with_sizes);
   in.GetVector(&pair_serials_);
-  GetPairs(&in, &checker_examples_);
+  GetPairs(&in, &checker_examples_, with_sizes);
   if (pair_serials_.size() != static_cast<size_t>(pairs_.size())) throw std::runtime_error("relabel state is inconsistent");
   next_serial_ = in.Get<int64_t>();
   new_pairs_ = in.Get<int32_t>();
@@ -594,7 +602,8 @@ void HigherRelabel::Deserialize(const std::string& bytes) {
 
 void HigherRelabel::Export(const std::string& run_dir) const {
   EnvConfig env;
-  env.num_blocks = (observation_size_ - 2) / kFloatsPerBlock;
+  env.num_blocks = BlockCountOf(observation_size_);
+  env.block_counts = block_counts_;
   SaveGeneratorDir(run_dir + "/generator", config_, env, tokenizer_, generator_, Stats());
 }
 

@@ -23,14 +23,16 @@ class ByteReader;
 
 class HigherRelabel : public RelabelSource {
  public:
-  HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed);
+  // block_counts: the world's counts when it has several (see EnvConfig), for Export's record.
+  HigherRelabel(const GeneratorConfig& config, const Tokenizer& tokenizer, const ReplayBuffer& replay, uint64_t seed,
+                std::vector<int> block_counts = {});
   ~HigherRelabel() override;
 
   // Starts from a pretrained generator's network bytes: the source is active at once.
   void LoadGenerator(const std::string& network_bytes);
-  // The pretrained generator's own training pairs: rehearsal_share of every retraining batch
-  // comes from them. Pairs whose text names a held-out goal are dropped (the protocol);
-  // returns how many.
+  // The pretrained generator's own training pairs (of any block counts): rehearsal_share of
+  // every retraining batch comes from them. Pairs whose text names a held-out goal are dropped
+  // (the protocol), and so are scenes of more blocks than the run's; returns how many.
   int SetRehearsalPairs(const PairSet& pairs);
   // The rows of one retraining step: batch_size draws, each from the rehearsal pairs with
   // probability rehearsal_share (when there are some), else from the agent's training pairs.
@@ -131,6 +133,7 @@ class HigherRelabel : public RelabelSource {
   const InstructionTable phrasings_;  // every training phrasing of every goal, for paraphrase
   const ReplayBuffer& replay_;
   int observation_size_, token_length_;
+  std::vector<int> block_counts_;
   InstructionGenerator generator_;
   AchievementChecker checker_;
   std::mt19937_64 rng_;

@@ -1,5 +1,6 @@
 #include "instruction_gen/label.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -7,7 +8,9 @@
 
 #include "data/records.h"
 #include "envs/block_world.h"
+#include "envs/config.h"
 #include "envs/language.h"
+#include "envs/oracle.h"
 
 namespace higher {
 namespace {
@@ -51,10 +54,10 @@ nlohmann::json LabelSummary::ToJson() const {
 LabelSummary LabelEpisodes(const OpenedGenerator& generator, const EnvConfig& env, const std::string& in_path,
                            const LabelOptions& options, AtomicFile* out, const std::function<void(int64_t)>& progress) {
   const auto start_time = std::chrono::steady_clock::now();
-  const auto model = std::make_shared<const WorldModel>(env);
-  const BlockWorld world(model);
-  const int size = world.observation_size();
+  const Oracle oracle(env);
+  const std::vector<int> counts = BlockCounts(env);
   LabelSummary summary;
+  int batch_size = 0;  // the observation size of the batch's episodes (one block count a batch)
   RecordReader reader(in_path, false);
   std::vector<EpisodeRecord> batch;
   std::vector<float> starts, ends;
@@ -63,7 +66,7 @@ LabelSummary LabelEpisodes(const OpenedGenerator& generator, const EnvConfig& en
   auto flush = [&] {
     const int n = static_cast<int>(batch.size());
     if (n == 0) return;
-    const Descriptions d = generator.network->Beam(starts.data(), ends.data(), n, options.beam, options.beam);
+    const Descriptions d = generator.network->Beam(starts.data(), ends.data(), n, options.beam, options.beam, batch_size);
     for (int i = 0; i < n; ++i) {
       EpisodeRecord& episode = batch[i];
       episode.instruction = UsableLabel(d, i, *generator.tokenizer, options.min_probability);
@@ -71,8 +74,8 @@ LabelSummary LabelEpisodes(const OpenedGenerator& generator, const EnvConfig& en
       episode.achieved.clear();
       episode.success = !episode.instruction.empty();
       summary.labelled += episode.success ? 1 : 0;
-      const DescriptionVerdict verdict = JudgeDescription(world.oracle(), episode.instruction, episode.state(0),
-                                                          episode.state(episode.steps()), env.num_blocks);
+      const DescriptionVerdict verdict = JudgeDescription(oracle, episode.instruction, episode.state(0),
+                                                          episode.state(episode.steps()), episode.num_blocks);
       summary.judged[verdict.kind] += 1;
       summary.correct[verdict.kind] += verdict.achieved ? 1 : 0;
       out->Write(EpisodeToJson(episode) + "\n");
@@ -88,12 +91,15 @@ LabelSummary LabelEpisodes(const OpenedGenerator& generator, const EnvConfig& en
     if (record.kind != Record::Kind::kEpisode) {
       throw std::runtime_error(in_path + ":" + std::to_string(reader.line()) + ": a pair record; data label labels episodes");
     }
-    if (record.episode.num_blocks != env.num_blocks) {
+    if (std::find(counts.begin(), counts.end(), record.episode.num_blocks) == counts.end()) {
       throw std::runtime_error(in_path + ":" + std::to_string(reader.line()) + ": an episode of " +
-                               std::to_string(record.episode.num_blocks) + " blocks; the generator describes " +
-                               std::to_string(env.num_blocks));
+                               std::to_string(record.episode.num_blocks) + " blocks; the config has " +
+                               BlockCountsText(counts));
     }
     const EpisodeRecord& episode = record.episode;
+    const int size = ObservationSize(episode.num_blocks);
+    if (size != batch_size) flush();
+    batch_size = size;
     starts.insert(starts.end(), episode.state(0), episode.state(0) + size);
     ends.insert(ends.end(), episode.state(episode.steps()), episode.state(episode.steps()) + size);
     batch.push_back(std::move(record.episode));

@@ -18,12 +18,19 @@
 
 namespace higher {
 
-void PairSet::Add(const float* start, const float* end, const int32_t* ids, int count, int kind) {
-  starts.insert(starts.end(), start, start + observation_size);
-  ends.insert(ends.end(), end, end + observation_size);
+void PairSet::Add(const float* start, const float* end, const int32_t* ids, int count, int kind, int row_size) {
+  if (row_size == 0) row_size = observation_size;
+  if (row_size > observation_size) throw std::logic_error("a pair larger than its set's rows");
+  // The first smaller row gives every row its size.
+  if (row_size != observation_size && sizes.empty()) sizes.assign(counts.size(), static_cast<int16_t>(observation_size));
+  for (const auto& [from, to] : {std::pair{start, &starts}, std::pair{end, &ends}}) {
+    to->insert(to->end(), from, from + row_size);
+    to->resize(to->size() + (observation_size - row_size), 0.0f);
+  }
   tokens.insert(tokens.end(), ids, ids + token_length);
   counts.push_back(count);
   kinds.push_back(static_cast<int8_t>(kind));
+  if (!sizes.empty() || row_size != observation_size) sizes.push_back(static_cast<int16_t>(row_size));
 }
 
 void PairSet::EraseFront(int n) {
@@ -33,6 +40,7 @@ void PairSet::EraseFront(int n) {
   tokens.erase(tokens.begin(), tokens.begin() + static_cast<size_t>(n) * token_length);
   counts.erase(counts.begin(), counts.begin() + n);
   kinds.erase(kinds.begin(), kinds.begin() + n);
+  if (!sizes.empty()) sizes.erase(sizes.begin(), sizes.begin() + n);
 }
 
 namespace {
@@ -104,11 +112,11 @@ int64_t LoadArchive(const std::string& bytes, const char* what, torch::nn::Modul
 // both colours). The goal decoder scores every goal from those codes (GoalLogits); the text
 // decoder is a GRU that starts from the scene's code and attends, at every step, over the block
 // codes and apart over the pair codes, so naming a block's colour and then its place reads one
-// block instead of untangling slots from a flat vector.
+// block instead of untangling slots from a flat vector. No weight depends on the block count:
+// a forward reads its rows' count from their width (the rows of one count at a time).
 class GeneratorNetImpl : public torch::nn::Module {
  public:
-  GeneratorNetImpl(const GeneratorConfig& c, int observation_size, int vocab_size)
-      : num_blocks_((observation_size - 2) / kFloatsPerBlock) {
+  GeneratorNetImpl(const GeneratorConfig& c, int vocab_size) {
     encoder2_ = register_module("encoder2", torch::nn::Linear(c.hidden, c.hidden));
     block1_ = register_module("block1", torch::nn::Linear(3 * kFloatsPerBlock, c.hidden));
     block2_ = register_module("block2", torch::nn::Linear(c.hidden, c.hidden));
@@ -131,14 +139,16 @@ class GeneratorNetImpl : public torch::nn::Module {
     }
     if (c.decoder != "goal") output_ = register_module("output", torch::nn::Linear(c.hidden + attended_, vocab_size));
     if (pairs) {
-      std::vector<int64_t> first, second;
-      for (int i = 0; i < num_blocks_; ++i) {
-        for (int j = 0; j < num_blocks_; ++j) {
-          if (i != j) first.push_back(i), second.push_back(j);
+      for (int n = 2; n <= kMaxBlocks; ++n) {
+        std::vector<int64_t> first, second;
+        for (int i = 0; i < n; ++i) {
+          for (int j = 0; j < n; ++j) {
+            if (i != j) first.push_back(i), second.push_back(j);
+          }
         }
+        pair_first_[n] = torch::tensor(first, torch::kInt64);
+        pair_second_[n] = torch::tensor(second, torch::kInt64);
       }
-      pair_first_ = torch::tensor(first, torch::kInt64);
-      pair_second_ = torch::tensor(second, torch::kInt64);
       pair_geometry_ = c.pair_geometry;
       const int per_state = pair_geometry_ ? kPairGeometry : 2;
       pair1_ = register_module("pair1", torch::nn::Linear(2 * per_state + 2 * kNumColors, c.hidden));
@@ -160,13 +170,14 @@ class GeneratorNetImpl : public torch::nn::Module {
       return {repeat(pair), repeat(blocks), repeat(pairs), repeat(block_keys), repeat(pair_keys)};
     }
   };
-  // [B, 3D] (start, state, change) -> codes.
+  // [B, 3D] (start, state, change) of rows of one block count -> codes.
   Code Encode(const torch::Tensor& pair) {
     const int64_t batch = pair.size(0), D = pair.size(1) / 3;
+    const int n = BlockCountOf(static_cast<int>(D));
     // Each block's floats in the three parts, side by side: [B, n, 3 * kFloatsPerBlock].
     std::vector<torch::Tensor> parts;
     for (int part = 0; part < 3; ++part) {
-      parts.push_back(pair.narrow(1, part * D, num_blocks_ * kFloatsPerBlock).view({batch, num_blocks_, kFloatsPerBlock}));
+      parts.push_back(pair.narrow(1, part * D, n * kFloatsPerBlock).view({batch, n, kFloatsPerBlock}));
     }
     Code code;
     code.blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
@@ -178,12 +189,13 @@ class GeneratorNetImpl : public torch::nn::Module {
       // the length and direction as inputs each limit is one threshold of one input.
       auto geometry = [&](const torch::Tensor& part) {
         const torch::Tensor positions = part.narrow(2, 0, 2);
-        const torch::Tensor offset = positions.index_select(1, pair_first_) - positions.index_select(1, pair_second_);
+        const torch::Tensor offset = positions.index_select(1, pair_first_[n]) - positions.index_select(1, pair_second_[n]);
         if (!pair_geometry_) return offset;
         const torch::Tensor length = offset.norm(2, 2, true);
         return torch::cat({offset, length, offset / length.clamp_min(kMinPairDistance)}, 2);
       };
-      const torch::Tensor pair_colours = torch::cat({colours.index_select(1, pair_first_), colours.index_select(1, pair_second_)}, 2);
+      const torch::Tensor pair_colours =
+          torch::cat({colours.index_select(1, pair_first_[n]), colours.index_select(1, pair_second_[n])}, 2);
       const torch::Tensor input = torch::cat({geometry(parts[0]), geometry(parts[1]), pair_colours}, 2);
       code.pairs = torch::relu(pair2_->forward(torch::relu(pair1_->forward(input))));
       code.pair_keys = pair_key_ ? code.pairs + pair_key_->forward(pair_colours) : code.pairs;
@@ -253,7 +265,6 @@ class GeneratorNetImpl : public torch::nn::Module {
   static constexpr int kPairGeometry = 5;
   // Below this (scaled) length a direction is noise; blocks are never this close (5 cm cubes).
   static constexpr float kMinPairDistance = 1e-3f;
-  int num_blocks_;
   int hidden_ = 0, attended_ = 0;  // GRU width; width of the attended codes
   bool pair_geometry_ = false;
   torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
@@ -261,7 +272,8 @@ class GeneratorNetImpl : public torch::nn::Module {
   torch::nn::Linear block_key_{nullptr}, pair_key_{nullptr};  // with colour_keys
   torch::nn::Linear relation_head1_{nullptr}, relation_head2_{nullptr}, region_head1_{nullptr}, region_head2_{nullptr};
   torch::nn::Linear nothing_head_{nullptr};  // describe_nothing
-  torch::Tensor pair_first_, pair_second_;  // block indices of each ordered pair
+  // Per block count, the block indices of each ordered pair.
+  std::array<torch::Tensor, kMaxBlocks + 1> pair_first_, pair_second_;
   torch::nn::Embedding embedding_{nullptr};
   torch::nn::GRU gru_{nullptr};       // without input feeding: the whole sequence in one call
   torch::nn::GRUCell cell_{nullptr};  // with it: one step at a time
@@ -319,6 +331,86 @@ torch::Tensor NextTokenLogProbs(const torch::Tensor& logits, int position, int t
   return torch::log_softmax(masked, 1);
 }
 
+// The goal decoder's candidates in a scene of n blocks, in GoalLogits' order: per ordered pair
+// of blocks a relation each, then "near"; per block a region each; with describe_nothing, last,
+// "nothing was achieved".
+struct GoalCandidates {
+  int blocks;
+  bool with_nothing;
+
+  int pairs() const { return blocks * (blocks - 1); }
+  int goals() const { return pairs() * GeneratorNetImpl::kScoresPerPair + blocks * kNumRegions; }
+  int size() const { return goals() + (with_nothing ? 1 : 0); }
+  bool is_nothing(int candidate) const { return candidate == goals(); }
+  // Ordered pair p's blocks, in GeneratorNetImpl's order: (0,1), (0,2), ..., (1,0), ...
+  std::pair<int, int> PairBlocks(int p) const {
+    const int first = p / (blocks - 1), rest = p % (blocks - 1);
+    return {first, rest < first ? rest : rest + 1};
+  }
+  int PairIndex(int first, int second) const { return first * (blocks - 1) + (second < first ? second : second - 1); }
+  // The colour of each block slot of an observation.
+  std::vector<Color> SlotColours(const float* observation) const {
+    std::vector<Color> colours(blocks);
+    for (int b = 0; b < blocks; ++b) {
+      const float* one_hot = observation + b * kFloatsPerBlock + 2;
+      colours[b] = static_cast<Color>(std::max_element(one_hot, one_hot + kNumColors) - one_hot);
+    }
+    return colours;
+  }
+  Goal CandidateGoal(int candidate, const std::vector<Color>& colours) const {
+    const int pair_scores = pairs() * GeneratorNetImpl::kScoresPerPair;
+    if (candidate >= pair_scores) {
+      const int block = (candidate - pair_scores) / kNumRegions;
+      return Goal::MakeRegion(colours[block], static_cast<Region>((candidate - pair_scores) % kNumRegions));
+    }
+    const auto [first, second] = PairBlocks(candidate / GeneratorNetImpl::kScoresPerPair);
+    const int score = candidate % GeneratorNetImpl::kScoresPerPair;
+    if (score == kNumRelations) return Goal::MakeNear(colours[first], colours[second]);
+    return Goal::MakeRelation(colours[first], static_cast<Relation>(score), colours[second]);
+  }
+  // The candidates that say a goal: its own and the same fact said the other way round
+  // ("A left of B" is "B right of A"; "near" is symmetric). Empty when the scene lacks a block.
+  std::vector<int> CandidatesOf(const Goal& goal, const std::vector<Color>& colours) const {
+    auto slot = [&](Color c) { return static_cast<int>(std::find(colours.begin(), colours.end(), c) - colours.begin()); };
+    const int s = slot(goal.subject), r = slot(goal.reference);
+    if (s >= blocks) return {};
+    if (goal.kind == GoalKind::kRegion) {
+      return {pairs() * GeneratorNetImpl::kScoresPerPair + s * kNumRegions + static_cast<int>(goal.region)};
+    }
+    if (r >= blocks || r == s) return {};
+    const int own = PairIndex(s, r) * GeneratorNetImpl::kScoresPerPair +
+                    (goal.kind == GoalKind::kNear ? kNumRelations : static_cast<int>(goal.relation));
+    return {own, Reverse(own)};
+  }
+  // The candidate that says the same fact the other way round: "A left of B" for "B right of
+  // A", "B near A" for "A near B"; a region candidate itself.
+  int Reverse(int candidate) const {
+    const int k = GeneratorNetImpl::kScoresPerPair, score = candidate % k;
+    if (candidate >= pairs() * k) return candidate;
+    const auto [first, second] = PairBlocks(candidate / k);
+    // Colours stand in for the slots: only the relation's inverse is read.
+    const int inverse = score == kNumRelations ? score
+                        : static_cast<int>(OtherWayRound(Goal::MakeRelation(Color::kRed, static_cast<Relation>(score),
+                                                                            Color::kGreen)).relation);
+    return PairIndex(second, first) * k + inverse;
+  }
+};
+
+// Row indices grouped by their observation size, in order of first appearance, each group in
+// the rows' order: a forward runs on the rows of one block count.
+std::vector<std::vector<int>> RowsBySize(const PairSet& pairs, const std::vector<int>& rows) {
+  if (pairs.sizes.empty()) return {rows};
+  std::vector<std::vector<int>> groups;
+  std::vector<int> group_sizes;
+  for (int row : rows) {
+    const int size = pairs.row_size(row);
+    const size_t g = std::find(group_sizes.begin(), group_sizes.end(), size) - group_sizes.begin();
+    if (g == group_sizes.size()) group_sizes.push_back(size), groups.emplace_back();
+    groups[g].push_back(row);
+  }
+  return groups;
+}
+
 // ---- the generator ----
 
 struct InstructionGenerator::Impl {
@@ -336,105 +428,56 @@ struct InstructionGenerator::Impl {
   std::unique_ptr<InstructionTable> phrasings;
 
   bool goal_decoder() const { return config.decoder == "goal"; }
-  int num_blocks() const { return (observation_size - 2) / kFloatsPerBlock; }
-  int num_pairs() const { return num_blocks() * (num_blocks() - 1); }
-  int num_goal_candidates() const { return num_pairs() * GeneratorNetImpl::kScoresPerPair + num_blocks() * kNumRegions; }
-  // The goals, then with describe_nothing the candidate "nothing was achieved".
-  int num_candidates() const { return num_goal_candidates() + (config.describe_nothing ? 1 : 0); }
-  bool is_nothing(int candidate) const { return candidate == num_goal_candidates(); }
-  // Ordered pair p's blocks, in GeneratorNetImpl's order: (0,1), (0,2), ..., (1,0), ...
-  std::pair<int, int> PairBlocks(int p) const {
-    const int first = p / (num_blocks() - 1), rest = p % (num_blocks() - 1);
-    return {first, rest < first ? rest : rest + 1};
-  }
-  int PairIndex(int first, int second) const { return first * (num_blocks() - 1) + (second < first ? second : second - 1); }
-  // The colour of each block slot of an observation.
-  std::vector<Color> SlotColours(const float* observation) const {
-    std::vector<Color> colours(num_blocks());
-    for (int b = 0; b < num_blocks(); ++b) {
-      const float* one_hot = observation + b * kFloatsPerBlock + 2;
-      colours[b] = static_cast<Color>(std::max_element(one_hot, one_hot + kNumColors) - one_hot);
-    }
-    return colours;
-  }
-  Goal CandidateGoal(int candidate, const std::vector<Color>& colours) const {
-    const int pair_scores = num_pairs() * GeneratorNetImpl::kScoresPerPair;
-    if (candidate >= pair_scores) {
-      const int block = (candidate - pair_scores) / kNumRegions;
-      return Goal::MakeRegion(colours[block], static_cast<Region>((candidate - pair_scores) % kNumRegions));
-    }
-    const auto [first, second] = PairBlocks(candidate / GeneratorNetImpl::kScoresPerPair);
-    const int score = candidate % GeneratorNetImpl::kScoresPerPair;
-    if (score == kNumRelations) return Goal::MakeNear(colours[first], colours[second]);
-    return Goal::MakeRelation(colours[first], static_cast<Relation>(score), colours[second]);
-  }
-  // The candidates that say a goal: its own and the same fact said the other way round
-  // ("A left of B" is "B right of A"; "near" is symmetric). Empty when the scene lacks a block.
-  std::vector<int> CandidatesOf(const Goal& goal, const std::vector<Color>& colours) const {
-    auto slot = [&](Color c) { return static_cast<int>(std::find(colours.begin(), colours.end(), c) - colours.begin()); };
-    const int s = slot(goal.subject), r = slot(goal.reference), n = num_blocks();
-    if (s >= n) return {};
-    if (goal.kind == GoalKind::kRegion) return {num_pairs() * GeneratorNetImpl::kScoresPerPair + s * kNumRegions + static_cast<int>(goal.region)};
-    if (r >= n || r == s) return {};
-    const int own = PairIndex(s, r) * GeneratorNetImpl::kScoresPerPair +
-                    (goal.kind == GoalKind::kNear ? kNumRelations : static_cast<int>(goal.relation));
-    return {own, Reverse(own)};
-  }
-  // The candidate that says the same fact the other way round: "A left of B" for "B right of
-  // A", "B near A" for "A near B"; a region candidate itself.
-  int Reverse(int candidate) const {
-    const int k = GeneratorNetImpl::kScoresPerPair, score = candidate % k;
-    if (candidate >= num_pairs() * k) return candidate;
-    const auto [first, second] = PairBlocks(candidate / k);
-    // Colours stand in for the slots: only the relation's inverse is read.
-    const int inverse = score == kNumRelations ? score
-                        : static_cast<int>(OtherWayRound(Goal::MakeRelation(Color::kRed, static_cast<Relation>(score),
-                                                                            Color::kGreen)).relation);
-    return PairIndex(second, first) * k + inverse;
-  }
+  // Rows of row_size floats, 0 standing for the generator's own observation size.
+  int RowSize(int row_size) const { return row_size > 0 ? row_size : observation_size; }
   // A start state's hash: it picks the phrasings and the ways round of the row's descriptions.
-  uint64_t StartHash(const float* start) const {
-    return std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), observation_size * sizeof(float)));
+  static uint64_t StartHash(const float* start, int row_size) {
+    return std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), row_size * sizeof(float)));
   }
   // [rows, candidates]: true where a candidate says the row's instruction, or "nothing" for an
   // empty one (none when its text does not parse or names a block the scene lacks, or is empty
   // without describe_nothing: such rows do not train the goal decoder).
+  GoalCandidates Candidates(int row_size) const { return {BlockCountOf(row_size), config.describe_nothing}; }
+  // Rows of one block count.
   torch::Tensor GoalTargets(const PairSet& pairs, const std::vector<int>& rows) const {
     if (tokenizer == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
-    torch::Tensor targets = torch::zeros({static_cast<int64_t>(rows.size()), num_candidates()}, torch::kBool);
+    const GoalCandidates candidates = Candidates(pairs.row_size(rows.front()));
+    torch::Tensor targets = torch::zeros({static_cast<int64_t>(rows.size()), candidates.size()}, torch::kBool);
     auto a = targets.accessor<bool, 2>();
     for (size_t i = 0; i < rows.size(); ++i) {
       const std::string text = tokenizer->Decode(pairs.ids(rows[i]), pairs.counts[rows[i]]);
-      if (text.empty() && config.describe_nothing) a[i][num_goal_candidates()] = true;
+      if (text.empty() && config.describe_nothing) a[i][candidates.goals()] = true;
       const ParseResult parsed = Parse(text);
       if (!parsed.ok) continue;
-      for (int c : CandidatesOf(parsed.goal, SlotColours(pairs.start(rows[i])))) a[i][c] = true;
+      for (int c : candidates.CandidatesOf(parsed.goal, candidates.SlotColours(pairs.start(rows[i])))) a[i][c] = true;
     }
     return targets;
   }
   // The goal decoder's descriptions: for each row `chosen` candidates [n, k], written in a
   // training phrasing that depends on the goal and the row's start state only, so that one
   // episode's states get the same text for the same goal (consistent_reward compares texts).
-  Descriptions WriteGoals(const float* starts, int n, const torch::Tensor& chosen, const torch::Tensor& log_probs) const {
+  Descriptions WriteGoals(const float* starts, int n, int row_size, const torch::Tensor& chosen,
+                          const torch::Tensor& log_probs) const {
     const int k = static_cast<int>(chosen.size(1)), L = token_length;
+    const GoalCandidates candidates = Candidates(row_size);
     Descriptions out{n, k, L, std::vector<int32_t>(static_cast<size_t>(n) * k * L, kPadId), std::vector<int32_t>(n * k),
                      std::vector<float>(n * k)};
     const auto chosen_a = chosen.accessor<int64_t, 2>();
     const auto log_a = log_probs.accessor<float, 2>();
     for (int i = 0; i < n; ++i) {
-      const float* start = starts + static_cast<size_t>(i) * observation_size;
-      const uint64_t start_hash = StartHash(start);
-      const std::vector<Color> colours = SlotColours(start);
+      const float* start = starts + static_cast<size_t>(i) * row_size;
+      const uint64_t start_hash = StartHash(start, row_size);
+      const std::vector<Color> colours = candidates.SlotColours(start);
       for (int j = 0; j < k; ++j) {
         const int candidate = static_cast<int>(chosen_a[i][j]);
         out.log_probs[i * k + j] = log_a[i][candidate];
-        if (is_nothing(candidate)) {  // the empty description
+        if (candidates.is_nothing(candidate)) {  // the empty description
           out.tokens[(static_cast<size_t>(i) * k + j) * L] = kBosId;
           out.tokens[(static_cast<size_t>(i) * k + j) * L + 1] = kEosId;
           out.counts[i * k + j] = 2;
           continue;
         }
-        const Goal goal = CandidateGoal(candidate, colours);
+        const Goal goal = candidates.CandidateGoal(candidate, colours);
         const int phrasing = static_cast<int>((start_hash ^ (GoalIndex(goal) * 0x9E3779B97F4A7C15ULL)) % phrasings->phrasings(goal));
         int count = 0;
         const int32_t* ids = phrasings->Tokens(goal, phrasing, &count);
@@ -449,19 +492,20 @@ struct InstructionGenerator::Impl {
   // row's start state picks (the other is -inf). So one episode says one fact one way at all its
   // states (consistent_reward compares texts), and the choice between facts is not split
   // between their two ways.
-  torch::Tensor GoalLogProbs(const float* starts, const float* states, int n) {
+  torch::Tensor GoalLogProbs(const float* starts, const float* states, int n, int row_size) {
     torch::NoGradGuard no_grad;
     if (phrasings == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
-    const torch::Tensor views = torch::log_softmax(net->GoalLogits(Encode(starts, states, n, 1)), 1);
-    const int C = num_candidates();
+    const torch::Tensor views = torch::log_softmax(net->GoalLogits(Encode(starts, states, n, row_size, 1)), 1);
+    const GoalCandidates candidates = Candidates(row_size);
+    const int C = candidates.size();
     std::vector<int64_t> reverse(C);
-    for (int c = 0; c < C; ++c) reverse[c] = Reverse(c);
+    for (int c = 0; c < C; ++c) reverse[c] = candidates.Reverse(c);
     const torch::Tensor reverse_index = torch::tensor(reverse, torch::kInt64);
     const torch::Tensor reversed = views.index_select(1, reverse_index);
     torch::Tensor open = torch::ones({n, C}, torch::kBool);
     auto open_a = open.accessor<bool, 2>();
     for (int i = 0; i < n; ++i) {
-      const uint64_t hash = StartHash(starts + static_cast<size_t>(i) * observation_size);
+      const uint64_t hash = StartHash(starts + static_cast<size_t>(i) * row_size, row_size);
       for (int c = 0; c < C; ++c) {
         if (reverse[c] == c) continue;
         const int fact = std::min<int>(c, static_cast<int>(reverse[c]));
@@ -474,20 +518,21 @@ struct InstructionGenerator::Impl {
     return facts.masked_fill(open.logical_not(), -INFINITY);
   }
 
-  // Pair rows as tensors: state pairs [n, 3D] and tokens [n, L]; `augment` permutes colours.
+  // Pair rows of one block count as tensors: state pairs [n, 3D] and tokens [n, L]; `augment`
+  // permutes colours.
   void Gather(const PairSet& pairs, const std::vector<int>& rows, bool augment, torch::Tensor* pair,
               torch::Tensor* tokens) {
-    const int n = static_cast<int>(rows.size());
-    std::vector<float> starts(static_cast<size_t>(n) * observation_size), ends(starts.size());
+    const int n = static_cast<int>(rows.size()), D = pairs.row_size(rows.front());
+    std::vector<float> starts(static_cast<size_t>(n) * D), ends(starts.size());
     std::vector<int32_t> ids(static_cast<size_t>(n) * token_length);
-    const int num_blocks = (observation_size - 2) / kFloatsPerBlock;
+    const int num_blocks = BlockCountOf(D);
     std::array<int, kNumColors> permutation;
     for (int i = 0; i < n; ++i) {
-      float* start = starts.data() + static_cast<size_t>(i) * observation_size;
-      float* end = ends.data() + static_cast<size_t>(i) * observation_size;
+      float* start = starts.data() + static_cast<size_t>(i) * D;
+      float* end = ends.data() + static_cast<size_t>(i) * D;
       int32_t* row_ids = ids.data() + static_cast<size_t>(i) * token_length;
-      std::copy_n(pairs.start(rows[i]), observation_size, start);
-      std::copy_n(pairs.end(rows[i]), observation_size, end);
+      std::copy_n(pairs.start(rows[i]), D, start);
+      std::copy_n(pairs.end(rows[i]), D, end);
       std::copy_n(pairs.ids(rows[i]), token_length, row_ids);
       if (!augment || colour_tokens.empty()) continue;
       // Colour c becomes permutation[c], in both states and in the words.
@@ -510,26 +555,26 @@ struct InstructionGenerator::Impl {
         }
       }
     }
-    *pair = StatePair(Rows(starts.data(), n, observation_size), Rows(ends.data(), n, observation_size));
+    *pair = StatePair(Rows(starts.data(), n, D), Rows(ends.data(), n, D));
     *tokens = TokenRows(ids.data(), n, token_length);
   }
 
-  // The codes of n (start, state) rows, each repeated `copies` times in a row.
-  GeneratorNetImpl::Code Encode(const float* starts, const float* states, int n, int copies) {
-    GeneratorNetImpl::Code code = net->Encode(StatePair(Rows(starts, n, observation_size), Rows(states, n, observation_size)));
+  // The codes of n (start, state) rows of row_size floats, each repeated `copies` times in a row.
+  GeneratorNetImpl::Code Encode(const float* starts, const float* states, int n, int row_size, int copies) {
+    GeneratorNetImpl::Code code = net->Encode(StatePair(Rows(starts, n, row_size), Rows(states, n, row_size)));
     return copies == 1 ? code : code.Repeated(copies);
   }
 
   // Decodes `copies` descriptions of each row, one position at a time, taking the token that
   // `choose` picks from each row's next-token log-probabilities [rows, V]. The last position can
   // only be EOS, so every description ends.
-  Descriptions Unroll(const float* starts, const float* states, int n, int copies,
+  Descriptions Unroll(const float* starts, const float* states, int n, int row_size, int copies,
                       const std::function<torch::Tensor(const torch::Tensor&)>& choose) {
     torch::NoGradGuard no_grad;
     const int L = token_length, rows = n * copies;
     Descriptions out{n, copies, L, std::vector<int32_t>(static_cast<size_t>(rows) * L, kPadId),
                      std::vector<int32_t>(rows, 1), std::vector<float>(rows, 0)};
-    const GeneratorNetImpl::Code code = Encode(starts, states, n, copies);
+    const GeneratorNetImpl::Code code = Encode(starts, states, n, row_size, copies);
     torch::Tensor hidden = net->InitialState(code);
     torch::Tensor previous = torch::full({rows, 1}, kBosId, torch::kInt64);
     std::vector<bool> done(rows, false);
@@ -557,26 +602,50 @@ struct InstructionGenerator::Impl {
     return out;
   }
 
+  // A loss over rows of several block counts: each count's rows run through the network apart,
+  // and their mean losses are weighed by how many rows (or tokens) each has; the rows of one
+  // count give their own loss unchanged. `group_loss`: rows of one count -> {mean, weight}, the
+  // mean undefined when they train nothing.
+  using GroupLoss = std::function<std::pair<torch::Tensor, double>(const std::vector<int>&)>;
+  static torch::Tensor Pooled(const std::vector<std::vector<int>>& groups, const GroupLoss& group_loss) {
+    if (groups.size() == 1) return group_loss(groups.front()).first;
+    torch::Tensor total;
+    double weight = 0;
+    for (const std::vector<int>& group : groups) {
+      const auto [mean, w] = group_loss(group);
+      if (!mean.defined() || w == 0) continue;
+      total = total.defined() ? total + mean * w : mean * w;
+      weight += w;
+    }
+    return total.defined() ? total / weight : total;
+  }
   // The goal decoder's loss on colour-augmented rows: that of each row's goal said either way
   // round. The targets come from the rows as they are (augmentation leaves the block slots, and
   // so the candidates, unchanged). Undefined when no row names a goal of its scene.
   torch::Tensor GoalLoss(const PairSet& pairs, const std::vector<int>& rows) {
-    torch::Tensor pair, tokens;
-    const torch::Tensor targets = GoalTargets(pairs, rows);
-    Gather(pairs, rows, true, &pair, &tokens);
-    const torch::Tensor logits = net->GoalLogits(net->Encode(pair));
-    const torch::Tensor said = torch::logsumexp(logits.masked_fill(targets.logical_not(), -INFINITY), 1);
-    const torch::Tensor trained = targets.any(1);
-    if (!trained.any().item<bool>()) return {};
-    return (torch::logsumexp(logits, 1) - said).masked_select(trained).mean();
+    return Pooled(RowsBySize(pairs, rows), [&](const std::vector<int>& group) -> std::pair<torch::Tensor, double> {
+      torch::Tensor pair, tokens;
+      const torch::Tensor targets = GoalTargets(pairs, group);
+      Gather(pairs, group, true, &pair, &tokens);
+      const torch::Tensor logits = net->GoalLogits(net->Encode(pair));
+      const torch::Tensor said = torch::logsumexp(logits.masked_fill(targets.logical_not(), -INFINITY), 1);
+      const torch::Tensor trained = targets.any(1);
+      const int64_t trained_rows = trained.sum().item<int64_t>();
+      if (trained_rows == 0) return {};
+      return {(torch::logsumexp(logits, 1) - said).masked_select(trained).mean(), static_cast<double>(trained_rows)};
+    });
   }
   // The text decoder's teacher-forced cross-entropy on colour-augmented rows (padding ignored).
   torch::Tensor TextLoss(const PairSet& pairs, const std::vector<int>& rows) {
-    torch::Tensor pair, tokens;
-    Gather(pairs, rows, true, &pair, &tokens);
-    const torch::Tensor targets = tokens.narrow(1, 1, token_length - 1);
-    return torch::nn::functional::cross_entropy(Logits(pair, tokens).reshape({-1, vocab_size}), targets.reshape({-1}),
-                                                torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kPadId));
+    return Pooled(RowsBySize(pairs, rows), [&](const std::vector<int>& group) -> std::pair<torch::Tensor, double> {
+      torch::Tensor pair, tokens;
+      Gather(pairs, group, true, &pair, &tokens);
+      const torch::Tensor targets = tokens.narrow(1, 1, token_length - 1);
+      const torch::Tensor loss = torch::nn::functional::cross_entropy(
+          Logits(pair, tokens).reshape({-1, vocab_size}), targets.reshape({-1}),
+          torch::nn::functional::CrossEntropyFuncOptions().ignore_index(kPadId));
+      return {loss, targets.ne(kPadId).sum().item<double>()};
+    });
   }
 
   // Teacher forcing: logits for positions 1..L-1 from the tokens before them.
@@ -597,7 +666,7 @@ InstructionGenerator::InstructionGenerator(const GeneratorConfig& config, int ob
   m.observation_size = observation_size;
   m.vocab_size = vocab_size;
   m.token_length = token_length;
-  m.net = GeneratorNet(config, observation_size, vocab_size);
+  m.net = GeneratorNet(config, vocab_size);
   m.augment_rng.seed(seed + 7);
   m.optimizer = std::make_unique<torch::optim::Adam>(m.net->parameters(),
                                                      torch::optim::AdamOptions(config.learning_rate));
@@ -630,43 +699,54 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
   if (rows.empty()) return 0;
   Impl& m = *impl_;
   torch::NoGradGuard no_grad;
-  torch::Tensor pair, tokens;
-  if (m.goal_decoder()) {
-    // The share of rows whose best goal is the row's instruction (said either way round).
-    const torch::Tensor targets = m.GoalTargets(pairs, rows);
-    m.Gather(pairs, rows, false, &pair, &tokens);
-    const torch::Tensor best = m.net->GoalLogits(m.net->Encode(pair)).argmax(1, true);
-    const torch::Tensor trained = targets.any(1);
-    const torch::Tensor right = targets.gather(1, best).squeeze(1) & trained;
-    return right.sum().item<double>() / std::max<int64_t>(1, trained.sum().item<int64_t>());
+  // Right and counted rows (goal decoder) or tokens (text decoder), summed over the block counts.
+  int64_t right = 0, counted = 0;
+  for (const std::vector<int>& group : RowsBySize(pairs, rows)) {
+    torch::Tensor pair, tokens;
+    if (m.goal_decoder()) {
+      // The share of rows whose best goal is the row's instruction (said either way round).
+      const torch::Tensor targets = m.GoalTargets(pairs, group);
+      m.Gather(pairs, group, false, &pair, &tokens);
+      const torch::Tensor best = m.net->GoalLogits(m.net->Encode(pair)).argmax(1, true);
+      const torch::Tensor trained = targets.any(1);
+      right += (targets.gather(1, best).squeeze(1) & trained).sum().item<int64_t>();
+      counted += trained.sum().item<int64_t>();
+      continue;
+    }
+    m.Gather(pairs, group, false, &pair, &tokens);
+    const torch::Tensor predicted = m.Logits(pair, tokens).argmax(2);
+    const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
+    const torch::Tensor real = targets != kPadId;
+    right += (predicted.eq(targets) & real).sum().item<int64_t>();
+    counted += real.sum().item<int64_t>();
   }
-  m.Gather(pairs, rows, false, &pair, &tokens);
-  const torch::Tensor predicted = m.Logits(pair, tokens).argmax(2);
-  const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
-  const torch::Tensor real = targets != kPadId;
-  return (predicted.eq(targets) & real).sum().item<double>() / std::max<int64_t>(1, real.sum().item<int64_t>());
+  return static_cast<double>(right) / std::max<int64_t>(1, counted);
 }
 
-Descriptions InstructionGenerator::Greedy(const float* starts, const float* states, int n) const {
+Descriptions InstructionGenerator::Greedy(const float* starts, const float* states, int n, int row_size) const {
+  row_size = impl_->RowSize(row_size);
   if (impl_->goal_decoder()) {
-    const torch::Tensor log_probs = impl_->GoalLogProbs(starts, states, n);
-    return impl_->WriteGoals(starts, n, log_probs.argmax(1, true), log_probs);
+    const torch::Tensor log_probs = impl_->GoalLogProbs(starts, states, n, row_size);
+    return impl_->WriteGoals(starts, n, row_size, log_probs.argmax(1, true), log_probs);
   }
-  return impl_->Unroll(starts, states, n, 1, [](const torch::Tensor& log_probs) { return log_probs.argmax(1); });
+  return impl_->Unroll(starts, states, n, row_size, 1, [](const torch::Tensor& log_probs) { return log_probs.argmax(1); });
 }
 
-Descriptions InstructionGenerator::Beam(const float* starts, const float* states, int n, int width, int keep) const {
+Descriptions InstructionGenerator::Beam(const float* starts, const float* states, int n, int width, int keep,
+                                        int row_size) const {
   Impl& m = *impl_;
   torch::NoGradGuard no_grad;
   keep = std::min(keep, width);
+  row_size = m.RowSize(row_size);
   if (m.goal_decoder()) {
     // Every goal is one step: the beams are the `keep` best goals.
-    const torch::Tensor log_probs = m.GoalLogProbs(starts, states, n);
-    return m.WriteGoals(starts, n, std::get<1>(log_probs.topk(std::min<int64_t>(keep, log_probs.size(1)), 1)), log_probs);
+    const torch::Tensor log_probs = m.GoalLogProbs(starts, states, n, row_size);
+    return m.WriteGoals(starts, n, row_size, std::get<1>(log_probs.topk(std::min<int64_t>(keep, log_probs.size(1)), 1)),
+                        log_probs);
   }
   const int L = m.token_length, V = m.vocab_size, W = width;
   // Beams of row i are rows i*W .. i*W+W-1; at first only beam 0 is live.
-  const GeneratorNetImpl::Code code = m.Encode(starts, states, n, W);
+  const GeneratorNetImpl::Code code = m.Encode(starts, states, n, row_size, W);
   torch::Tensor hidden = m.net->InitialState(code);
   torch::Tensor scores = torch::full({n, W}, -INFINITY);
   scores.select(1, 0).fill_(0);
@@ -715,14 +795,16 @@ Descriptions InstructionGenerator::Beam(const float* starts, const float* states
   return out;
 }
 
-Descriptions InstructionGenerator::Sample(const float* starts, const float* states, int n, int samples,
-                                          uint64_t seed) const {
+Descriptions InstructionGenerator::Sample(const float* starts, const float* states, int n, int samples, uint64_t seed,
+                                          int row_size) const {
   torch::Generator generator = at::make_generator<at::CPUGeneratorImpl>(seed);
+  row_size = impl_->RowSize(row_size);
   if (impl_->goal_decoder()) {
-    const torch::Tensor log_probs = impl_->GoalLogProbs(starts, states, n);
-    return impl_->WriteGoals(starts, n, torch::multinomial(log_probs.exp(), samples, true, generator), log_probs);
+    const torch::Tensor log_probs = impl_->GoalLogProbs(starts, states, n, row_size);
+    return impl_->WriteGoals(starts, n, row_size, torch::multinomial(log_probs.exp(), samples, true, generator),
+                             log_probs);
   }
-  return impl_->Unroll(starts, states, n, samples, [&](const torch::Tensor& log_probs) {
+  return impl_->Unroll(starts, states, n, row_size, samples, [&](const torch::Tensor& log_probs) {
     return torch::multinomial(log_probs.exp(), 1, false, generator).squeeze(1);
   });
 }

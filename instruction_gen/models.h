@@ -14,19 +14,27 @@
 namespace higher {
 
 // Training pairs as plain arrays: the instruction achieved between a start and an end state.
+// Pairs of several block counts share one set: a row holds observation_size floats (the largest
+// count's), and a pair of fewer blocks fills the start of its row, its own size in `sizes`.
 struct PairSet {
-  int observation_size = 0;
+  int observation_size = 0;  // floats per row: the largest observation a row holds
   int token_length = 0;
   std::vector<float> starts, ends;  // size x observation_size
   std::vector<int32_t> tokens;      // size x token_length, BOS ... EOS then padding
   std::vector<int32_t> counts;      // ids before padding
   std::vector<int8_t> kinds;        // the instruction's goal kind (from the grammar), -1 unknown
+  // Per row its observation's size: empty until a row smaller than observation_size is added.
+  std::vector<int16_t> sizes;
 
   PairSet(int obs_size, int tokens_per_row) : observation_size(obs_size), token_length(tokens_per_row) {}
   int size() const { return static_cast<int>(counts.size()); }
-  void Add(const float* start, const float* end, const int32_t* ids, int count, int kind);
-  void AddRow(const PairSet& other, int i) { Add(other.start(i), other.end(i), other.ids(i), other.counts[i], other.kinds[i]); }
+  // A pair whose states have `row_size` floats (0: observation_size); a larger one throws.
+  void Add(const float* start, const float* end, const int32_t* ids, int count, int kind, int row_size = 0);
+  void AddRow(const PairSet& other, int i) {
+    Add(other.start(i), other.end(i), other.ids(i), other.counts[i], other.kinds[i], other.row_size(i));
+  }
   void EraseFront(int n);  // drops the n oldest pairs
+  int row_size(int i) const { return sizes.empty() ? observation_size : sizes[i]; }
   const float* start(int i) const { return starts.data() + static_cast<size_t>(i) * observation_size; }
   const float* end(int i) const { return ends.data() + static_cast<size_t>(i) * observation_size; }
   const int32_t* ids(int i) const { return tokens.data() + static_cast<size_t>(i) * token_length; }
@@ -59,18 +67,22 @@ class InstructionGenerator {
   // language it reads its targets in and writes its goals in; it needs it before training or
   // decoding.
   void SetTokenizer(const Tokenizer& tokenizer);
-  // One teacher-forced cross-entropy Adam step on the given pair rows; returns the loss.
+  // One teacher-forced cross-entropy Adam step on the given pair rows, of any block counts (each
+  // count's rows run through the network apart, their losses weighed together); returns the loss.
   float TrainStep(const PairSet& pairs, const std::vector<int>& rows);
   // Share of next tokens (EOS included, padding not) predicted right under teacher forcing; for
   // the goal decoder, the share of rows whose best goal is the row's instruction.
   double TokenAccuracy(const PairSet& pairs, const std::vector<int>& rows) const;
 
-  // Decoding of n (start, state) rows; every description ends with EOS within token_length ids.
-  Descriptions Greedy(const float* starts, const float* states, int n) const;
+  // Decoding of n (start, state) rows of row_size floats each (0: the observation size the
+  // generator was made for; any block count's will do, as no weight depends on the count); every
+  // description ends with EOS within token_length ids.
+  Descriptions Greedy(const float* starts, const float* states, int n, int row_size = 0) const;
   // The `keep` best of `width` beams per row, best first.
-  Descriptions Beam(const float* starts, const float* states, int n, int width, int keep) const;
+  Descriptions Beam(const float* starts, const float* states, int n, int width, int keep, int row_size = 0) const;
   // `samples` independent draws per row from the decoder's distribution.
-  Descriptions Sample(const float* starts, const float* states, int n, int samples, uint64_t seed) const;
+  Descriptions Sample(const float* starts, const float* states, int n, int samples, uint64_t seed,
+                      int row_size = 0) const;
 
   // Network and optimizer as bytes (a torch archive), and back; Deserialize checks shapes.
   std::string Serialize() const;

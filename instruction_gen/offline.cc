@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <map>
 #include <numeric>
 #include <random>
 
@@ -21,31 +22,41 @@ namespace {
 constexpr const char* kGeneratorFormat = "higher.generator/1";
 constexpr int kDecodeBatch = 256;  // rows decoded together in evaluation
 constexpr char kPairsMagic[] = "HIGHER-PAIRS/1";
+constexpr char kPairsWithSizesMagic[] = "HIGHER-PAIRS/2";  // pairs of several block counts
 constexpr size_t kErrorExamples = 12;  // wrong relation descriptions quoted in the report
+
+// generator.json's "num_blocks": the count, or the counts as text ("2-5") for several.
+nlohmann::json BlockCountsJson(const EnvConfig& env) {
+  return MixedBlocks(env) ? nlohmann::json(BlockCountsText(env.block_counts)) : nlohmann::json(env.num_blocks);
+}
+std::vector<int> BlockCountsFromJson(const nlohmann::json& value) {
+  if (value.is_number_integer()) return ParseBlockCounts(std::to_string(value.get<int>()), "num_blocks");
+  if (value.is_string()) return ParseBlockCounts(value.get<std::string>(), "num_blocks");
+  throw std::runtime_error("expected a block count or counts as text (\"2-5\")");
+}
 
 }  // namespace
 
-PairSet PairsFromBytes(const std::string& bytes, int observation_size, int token_length, const std::string& what) {
-  PairSet pairs(observation_size, token_length);
-  ByteReader in(bytes, 0, what);
+PairSet PairsOfDir(const GeneratorDir& dir, int token_length, const std::string& what) {
+  PairSet pairs(ObservationSize(dir.num_blocks), token_length);
+  ByteReader in(dir.pairs_bytes, 0, what);
   try {
-    GetPairs(&in, &pairs);
+    GetPairs(&in, &pairs, dir.pairs_with_sizes);
   } catch (const std::runtime_error& e) {
     throw std::runtime_error(what + ": " + e.what());
   }
   return pairs;
 }
 
-PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs,
-                  int* heldout_dropped) {
-  const int obs_size = ObservationSize(num_blocks);
-  PairSet pairs(obs_size, tokenizer.max_length());
+PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, const std::vector<int>& block_counts,
+                  int max_pairs, int* heldout_dropped) {
+  PairSet pairs(ObservationSize(block_counts.back()), tokenizer.max_length());
   std::vector<int32_t> ids(tokenizer.max_length());
   for (const std::string& path : paths) {
     RecordReader reader(path, false);
     Record record;
     // One pair, its text tokenized; a text the tokenizer cannot hold names its line.
-    auto add = [&](const float* start, const float* end, const std::string& text) {
+    auto add = [&](const float* start, const float* end, const std::string& text, int num_blocks) {
       const ParseResult parsed = Parse(text);
       if (parsed.ok && SplitOf(parsed.goal) == GoalSplit::kHeldout) {
         if (heldout_dropped != nullptr) ++*heldout_dropped;
@@ -57,22 +68,23 @@ PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokeni
       } catch (const TokenizerError& e) {
         throw DataError(path + ":" + std::to_string(reader.line()) + ": " + e.what());
       }
-      pairs.Add(start, end, ids.data(), count, parsed.ok ? static_cast<int>(parsed.goal.kind) : -1);
+      pairs.Add(start, end, ids.data(), count, parsed.ok ? static_cast<int>(parsed.goal.kind) : -1,
+                ObservationSize(num_blocks));
     };
     while (reader.Next(&record) && (max_pairs == 0 || pairs.size() < max_pairs)) {
       const int blocks = record.kind == Record::Kind::kPair ? record.pair.num_blocks : record.episode.num_blocks;
-      if (blocks != num_blocks) {
+      if (std::find(block_counts.begin(), block_counts.end(), blocks) == block_counts.end()) {
         throw DataError(path + ":" + std::to_string(reader.line()) + ": the record has " + std::to_string(blocks) +
-                        " blocks, the config " + std::to_string(num_blocks));
+                        " blocks, the config " + BlockCountsText(block_counts));
       }
       if (record.kind == Record::Kind::kPair) {
-        add(record.pair.start_state.data(), record.pair.end_state.data(), record.pair.instruction);
+        add(record.pair.start_state.data(), record.pair.end_state.data(), record.pair.instruction, blocks);
         continue;
       }
       const EpisodeRecord& e = record.episode;
-      if (e.success) add(e.state(0), e.state(e.steps()), e.instruction);
+      if (e.success) add(e.state(0), e.state(e.steps()), e.instruction, blocks);
       for (const std::string& text : e.achieved) {
-        if (max_pairs == 0 || pairs.size() < max_pairs) add(e.state(0), e.state(e.steps()), text);
+        if (max_pairs == 0 || pairs.size() < max_pairs) add(e.state(0), e.state(e.steps()), text, blocks);
       }
     }
   }
@@ -161,60 +173,85 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
   std::iota(all.begin(), all.end(), 0);
   report.token_accuracy = generator.TokenAccuracy(pairs, all);
 
-  // The best description of each pair, in batches; the oracle judges it against the two states.
+  // The best description of each pair, in batches of one block count; the oracle judges it
+  // against the two states.
   const Oracle oracle(env);
   std::vector<int> count_by_kind(kNumVerdictKinds, 0), correct_by_kind(kNumVerdictKinds, 0);
+  std::map<int, std::pair<std::vector<int>, std::vector<int>>> by_blocks;  // count -> (per kind: count, correct)
   int exact = 0, correct = 0;
   report.relation_errors.assign(kNumRelationErrors, 0);
-  for (int begin = 0; begin < pairs.size(); begin += kDecodeBatch) {
-    const int n = std::min(kDecodeBatch, pairs.size() - begin);
-    const Descriptions d = beam_width > 1 ? generator.Beam(pairs.start(begin), pairs.end(begin), n, beam_width, 1)
-                                          : generator.Greedy(pairs.start(begin), pairs.end(begin), n);
-    for (int i = 0; i < n; ++i) {
-      const int row = begin + i;
-      const std::string text = tokenizer.Decode(d.ids(i, 0), d.count(i, 0));
-      exact += text == tokenizer.Decode(pairs.ids(row), pairs.counts[row]);
-      const DescriptionVerdict verdict = JudgeDescription(oracle, text, pairs.start(row), pairs.end(row), env.num_blocks);
-      count_by_kind[verdict.kind] += 1;
-      correct += verdict.achieved;
-      correct_by_kind[verdict.kind] += verdict.achieved;
-      report.relation_records += pairs.kinds[row] == static_cast<int>(GoalKind::kRelation);
-      if (verdict.kind == static_cast<int>(GoalKind::kRelation) && !verdict.achieved) {
-        WorldState from, to;
-        DecodeObservation(pairs.start(row), env.num_blocks, &from);
-        DecodeObservation(pairs.end(row), env.num_blocks, &to);
-        const RelationErrorVerdict error = ClassifyRelationError(env, Parse(text).goal, from, to);
-        report.relation_errors[static_cast<int>(error.error)] += 1;
-        report.relation_errors_near_threshold += error.near_threshold;
-        if (report.relation_error_examples.size() < kErrorExamples) {
-          nlohmann::json achieved = nlohmann::json::array();
-          for (const Goal& goal : oracle.Achieved(from, to)) achieved.push_back(GoalKey(goal));
-          report.relation_error_examples.push_back({{"described", text},
-                                                    {"record", tokenizer.Decode(pairs.ids(row), pairs.counts[row])},
-                                                    {"error", RelationErrorName(error.error)},
-                                                    {"near_threshold", error.near_threshold},
-                                                    {"achieved", achieved}});
-        }
+  auto judge = [&](int row, int num_blocks, const std::string& text) {
+    exact += text == tokenizer.Decode(pairs.ids(row), pairs.counts[row]);
+    const DescriptionVerdict verdict = JudgeDescription(oracle, text, pairs.start(row), pairs.end(row), num_blocks);
+    count_by_kind[verdict.kind] += 1;
+    correct += verdict.achieved;
+    correct_by_kind[verdict.kind] += verdict.achieved;
+    auto& [blocks_count, blocks_correct] = by_blocks[num_blocks];
+    blocks_count.resize(kNumVerdictKinds), blocks_correct.resize(kNumVerdictKinds);
+    blocks_count[verdict.kind] += 1;
+    blocks_correct[verdict.kind] += verdict.achieved;
+    report.relation_records += pairs.kinds[row] == static_cast<int>(GoalKind::kRelation);
+    if (verdict.kind != static_cast<int>(GoalKind::kRelation) || verdict.achieved) return;
+    WorldState from, to;
+    DecodeObservation(pairs.start(row), num_blocks, &from);
+    DecodeObservation(pairs.end(row), num_blocks, &to);
+    const RelationErrorVerdict error = ClassifyRelationError(env, Parse(text).goal, from, to);
+    report.relation_errors[static_cast<int>(error.error)] += 1;
+    report.relation_errors_near_threshold += error.near_threshold;
+    if (report.relation_error_examples.size() < kErrorExamples) {
+      nlohmann::json achieved = nlohmann::json::array();
+      for (const Goal& goal : oracle.Achieved(from, to)) achieved.push_back(GoalKey(goal));
+      report.relation_error_examples.push_back({{"described", text},
+                                                {"record", tokenizer.Decode(pairs.ids(row), pairs.counts[row])},
+                                                {"error", RelationErrorName(error.error)},
+                                                {"near_threshold", error.near_threshold},
+                                                {"achieved", achieved}});
+    }
+  };
+  for (int size : RowSizes(pairs)) {
+    std::vector<int> rows;
+    for (int i = 0; i < pairs.size(); ++i) {
+      if (pairs.row_size(i) == size) rows.push_back(i);
+    }
+    for (size_t begin = 0; begin < rows.size(); begin += kDecodeBatch) {
+      const int n = static_cast<int>(std::min<size_t>(kDecodeBatch, rows.size() - begin));
+      std::vector<float> starts(static_cast<size_t>(n) * size), ends(starts.size());
+      for (int i = 0; i < n; ++i) {
+        std::copy_n(pairs.start(rows[begin + i]), size, starts.data() + static_cast<size_t>(i) * size);
+        std::copy_n(pairs.end(rows[begin + i]), size, ends.data() + static_cast<size_t>(i) * size);
       }
+      const Descriptions d = beam_width > 1 ? generator.Beam(starts.data(), ends.data(), n, beam_width, 1, size)
+                                            : generator.Greedy(starts.data(), ends.data(), n, size);
+      for (int i = 0; i < n; ++i) judge(rows[begin + i], BlockCountOf(size), tokenizer.Decode(d.ids(i, 0), d.count(i, 0)));
     }
   }
   report.exact_match = static_cast<double>(exact) / pairs.size();
   report.oracle_precision = static_cast<double>(correct) / pairs.size();
-  for (int k = 0; k < kNumVerdictKinds; ++k) {
-    if (count_by_kind[k] == 0) continue;
-    report.by_kind.push_back(
-        {VerdictKindName(k), {count_by_kind[k], static_cast<double>(correct_by_kind[k]) / count_by_kind[k]}});
+  auto kinds = [](const std::vector<int>& counts, const std::vector<int>& right) {
+    std::vector<std::pair<std::string, std::pair<int, double>>> out;
+    for (int k = 0; k < kNumVerdictKinds; ++k) {
+      if (counts[k] > 0) out.push_back({VerdictKindName(k), {counts[k], static_cast<double>(right[k]) / counts[k]}});
+    }
+    return out;
+  };
+  report.by_kind = kinds(count_by_kind, correct_by_kind);
+  if (by_blocks.size() > 1) {
+    for (const auto& [blocks, figures] : by_blocks) report.by_blocks.push_back({blocks, kinds(figures.first, figures.second)});
   }
   return report;
 }
 
 nlohmann::json GeneratorReport::ToJson() const {
-  nlohmann::json kinds = nlohmann::json::object();
-  for (const auto& [name, figures] : by_kind) kinds[name] = {{"count", figures.first}, {"oracle_precision", figures.second}};
+  auto kinds_json = [](const std::vector<std::pair<std::string, std::pair<int, double>>>& by) {
+    nlohmann::json kinds = nlohmann::json::object();
+    for (const auto& [name, figures] : by) kinds[name] = {{"count", figures.first}, {"oracle_precision", figures.second}};
+    return kinds;
+  };
+  const nlohmann::json kinds = kinds_json(by_kind);
   nlohmann::json errors = nlohmann::json::object();
   for (size_t e = 0; e < relation_errors.size(); ++e) errors[RelationErrorName(static_cast<RelationError>(e))] = relation_errors[e];
   errors["near_threshold"] = relation_errors_near_threshold;
-  return {{"pairs", pairs},
+  nlohmann::json out = {{"pairs", pairs},
           {"token_accuracy", token_accuracy},
           {"exact_match", exact_match},
           {"oracle_precision", oracle_precision},
@@ -223,27 +260,57 @@ nlohmann::json GeneratorReport::ToJson() const {
           {"relation_records", relation_records},
           {"relation_errors", errors},
           {"relation_error_examples", relation_error_examples}};
+  if (by_blocks.empty()) return out;
+  // Pairs of several block counts: each count's precision, overall and by kind.
+  nlohmann::json blocks_json = nlohmann::json::object();
+  for (const auto& [blocks, by] : by_blocks) {
+    int count = 0;
+    double right = 0;
+    for (const auto& [name, figures] : by) count += figures.first, right += figures.first * figures.second;
+    blocks_json[std::to_string(blocks)] = {{"pairs", count}, {"oracle_precision", count > 0 ? right / count : 0.0},
+                                           {"by_kind", kinds_json(by)}};
+  }
+  out["by_blocks"] = blocks_json;
+  return out;
 }
 
-void PutPairs(std::string* out, const PairSet& pairs) {
+void PutPairs(std::string* out, const PairSet& pairs, bool with_sizes) {
   PutVector(out, pairs.starts);
   PutVector(out, pairs.ends);
   PutVector(out, pairs.tokens);
   PutVector(out, pairs.counts);
   PutVector(out, pairs.kinds);
+  if (with_sizes) PutVector(out, pairs.sizes);
 }
 
-void GetPairs(ByteReader* in, PairSet* pairs) {
+void GetPairs(ByteReader* in, PairSet* pairs, bool with_sizes) {
   in->GetVector(&pairs->starts);
   in->GetVector(&pairs->ends);
   in->GetVector(&pairs->tokens);
   in->GetVector(&pairs->counts);
   in->GetVector(&pairs->kinds);
+  pairs->sizes.clear();
+  if (with_sizes) in->GetVector(&pairs->sizes);
   const size_t n = pairs->counts.size();
   if (pairs->kinds.size() != n || pairs->starts.size() != n * pairs->observation_size ||
-      pairs->ends.size() != n * pairs->observation_size || pairs->tokens.size() != n * pairs->token_length) {
+      pairs->ends.size() != n * pairs->observation_size || pairs->tokens.size() != n * pairs->token_length ||
+      (!pairs->sizes.empty() && pairs->sizes.size() != n)) {
     throw std::runtime_error("pairs of another shape than this config makes");
   }
+  for (int16_t size : pairs->sizes) {
+    if (size > pairs->observation_size || size < ObservationSize(2) || ObservationSize(BlockCountOf(size)) != size) {
+      throw std::runtime_error("a pair of " + std::to_string(size) + " floats, not a block count's observation");
+    }
+  }
+}
+
+// The observation sizes of a set's rows, ascending.
+std::vector<int> RowSizes(const PairSet& pairs) {
+  if (pairs.sizes.empty()) return pairs.size() > 0 ? std::vector<int>{pairs.observation_size} : std::vector<int>{};
+  std::vector<int> sizes(pairs.sizes.begin(), pairs.sizes.end());
+  std::sort(sizes.begin(), sizes.end());
+  sizes.erase(std::unique(sizes.begin(), sizes.end()), sizes.end());
+  return sizes;
 }
 
 namespace {
@@ -269,14 +336,15 @@ void SaveGeneratorDir(const std::string& dir, const GeneratorConfig& config, con
   };
   write("generator.bin", generator.Serialize());
   if (training_pairs != nullptr) {
-    std::string bytes(kPairsMagic);
-    PutPairs(&bytes, *training_pairs);
+    const bool with_sizes = !training_pairs->sizes.empty();
+    std::string bytes(with_sizes ? kPairsWithSizesMagic : kPairsMagic);
+    PutPairs(&bytes, *training_pairs, with_sizes);
     write("pairs.bin", bytes);
   }
   write("tokenizer.model", tokenizer.bytes());
   const nlohmann::json meta = {{"format", kGeneratorFormat},
                                {"generator", GeneratorConfigToJson(config)},
-                               {"num_blocks", env.num_blocks},
+                               {"num_blocks", BlockCountsJson(env)},
                                {"token_length", tokenizer.max_length()},
                                {"checksums", checksums},
                                {"report", report}};
@@ -293,8 +361,13 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
     throw std::runtime_error(meta_path + ": expected \"format\": \"" + kGeneratorFormat + "\"");
   }
   GeneratorDir out;
-  if (!meta.contains("generator") || !meta.contains("num_blocks") || !meta["num_blocks"].is_number_integer()) {
-    throw std::runtime_error(meta_path + ": expected \"generator\" and an integer \"num_blocks\"");
+  if (!meta.contains("generator") || !meta.contains("num_blocks")) {
+    throw std::runtime_error(meta_path + ": expected \"generator\" and \"num_blocks\"");
+  }
+  try {
+    out.block_counts = BlockCountsFromJson(meta["num_blocks"]);
+  } catch (const std::runtime_error& e) {
+    throw std::runtime_error(meta_path + ": " + e.what());
   }
   out.config = GeneratorConfigFromJson(meta["generator"], meta_path + ": generator");
   // Generators written before pair_geometry existed read offsets alone.
@@ -303,7 +376,7 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
   if (!meta["generator"].contains("colour_keys")) out.config.colour_keys = false;
   if (!meta["generator"].contains("decoder")) out.config.decoder = "text";
   if (!meta["generator"].contains("describe_nothing")) out.config.describe_nothing = false;
-  out.num_blocks = meta["num_blocks"];
+  out.num_blocks = out.block_counts.back();
   out.report = meta.value("report", nlohmann::json::object());
   // A file whose bytes are not those generator.json recorded is named (#37: a generator.bin with
   // a bad CRC loaded and described with changed probabilities). Directories written before the
@@ -324,7 +397,8 @@ GeneratorDir LoadGeneratorDir(const std::string& dir) {
     std::string bytes;
     if (!ReadFile(pairs_path, &bytes)) throw std::runtime_error(pairs_path + ": cannot open");
     check("pairs.bin", bytes);
-    if (bytes.compare(0, std::strlen(kPairsMagic), kPairsMagic) != 0) {
+    out.pairs_with_sizes = bytes.compare(0, std::strlen(kPairsWithSizesMagic), kPairsWithSizesMagic) == 0;
+    if (!out.pairs_with_sizes && bytes.compare(0, std::strlen(kPairsMagic), kPairsMagic) != 0) {
       throw std::runtime_error(pairs_path + ": expected a file that starts \"" + kPairsMagic + "\"");
     }
     out.pairs_bytes = bytes.substr(std::strlen(kPairsMagic));
@@ -347,10 +421,6 @@ OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_l
   OpenedGenerator out;
   out.dir = std::filesystem::exists(path + "/generator/generator.json") ? path + "/generator" : path;
   const GeneratorDir dir = LoadGeneratorDir(out.dir);
-  if (dir.num_blocks != num_blocks) {
-    throw std::runtime_error(out.dir + ": the generator is for " + std::to_string(dir.num_blocks) + " blocks, not " +
-                             std::to_string(num_blocks));
-  }
   // A truncated or foreign file is named, not blamed on the network's shapes.
   try {
     out.tokenizer = std::make_unique<Tokenizer>(Tokenizer::FromBytes(dir.tokenizer_bytes, max_length));

@@ -19,15 +19,17 @@
 namespace higher {
 
 // Pairs from pair records and from successful episode records (start, end, instruction), and
-// from episode records' "achieved" lists. Throws DataError (FILE:LINE) on a bad line or one
-// made for another number of blocks; stops after max_pairs (0: no limit). A text that names a
-// held-out goal is dropped (the protocol: held-out goals never reach training, not even through
-// a generator's dataset) and counted in *heldout_dropped when given.
-PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, int num_blocks, int max_pairs = 0,
-                  int* heldout_dropped = nullptr);
+// from episode records' "achieved" lists, in rows of the largest of block_counts. Throws
+// DataError (FILE:LINE) on a bad line or one of a count not in block_counts; stops after
+// max_pairs (0: no limit). A text that names a held-out goal is dropped (the protocol: held-out
+// goals never reach training, not even through a generator's dataset) and counted in
+// *heldout_dropped when given.
+PairSet ReadPairs(const std::vector<std::string>& paths, const Tokenizer& tokenizer, const std::vector<int>& block_counts,
+                  int max_pairs = 0, int* heldout_dropped = nullptr);
 
-// The pairs of GeneratorDir::pairs_bytes; throws std::runtime_error naming `what`.
-PairSet PairsFromBytes(const std::string& bytes, int observation_size, int token_length, const std::string& what);
+// The pairs of a GeneratorDir's pairs.bin; throws std::runtime_error naming `what`.
+struct GeneratorDir;
+PairSet PairsOfDir(const GeneratorDir& dir, int token_length, const std::string& what);
 
 struct GeneratorReport {
   int pairs = 0;                   // validation pairs
@@ -37,6 +39,8 @@ struct GeneratorReport {
   int beam_width = 1;
   // By the goal kind the generated text names ("unparsed" when it does not parse).
   std::vector<std::pair<std::string, std::pair<int, double>>> by_kind;  // kind -> (count, precision)
+  // With pairs of several block counts, by_kind for each count (ascending).
+  std::vector<std::pair<int, std::vector<std::pair<std::string, std::pair<int, double>>>>> by_blocks;
   int relation_records = 0;        // validation records whose own text names a relation
   // The wrong relation descriptions by what is wrong with them (RelationErrorName's names).
   std::vector<int> relation_errors;
@@ -74,10 +78,14 @@ void TrainGeneratorOffline(InstructionGenerator* generator, const PairSet& pairs
 GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const PairSet& pairs,
                                   const Tokenizer& tokenizer, const EnvConfig& env, int beam_width = 1);
 
-// Pairs as bytes (the relabel checkpoint's and pairs.bin's layout), and back; Get throws
-// std::runtime_error when the bytes do not hold pairs of the set's shape.
-void PutPairs(std::string* out, const PairSet& pairs);
-void GetPairs(ByteReader* in, PairSet* pairs);
+// Pairs as bytes (the relabel checkpoint's and pairs.bin's layout), and back; with_sizes also
+// the rows' own sizes (a set of several block counts; without, the layout of one count's set is
+// what it always was). Get throws std::runtime_error when the bytes do not hold pairs of the
+// set's shape.
+void PutPairs(std::string* out, const PairSet& pairs, bool with_sizes);
+void GetPairs(ByteReader* in, PairSet* pairs, bool with_sizes);
+// The observation sizes of a set's rows, ascending.
+std::vector<int> RowSizes(const PairSet& pairs);
 
 // A generator directory: generator.bin, tokenizer.model, generator.json and, when given, the
 // pairs it was trained on as pairs.bin (for rehearsal in online retraining); written atomically.
@@ -87,10 +95,14 @@ void SaveGeneratorDir(const std::string& dir, const GeneratorConfig& config, con
 
 struct GeneratorDir {
   GeneratorConfig config;
+  // The block counts it was trained on (generator.json's "num_blocks": 3, or "2-5"), ascending;
+  // num_blocks the largest. The network describes any count; these are what it has seen.
+  std::vector<int> block_counts;
   int num_blocks = 0;
   std::string tokenizer_bytes;
   std::string network_bytes;
-  std::string pairs_bytes;  // pairs.bin, empty when the directory has none
+  std::string pairs_bytes;  // pairs.bin after its magic, empty when the directory has none
+  bool pairs_with_sizes = false;  // pairs.bin holds pairs of several block counts
   nlohmann::json report;
 };
 // Reads and checks one (each file against the checksums generator.json records, where it
@@ -106,8 +118,9 @@ struct OpenedGenerator {
   std::unique_ptr<Tokenizer> tokenizer;
   std::unique_ptr<InstructionGenerator> network;
 };
-// `path`: a generator directory or a run directory holding generator/. Throws
-// std::runtime_error when it is made for another number of blocks, or is unreadable.
+// `path`: a generator directory or a run directory holding generator/, opened to describe
+// scenes of num_blocks blocks (any count: no weight depends on it). Throws std::runtime_error
+// when it is unreadable.
 OpenedGenerator OpenGenerator(const std::string& path, int num_blocks, int max_length);
 
 }  // namespace higher

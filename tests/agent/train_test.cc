@@ -140,17 +140,21 @@ TEST(Train, AMixedWorldRunReportsEachCountAndResumesExactly) {
     Train(options);
   }
   EXPECT_EQ(MetricsWithoutWallTime(options.out), MetricsWithoutWallTime(straight));
-  // The learned generator describes one count, the MLP state network reads one: refused by name.
+  // The learned generator's achievement checker and the MLP state network read one count's
+  // observation: refused by name.
   options.resume = false;
   options.out = TempRun("mixed_refused");
   options.relabel = RelabelKind::kHigher;
+  options.extra_config["generator"] = {{"checker_reward", true}};
   EXPECT_THROW(
       try { Train(options); } catch (const std::runtime_error& e) {
-        EXPECT_NE(std::string(e.what()).find("env.num_blocks \"2,3\" is a world of several block counts"),
+        EXPECT_NE(std::string(e.what()).find("env.num_blocks \"2,3\" is a world of several block counts, and "
+                                             "generator.checker_reward's achievement checker"),
                   std::string::npos) << e.what();
         throw;
       },
       std::runtime_error);
+  options.extra_config.erase("generator");
   options.relabel = RelabelKind::kOracle;
   options.agent.state_net = "mlp";
   EXPECT_THROW(Train(options), std::runtime_error);

@@ -48,13 +48,15 @@ GeneratorConfig SmallSchedule() {
 // Stores an episode of 3 steps whose blocks drift by `tag`; instruction given as text.
 // Successes were told `text` (by default "push the red block left of the blue block"), failures
 // something else.
+// `blocks`: the episode's block count (its scene's colours the first ones).
 int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float tag,
-              const std::string& success_text = "push the red block left of the blue block", bool publish = true) {
+              const std::string& success_text = "push the red block left of the blue block", bool publish = true,
+              int blocks = kBlocks) {
   const std::string text = success ? success_text : "push the green block to the front";
-  const int obs = ObservationSize(kBlocks);
+  const int obs = ObservationSize(blocks);
   std::vector<float> states;
   for (int t = 0; t <= 3; ++t) {
-    for (int b = 0; b < kBlocks; ++b) {
+    for (int b = 0; b < blocks; ++b) {
       states.push_back(0.1f * b + tag * t);
       states.push_back(-0.1f * b);
       for (int c = 0; c < kNumColors; ++c) states.push_back(c == b ? 1.0f : 0.0f);
@@ -68,7 +70,7 @@ int64_t Store(ReplayBuffer* replay, HigherRelabel* source, bool success, float t
   if (success) rewards.back() = 1;
   std::vector<int32_t> tokens(GrammarTokenizer().max_length());
   const int count = GrammarTokenizer().EncodePadded(text, tokens.data());
-  const int64_t id = replay->Add(states.data(), 3, actions.data(), rewards.data(), success, tokens.data(), count);
+  const int64_t id = replay->Add(states.data(), 3, actions.data(), rewards.data(), success, tokens.data(), count, obs);
   source->OnEpisodeStored(replay->Episode(id));
   if (publish) source->Publish();
   return id;
@@ -170,6 +172,52 @@ TEST(HigherRelabel, WithSparseRewardTheGoalIsReachedOnlyAtTheDescribedState) {
   issued.clear();
   source.TakeIssued(&issued);
   EXPECT_TRUE(issued.empty());
+}
+
+// In a world of several counts (a buffer of 3-block rows holding 2-block episodes too), the
+// generator learns from both and describes each episode in its own blocks: a 2-block episode's
+// labels name its two colours only. The state of such a source goes through its bytes.
+TEST(HigherRelabel, DescribesEpisodesOfSeveralCountsEachInItsOwnBlocks) {
+  ReplayBuffer replay(1000, ObservationSize(3), GrammarTokenizer().max_length());
+  GeneratorConfig config = SmallSchedule();
+  config.require_parse = true;
+  HigherRelabel source(config, GrammarTokenizer(), replay, 4, {2, 3});
+  for (int i = 0; i < 3; ++i) {
+    Store(&replay, &source, true, 0.02f * (i + 1), "push the red block left of the green block", true, 2);
+    Store(&replay, &source, true, 0.02f * (i + 1), "push the red block left of the blue block", true, 3);
+  }
+  ASSERT_TRUE(source.active());
+  std::vector<int64_t> two_block;
+  for (int i = 0; i < 4; ++i) two_block.push_back(Store(&replay, &source, false, 0.01f * (i + 1), "", true, 2));
+  std::vector<IssuedLabel> issued;
+  source.TakeIssued(&issued);
+  int described = 0;
+  for (const IssuedLabel& label : issued) {
+    if (std::find(two_block.begin(), two_block.end(), label.episode) == two_block.end()) continue;
+    const ParseResult parsed = Parse(GrammarTokenizer().Decode(label.tokens.data(), static_cast<int>(label.tokens.size())));
+    ASSERT_TRUE(parsed.ok);
+    EXPECT_LT(static_cast<int>(parsed.goal.subject), 2);
+    if (parsed.goal.kind != GoalKind::kRegion) EXPECT_LT(static_cast<int>(parsed.goal.reference), 2);
+    ++described;
+  }
+  EXPECT_GT(described, 0);
+  HigherRelabel restored(config, GrammarTokenizer(), replay, 77, {2, 3});
+  const std::string bytes = source.Serialize();
+  EXPECT_EQ(bytes.substr(0, 16), "HIGHER-RELABEL/4");
+  restored.Deserialize(bytes);
+  EXPECT_EQ(restored.pairs(), source.pairs());
+  for (int64_t id : two_block) {
+    std::mt19937_64 a(3), b(3);
+    HindsightGoal from_source, from_restored;
+    ASSERT_EQ(source.Choose(replay.Episode(id), 0, 3, a, &from_source),
+              restored.Choose(replay.Episode(id), 0, 3, b, &from_restored));
+    if (from_source.tokens == nullptr) continue;
+    EXPECT_EQ(std::vector<int32_t>(from_source.tokens, from_source.tokens + from_source.token_count),
+              std::vector<int32_t>(from_restored.tokens, from_restored.tokens + from_restored.token_count));
+  }
+  // The generator describes the restored source's new 2-block episodes as before.
+  const int64_t next = Store(&replay, &restored, false, 0.05f, "", true, 2);
+  EXPECT_TRUE(replay.Valid(next));
 }
 
 TEST(HigherRelabel, SerializedStateRestoresPairsNetworksAndLabels) {

@@ -96,10 +96,16 @@ TEST(LabelEpisodes, AnEpisodeOfAnotherBlockCountIsNamedByLine) {
   AtomicFile out(testing::TempDir() + "/label_test_refused.jsonl");
   try {
     LabelEpisodes(generator, three, in, LabelOptions{}, &out, nullptr);
-    FAIL() << "an episode of 2 blocks was labelled by a 3-block generator";
+    FAIL() << "an episode of 2 blocks was labelled in a 3-block config";
   } catch (const std::runtime_error& e) {
-    EXPECT_NE(std::string(e.what()).find(in + ":1: an episode of 2 blocks"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(in + ":1: an episode of 2 blocks; the config has 3"), std::string::npos)
+        << e.what();
   }
+  // A config of 2 and 3 blocks labels them: the generator describes any count.
+  EnvConfig mixed;
+  mixed.block_counts = {2, 3};
+  AtomicFile labelled(testing::TempDir() + "/label_test_mixed.jsonl");
+  EXPECT_EQ(LabelEpisodes(generator, mixed, in, LabelOptions{}, &labelled, nullptr).episodes, 2);
 }
 
 }  // namespace

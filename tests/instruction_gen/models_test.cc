@@ -3,6 +3,9 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <map>
+#include <memory>
+#include <numeric>
 #include <set>
 
 #include "envs/goal.h"
@@ -202,22 +205,29 @@ const Tokenizer& GrammarTokenizer() {
   return tokenizer;
 }
 
-// Three blocks (red, green, blue); pair i moves block i % 3 by a different step, told text i.
-PairSet GoalPairs(const std::vector<std::string>& texts) {
-  const int obs = ObservationSize(3);
-  PairSet pairs(obs, GrammarTokenizer().max_length());
+// Scenes of `blocks` blocks (block b has colour b: red, green, blue, ...), added to `pairs`
+// (whose rows may be larger); pair i moves block i % blocks by a different step, told text i.
+void AddGoalPairs(PairSet* pairs, int blocks, const std::vector<std::string>& texts) {
+  const int obs = ObservationSize(blocks);
   std::vector<int32_t> ids(GrammarTokenizer().max_length());
   for (size_t i = 0; i < texts.size(); ++i) {
     std::vector<float> start(obs, 0.0f), end;
-    for (int b = 0; b < 3; ++b) {
-      start[b * kFloatsPerBlock] = -0.2f + 0.2f * b;
+    for (int b = 0; b < blocks; ++b) {
+      start[b * kFloatsPerBlock] = b < 3 ? -0.2f + 0.2f * b : -0.1f + 0.2f * (b - 3);
+      start[b * kFloatsPerBlock + 1] = b < 3 ? 0.0f : 0.2f;
       start[b * kFloatsPerBlock + 2 + b] = 1.0f;
     }
     end = start;
-    end[(i % 3) * kFloatsPerBlock + 1] += 0.05f * (1 + i);
+    end[(i % blocks) * kFloatsPerBlock + 1] += 0.05f * (1 + i);
     const int count = GrammarTokenizer().EncodePadded(texts[i], ids.data());
-    pairs.Add(start.data(), end.data(), ids.data(), count, 0);
+    pairs->Add(start.data(), end.data(), ids.data(), count, 0, obs);
   }
+}
+
+// Three blocks (red, green, blue).
+PairSet GoalPairs(const std::vector<std::string>& texts) {
+  PairSet pairs(ObservationSize(3), GrammarTokenizer().max_length());
+  AddGoalPairs(&pairs, 3, texts);
   return pairs;
 }
 
@@ -355,6 +365,87 @@ TEST(GoalDecoder, OneStartSaysARelationOneWayOtherStartsBothWays) {
     subjects.insert(said.goal.subject);
   }
   EXPECT_EQ(subjects, (std::set<Color>{Color::kRed, Color::kBlue})) << "red left of blue, and blue right of red";
+}
+
+// ---- any block count: no weight depends on it ----
+
+// Whether a text names the goal `told` names, said either way round.
+bool SameFact(const std::string& text, const std::string& told_text) {
+  const ParseResult said = Parse(text), told = Parse(told_text);
+  if (!said.ok || !told.ok) return false;
+  return said.goal == told.goal || said.goal == OtherWayRound(told.goal) ||
+         (told.goal.kind == GoalKind::kNear && said.goal == Goal::MakeNear(told.goal.reference, told.goal.subject));
+}
+
+// A generator made for 5 blocks is the one made for 3 with the same seed: its weights load into
+// either, and on 3-block rows both describe alike.
+TEST(GoalDecoder, AGeneratorForFiveBlocksIsTheOneForThree) {
+  const PairSet pairs = GoalPairs({"push the red block left of the blue block", "move the green cube into the centre"});
+  const int vocab = GrammarTokenizer().vocab_size(), L = pairs.token_length;
+  InstructionGenerator three(GeneratorConfig{}, ObservationSize(3), vocab, L, 5);
+  InstructionGenerator five(GeneratorConfig{}, ObservationSize(5), vocab, L, 5);
+  three.SetTokenizer(GrammarTokenizer());
+  five.SetTokenizer(GrammarTokenizer());
+  three.Deserialize(five.Serialize());  // the same shapes
+  const Descriptions a = three.Beam(pairs.start(0), pairs.end(0), 2, 4, 4);
+  const Descriptions b = five.Beam(pairs.start(0), pairs.end(0), 2, 4, 4, ObservationSize(3));
+  EXPECT_EQ(a.tokens, b.tokens);
+  EXPECT_EQ(a.log_probs, b.log_probs);
+}
+
+// Pairs of 2, 3 and 5 blocks in one set train one generator; each scene is then described in its
+// own blocks, so a 2-block scene never names a colour it lacks (a slot it does not have). The
+// loss of a batch of several counts is each count's loss weighed by its rows.
+TEST(GoalDecoder, LearnsFromPairsOfSeveralCountsAndDescribesEachInItsOwnBlocks) {
+  const std::map<int, std::vector<std::string>> texts = {
+      {2, {"push the red block left of the green block", "move the green cube into the centre"}},
+      {3, {"slide the blue box near the red box", "move the red cube into the centre"}},
+      {5, {"push the purple block behind the yellow block", "put the blue block in front of the green block",
+           "move the yellow cube into the centre"}}};
+  PairSet pairs(ObservationSize(5), GrammarTokenizer().max_length());
+  std::map<int, std::vector<int>> rows_of;
+  for (const auto& [blocks, told] : texts) {
+    for (size_t i = 0; i < told.size(); ++i) rows_of[blocks].push_back(pairs.size() + static_cast<int>(i));
+    AddGoalPairs(&pairs, blocks, told);
+  }
+  ASSERT_EQ(pairs.sizes.size(), 7u);
+  EXPECT_EQ(pairs.row_size(0), ObservationSize(2));
+  EXPECT_EQ(pairs.row_size(6), ObservationSize(5));
+  EXPECT_EQ(pairs.start(0)[ObservationSize(2)], 0.0f) << "a smaller row is padded with zeros";
+  std::vector<int> all(pairs.size());
+  std::iota(all.begin(), all.end(), 0);
+
+  GeneratorConfig config;
+  config.augment_colours = false;  // the loss comparison draws no colour permutations
+  const int vocab = GrammarTokenizer().vocab_size();
+  auto fresh = [&] {
+    auto generator = std::make_unique<InstructionGenerator>(config, ObservationSize(5), vocab, pairs.token_length, 7);
+    generator->SetTokenizer(GrammarTokenizer());
+    return generator;
+  };
+  double weighed = 0;
+  for (const auto& [blocks, rows] : rows_of) weighed += fresh()->TrainStep(pairs, rows) * rows.size();
+  EXPECT_NEAR(fresh()->TrainStep(pairs, all), weighed / pairs.size(), 1e-5);
+
+  const auto generator = fresh();
+  for (int step = 0; step < 400 && generator->TokenAccuracy(pairs, all) < 1.0; ++step) generator->TrainStep(pairs, all);
+  ASSERT_EQ(generator->TokenAccuracy(pairs, all), 1.0);
+  for (const auto& [blocks, rows] : rows_of) {
+    const int size = ObservationSize(blocks);
+    for (size_t i = 0; i < rows.size(); ++i) {
+      const int row = rows[i];
+      const Descriptions beam = generator->Beam(pairs.start(row), pairs.end(row), 1, 8, 8, size);
+      const std::string best = GrammarTokenizer().Decode(beam.ids(0, 0), beam.count(0, 0));
+      EXPECT_TRUE(SameFact(best, texts.at(blocks)[i])) << blocks << " blocks: " << best;
+      for (int k = 0; k < beam.per_row; ++k) {
+        if (beam.count(0, k) <= 2) continue;  // "nothing was achieved"
+        const ParseResult parsed = Parse(GrammarTokenizer().Decode(beam.ids(0, k), beam.count(0, k)));
+        ASSERT_TRUE(parsed.ok);
+        EXPECT_LT(static_cast<int>(parsed.goal.subject), blocks);
+        if (parsed.goal.kind != GoalKind::kRegion) EXPECT_LT(static_cast<int>(parsed.goal.reference), blocks);
+      }
+    }
+  }
 }
 
 }  // namespace

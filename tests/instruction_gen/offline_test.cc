@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <filesystem>
+
 #include "envs/config.h"
+#include "envs/language.h"
 #include "envs/goal.h"
 
 namespace higher {
@@ -48,6 +51,59 @@ TEST(RelationErrors, MarkDescriptionsNearTheConeOrTheDistanceLimit) {
   EXPECT_TRUE(ClassifyRelationError(env, red_right_of_blue, kStart, just_too_far).near_threshold);
   // Red 7 cm left of blue: far from both limits of "right of".
   EXPECT_FALSE(ClassifyRelationError(env, red_right_of_blue, kStart, kEnd).near_threshold);
+}
+
+// A set of several block counts keeps each row's size through its bytes and a generator
+// directory's pairs.bin; a set of one count writes the bytes it always wrote (no sizes).
+TEST(PairSet, PairsOfSeveralCountsKeepTheirSizesThroughBytesAndAGeneratorDirectory) {
+  const int L = 4;
+  PairSet one(ObservationSize(3), L), mixed(ObservationSize(5), L);
+  std::vector<int32_t> ids = {kBosId, 5, kEosId, kPadId};
+  for (int blocks : {3, 2, 5, 3}) {
+    std::vector<float> start(ObservationSize(blocks), 0.25f * blocks), end(start.size(), -0.5f);
+    mixed.Add(start.data(), end.data(), ids.data(), 3, 1, ObservationSize(blocks));
+    if (blocks == 3) one.Add(start.data(), end.data(), ids.data(), 3, 1);
+  }
+  EXPECT_TRUE(one.sizes.empty());
+  ASSERT_EQ(mixed.sizes, (std::vector<int16_t>{23, 16, 37, 23}));
+  EXPECT_THROW(one.Add(mixed.start(2), mixed.end(2), ids.data(), 3, 1, ObservationSize(5)), std::logic_error);
+  EXPECT_EQ(RowSizes(mixed), (std::vector<int>{16, 23, 37}));
+
+  std::string bytes;
+  PutPairs(&bytes, mixed, true);
+  PairSet read(ObservationSize(5), L);
+  ByteReader in(bytes, 0, "pairs");
+  GetPairs(&in, &read, true);
+  EXPECT_EQ(read.sizes, mixed.sizes);
+  EXPECT_EQ(read.starts, mixed.starts);
+  std::string one_bytes, one_with_flag;
+  PutPairs(&one_bytes, one, false);
+  PutPairs(&one_with_flag, one, true);
+  EXPECT_EQ(one_with_flag.substr(0, one_bytes.size()), one_bytes);
+  // A size that is no block count's observation is refused.
+  PairSet bad = mixed;
+  bad.sizes[1] = 17;
+  std::string bad_bytes;
+  PutPairs(&bad_bytes, bad, true);
+  ByteReader bad_in(bad_bytes, 0, "pairs");
+  PairSet bad_read(ObservationSize(5), L);
+  EXPECT_THROW(GetPairs(&bad_in, &bad_read, true), std::runtime_error);
+
+  // Through a generator directory trained on 2-5 blocks, the pairs come back with their sizes.
+  const std::string dir = ::testing::TempDir() + "/mixed_generator_dir";
+  std::filesystem::remove_all(dir);
+  const Tokenizer tokenizer = Tokenizer::Train(GrammarCorpus(), TokenizerConfig{});
+  EnvConfig env;
+  env.num_blocks = 5;
+  env.block_counts = {2, 3, 4, 5};
+  const InstructionGenerator generator(GeneratorConfig{}, ObservationSize(5), tokenizer.vocab_size(), L, 1);
+  SaveGeneratorDir(dir, GeneratorConfig{}, env, tokenizer, generator, nlohmann::json::object(), &mixed);
+  const GeneratorDir loaded = LoadGeneratorDir(dir);
+  EXPECT_EQ(loaded.block_counts, (std::vector<int>{2, 3, 4, 5}));
+  EXPECT_EQ(loaded.num_blocks, 5);
+  const PairSet back = PairsOfDir(loaded, L, "pairs.bin");
+  EXPECT_EQ(back.sizes, mixed.sizes);
+  EXPECT_EQ(back.ends, mixed.ends);
 }
 
 }  // namespace
