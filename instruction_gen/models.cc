@@ -21,7 +21,7 @@ namespace higher {
 void PairSet::Add(const float* start, const float* end, const int32_t* ids, int count, int kind, int row_size) {
   if (row_size == 0) row_size = observation_size;
   if (row_size > observation_size) throw std::logic_error("a pair larger than its set's rows");
-  // The first smaller row gives every row its size.
+  // At the first smaller row, the rows before it get their size (observation_size).
   if (row_size != observation_size && sizes.empty()) sizes.assign(counts.size(), static_cast<int16_t>(observation_size));
   for (const auto& [from, to] : {std::pair{start, &starts}, std::pair{end, &ends}}) {
     to->insert(to->end(), from, from + row_size);

@@ -1,13 +1,13 @@
 #!/usr/bin/env bash
 # Rebuilds models/relation_generator, the generator `higher train --relabel higher` starts from
-# (generator.start_from), on scenes of BLOCKS blocks (default 2-5: each episode draws its count,
-# as in a mixed world's training): 20,000 random-policy episodes whose pair records name a
+# (generator.start_from), on scenes of BLOCKS blocks (default 3; "2-5": each episode draws its
+# count, as in a mixed world's training): 20,000 random-policy episodes whose pair records name a
 # relation when the episode made one (else "near", else any achieved goal), from each episode's
 # start to its end, and 80,000 more from a random span of each episode (a state and a later one,
 # with an empty instruction when nothing was achieved over it: HIGhER describes from every
 # transition's start, generator.describe_from, and says nothing where nothing was achieved); the
-# goal decoder trained 60 epochs, reported on 4,000 other episodes' pairs (with several counts,
-# per count in the report's by_blocks). Records that name a held-out goal are dropped from both.
+# goal decoder trained 60 epochs, reported on VALIDATION_EPISODES (2,000) other episodes' pairs
+# (with several counts, per count in the report's by_blocks). Records that name a held-out goal are dropped from both.
 # pairs.bin, what online rehearsal draws from, keeps 32,673 of the training pairs (spread
 # evenly), so the directory stays small. The oracle labels this dataset (an instruction dataset,
 # as a human annotator would write one); during training the generator then relabels without
@@ -18,7 +18,8 @@ cd "$(dirname "$0")/.."
 higher=${HIGHER:-./build/higher}
 data=${DATA:-runs/relation_generator}
 out=${OUT:-models/relation_generator}
-blocks=${BLOCKS:-2-5}
+blocks=${BLOCKS:-3}
+validation=${VALIDATION_EPISODES:-2000}
 mkdir -p "$data"
 config="$data/config.json"
 /usr/bin/python3 - "${CONFIG:-configs/default.json}" "$blocks" "$config" <<'PY'
@@ -33,7 +34,7 @@ wait $!
 "$higher" data generate --config "$config" --episodes 30000 --pairs --spans --prefer relation,near --seed 14 --out "$data/train_spans_14.jsonl" --json 2>/dev/null &
 "$higher" data generate --config "$config" --episodes 30000 --pairs --spans --prefer relation,near --seed 15 --out "$data/train_spans_15.jsonl" --json 2>/dev/null
 wait $!
-"$higher" data generate --config "$config" --episodes 4000 --pairs --prefer relation,near --seed 12 --out "$data/validation.jsonl" --json 2>/dev/null
+"$higher" data generate --config "$config" --episodes "$validation" --pairs --prefer relation,near --seed 12 --out "$data/validation.jsonl" --json 2>/dev/null
 training="$data/train.jsonl,$data/train_spans.jsonl,$data/train_spans_14.jsonl,$data/train_spans_15.jsonl"
 "$higher" train-generator --config "$config" --data "$training" --validation "$data/validation.jsonl" --epochs 60 --rehearsal-pairs 32673 \
   --out "$out" --json 2>/dev/null
@@ -44,6 +45,6 @@ $higher data generate --config $config --episodes 20000 --pairs --prefer relatio
 $higher data generate --config $config --episodes 20000 --pairs --spans --prefer relation,near --seed 13 --out $data/train_spans.jsonl
 $higher data generate --config $config --episodes 30000 --pairs --spans --prefer relation,near --seed 14 --out $data/train_spans_14.jsonl
 $higher data generate --config $config --episodes 30000 --pairs --spans --prefer relation,near --seed 15 --out $data/train_spans_15.jsonl
-$higher data generate --config $config --episodes 4000 --pairs --prefer relation,near --seed 12 --out $data/validation.jsonl
+$higher data generate --config $config --episodes $validation --pairs --prefer relation,near --seed 12 --out $data/validation.jsonl
 $higher train-generator --config $config --data $training --validation $data/validation.jsonl --epochs 60 --rehearsal-pairs 32673 --out $out
 DONE
