@@ -33,6 +33,19 @@ void PairSet::Add(const float* start, const float* end, const int32_t* ids, int 
   if (!sizes.empty() || row_size != observation_size) sizes.push_back(static_cast<int16_t>(row_size));
 }
 
+std::vector<std::vector<int>> RowsBySize(const PairSet& pairs, const std::vector<int>& rows) {
+  if (pairs.sizes.empty()) return {rows};
+  std::vector<std::vector<int>> groups;
+  std::vector<int> group_sizes;
+  for (int row : rows) {
+    const int size = pairs.row_size(row);
+    const size_t g = std::find(group_sizes.begin(), group_sizes.end(), size) - group_sizes.begin();
+    if (g == group_sizes.size()) group_sizes.push_back(size), groups.emplace_back();
+    groups[g].push_back(row);
+  }
+  return groups;
+}
+
 void PairSet::EraseFront(int n) {
   n = std::min(n, size());
   starts.erase(starts.begin(), starts.begin() + static_cast<size_t>(n) * observation_size);
@@ -396,21 +409,6 @@ struct GoalCandidates {
   }
 };
 
-// Row indices grouped by their observation size, in order of first appearance, each group in
-// the rows' order: a forward runs on the rows of one block count.
-std::vector<std::vector<int>> RowsBySize(const PairSet& pairs, const std::vector<int>& rows) {
-  if (pairs.sizes.empty()) return {rows};
-  std::vector<std::vector<int>> groups;
-  std::vector<int> group_sizes;
-  for (int row : rows) {
-    const int size = pairs.row_size(row);
-    const size_t g = std::find(group_sizes.begin(), group_sizes.end(), size) - group_sizes.begin();
-    if (g == group_sizes.size()) group_sizes.push_back(size), groups.emplace_back();
-    groups[g].push_back(row);
-  }
-  return groups;
-}
-
 // ---- the generator ----
 
 struct InstructionGenerator::Impl {
@@ -434,11 +432,11 @@ struct InstructionGenerator::Impl {
   static uint64_t StartHash(const float* start, int row_size) {
     return std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), row_size * sizeof(float)));
   }
-  // [rows, candidates]: true where a candidate says the row's instruction, or "nothing" for an
-  // empty one (none when its text does not parse or names a block the scene lacks, or is empty
-  // without describe_nothing: such rows do not train the goal decoder).
   GoalCandidates Candidates(int row_size) const { return {BlockCountOf(row_size), config.describe_nothing}; }
-  // Rows of one block count.
+  // [rows, candidates] for rows of one block count: true where a candidate says the row's
+  // instruction, or "nothing" for an empty one (none when its text does not parse or names a
+  // block the scene lacks, or is empty without describe_nothing: such rows do not train the goal
+  // decoder).
   torch::Tensor GoalTargets(const PairSet& pairs, const std::vector<int>& rows) const {
     if (tokenizer == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
     const GoalCandidates candidates = Candidates(pairs.row_size(rows.front()));

@@ -40,6 +40,10 @@ struct PairSet {
   const int32_t* ids(int i) const { return tokens.data() + static_cast<size_t>(i) * token_length; }
 };
 
+// `rows` of a set grouped by their observation size, in order of first appearance, each group in
+// the rows' order: a forward runs on the rows of one block count.
+std::vector<std::vector<int>> RowsBySize(const PairSet& pairs, const std::vector<int>& rows);
+
 // Decoded descriptions for n rows, `per_row` each: padded ids, their counts, log-probabilities.
 struct Descriptions {
   int rows = 0, per_row = 0, token_length = 0;

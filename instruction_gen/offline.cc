@@ -208,11 +208,8 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
                                                 {"achieved", achieved}});
     }
   };
-  for (int size : RowSizes(pairs)) {
-    std::vector<int> rows;
-    for (int i = 0; i < pairs.size(); ++i) {
-      if (pairs.row_size(i) == size) rows.push_back(i);
-    }
+  for (const std::vector<int>& rows : RowsBySize(pairs, all)) {
+    const int size = pairs.row_size(rows.front());
     for (size_t begin = 0; begin < rows.size(); begin += kDecodeBatch) {
       const int n = static_cast<int>(std::min<size_t>(kDecodeBatch, rows.size() - begin));
       std::vector<float> starts(static_cast<size_t>(n) * size), ends(starts.size());
@@ -302,15 +299,6 @@ void GetPairs(ByteReader* in, PairSet* pairs, bool with_sizes) {
       throw std::runtime_error("a pair of " + std::to_string(size) + " floats, not a block count's observation");
     }
   }
-}
-
-// The observation sizes of a set's rows, ascending.
-std::vector<int> RowSizes(const PairSet& pairs) {
-  if (pairs.sizes.empty()) return pairs.size() > 0 ? std::vector<int>{pairs.observation_size} : std::vector<int>{};
-  std::vector<int> sizes(pairs.sizes.begin(), pairs.sizes.end());
-  std::sort(sizes.begin(), sizes.end());
-  sizes.erase(std::unique(sizes.begin(), sizes.end()), sizes.end());
-  return sizes;
 }
 
 namespace {

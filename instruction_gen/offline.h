@@ -84,8 +84,6 @@ GeneratorReport EvaluateGenerator(const InstructionGenerator& generator, const P
 // set's shape.
 void PutPairs(std::string* out, const PairSet& pairs, bool with_sizes);
 void GetPairs(ByteReader* in, PairSet* pairs, bool with_sizes);
-// The observation sizes of a set's rows, ascending.
-std::vector<int> RowSizes(const PairSet& pairs);
 
 // A generator directory: generator.bin, tokenizer.model, generator.json and, when given, the
 // pairs it was trained on as pairs.bin (for rehearsal in online retraining); written atomically.

@@ -556,7 +556,7 @@ TEST(CliAgent, ShellRunsAScriptedSessionFromPipedInput) {
   const std::string script = testing::TempDir() + "/cli_shell.txt";
   {
     std::ofstream out(script);
-    // "quit now" is not quit (#37: a line that began with "quit" ended the session).
+    // "quit now" is not quit (#37: a line that began with "quit" ended the shell).
     out << "help\nquit now\n\ndescribe\nmove the red block into the centre\npush the red blok\nrender " << png
         << "\nrender bad\x1b[2Jname.png\nreset 7\nreset seven\n" << std::string(5000, 'x') << "\n\x01\xff\xfe binary\x7f\nquit\nhelp\n";
   }

@@ -67,7 +67,8 @@ TEST(PairSet, PairsOfSeveralCountsKeepTheirSizesThroughBytesAndAGeneratorDirecto
   EXPECT_TRUE(one.sizes.empty());
   ASSERT_EQ(mixed.sizes, (std::vector<int16_t>{23, 16, 37, 23}));
   EXPECT_THROW(one.Add(mixed.start(2), mixed.end(2), ids.data(), 3, 1, ObservationSize(5)), std::logic_error);
-  EXPECT_EQ(RowSizes(mixed), (std::vector<int>{16, 23, 37}));
+  EXPECT_EQ(RowsBySize(mixed, {0, 1, 2, 3}), (std::vector<std::vector<int>>{{0, 3}, {1}, {2}}));
+  EXPECT_EQ(RowsBySize(one, {1, 0}), (std::vector<std::vector<int>>{{1, 0}}));
 
   std::string bytes;
   PutPairs(&bytes, mixed, true);
