@@ -635,7 +635,8 @@ int RunEval(const EvalOptions& options) {
 namespace {
 
 // What an exported model directory may hold: export's own files, what eval writes beside them
-// (eval.json, eval.md) and scripts/make-default-model.sh's COMMAND. Only such a directory, an
+// (eval.json, eval.md, and blocks-N/ with those two for scenes of another count) and
+// scripts/make-default-model.sh's COMMAND. Only such a directory, an
 // empty one or none may be replaced by export; anything else is refused by name, so that a
 // mistyped --out (the run itself, its parent, a folder being trained) loses nothing.
 void CheckReplaceableByExport(const std::filesystem::path& out) {
@@ -647,21 +648,31 @@ void CheckReplaceableByExport(const std::filesystem::path& out) {
   if (!fs::is_directory(status)) throw std::runtime_error(where + " is a file, not a model directory; give a new --out");
   static const std::set<std::string> model_files = {"agent.bin", "config.json", "metrics.jsonl", "eval.json", "eval.md", "COMMAND"};
   static const std::set<std::string> generator_files = {"generator.bin", "generator.json", "tokenizer.model"};
+  static const std::set<std::string> report_files = {"eval.json", "eval.md"};
   auto refuse = [&](const fs::path& entry) {
     throw std::runtime_error(where + " holds " + entry.string() + ", which is not part of an exported model; export " +
                              "replaces only an earlier export (agent.bin, config.json, metrics.jsonl, generator/, " +
-                             "eval.json, eval.md, COMMAND): give a new --out");
+                             "eval.json, eval.md, blocks-N/, COMMAND): give a new --out");
   };
+  // A folder whose files are all in `allowed`, none of them a link or a folder.
+  auto check_folder = [&](const fs::path& folder, const std::set<std::string>& allowed) {
+    for (const fs::directory_entry& file : fs::directory_iterator(folder)) {
+      if (!allowed.count(file.path().filename().string()) || !file.is_regular_file() || file.is_symlink()) {
+        refuse(file.path());
+      }
+    }
+  };
+  auto is_folder = [](const fs::directory_entry& entry) { return entry.is_directory() && !entry.is_symlink(); };
   bool has_agent = false, has_anything = false;
   for (const fs::directory_entry& entry : fs::directory_iterator(out)) {
     const std::string name = entry.path().filename().string();
     has_anything = true;
-    if (name == "generator" && entry.is_directory() && !entry.is_symlink()) {
-      for (const fs::directory_entry& file : fs::directory_iterator(entry.path())) {
-        if (!generator_files.count(file.path().filename().string()) || !file.is_regular_file() || file.is_symlink()) {
-          refuse(file.path());
-        }
-      }
+    if (name == "generator" && is_folder(entry)) {
+      check_folder(entry.path(), generator_files);
+      continue;
+    }
+    if (name.size() == 8 && name.compare(0, 7, "blocks-") == 0 && name[7] >= '2' && name[7] <= '5' && is_folder(entry)) {
+      check_folder(entry.path(), report_files);
       continue;
     }
     if (!model_files.count(name) || !entry.is_regular_file() || entry.is_symlink()) refuse(entry.path());

@@ -607,9 +607,6 @@ TEST(CliAgent, EvalWritesItsReportsAndNamesEveryBadInstructionLine) {
   EXPECT_EQ(evaluated["splits"]["instructions"]["episodes"], 2) << evaluated.dump();
 }
 
-// The recorded figure in models/default/eval.json is what a user gets: 300 held-out episodes
-// reproduce it within 0.05 (the scenes are fixed; the tolerance covers libtorch's arithmetic
-// differing across CPUs).
 // An exported model stays as shipped: eval without --out writes runs/eval-NAME (below the
 // working directory) and says so (#21: `eval --run models/default` rewrote the shipped eval.md).
 TEST(CliAgent, EvalLeavesAnExportedModelAsShipped) {
@@ -656,15 +653,31 @@ TEST(CliAgent, EvalWritesItsReportsWhenAGifCannotBeWritten) {
   EXPECT_TRUE(fs::exists(dir + "/reports/eval.md"));
 }
 
-TEST(CliAgent, ShippedModelReachesItsRecordedHeldOutSuccess) {
-  const nlohmann::json recorded = nlohmann::json::parse(ReadText(kModel + "/eval.json"));
-  ASSERT_EQ(recorded["episodes_per_split"], 300);
-  const std::string dir = testing::TempDir() + "/cli_eval_shipped";
-  const Output out = RunHigher("eval --run " + kModel + " --episodes 300 --split heldout-goals --json --out " + dir);
-  ASSERT_EQ(out.exit_code, 0) << out.text;
-  const nlohmann::json measured = nlohmann::json::parse(out.text);
-  EXPECT_NEAR(measured["splits"]["heldout-goals"]["success"].get<double>(),
-              recorded["splits"]["heldout-goals"]["success"].get<double>(), 0.05);
+// The recorded figures of the shipped models are what a user gets: 300 held-out episodes
+// reproduce each within 0.05 (the scenes are fixed; the tolerance covers libtorch's arithmetic
+// differing across CPUs). models/blocks_2-5 records scenes of 5 blocks in eval.json and of each
+// other count in blocks-N/.
+TEST(CliAgent, ShippedModelsReachTheirRecordedHeldOutSuccess) {
+  const std::string mixed = std::string(HIGHER_SOURCE_DIR) + "/models/blocks_2-5";
+  const struct {
+    std::string model, report;
+    int blocks;
+  } recordings[] = {{kModel, kModel + "/eval.json", 3},
+                    {mixed, mixed + "/eval.json", 5},
+                    {mixed, mixed + "/blocks-2/eval.json", 2}};
+  for (const auto& recording : recordings) {
+    const nlohmann::json recorded = nlohmann::json::parse(ReadText(recording.report));
+    ASSERT_EQ(recorded["episodes_per_split"].get<int>(), 300) << recording.report;
+    ASSERT_EQ(recorded.value("blocks", 3), recording.blocks) << recording.report;  // reports before --blocks had 3
+    const std::string dir = testing::TempDir() + "/cli_eval_shipped";
+    const Output out = RunHigher("eval --run " + recording.model + " --blocks " + std::to_string(recording.blocks) +
+                                 " --episodes 300 --split heldout-goals --json --out " + dir);
+    ASSERT_EQ(out.exit_code, 0) << out.text;
+    const nlohmann::json measured = nlohmann::json::parse(out.text);
+    EXPECT_NEAR(measured["splits"]["heldout-goals"]["success"].get<double>(),
+                recorded["splits"]["heldout-goals"]["success"].get<double>(), 0.05)
+        << recording.report;
+  }
 }
 
 // export writes the model directory whole (issue #19: onto a full disk it left agent.bin without
@@ -729,9 +742,19 @@ TEST(CliAgent, ExportReplacesOnlyAnEarlierExport) {
   ASSERT_EQ(RunHigher("export --run " + kModel + " --out " + model).exit_code, 0);
   EXPECT_EQ(fs::status(model).permissions() & fs::perms::others_read, fs::perms::others_read);
   fs::copy(kModel + "/eval.json", model + "/eval.json");
+  fs::create_directories(model + "/blocks-5");  // eval's reports in scenes of another count
+  fs::copy(kModel + "/eval.md", model + "/blocks-5/eval.md");
   const Output again = RunHigher("export --run " + kModel + " --out " + model + "/");
   EXPECT_EQ(again.exit_code, 0) << again.text;
   EXPECT_FALSE(fs::exists(model + "/eval.json"));
+  EXPECT_FALSE(fs::exists(model + "/blocks-5"));
+  // A file of the user's in a report folder keeps the export out.
+  fs::create_directories(model + "/blocks-4");
+  std::ofstream(model + "/blocks-4/notes.txt") << "mine";
+  const Output in_reports = RunHigher("export --run " + kModel + " --out " + model);
+  EXPECT_NE(in_reports.exit_code, 0);
+  EXPECT_NE(in_reports.text.find("blocks-4/notes.txt"), std::string::npos) << in_reports.text;
+  fs::remove_all(model + "/blocks-4");
   std::ofstream(model + "/README.md") << "mine";
   const Output kept = RunHigher("export --run " + kModel + " --out " + model);
   EXPECT_NE(kept.exit_code, 0);
