@@ -61,6 +61,8 @@ const std::vector<ConfigField<AgentConfig>>& AgentConfigFields() {
       EnumKey<C>("strategy", StrategyText, SetStrategy, {"final", "future", "episode"}),
       IntKey("relabel_k", &C::relabel_k, 0, 64),
       BoolKey("balance_relabel_kinds", &C::balance_relabel_kinds),
+      NumberKey("relabel_error", &C::relabel_error, 0.0, 1.0),
+      TextKey("relabel_error_kind", &C::relabel_error_kind, {"false_goal", "wrong_attribute"}),
       IntKey("learning_starts", &C::learning_starts, 1, 1000000000),
       NumberKey("updates_per_step", &C::updates_per_step, 0.0, 64.0),
       IntKey("num_envs", &C::num_envs, 1, 1024),

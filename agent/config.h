@@ -79,6 +79,11 @@ struct AgentConfig {
   GoalStrategy strategy = GoalStrategy::kFuture;
   int relabel_k = 4;                // relabels per real transition: a share k/(k+1) of each batch
   bool balance_relabel_kinds = true; // oracle relabels draw a goal kind first, then a goal of it
+  // Labeller error on purpose (agent/mislabelling.h): this share of relabels, oracle or
+  // generator, says a wrong goal of relabel_error_kind ("false_goal": any goal false in the goal
+  // state; "wrong_attribute": the true goal with one colour, relation or region changed).
+  double relabel_error = 0;
+  std::string relabel_error_kind = "false_goal";
   int learning_starts = 2000;       // transitions stored before the first update
   double updates_per_step = 0.5;    // gradient updates per environment step
   // Collection and evaluation

@@ -44,6 +44,9 @@ class OracleRelabel : public RelabelSource {
   bool Choose(const EpisodeView& episode, int from_state, int goal_state, std::mt19937_64& rng,
               HindsightGoal* goal) override;
   bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) override;
+  int SaidGoalIndex(const EpisodeView& /*episode*/, const HindsightGoal& goal) override {
+    return static_cast<int>(goal.label);
+  }
 
  private:
   Oracle oracle_;

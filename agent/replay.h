@@ -64,6 +64,8 @@ class RelabelSource {
                       HindsightGoal* goal) = 0;
   // Whether arriving at state `state` reaches that goal (which ends the relabelled episode).
   virtual bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) = 0;
+  // The index (GoalIndex) of the goal a chosen label says, or -1 when the source cannot tell.
+  virtual int SaidGoalIndex(const EpisodeView& /*episode*/, const HindsightGoal& /*goal*/) { return -1; }
   // Called once when an episode is stored (a generator labels it here, in one batch). It may
   // run on the actor's thread while the learner samples, so what it makes reaches Choose and
   // Reached only at Publish(), which the training loop calls while nothing samples.

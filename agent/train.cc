@@ -115,12 +115,22 @@ void CheckMixedWorld(const TrainOptions& options) {
   }
 }
 
+// Labeller error needs labels to make wrong.
+void CheckRelabelError(const TrainOptions& options) {
+  if (options.agent.relabel_error > 0 && options.relabel == RelabelKind::kNone) {
+    throw std::runtime_error("agent.relabel_error " + nlohmann::json(options.agent.relabel_error).dump() +
+                             " makes relabels wrong, and --relabel none makes none: use --relabel oracle or higher, "
+                             "or leave it 0");
+  }
+}
+
 }  // namespace
 
 nlohmann::json Train(const TrainOptions& options) {
   // Before anything is allocated: a run the machine cannot hold is refused by name.
   CheckRunMemory(EstimateRunBytes(options), AvailableMemoryBytes());
   CheckMixedWorld(options);
+  CheckRelabelError(options);
   const bool made_here = !options.resume && !std::filesystem::exists(options.out);
   try {
     TrainingRun run(options);

@@ -376,6 +376,11 @@ TrainingRun::TrainingRun(const TrainOptions& options)
     learned_source_ = options.make_learned_source(tokenizer_, replay_, stream_seed_);
     source_ = learned_source_.get();
   }
+  if (c_.relabel_error > 0 && source_ != nullptr) {
+    mislabelling_ = std::make_unique<Mislabelling>(options.env, table_, source_, c_.relabel_error,
+                                                   LabelErrorKindFromName(c_.relabel_error_kind));
+    source_ = mislabelling_.get();
+  }
   if (ranks_ != nullptr) learner_.SumGradientsWith([ranks = ranks_](float* values, int64_t count) { ranks->Sum(values, count); }, world_);
 }
 
@@ -860,6 +865,10 @@ bool TrainingRun::Evaluate() {
   const double wall = WallSeconds();
   nlohmann::json line = MetricsLine(evaluation, wall);
   if (learned_source_ != nullptr) line.update(GeneratorTelemetry());
+  if (mislabelling_ != nullptr) {
+    line["relabel_errors"] = mislabelling_->errors();
+    line["relabel_error_share"] = mislabelling_->error_share();
+  }
   loss_sum_ = q_sum_ = 0;
   update_count_ = relabelled_ = sampled_ = 0;
   evaluation_due_ = false;

@@ -20,6 +20,7 @@
 #include "agent/batch.h"
 #include "agent/evaluate.h"
 #include "agent/learner.h"
+#include "agent/mislabelling.h"
 #include "agent/relabel.h"
 #include "agent/replay.h"
 #include "agent/train.h"
@@ -148,7 +149,8 @@ class TrainingRun {
   const InstructionTable table_;
   OracleRelabel oracle_relabel_;
   std::unique_ptr<RelabelSource> learned_source_;
-  RelabelSource* source_ = nullptr;      // none, the oracle or the learned source
+  std::unique_ptr<Mislabelling> mislabelling_;  // agent.relabel_error > 0: wraps the source
+  RelabelSource* source_ = nullptr;      // none, the oracle or the learned source (or its wrapper)
   const char* relabel_name_;
   const SampleOptions sample_;
   const nlohmann::json run_config_;      // the sections config.json and every checkpoint carry

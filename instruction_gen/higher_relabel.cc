@@ -484,6 +484,11 @@ bool HigherRelabel::Reached(const EpisodeView& episode, const HindsightGoal& goa
   return config_.consistent_reward && entry->Has(from, state, label);
 }
 
+int HigherRelabel::SaidGoalIndex(const EpisodeView& episode, const HindsightGoal& goal) {
+  const EpisodeLabels* entry = Find(episode.id);
+  return entry == nullptr ? -1 : entry->goals[static_cast<size_t>(goal.label & 0xFF)];
+}
+
 void HigherRelabel::TakeIssued(std::vector<IssuedLabel>* labels) {
   labels->insert(labels->end(), issued_since_.begin(), issued_since_.end());
   issued_since_.clear();

@@ -51,6 +51,8 @@ class HigherRelabel : public RelabelSource {
   // At the described state, and where the checker accepts it (checker_reward) or the generator
   // wrote the same text (consistent_reward).
   bool Reached(const EpisodeView& episode, const HindsightGoal& goal, int state) override;
+  // The goal the label parses as (-1: a text the grammar does not parse).
+  int SaidGoalIndex(const EpisodeView& episode, const HindsightGoal& goal) override;
 
   void TakeIssued(std::vector<IssuedLabel>* labels) override;
   nlohmann::json Stats() const override;

@@ -197,7 +197,9 @@ TEST(HigherRelabel, DescribesEpisodesOfSeveralCountsEachInItsOwnBlocks) {
     const ParseResult parsed = Parse(GrammarTokenizer().Decode(label.tokens.data(), static_cast<int>(label.tokens.size())));
     ASSERT_TRUE(parsed.ok);
     EXPECT_LT(static_cast<int>(parsed.goal.subject), 2);
-    if (parsed.goal.kind != GoalKind::kRegion) EXPECT_LT(static_cast<int>(parsed.goal.reference), 2);
+    if (parsed.goal.kind != GoalKind::kRegion) {
+      EXPECT_LT(static_cast<int>(parsed.goal.reference), 2);
+    }
     ++described;
   }
   EXPECT_GT(described, 0);
