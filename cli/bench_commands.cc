@@ -491,52 +491,104 @@ struct Variant {
   std::vector<std::string> overrides;
 };
 
-const std::map<std::string, Variant>& Variants() {
-  static const std::map<std::string, Variant> variants = {
-      {"none", {RelabelKind::kNone, {}}},
-      {"oracle", {RelabelKind::kOracle, {}}},
-      // The instruction encoders side by side (agent.encoder): positional or word-order free.
-      {"oracle-flat", {RelabelKind::kOracle, {"agent.encoder=\"flat\""}}},
-      {"oracle-bag", {RelabelKind::kOracle, {"agent.encoder=\"bag\""}}},
-      {"higher-flat", {RelabelKind::kHigher, {"agent.encoder=\"flat\""}}},
-      {"higher-bag", {RelabelKind::kHigher, {"agent.encoder=\"bag\""}}},
-      {"higher", {RelabelKind::kHigher, {}}},
-      // The HIGhER paper's pure variant: the generator learns from the agent's successes alone,
-      // no dataset: what the dataset adds is the difference to `higher`.
-      {"higher-scratch", {RelabelKind::kHigher, {"generator.start_from=\"\""}}},
-      // Retrained on the agent's successes alone, without the dataset's pairs beside them.
-      {"higher-no-rehearsal", {RelabelKind::kHigher, {"generator.rehearsal_share=0"}}},
-      // The pretrained generator as it is: never retrained.
-      {"higher-frozen", {RelabelKind::kHigher, {"generator.retrain_every=1000000000"}}},
-      // The HIGhER paper's own recipe: from scratch, the final state, the argmax description,
-      // nothing else.
-      {"higher-plain",
-       {RelabelKind::kHigher,
-        {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
-         "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
-         "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
-         "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
-         "generator.paraphrase=false"}}},
-      // The earlier labelling: failures only, each state described from the episode's start.
-      {"higher-episode-start",
-       {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
-      {"higher-failures-only", {RelabelKind::kHigher, {"generator.label_successes=false"}}},
-      // A goal state described as "nothing achieved" gives way to a later state that was described.
-      {"higher-redraw", {RelabelKind::kHigher, {"generator.redraw_goal_state=true"}}},
-      {"higher-balance-labels", {RelabelKind::kHigher, {"generator.balance_label_kinds=true"}}},
-      {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
-      // Each relabel in the one text the generator wrote (one phrasing per start state and goal).
-      {"higher-one-text", {RelabelKind::kHigher, {"generator.paraphrase=false"}}},
-      {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
-      {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
-      {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},
-      {"higher-abstain-reward",
-       {RelabelKind::kHigher, {"generator.checker_abstain=true", "generator.checker_reward=true"}}},
-      {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
-      {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
-      // One label per described state, the generator's best goal.
-      {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
+// The ladder from the HIGhER paper's recipe to the default (docs/higher.md, "The ladder"): rung 0
+// is the recipe, each later rung adds the default's next addition in the order they were made,
+// and the last is the default. Rung r holds the overrides of rungs 0..r.
+struct Rung {
+  const char* name;
+  std::vector<std::string> adds;
+};
+const std::vector<Rung>& LadderRungs() {
+  static const std::vector<Rung> rungs = {
+      // The recipe: a GRU that writes text, from scratch, trained on the agent's successes,
+      // relabelling a failure's final state (described from its start) with its own argmax text.
+      {"higher-paper",
+       {"generator.decoder=\"text\"", "generator.start_from=\"\"", "generator.label_states=\"final\"",
+        "generator.describe_from=\"episode_start\"", "generator.label_successes=false", "generator.candidates=\"argmax\"",
+        "generator.min_probability=0", "generator.require_parse=false", "generator.consistent_reward=false",
+        "generator.paraphrase=false", "generator.augment_colours=false", "generator.input_feeding=false",
+        "generator.colour_keys=false", "generator.pair_geometry=false", "generator.describe_nothing=false"}},
+      // Every state of a failure described, for `future` relabels (the first build's).
+      {"ladder-1-all-states", {"generator.label_states=\"all\""}},
+      // Training pairs with their colours permuted.
+      {"ladder-2-colour-augment", {"generator.augment_colours=true"}},
+      // Text the grammar does not parse is never a relabel.
+      {"ladder-3-parse", {"generator.require_parse=true"}},
+      // Rewarded wherever the generator wrote the same text.
+      {"ladder-4-consistent-reward", {"generator.consistent_reward=true"}},
+      // Started from a text decoder pretrained on the relation generator's dataset, retrained
+      // with rehearsal of its pairs.
+      {"ladder-5-pretrained", {"generator.start_from=\"models/relation_generator_text\""}},
+      // The goal decoder (the shipped relation generator) and its candidates: every goal with
+      // at least min_probability of its 4 best.
+      {"ladder-6-goal-decoder",
+       {"generator.decoder=\"goal\"", "generator.start_from=\"models/relation_generator\"", "generator.candidates=\"beam\"",
+        "generator.min_probability=0.15", "generator.input_feeding=true", "generator.colour_keys=true",
+        "generator.pair_geometry=true", "generator.describe_nothing=true"}},
+      // Described from every transition's start, successes too.
+      {"ladder-7-transition-start", {"generator.describe_from=\"transition_start\"", "generator.label_successes=true"}},
+      // Each relabel in a training phrasing drawn for it: the default.
+      {"ladder-8-paraphrase", {"generator.paraphrase=true"}},
   };
+  return rungs;
+}
+
+const std::map<std::string, Variant>& Variants() {
+  static const std::map<std::string, Variant> variants = [] {
+    std::map<std::string, Variant> all = {
+        {"none", {RelabelKind::kNone, {}}},
+        {"oracle", {RelabelKind::kOracle, {}}},
+        // The instruction encoders side by side (agent.encoder): positional or word-order free.
+        {"oracle-flat", {RelabelKind::kOracle, {"agent.encoder=\"flat\""}}},
+        {"oracle-bag", {RelabelKind::kOracle, {"agent.encoder=\"bag\""}}},
+        {"higher-flat", {RelabelKind::kHigher, {"agent.encoder=\"flat\""}}},
+        {"higher-bag", {RelabelKind::kHigher, {"agent.encoder=\"bag\""}}},
+        {"higher", {RelabelKind::kHigher, {}}},
+        // The default without its dataset: the goal decoder learns from the agent's successes
+        // alone; what the dataset adds is the difference to `higher`. (Not the paper's method,
+        // which is higher-paper: this keeps every other addition of the default.)
+        {"higher-scratch", {RelabelKind::kHigher, {"generator.start_from=\"\""}}},
+        // Retrained on the agent's successes alone, without the dataset's pairs beside them.
+        {"higher-no-rehearsal", {RelabelKind::kHigher, {"generator.rehearsal_share=0"}}},
+        // The pretrained generator as it is: never retrained.
+        {"higher-frozen", {RelabelKind::kHigher, {"generator.retrain_every=1000000000"}}},
+        // The goal decoder with the paper's labelling: from scratch, the final state, the argmax
+        // description, the generator's own text, none of the filters (the paper's decoder writes
+        // text: that is higher-paper).
+        {"higher-plain",
+         {RelabelKind::kHigher,
+          {"generator.start_from=\"\"", "generator.label_states=\"final\"", "generator.candidates=\"argmax\"", "generator.min_probability=0",
+           "generator.checker_abstain=false", "generator.checker_reward=false", "generator.balance_kinds=false",
+           "generator.require_parse=false", "generator.consistent_reward=false", "generator.describe_from=\"episode_start\"",
+           "generator.label_successes=false", "generator.balance_label_kinds=false", "generator.describe_nothing=false",
+           "generator.paraphrase=false"}}},
+        // The earlier labelling: failures only, each state described from the episode's start.
+        {"higher-episode-start",
+         {RelabelKind::kHigher, {"generator.describe_from=\"episode_start\"", "generator.label_successes=false"}}},
+        {"higher-failures-only", {RelabelKind::kHigher, {"generator.label_successes=false"}}},
+        // A goal state described as "nothing achieved" gives way to a later state that was described.
+        {"higher-redraw", {RelabelKind::kHigher, {"generator.redraw_goal_state=true"}}},
+        {"higher-balance-labels", {RelabelKind::kHigher, {"generator.balance_label_kinds=true"}}},
+        {"higher-sparse", {RelabelKind::kHigher, {"generator.consistent_reward=false"}}},
+        // Each relabel in the one text the generator wrote (one phrasing per start state and goal).
+        {"higher-one-text", {RelabelKind::kHigher, {"generator.paraphrase=false"}}},
+        {"higher-any-text", {RelabelKind::kHigher, {"generator.require_parse=false"}}},
+        {"higher-abstain", {RelabelKind::kHigher, {"generator.checker_abstain=true"}}},
+        {"higher-reward", {RelabelKind::kHigher, {"generator.checker_reward=true"}}},
+        {"higher-abstain-reward",
+         {RelabelKind::kHigher, {"generator.checker_abstain=true", "generator.checker_reward=true"}}},
+        {"higher-sample", {RelabelKind::kHigher, {"generator.candidates=\"sample\""}}},
+        {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
+        // One label per described state, the generator's best goal.
+        {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
+    };
+    std::vector<std::string> climbed;
+    for (const Rung& rung : LadderRungs()) {
+      climbed.insert(climbed.end(), rung.adds.begin(), rung.adds.end());
+      all[rung.name] = {RelabelKind::kHigher, climbed};
+    }
+    return all;
+  }();
   return variants;
 }
 
