@@ -50,8 +50,8 @@ struct GeneratorConfig {
   // With --relabel higher, start from this generator directory (`higher train-generator`): a
   // relative path is looked up from the working directory, then from the project's root (the
   // executable's parent's parent). The shipped one is the relation generator of
-  // scripts/pretrain-relation-generator.sh. Empty: start from scratch, the HIGhER paper's
-  // pure variant, which learns only from the agent's own successes. --generator DIR overrides it.
+  // scripts/pretrain-relation-generator.sh. Empty: start from scratch and learn only from the
+  // agent's own successes, as the HIGhER paper does. --generator DIR overrides it.
   std::string start_from = "models/relation_generator";
   // Share of each retraining batch drawn from the start_from generator's own training pairs
   // (its pairs.bin), the rest from the agent's successes: retrained on those alone, the
