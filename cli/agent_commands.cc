@@ -772,7 +772,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
       ->check(CLI::Range(1, 1000));
   AddBlocks(run_command, &run_options->blocks, kAgentBlocksHelp);
   run_command->add_option("--render", run_options->render, "Write the episode as a GIF");
-  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (width 64 to 1280, height 64 to 960)")->check(FrameSizeText());
+  run_command->add_option("--size", run_options->render_size, "The GIF's frame, WxH (width 64 to 1280, height 64 to 960); the captions take a band below the scene, at most a fifth of the height: the instruction and the step from 220 pixels high, the instruction alone from 120, none below")->check(FrameSizeText());
   run_command->add_flag("--json", run_options->json, "Print the steps and verdict as JSON");
   run_command->callback([=] { *exit_code = RunAgentCommand(*run_options); });
 
@@ -803,7 +803,7 @@ void AddAgentCommands(CLI::App* app, int* exit_code) {
   eval_command->add_option("--out", eval_options->out,
                            "Folder for eval.json and eval.md (default: the run's; for an exported model, runs/eval-NAME)");
   eval_command->add_option("--render-failures", eval_options->render_failures, "Folder for GIFs of failed episodes");
-  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (width 64 to 1280, height 64 to 960)")->check(FrameSizeText());
+  eval_command->add_option("--size", eval_options->render_size, "Their frame, WxH (width 64 to 1280, height 64 to 960); captions as for run --size")->check(FrameSizeText());
   eval_command->add_option("--max-failures", eval_options->max_failures, "At most this many failure GIFs")
       ->check(CLI::Range(0, 10000));
   eval_command->add_flag("--json", eval_options->json, "Print the report as one line of JSON");

@@ -152,7 +152,7 @@ void AddWorldCommands(CLI::App* app, int* exit_code) {
   AddSeed(render_command, &render->seed, "Scene seed")->required();
   render_command->add_option("--out", render->out, "Output PNG path")->required();
   render_command->add_option("--instruction", render->instruction,
-                             "Text drawn over the scene (default: the scene's sampled task)");
+                             "Text captioned on a band below the scene, at most a fifth of the height (default: the scene's sampled task)");
   render_command->add_option("--width", render->width, "Image width")->check(CLI::Range(16, 1280));
   render_command->add_option("--height", render->height, "Image height")->check(CLI::Range(16, 960));
   render_command->callback([=] { *exit_code = RunRender(*render); });

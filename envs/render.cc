@@ -5,6 +5,7 @@
 #include <png.h>
 
 #include <algorithm>
+#include <sstream>
 
 #include "base/file_util.h"
 #include "base/text_util.h"
@@ -14,6 +15,10 @@ namespace {
 
 constexpr int kMaxGeoms = 200;  // scene capacity: table, walls, blocks, pusher, decorations
 constexpr int kTextMargin = 16;  // pixels of a frame's width MuJoCo's overlay keeps beside its text
+// A caption line takes the font's height and kLineGap; the band kBandPadding more, half above
+// its lines and half below.
+constexpr int kLineGap = 2;
+constexpr int kBandPadding = 4;
 
 // Display colours of the palette, in Color order.
 constexpr float kPaletteRgba[kNumColors][4] = {
@@ -21,6 +26,37 @@ constexpr float kPaletteRgba[kNumColors][4] = {
     {0.95f, 0.85f, 0.1f, 1},  {0.6f, 0.2f, 0.75f, 1}};
 
 }  // namespace
+
+std::vector<std::string> CaptionLines(const std::string& overlay, const std::string& status, int max_width,
+                                      int max_height, int line_height,
+                                      const std::function<int(unsigned char)>& width_of) {
+  // Each text wrapped to the width.
+  auto wrap = [&](const std::string& text) {
+    std::vector<std::string> lines;
+    std::istringstream wrapped(WrapToWidth(text, max_width, width_of));
+    for (std::string line; std::getline(wrapped, line);) lines.push_back(line);
+    return lines;
+  };
+  std::vector<std::string> instruction = wrap(overlay), then = wrap(status);
+  // As many lines as the band holds: the instruction's first, leaving one for the status where
+  // two fit; a text cut short ends in "...".
+  const int fit = std::max(0, (max_height - kBandPadding) / std::max(1, line_height));
+  const int for_instruction =
+      std::min(static_cast<int>(instruction.size()), then.empty() || fit < 2 ? fit : fit - 1);
+  const int for_status = std::min(static_cast<int>(then.size()), fit - for_instruction);
+  auto cut = [&](std::vector<std::string>* lines, int keep) {
+    if (static_cast<int>(lines->size()) <= keep) return;
+    lines->resize(keep);
+    if (keep == 0) return;
+    std::string& last = lines->back();
+    while (!last.empty() && WrapToWidth(last + "...", max_width, width_of).find('\n') != std::string::npos) last.pop_back();
+    last += "...";
+  };
+  cut(&instruction, for_instruction);
+  cut(&then, for_status);
+  instruction.insert(instruction.end(), then.begin(), then.end());
+  return instruction;
+}
 
 struct Renderer::Context {
   OSMesaContext gl = nullptr;
@@ -100,27 +136,26 @@ Image Renderer::Render(BlockWorld& world, const std::string& overlay, const std:
     }
   }
 
-  // Draw, overlay the text, read back (GL rows run bottom-up: flip them).
-  // The texts are wrapped to the frame in the font's own character widths, so none is cut at
-  // its edge whatever the frame size.
-  mjr_render(c.viewport, &c.scene, &c.render);
-  auto wrap = [&](const std::string& text, const int* char_widths) {
-    return WrapToWidth(text, c.viewport.width - kTextMargin,
-                       [&](unsigned char ch) { return ch < 127 ? char_widths[ch] : 0; });
-  };
-  if (!overlay.empty()) {
-    mjr_overlay(mjFONT_NORMAL, mjGRID_TOPLEFT, c.viewport, wrap(overlay, c.render.charWidth).c_str(), nullptr, &c.render);
-  }
-  if (!status.empty()) {
-    // The big font while it takes at most a third of the frame's height, else the normal one.
-    std::string lines = wrap(status, c.render.charWidthBig);
-    int font = mjFONT_BIG;
-    const int line_count = 1 + static_cast<int>(std::count(lines.begin(), lines.end(), '\n'));
-    if (line_count * c.render.charHeightBig > c.viewport.height / 3) {
-      lines = wrap(status, c.render.charWidth);
-      font = mjFONT_NORMAL;
+  // The captions (the instruction, then the status), on a band below the scene that takes at
+  // most a fifth of the frame, so that they never cover a block; the scene draws above it.
+  const int line_height = c.render.charHeight + kLineGap;
+  const std::vector<std::string> lines = CaptionLines(overlay, status, c.viewport.width - kTextMargin,
+                                                      c.viewport.height / 5, line_height,
+                                                      [&](unsigned char ch) { return ch < 127 ? c.render.charWidth[ch] : 0; });
+  const int band = lines.empty() ? 0 : static_cast<int>(lines.size()) * line_height + kBandPadding;
+  const mjrRect scene_rect = {0, band, c.viewport.width, c.viewport.height - band};
+  const mjrRect band_rect = {0, 0, c.viewport.width, band};
+
+  // Draw the scene, then the band and its text, and read back (GL rows run bottom-up: flip them).
+  mjr_render(scene_rect, &c.scene, &c.render);
+  if (band > 0) {
+    mjr_rectangle(band_rect, 0.1f, 0.1f, 0.12f, 1);
+    for (size_t i = 0; i < lines.size(); ++i) {
+      // Each line centred on a strip of its own, the first at the top.
+      const mjrRect strip = {0, band - kBandPadding / 2 - static_cast<int>(i + 1) * line_height, c.viewport.width,
+                             line_height};
+      mjr_label(strip, mjFONT_NORMAL, lines[i].c_str(), 0.1f, 0.1f, 0.12f, 1, 1, 1, 1, &c.render);
     }
-    mjr_overlay(font, mjGRID_BOTTOMLEFT, c.viewport, lines.c_str(), nullptr, &c.render);
   }
   Image image;
   image.width = c.viewport.width;

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -23,6 +24,13 @@ struct Image {
   std::vector<uint8_t> rgb;
 };
 
+// The caption lines of a frame: `overlay`'s, then `status`'s, each wrapped to max_width (pixels,
+// in the font's character widths), as many as fit in max_height at line_height each with the
+// band's padding. Where two lines fit, the status keeps one; a text cut short ends in "...".
+std::vector<std::string> CaptionLines(const std::string& overlay, const std::string& status, int max_width,
+                                      int max_height, int line_height,
+                                      const std::function<int(unsigned char)>& width_of);
+
 class Renderer {
  public:
   // Creates the GL context and MuJoCo's render context for the model; throws RenderError.
@@ -31,8 +39,11 @@ class Renderer {
   Renderer(const Renderer&) = delete;
   Renderer& operator=(const Renderer&) = delete;
 
-  // Renders the world from the front camera, with its block colours, `overlay` (if not empty)
-  // in the top-left corner and `status` (if not empty) in the bottom-left, in MuJoCo's font.
+  // Renders the world from the front camera, with its block colours. `overlay` and `status`
+  // (each if not empty: the instruction, then what happens) are captions on a band below the
+  // scene, in MuJoCo's font, that takes at most a fifth of the frame (CaptionLines): the scene
+  // draws above it, so no caption covers a block. One line fits from 120 pixels of height, two
+  // from 220; below 120 the frame is the scene alone.
   Image Render(BlockWorld& world, const std::string& overlay, const std::string& status = "");
 
  private:

@@ -39,40 +39,70 @@ TEST(Renderer, DrawsTheBlocksInTheirColours) {
   EXPECT_GT(red, 10);
   EXPECT_GT(blue, 10);
   EXPECT_GT(green, 10);
-  // The red block at the centre of the table appears near the image centre.
-  const size_t centre = (120 * 320 + 160) * 3;
-  EXPECT_GT(image.rgb[centre], 100);
+  // The red block at the centre of the table appears near the centre of the scene, which the
+  // caption band below it shifts up.
+  bool red_near_centre = false;
+  for (int y = 90; y <= 120; ++y) red_near_centre = red_near_centre || image.rgb[(y * 320 + 160) * 3] > 100;
+  EXPECT_TRUE(red_near_centre);
 }
 
-// A caption longer than the frame is wrapped, not cut at its edge (#21: "step 6: push the red
-// bloc"): on a 160-pixel frame the text keeps clear of the right edge, takes more rows, and stays
-// inside the frame (in the smaller font when the big one would need too many lines).
-TEST(Renderer, CaptionsAreWrappedToTheFrame) {
+// Pixels of a block's palette colour in rows [from, to) of an image.
+int BlockPixels(const Image& image, int from, int to) {
+  int count = 0;
+  for (int y = from; y < to; ++y) {
+    for (int x = 0; x < image.width; ++x) {
+      const uint8_t* p = &image.rgb[(static_cast<size_t>(y) * image.width + x) * 3];
+      count += (p[0] > 120 && p[1] < 70 && p[2] < 70) || (p[1] > 100 && p[0] < 70 && p[2] < 90) ||
+               (p[2] > 120 && p[0] < 70 && p[1] < 110);
+    }
+  }
+  return count;
+}
+
+// The captions stay on a band below the scene, at most a fifth of the frame (#36: at 320x240 the
+// step caption covered 40% of the frame and hid a block): other captions change only rows in the
+// bottom fifth, no block is drawn there, and a caption longer than the frame is wrapped, not cut
+// at its edge (#21: "step 6: push the red bloc").
+TEST(Renderer, CaptionsStayOnABandBelowTheScene) {
   auto model = std::make_shared<const WorldModel>(EnvConfig{});
   BlockWorld world(model);
   std::vector<float> observation(world.observation_size());
   world.Reset(1, observation.data());
-  Renderer renderer(*model, 160, 120);
-  const Image blank = renderer.Render(world, "");
-  const Image captioned = renderer.Render(world, "", "step 6: push the red block left, towards the blue one");
-  WritePng(testing::TempDir() + "/caption.png", captioned);
-  // Rows and columns where the caption changed the picture.
-  int rows = 0, right_most = -1, top_most = 120;
-  for (int y = 0; y < 120; ++y) {
-    bool changed_row = false;
-    for (int x = 0; x < 160; ++x) {
-      const size_t i = (static_cast<size_t>(y) * 160 + x) * 3;
-      if (std::memcmp(&blank.rgb[i], &captioned.rgb[i], 3) == 0) continue;
-      changed_row = true;
+  Renderer renderer(*model, 320, 240);
+  const Image a = renderer.Render(world, "push the red block left of the blue block", "step 1: push the red block left");
+  const Image b = renderer.Render(world, "move the green cube into the back-left corner of the table, please",
+                                  "step 6: push the blue block right, towards the green one and past it");
+  WritePng(testing::TempDir() + "/caption.png", b);
+  int top_changed = 240, right_most = -1;
+  for (int y = 0; y < 240; ++y) {
+    for (int x = 0; x < 320; ++x) {
+      const size_t i = (static_cast<size_t>(y) * 320 + x) * 3;
+      if (std::memcmp(&a.rgb[i], &b.rgb[i], 3) == 0) continue;
+      top_changed = std::min(top_changed, y);
       right_most = std::max(right_most, x);
     }
-    rows += changed_row;
-    if (changed_row) top_most = std::min(top_most, y);
   }
-  EXPECT_GT(right_most, 40);
-  EXPECT_LT(right_most, 156) << "the caption reaches the frame's edge";
-  EXPECT_GT(rows, 15) << "one line only: not wrapped";
-  EXPECT_GT(top_most, 5) << "the caption runs out of the frame at the top";
+  EXPECT_GE(top_changed, 240 - 240 / 5) << "a caption reaches above the bottom fifth";
+  EXPECT_LT(right_most, 316) << "the caption reaches the frame's edge";
+  EXPECT_GT(right_most, 150);
+  EXPECT_EQ(BlockPixels(b, 240 - 240 / 5, 240), 0) << "a block is drawn under the captions";
+  EXPECT_GT(BlockPixels(b, 0, 240 - 240 / 5), 30);
+}
+
+TEST(Renderer, CaptionLinesFitTheirBandOrAreLeftOut) {
+  auto width_of = [](unsigned char) { return 7; };
+  // 10 characters a line; both texts fit in 3 lines of 14 pixels.
+  EXPECT_EQ(CaptionLines("push the red", "step 1", 70, 50, 14, width_of),
+            (std::vector<std::string>{"push the", "red", "step 1"}));
+  // Two lines fit: the instruction keeps one, cut short with "...", and the status the other.
+  EXPECT_EQ(CaptionLines("push the red", "step 1", 70, 36, 14, width_of),
+            (std::vector<std::string>{"push th...", "step 1"}));
+  EXPECT_EQ(CaptionLines("push the red", "", 70, 36, 14, width_of), (std::vector<std::string>{"push the", "red"}));
+  // One line fits: the instruction's.
+  EXPECT_EQ(CaptionLines("push the red", "step 1", 70, 24, 14, width_of), (std::vector<std::string>{"push th..."}));
+  // No line fits: no captions.
+  EXPECT_TRUE(CaptionLines("push the red", "step 1", 70, 12, 14, width_of).empty());
+  EXPECT_TRUE(CaptionLines("", "", 70, 50, 14, width_of).empty());
 }
 
 TEST(Renderer, RejectsSizesBeyondTheOffscreenBuffer) {

@@ -442,7 +442,9 @@ TEST(GoalDecoder, LearnsFromPairsOfSeveralCountsAndDescribesEachInItsOwnBlocks) 
         const ParseResult parsed = Parse(GrammarTokenizer().Decode(beam.ids(0, k), beam.count(0, k)));
         ASSERT_TRUE(parsed.ok);
         EXPECT_LT(static_cast<int>(parsed.goal.subject), blocks);
-        if (parsed.goal.kind != GoalKind::kRegion) EXPECT_LT(static_cast<int>(parsed.goal.reference), blocks);
+        if (parsed.goal.kind != GoalKind::kRegion) {
+          EXPECT_LT(static_cast<int>(parsed.goal.reference), blocks);
+        }
       }
     }
   }
