@@ -855,6 +855,46 @@ TEST(CliReport, BenchCompareWritesItsFiguresAndThePageOfItsRuns) {
   EXPECT_NE(ReadText(dir + "/none/seed0/config.json").find("\"gamma\": 0.7"), std::string::npos);
 }
 
+// The ladder from the paper's recipe to the default (docs/higher.md): every rung that starts from
+// a shipped generator or from scratch trains and relabels on a short budget, the recipe writes text from scratch, and the last rung's run is the
+// default HIGhER run's, config for config.
+TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
+  const std::string dir = testing::TempDir() + "/cli_bench_ladder";
+  std::filesystem::remove_all(dir);
+  const std::string variants =
+      "higher-paper,ladder-1-all-states,ladder-2-colour-augment,ladder-3-parse,ladder-4-consistent-reward,"
+      "ladder-6-goal-decoder,ladder-7-transition-start,ladder-8-paraphrase,higher";
+  const Output out = RunShellCommand(std::string(HIGHER_BINARY) + " bench compare --steps 600 --seeds 0 --variants " +
+                                     variants + " --json --out " + dir +
+                                     " --set agent.eval_every=600 --set agent.eval_episodes=4"
+                                     " --set agent.learning_starts=200 --set generator.min_pairs=5"
+                                     " --set generator.round_steps_per_work=0 --set generator.max_round_steps=20 2>/dev/null");
+  ASSERT_EQ(out.exit_code, 0) << out.text;
+  const nlohmann::json figures = nlohmann::json::parse(out.text);
+  auto run_config = [&](const std::string& variant) {
+    return nlohmann::json::parse(ReadText(dir + "/" + variant + "/seed0/config.json"));
+  };
+  // Every rung's generator trained; the recipe (no filter) and the default relabel already (an
+  // untrained text decoder's text rarely parses, so the rungs that require it may not yet).
+  for (const std::string variant : {"higher-paper", "ladder-1-all-states", "ladder-2-colour-augment", "ladder-3-parse",
+                                    "ladder-4-consistent-reward", "ladder-6-goal-decoder", "ladder-7-transition-start",
+                                    "ladder-8-paraphrase"}) {
+    ASSERT_TRUE(figures["variants"].contains(variant)) << variant;
+    const std::vector<std::string> lines = higher::MetricsWithoutWallTime(dir + "/" + variant + "/seed0");
+    ASSERT_FALSE(lines.empty()) << variant;
+    const nlohmann::json last = nlohmann::json::parse(lines.back());
+    EXPECT_TRUE(last["generator_active"].get<bool>()) << variant;
+    EXPECT_GT(last["generator_steps"].get<int64_t>(), 0) << variant;
+    if (variant == "higher-paper" || variant == "ladder-8-paraphrase") {
+      EXPECT_GT(last["relabel_share"].get<double>(), 0) << variant << " relabelled nothing";
+    }
+  }
+  EXPECT_EQ(run_config("higher-paper")["generator"]["decoder"], "text");
+  EXPECT_EQ(run_config("higher-paper")["generator"]["start_from"], "");
+  EXPECT_EQ(run_config("higher-paper")["generator"]["paraphrase"], false);
+  EXPECT_EQ(run_config("ladder-8-paraphrase"), run_config("higher"));
+}
+
 TEST(CliAgent, CompareAndPlotReadRuns) {
   const Output table = RunHigher("compare " + kModel + " --json");
   ASSERT_EQ(table.exit_code, 0) << table.text;
