@@ -582,6 +582,14 @@ const std::map<std::string, Variant>& Variants() {
         // One label per described state, the generator's best goal.
         {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
     };
+    // Without the grammar in the relabel path: the pretrained text decoder's own words, never
+    // parsed or said again by the realizer, with the default's labelling and reward. (The
+    // protocol still keeps held-out goals out, by the grammar's split rule.)
+    all["higher-no-grammar"] = {
+        RelabelKind::kHigher,
+        {"generator.decoder=\"text\"", "generator.start_from=\"models/relation_generator_text\"",
+         "generator.candidates=\"argmax\"", "generator.min_probability=0", "generator.require_parse=false",
+         "generator.paraphrase=false"}};
     std::vector<std::string> climbed;
     for (const Rung& rung : LadderRungs()) {
       climbed.insert(climbed.end(), rung.adds.begin(), rung.adds.end());
