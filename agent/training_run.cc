@@ -134,6 +134,13 @@ nlohmann::json RunConfig(const TrainOptions& options) {
           {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
 }
 
+// Those sections with every key at its default.
+nlohmann::json DefaultRunConfig() {
+  return {{"env", EnvConfigToJson(EnvConfig{})},
+          {"agent", AgentConfigToJson(AgentConfig{})},
+          {"tokenizer", TokenizerConfigToJson(TokenizerConfig{})}};
+}
+
 // The --instructions a run trains on, as the agent reads them (empty: the grammar's goals).
 std::vector<std::string> InstructionTexts(const TrainOptions& options) {
   std::vector<std::string> texts;
@@ -496,9 +503,18 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
                              " was trained with --relabel " + trained_with +
                              "; a run keeps its source: resume with --relabel " + trained_with);
   }
-  // The config: the checkpoint's, which this command's and config.json must agree with.
+  // The config: the checkpoint's, which this command's and config.json must agree with. A key
+  // the checkpoint lacks was added to the program after the run started, with a default that
+  // keeps what runs did before it: the run had that default.
   if (!meta.contains("config")) return;
-  const nlohmann::json& recorded = meta["config"];
+  nlohmann::json recorded = meta["config"];
+  const nlohmann::json defaults = DefaultRunConfig();
+  for (const auto& [section, keys] : defaults.items()) {
+    if (!recorded.contains(section) || !recorded[section].is_object()) continue;
+    for (const auto& [key, value] : keys.items()) {
+      if (!recorded[section].contains(key)) recorded[section][key] = value;
+    }
+  }
   const Difference changed = FirstDifference(recorded, run_config_);
   if (!changed.key.empty()) {
     throw std::runtime_error("--resume: " + changed.key + " is " + changed.right + " in this command's config but " +
@@ -513,7 +529,7 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
   if (!ReadFile(config_path, &text)) throw std::runtime_error(config_path + ": missing beside its checkpoint");
   const nlohmann::json on_disk = nlohmann::json::parse(text, nullptr, false);
   if (on_disk.is_discarded()) throw std::runtime_error(config_path + ": not JSON (it was changed after the run started)");
-  for (const auto& item : recorded.items()) {
+  for (const auto& item : meta["config"].items()) {  // as the checkpoint wrote them, as config.json did
     const Difference edited = FirstDifference(item.value(), on_disk.value(item.key(), nlohmann::json()), item.key());
     if (!edited.key.empty()) {
       throw std::runtime_error(config_path + ": " + edited.key + " is " + edited.right + " but the checkpoint was trained with " +

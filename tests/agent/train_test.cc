@@ -494,6 +494,40 @@ TEST(Train, CorruptCheckpointsAreRefusedWithAClearError) {
   }
 }
 
+// A run started before a config key existed resumes: the key's default keeps what runs did
+// before it, so the checkpoint's config without it is that default (a run of the build before
+// agent.relabel_error was refused "(absent)"). Another value is still refused.
+TEST(Train, ACheckpointWithoutALaterKeyResumesWithItsDefault) {
+  namespace fs = std::filesystem;
+  const std::string run = TempRun("resume_older");
+  TrainOptions options = CheckpointedToResume(run);
+  const std::string older = TempRun("resume_older_copy");
+  fs::remove_all(older);
+  fs::copy(run, older, fs::copy_options::recursive);
+  const std::map<std::string, std::string> sections = ReadCheckpoint(run + "/checkpoint.bin");
+  nlohmann::json meta = nlohmann::json::parse(sections.at("meta"));
+  meta["config"]["agent"].erase("relabel_error");
+  CheckpointSections without;
+  for (const auto& [name, bytes] : sections) without.emplace_back(name, name == "meta" ? meta.dump() : bytes);
+  WriteCheckpoint(older + "/checkpoint.bin", without);
+  nlohmann::json config_file = nlohmann::json::parse(std::ifstream(older + "/config.json"));
+  config_file["agent"].erase("relabel_error");
+  std::ofstream(older + "/config.json") << config_file.dump(2);
+
+  options.out = older;
+  TrainOptions other = options;
+  other.agent.relabel_error = 0.2;
+  try {
+    Train(other);
+    FAIL() << "no error";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("agent.relabel_error is 0.2 in this command's config but 0.0"), std::string::npos)
+        << e.what();
+  }
+  Train(options);
+  EXPECT_EQ(Metrics(older).back()["env_steps"], 2000);
+}
+
 // The same config and seed give the same run, with the actor on its own thread or not: every
 // metrics field but the times and memory agrees.
 TEST(Train, TheSameSeedGivesTheSameMetricsWithOrWithoutTheActorThread) {
