@@ -855,15 +855,15 @@ TEST(CliReport, BenchCompareWritesItsFiguresAndThePageOfItsRuns) {
   EXPECT_NE(ReadText(dir + "/none/seed0/config.json").find("\"gamma\": 0.7"), std::string::npos);
 }
 
-// The ladder from the paper's recipe to the default (docs/higher.md): every rung that starts from
-// a shipped generator or from scratch trains and relabels on a short budget, the recipe writes text from scratch, and the last rung's run is the
-// default HIGhER run's, config for config.
+// The ladder from the paper's recipe to the default (docs/higher.md): every rung, and the
+// variant without the grammar, trains on a short budget; the recipe writes text from scratch, and
+// the last rung's run is the default HIGhER run's, config for config.
 TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
   const std::string dir = testing::TempDir() + "/cli_bench_ladder";
   std::filesystem::remove_all(dir);
   const std::string variants =
       "higher-paper,ladder-1-all-states,ladder-2-colour-augment,ladder-3-parse,ladder-4-consistent-reward,"
-      "ladder-6-goal-decoder,ladder-7-transition-start,ladder-8-paraphrase,higher";
+      "ladder-5-pretrained,ladder-6-goal-decoder,ladder-7-transition-start,ladder-8-paraphrase,higher,higher-no-grammar";
   const Output out = RunShellCommand(std::string(HIGHER_BINARY) + " bench compare --steps 600 --seeds 0 --variants " +
                                      variants + " --json --out " + dir +
                                      " --set agent.eval_every=600 --set agent.eval_episodes=4"
@@ -874,18 +874,19 @@ TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
   auto run_config = [&](const std::string& variant) {
     return nlohmann::json::parse(ReadText(dir + "/" + variant + "/seed0/config.json"));
   };
-  // Every rung's generator trained; the recipe (no filter) and the default relabel already (an
-  // untrained text decoder's text rarely parses, so the rungs that require it may not yet).
+  // Every rung's generator trained; those without a parse requirement or with a pretrained
+  // generator relabel already (an untrained text decoder's text rarely parses).
   for (const std::string variant : {"higher-paper", "ladder-1-all-states", "ladder-2-colour-augment", "ladder-3-parse",
-                                    "ladder-4-consistent-reward", "ladder-6-goal-decoder", "ladder-7-transition-start",
-                                    "ladder-8-paraphrase"}) {
+                                    "ladder-4-consistent-reward", "ladder-5-pretrained", "ladder-6-goal-decoder",
+                                    "ladder-7-transition-start", "ladder-8-paraphrase", "higher-no-grammar"}) {
     ASSERT_TRUE(figures["variants"].contains(variant)) << variant;
     const std::vector<std::string> lines = higher::MetricsWithoutWallTime(dir + "/" + variant + "/seed0");
     ASSERT_FALSE(lines.empty()) << variant;
     const nlohmann::json last = nlohmann::json::parse(lines.back());
     EXPECT_TRUE(last["generator_active"].get<bool>()) << variant;
     EXPECT_GT(last["generator_steps"].get<int64_t>(), 0) << variant;
-    if (variant == "higher-paper" || variant == "ladder-8-paraphrase") {
+    if (variant == "higher-paper" || variant == "ladder-5-pretrained" || variant == "ladder-8-paraphrase" ||
+        variant == "higher-no-grammar") {
       EXPECT_GT(last["relabel_share"].get<double>(), 0) << variant << " relabelled nothing";
     }
   }
@@ -893,6 +894,9 @@ TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
   EXPECT_EQ(run_config("higher-paper")["generator"]["start_from"], "");
   EXPECT_EQ(run_config("higher-paper")["generator"]["paraphrase"], false);
   EXPECT_EQ(run_config("ladder-8-paraphrase"), run_config("higher"));
+  EXPECT_EQ(run_config("higher-no-grammar")["generator"]["decoder"], "text");
+  EXPECT_EQ(run_config("higher-no-grammar")["generator"]["require_parse"], false);
+  EXPECT_EQ(run_config("higher-no-grammar")["generator"]["paraphrase"], false);
 }
 
 TEST(CliAgent, CompareAndPlotReadRuns) {
