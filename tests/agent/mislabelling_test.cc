@@ -4,6 +4,7 @@
 
 #include "envs/block_world.h"
 #include "envs/language.h"
+#include "tests/agent/random_episodes.h"
 
 namespace higher {
 namespace {
@@ -20,23 +21,7 @@ struct RandomEpisodes {
   RandomEpisodes() {
     BlockWorld world(std::make_shared<const WorldModel>(config));
     std::mt19937_64 rng(3);
-    for (int episode = 0; episode < 60; ++episode) {
-      std::vector<float> states(world.observation_size());
-      world.Reset(episode, states.data());
-      std::vector<int> actions;
-      std::vector<float> rewards;
-      StepResult result;
-      do {
-        actions.push_back(static_cast<int>(rng() % world.num_actions()));
-        states.resize(states.size() + world.observation_size());
-        world.Step(actions.back(), states.data() + states.size() - world.observation_size(), &result);
-        rewards.push_back(result.reward);
-      } while (!result.terminated && !result.truncated);
-      std::vector<int32_t> tokens(tokenizer.max_length());
-      const int count = tokenizer.EncodePadded(Describe(world.goal()), tokens.data());
-      ids.push_back(replay.Add(states.data(), static_cast<int>(actions.size()), actions.data(), rewards.data(),
-                               result.terminated, tokens.data(), count));
-    }
+    ids = AddRandomEpisodes(world, tokenizer, 60, rng, &replay);
   }
 };
 

@@ -6,6 +6,7 @@
 
 #include "envs/block_world.h"
 #include "envs/language.h"
+#include "tests/agent/random_episodes.h"
 
 namespace higher {
 namespace {
@@ -58,23 +59,7 @@ TEST(OracleRelabel, RewardsAreTheOraclesVerdictOnTheNextState) {
   OracleRelabel source(config, table, true);
   ReplayBuffer replay(2000, world.observation_size(), tokenizer.max_length());
   std::mt19937_64 rng(8);
-  for (int episode = 0; episode < 20; ++episode) {
-    std::vector<float> states(world.observation_size());
-    world.Reset(episode, states.data());
-    std::vector<int> actions;
-    std::vector<float> rewards;
-    StepResult result;
-    do {
-      actions.push_back(static_cast<int>(rng() % world.num_actions()));
-      states.resize(states.size() + world.observation_size());
-      world.Step(actions.back(), states.data() + states.size() - world.observation_size(), &result);
-      rewards.push_back(result.reward);
-    } while (!result.terminated && !result.truncated);
-    std::vector<int32_t> tokens(tokenizer.max_length());
-    const int count = tokenizer.EncodePadded(Describe(world.goal()), tokens.data());
-    replay.Add(states.data(), static_cast<int>(actions.size()), actions.data(), rewards.data(), result.terminated,
-               tokens.data(), count);
-  }
+  AddRandomEpisodes(world, tokenizer, 20, rng, &replay);
   Batch batch;
   replay.Sample(Options(GoalStrategy::kFuture, 1000000), &source, rng, &batch);
   const Oracle oracle(config);
