@@ -134,12 +134,6 @@ nlohmann::json RunConfig(const TrainOptions& options) {
           {"tokenizer", TokenizerConfigToJson(options.tokenizer)}};
 }
 
-// Those sections with every key at its default.
-nlohmann::json DefaultRunConfig() {
-  return {{"env", EnvConfigToJson(EnvConfig{})},
-          {"agent", AgentConfigToJson(AgentConfig{})},
-          {"tokenizer", TokenizerConfigToJson(TokenizerConfig{})}};
-}
 
 // The --instructions a run trains on, as the agent reads them (empty: the grammar's goals).
 std::vector<std::string> InstructionTexts(const TrainOptions& options) {
@@ -508,7 +502,7 @@ void TrainingRun::CheckResumedConfig(const nlohmann::json& meta) const {
   // keeps what runs did before it: the run had that default.
   if (!meta.contains("config")) return;
   nlohmann::json recorded = meta["config"];
-  const nlohmann::json defaults = DefaultRunConfig();
+  const nlohmann::json defaults = RunConfig(TrainOptions{});  // every key at its default
   for (const auto& [section, keys] : defaults.items()) {
     if (!recorded.contains(section) || !recorded[section].is_object()) continue;
     for (const auto& [key, value] : keys.items()) {
