@@ -37,13 +37,13 @@ std::vector<std::string> CaptionLines(const std::string& overlay, const std::str
     for (std::string line; std::getline(wrapped, line);) lines.push_back(line);
     return lines;
   };
-  std::vector<std::string> instruction = wrap(overlay), then = wrap(status);
+  std::vector<std::string> instruction = wrap(overlay), step = wrap(status);
   // As many lines as the band holds: the instruction's first, leaving one for the status where
   // two fit; a text cut short ends in "...".
   const int fit = std::max(0, (max_height - kBandPadding) / std::max(1, line_height));
   const int for_instruction =
-      std::min(static_cast<int>(instruction.size()), then.empty() || fit < 2 ? fit : fit - 1);
-  const int for_status = std::min(static_cast<int>(then.size()), fit - for_instruction);
+      std::min(static_cast<int>(instruction.size()), step.empty() || fit < 2 ? fit : fit - 1);
+  const int for_status = std::min(static_cast<int>(step.size()), fit - for_instruction);
   auto cut = [&](std::vector<std::string>* lines, int keep) {
     if (static_cast<int>(lines->size()) <= keep) return;
     lines->resize(keep);
@@ -53,8 +53,8 @@ std::vector<std::string> CaptionLines(const std::string& overlay, const std::str
     last += "...";
   };
   cut(&instruction, for_instruction);
-  cut(&then, for_status);
-  instruction.insert(instruction.end(), then.begin(), then.end());
+  cut(&step, for_status);
+  instruction.insert(instruction.end(), step.begin(), step.end());
   return instruction;
 }
 
