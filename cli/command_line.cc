@@ -1,5 +1,9 @@
 #include "cli/command_line.h"
 
+#include <unistd.h>
+
+#include <cerrno>
+
 #include "base/text_util.h"  // ParseSeed, Quoted
 #include "envs/goal.h"        // kMaxBlocks
 
@@ -14,6 +18,17 @@ std::vector<std::string>& Arguments() {
 
 void RememberArguments(int argc, char** argv) { Arguments().assign(argv, argv + argc); }
 const std::vector<std::string>& RememberedArguments() { return Arguments(); }
+
+void WriteErrorLine(const std::string& line) {
+  const std::string text = line + "\n";
+  size_t written = 0;
+  while (written < text.size()) {
+    const ssize_t n = ::write(STDERR_FILENO, text.data() + written, text.size() - written);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return;  // stderr is gone: nothing else can report it
+    written += static_cast<size_t>(n);
+  }
+}
 
 void AddConfig(CLI::App* command, std::string* path) {
   command->add_option("--config", *path, "Config JSON (default: built-in defaults, as configs/default.json)")

@@ -30,6 +30,10 @@ inline constexpr char kBlocksHelp[] = "Blocks in the scene, 2 to 5 (default: the
 void RememberArguments(int argc, char** argv);
 const std::vector<std::string>& RememberedArguments();
 
+// Writes `line` and a newline to stderr in one write(2): the ranks of train --workers and their
+// launcher share stderr, and a message written piecewise interleaves with another process's.
+void WriteErrorLine(const std::string& line);
+
 // The subcommands of each command file, in the order `higher --help` lists them. Each stores its
 // options with its callbacks, which set *exit_code to the command's.
 void AddWorldCommands(CLI::App* app, int* exit_code);      // scene, render, oracle
