@@ -496,6 +496,91 @@ std::string EvalReportDirectory(const EvalOptions& options, const TrainedAgent& 
   return out;
 }
 
+// Where the reports and GIFs go is checked before any episode: probes, dropped.
+void CheckEvalFolders(const std::string& out_dir, const std::string& render_failures) {
+  for (const std::string& dir : {out_dir, render_failures}) {
+    if (dir.empty()) continue;
+    std::error_code made;
+    std::filesystem::create_directories(dir, made);
+    if (made) throw FileError(dir + ": cannot make the folder (" + made.message() + ")");
+    const AtomicFile probe(dir + "/eval.json");
+  }
+}
+
+// The user's instructions as one split, each line that does not parse or is longer than the
+// agent reads said on stderr. 0, or 2 when a bad line stops it (no --skip-bad) or none is left.
+int InstructionSpec(const EvalOptions& options, const Tokenizer& tokenizer, EvalSpec* spec) {
+  spec->episodes = options.episodes;
+  std::vector<std::string> bad_lines;
+  spec->instructions = ReadInstructionFile(options.instructions, &bad_lines);
+  // A command longer than this agent reads is a bad line too, found before any episode runs.
+  std::vector<std::pair<std::string, Goal>> fitting;
+  for (auto& instruction : spec->instructions) {
+    const std::string too_long = LengthError(tokenizer, instruction.first);
+    if (too_long.empty()) {
+      fitting.push_back(std::move(instruction));
+    } else {
+      bad_lines.push_back(options.instructions + ": " + too_long + " (longer than this agent reads)");
+    }
+  }
+  spec->instructions = std::move(fitting);
+  for (const std::string& bad : bad_lines) std::cerr << "higher: " << bad << "\n";
+  if (!bad_lines.empty() && !options.skip_bad) {
+    std::cerr << "higher: " << bad_lines.size() << " line(s) of " << options.instructions
+              << " do not parse; mend them, or pass --skip-bad to evaluate the others\n";
+    return 2;
+  }
+  if (spec->instructions.empty()) {
+    std::cerr << "higher: " << options.instructions << ": no instruction parses\n";
+    return 2;
+  }
+  return 0;
+}
+
+// The report's fields before any split, and the Markdown report's opening.
+nlohmann::json EvalReportHead(const EvalOptions& options, const TrainedAgent& agent) {
+  nlohmann::json report = {{"format", "higher.eval/1"},
+                           {"run", options.run},
+                           {"checkpoint", agent.path},
+                           {"env_steps", agent.meta.value("env_steps", 0)},
+                           {"blocks", agent.env.num_blocks},
+                           {"trained_blocks", agent.trained_counts == std::to_string(agent.trained_blocks)
+                                                  ? nlohmann::json(agent.trained_blocks)
+                                                  : nlohmann::json(agent.trained_counts)},
+                           {"relabel", agent.meta.value("relabel", "")},
+                           {"episodes_per_split", options.episodes},
+                           {"splits", nlohmann::json::object()}};
+  if (!options.instructions.empty()) report["instructions"] = options.instructions;
+  return report;
+}
+
+std::string EvalMarkdownHead(const EvalOptions& options, const TrainedAgent& agent, const nlohmann::json& report) {
+  return "# Evaluation of " + options.run + "\n\n" + std::to_string(options.episodes) +
+         " greedy episodes per split in scenes of " + std::to_string(agent.env.num_blocks) + " blocks (trained with " +
+         agent.trained_counts + "), at " + std::to_string(report["env_steps"].get<int64_t>()) +
+         " env steps of training (relabel " + report["relabel"].get<std::string>() + ").\n\n";
+}
+
+// The split's failures filmed into --render-failures, up to --max-failures across splits
+// (*filmed counts them). A GIF that cannot be written is added to *errors and ends the split's
+// filming; the reports are written all the same.
+void FilmFailures(Session* s, const EvalOptions& options, const std::string& split, const std::vector<EvalEpisode>& episodes,
+                  int* filmed, std::vector<std::string>* errors) {
+  if (options.render_failures.empty()) return;
+  std::filesystem::create_directories(options.render_failures);
+  for (size_t e = 0; e < episodes.size() && *filmed < options.max_failures; ++e) {
+    if (episodes[e].success) continue;
+    try {
+      FilmEpisode(s, episodes[e], options.render_failures + "/" + split + "_" + std::to_string(e) + ".gif",
+                  FrameOf(options.render_size));
+      ++*filmed;
+    } catch (const std::runtime_error& error) {
+      errors->push_back(error.what());
+      return;
+    }
+  }
+}
+
 }  // namespace
 
 std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std::string& dir, int successes, int failures) {
@@ -521,43 +606,13 @@ std::vector<FilmedEpisode> FilmSampleEpisodes(const std::string& run, const std:
 int RunEval(const EvalOptions& options) {
   Session s = OpenSession(options.run, 0, options.blocks);
   const std::string out_dir = EvalReportDirectory(options, s.agent);
-  // Where the reports and GIFs go is checked before any episode: probes, dropped.
-  for (const std::string& dir : {out_dir, options.render_failures}) {
-    if (dir.empty()) continue;
-    std::error_code made;
-    std::filesystem::create_directories(dir, made);
-    if (made) throw FileError(dir + ": cannot make the folder (" + made.message() + ")");
-    const AtomicFile probe(dir + "/eval.json");
-  }
+  CheckEvalFolders(out_dir, options.render_failures);
 
   // The splits asked for (or the user's instructions), each evaluated on its own scenes.
   std::vector<std::pair<std::string, EvalSpec>> specs;
   if (!options.instructions.empty()) {
     EvalSpec spec;
-    spec.episodes = options.episodes;
-    std::vector<std::string> bad_lines;
-    spec.instructions = ReadInstructionFile(options.instructions, &bad_lines);
-    // A command longer than this agent reads is a bad line too, found before any episode runs.
-    std::vector<std::pair<std::string, Goal>> fitting;
-    for (auto& instruction : spec.instructions) {
-      const std::string too_long = LengthError(*s.agent.tokenizer, instruction.first);
-      if (too_long.empty()) {
-        fitting.push_back(std::move(instruction));
-      } else {
-        bad_lines.push_back(options.instructions + ": " + too_long + " (longer than this agent reads)");
-      }
-    }
-    spec.instructions = std::move(fitting);
-    for (const std::string& bad : bad_lines) std::cerr << "higher: " << bad << "\n";
-    if (!bad_lines.empty() && !options.skip_bad) {
-      std::cerr << "higher: " << bad_lines.size() << " line(s) of " << options.instructions
-                << " do not parse; mend them, or pass --skip-bad to evaluate the others\n";
-      return 2;
-    }
-    if (spec.instructions.empty()) {
-      std::cerr << "higher: " << options.instructions << ": no instruction parses\n";
-      return 2;
-    }
+    if (const int bad = InstructionSpec(options, *s.agent.tokenizer, &spec); bad != 0) return bad;
     specs.emplace_back("instructions", spec);
   } else {
     for (const NamedSplit& split : kSplits) {
@@ -570,23 +625,9 @@ int RunEval(const EvalOptions& options) {
     }
   }
 
-  nlohmann::json report = {{"format", "higher.eval/1"},
-                           {"run", options.run},
-                           {"checkpoint", s.agent.path},
-                           {"env_steps", s.agent.meta.value("env_steps", 0)},
-                           {"blocks", s.agent.env.num_blocks},
-                           {"trained_blocks", s.agent.trained_counts == std::to_string(s.agent.trained_blocks)
-                                                  ? nlohmann::json(s.agent.trained_blocks)
-                                                  : nlohmann::json(s.agent.trained_counts)},
-                           {"relabel", s.agent.meta.value("relabel", "")},
-                           {"episodes_per_split", options.episodes},
-                           {"splits", nlohmann::json::object()}};
-  if (!options.instructions.empty()) report["instructions"] = options.instructions;
-  std::string markdown = "# Evaluation of " + options.run + "\n\n" + std::to_string(options.episodes) +
-                         " greedy episodes per split in scenes of " + std::to_string(s.agent.env.num_blocks) +
-                         " blocks (trained with " + s.agent.trained_counts + "), at " +
-                         std::to_string(report["env_steps"].get<int64_t>()) + " env steps of training (relabel " +
-                         report["relabel"].get<std::string>() + ").\n\n";
+  // Each split's episodes, its line on stdout and its failures filmed.
+  nlohmann::json report = EvalReportHead(options, s.agent);
+  std::string markdown = EvalMarkdownHead(options, s.agent, report);
   int filmed = 0;
   std::vector<std::string> film_errors;  // GIFs that could not be written
   for (const auto& [name, spec] : specs) {
@@ -600,21 +641,7 @@ int RunEval(const EvalOptions& options) {
                   Percent(ci[0]).c_str(), Percent(ci[1]).c_str(),
                   result["by_kind"].contains("relation") ? Percent(result["by_kind"]["relation"]).c_str() : "-");
     }
-    // Failures filmed, up to the limit across splits.
-    if (options.render_failures.empty()) continue;
-    std::filesystem::create_directories(options.render_failures);
-    for (size_t e = 0; e < episodes.size() && filmed < options.max_failures; ++e) {
-      if (episodes[e].success) continue;
-      // A GIF that cannot be written is said, and the reports below are written all the same.
-      try {
-        FilmEpisode(&s, episodes[e], options.render_failures + "/" + name + "_" + std::to_string(e) + ".gif",
-                    FrameOf(options.render_size));
-        ++filmed;
-      } catch (const std::runtime_error& error) {
-        film_errors.push_back(error.what());
-        break;
-      }
-    }
+    FilmFailures(&s, options, name, episodes, &filmed, &film_errors);
   }
 
   // Reports next to the checkpoint (or in --out), atomically.
@@ -631,6 +658,7 @@ int RunEval(const EvalOptions& options) {
   for (const std::string& error : film_errors) std::cerr << "higher: eval: a failure GIF was not written: " << error << "\n";
   return film_errors.empty() ? 0 : 1;
 }
+
 
 namespace {
 

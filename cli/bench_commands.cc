@@ -635,6 +635,63 @@ std::vector<nlohmann::json> FinishedRun(const BenchCompareOptions& command, cons
   return ReadMetricsLines(run);
 }
 
+// One variant's figures over the seeds: held-out and held-out relation success (mean and 95%
+// interval), wall time, first relabel, the relabels' precision per kind, and each run's; its runs
+// are added to *page.
+nlohmann::json VariantFigures(const BenchCompareOptions& command, const std::string& name, ReportOptions* page) {
+  const Variant& variant = Variants().at(name);
+  std::vector<std::string> overrides = command.overrides;
+  overrides.insert(overrides.end(), variant.overrides.begin(), variant.overrides.end());
+  const ProjectConfig config = LoadProjectConfig(command.config, overrides);
+  std::vector<double> relation, heldout, wall, first_relabel;
+  nlohmann::json runs = nlohmann::json::array();
+  std::map<std::string, std::pair<double, double>> precision_by_kind;  // kind -> (correct, labels)
+  double correct_all = 0, labels_all = 0;
+  for (uint64_t seed : command.seeds) {
+    const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
+    const std::vector<nlohmann::json> lines = FinishedRun(command, name, variant, config, seed, run);
+    page->runs.push_back(run);
+    const nlohmann::json& last = lines.back();
+    relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
+    heldout.push_back(last["success_heldout"].get<double>());
+    wall.push_back(last["wall_s"].get<double>());
+    first_relabel.push_back(last.value("first_relabel_env_steps", -1.0));
+    // Precision pooled over the whole run (every evaluation window's labels).
+    for (const nlohmann::json& line : lines) {
+      if (!line.contains("generator_precision_by_kind")) continue;
+      for (const auto& [kind, value] : line["generator_precision_by_kind"].items()) {
+        const double labels = line["generator_labels_by_kind"].value(kind, 0.0);
+        precision_by_kind[kind].first += value.get<double>() * labels;
+        precision_by_kind[kind].second += labels;
+        correct_all += value.get<double>() * labels;
+        labels_all += labels;
+      }
+    }
+    runs.push_back({{"seed", seed},
+                    {"run", run},
+                    {"success_heldout_relation", relation.back()},
+                    {"success_heldout", heldout.back()},
+                    {"wall_s", wall.back()},
+                    {"first_relabel_env_steps", first_relabel.back()}});
+  }
+  const auto [relation_mean, relation_half] = MeanInterval95(relation);
+  const auto [heldout_mean, heldout_half] = MeanInterval95(heldout);
+  nlohmann::json entry = {
+      {"success_heldout_relation", {{"mean", relation_mean}, {"ci95", {relation_mean - relation_half, relation_mean + relation_half}}}},
+      {"success_heldout", {{"mean", heldout_mean}, {"ci95", {heldout_mean - heldout_half, heldout_mean + heldout_half}}}},
+      {"wall_s", MeanInterval95(wall).mean},
+      {"first_relabel_env_steps", MeanInterval95(first_relabel).mean},
+      {"runs", runs}};
+  if (labels_all > 0) {
+    entry["relabel_precision"] = correct_all / labels_all;
+    for (const auto& [kind, figures] : precision_by_kind) {
+      entry["relabel_precision_by_kind"][kind] = {{"precision", figures.first / std::max(1.0, figures.second)},
+                                                  {"labels", figures.second}};
+    }
+  }
+  return entry;
+}
+
 }  // namespace
 
 int RunBenchCompare(const BenchCompareOptions& command) {
@@ -646,59 +703,7 @@ int RunBenchCompare(const BenchCompareOptions& command) {
   nlohmann::json out = {{"env_steps", command.steps}, {"seeds", command.seeds}, {"variants", nlohmann::json::object()}};
   ReportOptions page;  // every run, for the page of them written at the end
   page.out = command.out + "/report";
-  for (const std::string& name : command.variants) {
-    const Variant& variant = Variants().at(name);
-    std::vector<std::string> overrides = command.overrides;
-    overrides.insert(overrides.end(), variant.overrides.begin(), variant.overrides.end());
-    const ProjectConfig config = LoadProjectConfig(command.config, overrides);
-    std::vector<double> relation, heldout, wall, first_relabel;
-    nlohmann::json runs = nlohmann::json::array();
-    std::map<std::string, std::pair<double, double>> precision_by_kind;  // kind -> (correct, labels)
-    double correct_all = 0, labels_all = 0;
-    for (uint64_t seed : command.seeds) {
-      const std::string run = command.out + "/" + name + "/seed" + std::to_string(seed);
-      const std::vector<nlohmann::json> lines = FinishedRun(command, name, variant, config, seed, run);
-      page.runs.push_back(run);
-      const nlohmann::json& last = lines.back();
-      relation.push_back(last["success_heldout_by_kind"].value("relation", 0.0));
-      heldout.push_back(last["success_heldout"].get<double>());
-      wall.push_back(last["wall_s"].get<double>());
-      first_relabel.push_back(last.value("first_relabel_env_steps", -1.0));
-      // Precision pooled over the whole run (every evaluation window's labels).
-      for (const nlohmann::json& line : lines) {
-        if (!line.contains("generator_precision_by_kind")) continue;
-        for (const auto& [kind, value] : line["generator_precision_by_kind"].items()) {
-          const double labels = line["generator_labels_by_kind"].value(kind, 0.0);
-          precision_by_kind[kind].first += value.get<double>() * labels;
-          precision_by_kind[kind].second += labels;
-          correct_all += value.get<double>() * labels;
-          labels_all += labels;
-        }
-      }
-      runs.push_back({{"seed", seed},
-                      {"run", run},
-                      {"success_heldout_relation", relation.back()},
-                      {"success_heldout", heldout.back()},
-                      {"wall_s", wall.back()},
-                      {"first_relabel_env_steps", first_relabel.back()}});
-    }
-    const auto [relation_mean, relation_half] = MeanInterval95(relation);
-    const auto [heldout_mean, heldout_half] = MeanInterval95(heldout);
-    nlohmann::json entry = {
-        {"success_heldout_relation", {{"mean", relation_mean}, {"ci95", {relation_mean - relation_half, relation_mean + relation_half}}}},
-        {"success_heldout", {{"mean", heldout_mean}, {"ci95", {heldout_mean - heldout_half, heldout_mean + heldout_half}}}},
-        {"wall_s", MeanInterval95(wall).mean},
-        {"first_relabel_env_steps", MeanInterval95(first_relabel).mean},
-        {"runs", runs}};
-    if (labels_all > 0) {
-      entry["relabel_precision"] = correct_all / labels_all;
-      for (const auto& [kind, figures] : precision_by_kind) {
-        entry["relabel_precision_by_kind"][kind] = {{"precision", figures.first / std::max(1.0, figures.second)},
-                                                    {"labels", figures.second}};
-      }
-    }
-    out["variants"][name] = entry;
-  }
+  for (const std::string& name : command.variants) out["variants"][name] = VariantFigures(command, name, &page);
   // The headline: each variant's held-out relation success against oracle's.
   if (out["variants"].contains("oracle")) {
     const double oracle = out["variants"]["oracle"]["success_heldout_relation"]["mean"];

@@ -277,15 +277,10 @@ std::vector<CurvePoint> CurvePoints(const Curve& curve, bool shares) {
   return points;
 }
 
-}  // namespace
-
-int RunPlot(const PlotOptions& options) {
-  const std::vector<RunGroup> groups = GroupRuns(options.runs);
-  const std::vector<Curve> curves = PlotCurves(groups, options.metric, options.by_kind);
-
-  // Success, precision and shares keep the axis at [0, 1]; other figures get gnuplot's range.
-  bool shares = options.metric.find("success") != std::string::npos ||
-                options.metric.find("precision") != std::string::npos || options.metric.find("share") != std::string::npos;
+// Success, precision and shares keep the axis at [0, 1]; other figures get gnuplot's range.
+bool PlotsShares(const std::string& metric, const std::vector<Curve>& curves) {
+  bool shares = metric.find("success") != std::string::npos || metric.find("precision") != std::string::npos ||
+                metric.find("share") != std::string::npos;
   for (const Curve& curve : curves) {
     for (const auto& lines : curve.group->runs) {
       for (const nlohmann::json& line : lines) {
@@ -294,42 +289,41 @@ int RunPlot(const PlotOptions& options) {
       }
     }
   }
-  std::vector<std::vector<CurvePoint>> points;
-  for (const Curve& curve : curves) points.push_back(CurvePoints(curve, shares));
+  return shares;
+}
 
-  // --json: the points, and nothing drawn.
-  if (options.json) {
-    nlohmann::json out = nlohmann::json::array();
-    for (size_t c = 0; c < curves.size(); ++c) {
-      nlohmann::json rows = nlohmann::json::array();
-      for (const CurvePoint& p : points[c]) {
-        rows.push_back({{"env_steps", p.env_steps}, {"mean", p.mean}, {"ci95", {p.low, p.high}}, {"runs", p.runs}, {"band", p.band}});
-      }
-      out.push_back({{"label", curves[c].label}, {"metric", curves[c].path}, {"points", rows}});
+nlohmann::json CurvePointsJson(const std::vector<Curve>& curves, const std::vector<std::vector<CurvePoint>>& points) {
+  nlohmann::json out = nlohmann::json::array();
+  for (size_t c = 0; c < curves.size(); ++c) {
+    nlohmann::json rows = nlohmann::json::array();
+    for (const CurvePoint& p : points[c]) {
+      rows.push_back({{"env_steps", p.env_steps}, {"mean", p.mean}, {"ci95", {p.low, p.high}}, {"runs", p.runs}, {"band", p.band}});
     }
-    std::cout << out.dump(2) << "\n";
-    return 0;
+    out.push_back({{"label", curves[c].label}, {"metric", curves[c].path}, {"points", rows}});
   }
+  return out;
+}
 
-  // A scratch folder for the data and the script, removed whatever happens.
-  char scratch_template[] = "/tmp/higher-plot-XXXXXX";
-  if (mkdtemp(scratch_template) == nullptr) throw std::runtime_error("cannot create a scratch folder in /tmp");
-  const std::filesystem::path scratch(scratch_template);
-  struct Cleanup {
-    std::filesystem::path path;
-    ~Cleanup() {
-      std::error_code ignored;
-      std::filesystem::remove_all(path, ignored);
-    }
-  } cleanup{scratch};
+// A scratch folder in /tmp, removed whatever happens.
+struct ScratchFolder {
+  std::filesystem::path path;
+  ScratchFolder() {
+    char scratch_template[] = "/tmp/higher-plot-XXXXXX";
+    if (mkdtemp(scratch_template) == nullptr) throw std::runtime_error("cannot create a scratch folder in /tmp");
+    path = scratch_template;
+  }
+  ~ScratchFolder() {
+    std::error_code ignored;
+    std::filesystem::remove_all(path, ignored);
+  }
+};
 
-  // Per curve a data file (env steps, mean, low, high) and its band, where it has one.
+// gnuplot's plot command: per curve a data file in `scratch` (env steps, mean, low, high) and its
+// band where it has one; *any_band says whether one has.
+std::string PlotCommand(const std::vector<Curve>& curves, const std::vector<std::vector<CurvePoint>>& points,
+                        const std::filesystem::path& scratch, bool* any_band) {
   std::string plot = "plot ";
-  bool any_band = false;
-  int64_t last_steps = 0;
-  for (const auto& curve : points) last_steps = std::max(last_steps, curve.back().env_steps);
-  // Env steps as 20k, 300k; below 10k as they are, where "2.5k" would print as "2k".
-  const std::string steps_format = last_steps < 10000 ? "%g" : "%.0s%c";
+  *any_band = false;
   for (size_t g = 0; g < curves.size(); ++g) {
     std::ostringstream data;
     bool band = false;
@@ -344,48 +338,79 @@ int RunPlot(const PlotOptions& options) {
       plot += GnuplotString(file) + " using 1:3:4 with filledcurves fs transparent solid 0.2 noborder lc " +
               std::to_string(colour) + " notitle, ";
     }
-    any_band = any_band || band;
+    *any_band = *any_band || band;
     plot += GnuplotString(file) + " using 1:2 with linespoints lw 2 pt 7 ps 0.6 lc " + std::to_string(colour) +
             " title " + GnuplotString(curves[g].label) + (g + 1 < curves.size() ? ", " : "\n");
   }
+  return plot;
+}
+
+// Runs gnuplot on `script_path`, its output in `log_path`; a failure is an error that says why.
+void RunGnuplot(const std::string& script_path, const std::string& log_path, const std::string& out) {
+  const int status = std::system(("gnuplot '" + script_path + "' > '" + log_path + "' 2>&1").c_str());
+  if (status == 0) return;
+  // std::system ignores SIGINT in this process while gnuplot runs: a Ctrl-C that stopped
+  // gnuplot stops the command too (#37: it was ignored).
+  if (WIFSIGNALED(status) && (WTERMSIG(status) == SIGINT || WTERMSIG(status) == SIGTERM)) {
+    throw std::runtime_error("interrupted while gnuplot drew " + out + "; nothing was written");
+  }
+  if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
+    throw std::runtime_error("gnuplot is not installed (bash scripts/install-deps.sh installs gnuplot-nox)");
+  }
+  // gnuplot's first line that says something, or how it ended (#37: an empty reason).
+  std::string log, reason;
+  ReadFile(log_path, &log);
+  std::istringstream lines(log);
+  for (std::string line; reason.empty() && std::getline(lines, line);) {
+    if (line.find_first_not_of(" \t^") != std::string::npos) reason = line;
+  }
+  if (reason.empty()) {
+    reason = WIFEXITED(status) ? "exit status " + std::to_string(WEXITSTATUS(status))
+                               : "signal " + std::to_string(WTERMSIG(status));
+  }
+  throw std::runtime_error("gnuplot failed: " + reason);
+}
+
+}  // namespace
+
+int RunPlot(const PlotOptions& options) {
+  // The curves and their points.
+  const std::vector<RunGroup> groups = GroupRuns(options.runs);
+  const std::vector<Curve> curves = PlotCurves(groups, options.metric, options.by_kind);
+  const bool shares = PlotsShares(options.metric, curves);
+  std::vector<std::vector<CurvePoint>> points;
+  for (const Curve& curve : curves) points.push_back(CurvePoints(curve, shares));
+
+  // --json: the points, and nothing drawn.
+  if (options.json) {
+    std::cout << CurvePointsJson(curves, points).dump(2) << "\n";
+    return 0;
+  }
+
+  // The data files and the plot command, in a scratch folder.
+  const ScratchFolder scratch;
+  bool any_band = false;
+  const std::string plot = PlotCommand(curves, points, scratch.path, &any_band);
+  int64_t last_steps = 0;
+  for (const auto& curve : points) last_steps = std::max(last_steps, curve.back().env_steps);
+  // Env steps as 20k, 300k; below 10k as they are, where "2.5k" would print as "2k".
+  const std::string steps_format = last_steps < 10000 ? "%g" : "%.0s%c";
   // The title, and under it (gnuplot's "\n" joining two quoted strings) what the bands are.
   std::string title = GnuplotString(options.title.empty() ? options.metric + (options.by_kind ? " by kind" : "") : options.title);
   if (any_band) title += ".\"\\n\"." + GnuplotString("bands: 95% intervals (Student's t over seeds; one run's from its episodes, Wilson)");
 
   // The script, run by gnuplot into the scratch folder; the PNG is then written to --out atomically,
   // so that nothing beside --out is touched (a link there is replaced, never followed).
-  const std::string temporary = (scratch / "plot.png").string();
+  const std::string temporary = (scratch.path / "plot.png").string();
   const std::string script = "set terminal pngcairo noenhanced size 960,600 font 'sans,11'\n"
                              "set output " + GnuplotString(temporary) + "\n"
                              "set title " + title + "\n"
                              "set xlabel 'environment steps'\nset ylabel " + GnuplotString(options.metric) + "\n" +
                              (shares ? "set yrange [0:1]\n" : "") + "set grid\n" + (curves.size() > 4 ? "set key outside below\n" : "set key bottom right\n") + "set format x '" + steps_format + "'\n" + plot;
-  const std::string script_path = (scratch / "plot.gp").string();
+  const std::string script_path = (scratch.path / "plot.gp").string();
   WriteFileAtomically(script_path, script);
-  const std::string log_path = (scratch / "gnuplot.log").string();
-  const int status = std::system(("gnuplot '" + script_path + "' > '" + log_path + "' 2>&1").c_str());
-  if (status != 0) {
-    // std::system ignores SIGINT in this process while gnuplot runs: a Ctrl-C that stopped
-    // gnuplot stops the command too (#37: it was ignored).
-    if (WIFSIGNALED(status) && (WTERMSIG(status) == SIGINT || WTERMSIG(status) == SIGTERM)) {
-      throw std::runtime_error("interrupted while gnuplot drew " + options.out + "; nothing was written");
-    }
-    if (WIFEXITED(status) && WEXITSTATUS(status) == 127) {
-      throw std::runtime_error("gnuplot is not installed (bash scripts/install-deps.sh installs gnuplot-nox)");
-    }
-    // gnuplot's first line that says something, or how it ended (#37: an empty reason).
-    std::string log, reason;
-    ReadFile(log_path, &log);
-    std::istringstream lines(log);
-    for (std::string line; reason.empty() && std::getline(lines, line);) {
-      if (line.find_first_not_of(" \t^") != std::string::npos) reason = line;
-    }
-    if (reason.empty()) {
-      reason = WIFEXITED(status) ? "exit status " + std::to_string(WEXITSTATUS(status))
-                                 : "signal " + std::to_string(WTERMSIG(status));
-    }
-    throw std::runtime_error("gnuplot failed: " + reason);
-  }
+  const std::string log_path = (scratch.path / "gnuplot.log").string();
+  RunGnuplot(script_path, log_path, options.out);
   std::string png;
   if (!ReadFile(temporary, &png)) throw std::runtime_error("gnuplot wrote no image (" + log_path + ")");
   WriteFileAtomically(options.out, png);
@@ -481,16 +506,9 @@ std::string FillTemplate(const std::string& page, const std::map<std::string, st
   return out + page.substr(at);
 }
 
-}  // namespace
-
-int RunReport(const ReportOptions& options) {
-  namespace fs = std::filesystem;
-  std::error_code made;
-  fs::create_directories(options.out, made);
-  if (made) throw std::runtime_error("--out " + options.out + ": cannot create the folder (" + made.message() + ")");
-
-  // The curves, each a PNG beside the page; figures a run lacks (the generator's, for a run
-  // without --relabel higher) are left out.
+// The curves, each a PNG beside the page, as the page's figures; figures a run lacks (the
+// generator's, for a run without --relabel higher) are left out.
+std::string CurveFigures(const ReportOptions& options) {
   struct Figure {
     std::string file, metric, title;
     bool by_kind;
@@ -507,7 +525,7 @@ int RunReport(const ReportOptions& options) {
   for (const Figure& figure : figures) {
     PlotOptions plot;
     plot.runs = options.runs;
-    plot.out = (fs::path(options.out) / figure.file).string();
+    plot.out = (std::filesystem::path(options.out) / figure.file).string();
     plot.metric = figure.metric;
     plot.title = figure.title;
     plot.by_kind = figure.by_kind;
@@ -521,10 +539,13 @@ int RunReport(const ReportOptions& options) {
     images += "<figure><img src=\"" + figure.file + "\" alt=\"" + Html(figure.title) + "\"><figcaption>" + Html(figure.title) +
               "</figcaption></figure>\n";
   }
+  return images;
+}
 
-  // A few episodes of the first run's agent, successes and failures, with their instructions.
-  // A run without an agent (metrics copied on their own, or a damaged checkpoint) still gets its
-  // page, which says why it has no episodes.
+// A few episodes of the first run's agent, successes and failures, with their instructions.
+// A run without an agent (metrics copied on their own, or a damaged checkpoint) still gets its
+// page, which says why it has no episodes.
+std::string EpisodeFigures(const ReportOptions& options) {
   std::string episodes;
   try {
     for (const FilmedEpisode& episode : FilmSampleEpisodes(options.runs.front(), options.out, 2, 2)) {
@@ -534,39 +555,60 @@ int RunReport(const ReportOptions& options) {
     }
   } catch (const std::runtime_error& e) {
     std::cerr << "report: no episodes filmed: " << e.what() << "\n";
-    episodes = "<p>none filmed: " + Html(e.what()) + "</p>\n";
+    return "<p>none filmed: " + Html(e.what()) + "</p>\n";
   }
+  return episodes.empty() ? "<p>none</p>\n" : episodes;
+}
 
-  // The page: the runs, the curves, the last evaluations, the first run's config.
-  std::string runs_table = "<table><tr><th>run</th><th>relabel</th><th>env steps</th><th>wall time</th><th>held-out success</th></tr>\n";
-  std::string evaluations;
-  for (const std::string& run : options.runs) {
+// The runs, a row each.
+std::string RunsTable(const std::vector<std::string>& runs) {
+  std::string table = "<table><tr><th>run</th><th>relabel</th><th>env steps</th><th>wall time</th><th>held-out success</th></tr>\n";
+  for (const std::string& run : runs) {
     const nlohmann::json last = RunMetrics(run).back();
-    runs_table += "<tr><td>" + Html(run) + "</td><td>" + Html(last.value("relabel", "")) + "</td><td>" +
-                  std::to_string(last.value("env_steps", int64_t{0})) + "</td><td>" + Fixed(last.value("wall_s", 0.0), 0) +
-                  " s</td><td>" + Percent(last.value("success_heldout", nlohmann::json())) + "</td></tr>\n";
-    evaluations += LastEvaluationTable(run, last);
+    table += "<tr><td>" + Html(run) + "</td><td>" + Html(last.value("relabel", "")) + "</td><td>" +
+             std::to_string(last.value("env_steps", int64_t{0})) + "</td><td>" + Fixed(last.value("wall_s", 0.0), 0) +
+             " s</td><td>" + Percent(last.value("success_heldout", nlohmann::json())) + "</td></tr>\n";
   }
-  runs_table += "</table>\n";
-  // Each run's commands: how it was started and resumed (commands.txt, which train writes).
+  return table + "</table>\n";
+}
+
+// Each run's commands: how it was started and resumed (commands.txt, which train writes).
+std::string CommandsSection(const std::vector<std::string>& runs) {
   std::string commands;
-  for (const std::string& run : options.runs) {
+  for (const std::string& run : runs) {
     std::string text;
     const bool recorded = ReadFile(run + "/commands.txt", &text);
     commands += "<h3>" + Html(run) + "</h3>\n" +
                 (recorded ? "<pre>" + Html(text) + "</pre>\n" : std::string("<p>not recorded (commands.txt is missing)</p>\n"));
   }
+  return commands;
+}
+
+}  // namespace
+
+int RunReport(const ReportOptions& options) {
+  std::error_code made;
+  std::filesystem::create_directories(options.out, made);
+  if (made) throw std::runtime_error("--out " + options.out + ": cannot create the folder (" + made.message() + ")");
+
+  // The page's parts: the runs, the curves, the last evaluations, a few episodes, the commands and
+  // the first run's config.
+  const std::string images = CurveFigures(options);
+  const std::string episodes = EpisodeFigures(options);
+  std::string evaluations;
+  for (const std::string& run : options.runs) evaluations += LastEvaluationTable(run, RunMetrics(run).back());
   std::string config;
   ReadFile(options.runs.front() + "/config.json", &config);
-  const std::string first = Html(options.runs.front());
-  const std::string page = FillTemplate(kPageTemplate, {{"first_run", first},
-                                                        {"runs", runs_table},
+
+  // The page, written atomically.
+  const std::string page = FillTemplate(kPageTemplate, {{"first_run", Html(options.runs.front())},
+                                                        {"runs", RunsTable(options.runs)},
                                                         {"curves", images},
                                                         {"evaluations", evaluations},
-                                                        {"episodes", episodes.empty() ? "<p>none</p>\n" : episodes},
-                                                        {"commands", commands},
+                                                        {"episodes", episodes},
+                                                        {"commands", CommandsSection(options.runs)},
                                                         {"config", Html(config)}});
-  const std::string path = (fs::path(options.out) / "index.html").string();
+  const std::string path = (std::filesystem::path(options.out) / "index.html").string();
   WriteFileAtomically(path, page);
   *options.messages << "wrote " << path << "\n";
   return 0;

@@ -192,14 +192,8 @@ std::string ReadInstruction(const nlohmann::json& object, std::string* instructi
   return "";
 }
 
-std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
-  *episode = EpisodeRecord();
-  if (std::string error = OnlyKeys(json, {"format", "scene", "instruction", "goal", "states", "actions",
-                                          "success", "achieved"}, "");
-      !error.empty()) {
-    return error;
-  }
-  // Scene.
+// The episode's "scene": its block count, colours and seed.
+std::string ParseEpisodeScene(const nlohmann::json& json, EpisodeRecord* episode) {
   const auto scene = json.find("scene");
   if (scene == json.end() || !scene->is_object()) return "expected \"scene\": {\"num_blocks\", \"colors\", \"seed\"}";
   if (std::string error = OnlyKeys(*scene, {"num_blocks", "colors", "seed"}, "scene: "); !error.empty()) return error;
@@ -229,19 +223,11 @@ std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
     if (!seed->is_number_unsigned()) return "scene.seed: expected an unsigned integer";
     episode->seed = seed->get<uint64_t>();
   }
+  return "";
+}
 
-  // An empty instruction: an unlabelled episode (play), which names no goal and succeeds at nothing.
-  const auto text = json.find("instruction");
-  const bool unlabelled = text != json.end() && text->is_string() && text->get<std::string>().empty();
-  if (unlabelled) {
-    if (const auto given = json.find("goal"); given != json.end() && !given->is_null()) {
-      return "goal: an unlabelled episode (empty instruction) names no goal";
-    }
-  } else if (std::string error = ReadInstruction(json, &episode->instruction, &episode->goal); !error.empty()) {
-    return error;
-  }
-
-  // Actions, then T + 1 states.
+// The episode's actions, then its T + 1 states.
+std::string ParseEpisodeSteps(const nlohmann::json& json, EpisodeRecord* episode) {
   const auto actions = json.find("actions");
   if (actions == json.end() || !actions->is_array()) return "expected \"actions\": [...]";
   const int num_actions = episode->num_blocks * 8;
@@ -267,8 +253,11 @@ std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
       return error;
     }
   }
+  return "";
+}
 
-  // Outcome.
+// Whether it succeeded, and what it achieved; an unlabelled episode succeeds at nothing.
+std::string ParseEpisodeOutcome(const nlohmann::json& json, bool unlabelled, EpisodeRecord* episode) {
   const auto success = json.find("success");
   if (success == json.end() || !success->is_boolean()) return "expected \"success\": true or false";
   episode->success = success->get<bool>();
@@ -285,6 +274,28 @@ std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
     }
   }
   return "";
+}
+
+std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
+  *episode = EpisodeRecord();
+  if (std::string error = OnlyKeys(json, {"format", "scene", "instruction", "goal", "states", "actions",
+                                          "success", "achieved"}, "");
+      !error.empty()) {
+    return error;
+  }
+  if (std::string error = ParseEpisodeScene(json, episode); !error.empty()) return error;
+  // An empty instruction: an unlabelled episode (play), which names no goal and succeeds at nothing.
+  const auto text = json.find("instruction");
+  const bool unlabelled = text != json.end() && text->is_string() && text->get<std::string>().empty();
+  if (unlabelled) {
+    if (const auto given = json.find("goal"); given != json.end() && !given->is_null()) {
+      return "goal: an unlabelled episode (empty instruction) names no goal";
+    }
+  } else if (std::string error = ReadInstruction(json, &episode->instruction, &episode->goal); !error.empty()) {
+    return error;
+  }
+  if (std::string error = ParseEpisodeSteps(json, episode); !error.empty()) return error;
+  return ParseEpisodeOutcome(json, unlabelled, episode);
 }
 
 std::string ParsePair(const nlohmann::json& json, PairRecord* pair) {
