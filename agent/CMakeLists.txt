@@ -30,5 +30,6 @@ add_library(agent_relabel STATIC relabel.cc mislabelling.cc)
 target_link_libraries(agent_relabel PUBLIC agent_core tokenizer)
 
 # The training loop: collection, evaluation, checkpoints (no torch headers: it uses learner.h).
-add_library(agent_train STATIC train.cc training_run.cc checkpoint.cc evaluate.cc trained_agent.cc)
+add_library(agent_train STATIC train.cc training_run.cc run_directory.cc rank_agreement.cc checkpoint.cc evaluate.cc
+            trained_agent.cc)
 target_link_libraries(agent_train PUBLIC agent_torch agent_distributed agent_relabel data)

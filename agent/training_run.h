@@ -2,7 +2,9 @@
 // the world, the tokenizer, the learner and the relabel source; then Restore (from the
 // checkpoint) or Begin (datasets, config.json), then rounds of Step (Collect beside Learn, then
 // Meet) with Evaluate and Checkpoint on schedule. Run() is that loop; Train() (train.h) calls it,
-// and tests run the phases one at a time.
+// and tests run the phases one at a time. The phases are in training_run.cc; the run directory
+// (restore, resume checks, the checkpoint) in run_directory.cc, the ranks' agreement at the start
+// in rank_agreement.cc.
 #pragma once
 
 #include <array>
