@@ -419,7 +419,9 @@ TEST(Train, AStopDuringAnEvaluationReturnsAtOnceAndTheResumeEvaluatesFirst) {
   const auto stopped_at = std::chrono::steady_clock::now();
   stop = true;
   trainer.join();
-  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - stopped_at).count(), 1.0);
+  // The evaluation would take minutes; the stop, with its checkpoint, takes well under a second
+  // alone and up to about 2 s on a loaded machine.
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - stopped_at).count(), 5.0);
   EXPECT_TRUE(result.value("interrupted", false)) << result.dump();
   EXPECT_EQ(result["env_steps"], 64);  // it was evaluating
   EXPECT_FALSE(std::filesystem::exists(run + "/metrics.jsonl"));
