@@ -124,23 +124,84 @@ std::array<int32_t, 2> PlaceRows(const BlocksLayout& layout, const BlocksCode& c
   return {l >= 1 ? row[l - 1] : 0, layout.vocab_size + (l >= 2 ? row[l - 2] : 0)};
 }
 
+// The sizes and parameters every layer of one pass reads: the weights (layout.offset applies)
+// and, in a backward, the gradients it adds to.
+struct Pass {
+  const BlocksLayout& layout;
+  const float* weights;
+  float* grads;
+  int rows, n, d, h, g, e, v, length, dirs, actions, own_w, sender_w, in1, slots, tokens;
+
+  Pass(const BlocksLayout& l, const float* weights_in, float* grads_in, int rows_in, int length_in)
+      : layout(l), weights(weights_in), grads(grads_in), rows(rows_in), n(l.num_blocks), d(l.attention), h(l.hidden),
+        g(l.code), e(l.embedding), v(l.vocab_size), length(length_in), dirs(l.directions), actions(n * dirs),
+        own_w(kOwnFeatures + d), sender_w(kFloatsPerBlock + d), in1(own_w + h), slots(rows * n), tokens(rows * length) {}
+  const float* w(BlocksTensor t) const { return weights + layout.offset[t]; }
+  float* dw(BlocksTensor t) const { return grads + layout.offset[t]; }
+};
+
+// --- The instruction's code ---
+
+// The code: every position's embedding (colour words as <unk> with colour_free_code), or with
+// bag their sum, through one layer and a relu.
+void InstructionCode(const Pass& p, BlocksCode* code) {
+  const int rows = p.rows, e = p.e, g = p.g, length = p.length;
+  const int32_t* code_tokens = code->code_tokens.data();
+  const float* embedding = p.w(kEmbedding);
+  const int flat_w = p.layout.flat_width(length), flat_ld = p.layout.flat_stride();
+  float* flat = p.layout.bag ? Zeroed(code->flat_input, static_cast<size_t>(rows) * e)
+                             : Sized(code->flat_input, static_cast<size_t>(rows) * length * e);
+  for (int t = 0; t < rows * length; ++t) {
+    const float* from = embedding + static_cast<size_t>(code_tokens[t]) * e;
+    if (!p.layout.bag) {
+      std::copy_n(from, e, flat + t * e);
+      continue;
+    }
+    float* to = flat + static_cast<size_t>(t / length) * e;
+    for (int k = 0; k < e; ++k) to[k] += from[k];
+  }
+  float* codes = Sized(code->code, static_cast<size_t>(rows) * g);
+  Product(rows, g, flat_w, flat, flat_w, p.w(kFlatWeight), flat_ld, codes, g, 0.0f);
+  AddBias(rows, g, p.w(kFlatBias), codes);
+  for (int i = 0; i < rows * g; ++i) codes[i] = std::max(0.0f, codes[i]);
+}
+// Its backward, from s.d_code; the padding id's embedding gets no gradient (torch's padding_idx).
+void InstructionCodeBackward(const Pass& p, const BlocksCode& code, BlocksScratch* s) {
+  const int rows = p.rows, g = p.g, e = p.e, length = p.length, tokens = p.tokens;
+  const float* d_code = s->d_code.data();
+  float* d_code_pre = Sized(s->d_code_pre, static_cast<size_t>(rows) * g);
+  for (int i = 0; i < rows * g; ++i) d_code_pre[i] = code.code[i] > 0.0f ? d_code[i] : 0.0f;
+  const int flat_w = p.layout.flat_width(length), flat_ld = p.layout.flat_stride();
+  WeightGradient(rows, g, flat_w, d_code_pre, g, code.flat_input.data(), flat_w, p.dw(kFlatWeight), flat_ld);
+  BiasGradient(rows, g, d_code_pre, p.dw(kFlatBias));
+  float* d_flat = Sized(s->d_flat_input, static_cast<size_t>(rows) * flat_w);
+  InputGradient(rows, g, flat_w, d_code_pre, g, p.w(kFlatWeight), flat_ld, d_flat, flat_w, 0.0f);
+  float* d_embedding = p.dw(kEmbedding);
+  for (int t = 0; t < tokens; ++t) {
+    const int32_t id = code.code_tokens[t];
+    if (id == 0) continue;
+    // flat: each position's own slice; bag: the row's one sum, which every token fed.
+    const float* from = d_flat + static_cast<size_t>(p.layout.bag ? t / length : t) * e;
+    for (int k = 0; k < e; ++k) d_embedding[static_cast<size_t>(id) * e + k] += from[k];
+  }
+}
+
 // One projection of the tokens (keys or values): the vocabulary's part and the place's (the
 // positions', or with bag the two tokens before), summed per token; the bias once.
-void ProjectTokens(const BlocksLayout& layout, const float* weights, BlocksTensor weight, BlocksTensor bias,
-                   const BlocksCode& code, std::vector<float>& table, std::vector<float>& place, std::vector<float>& out) {
-  const int rows = code.rows, length = code.length, e = layout.embedding, d = layout.attention, v = layout.vocab_size;
-  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
-  const int place_rows = layout.place_rows(length);
+void ProjectTokens(const Pass& p, BlocksTensor weight, BlocksTensor bias, const BlocksCode& code, std::vector<float>& table,
+                   std::vector<float>& place, std::vector<float>& out) {
+  const int rows = p.rows, length = p.length, e = p.e, d = p.d, v = p.v;
+  const int place_rows = p.layout.place_rows(length);
   float* table_data = Sized(table, static_cast<size_t>(v) * d);
   float* place_data = Sized(place, static_cast<size_t>(place_rows) * d);
-  Product(v, d, e, w(kEmbedding), e, w(weight), e, table_data, d, 0.0f);
-  Product(place_rows, d, e, w(kTokenPositions), e, w(weight), e, place_data, d, 0.0f);
-  AddBias(layout.bias_rows(length), d, w(bias), layout.bag ? table_data : place_data);
+  Product(v, d, e, p.w(kEmbedding), e, p.w(weight), e, table_data, d, 0.0f);
+  Product(place_rows, d, e, p.w(kTokenPositions), e, p.w(weight), e, place_data, d, 0.0f);
+  AddBias(p.layout.bias_rows(length), d, p.w(bias), p.layout.bag ? table_data : place_data);
   float* out_data = Sized(out, static_cast<size_t>(rows) * length * d);
   for (int b = 0; b < rows; ++b) {
     for (int l = 0; l < length; ++l) {
       const float* from_table = table_data + static_cast<size_t>(code.tokens[b * length + l]) * d;
-      const std::array<int32_t, 2> places = PlaceRows(layout, code, b, l);
+      const std::array<int32_t, 2> places = PlaceRows(p.layout, code, b, l);
       const float* from_place = place_data + static_cast<size_t>(places[0]) * d;
       float* to = out_data + (static_cast<size_t>(b) * length + l) * d;
       for (int k = 0; k < d; ++k) to[k] = from_table[k] + from_place[k];
@@ -149,6 +210,406 @@ void ProjectTokens(const BlocksLayout& layout, const float* weights, BlocksTenso
       for (int k = 0; k < d; ++k) to[k] += from_second[k];
     }
   }
+}
+// Its backward, from d_out: to the vocabulary and place tables, and those to the embedding, the
+// positions (or the context table) and the projection.
+void ProjectTokensBackward(const Pass& p, const BlocksCode& code, const float* d_out, BlocksTensor weight, BlocksTensor bias,
+                           std::vector<float>& table, std::vector<float>& place) {
+  const int v = p.v, d = p.d, e = p.e, length = p.length, tokens = p.tokens;
+  const float* embedding = p.w(kEmbedding);
+  const int place_rows = p.layout.place_rows(length);
+  float* d_table = Zeroed(table, static_cast<size_t>(v) * d);
+  float* d_place = Zeroed(place, static_cast<size_t>(place_rows) * d);
+  for (int t = 0; t < tokens; ++t) {
+    const float* from = d_out + static_cast<size_t>(t) * d;
+    float* to_table = d_table + static_cast<size_t>(code.tokens[t]) * d;
+    for (int k = 0; k < d; ++k) to_table[k] += from[k];
+    for (int32_t place_row : PlaceRows(p.layout, code, t / length, t % length)) {
+      if (place_row < 0) continue;
+      float* to_place = d_place + static_cast<size_t>(place_row) * d;
+      for (int k = 0; k < d; ++k) to_place[k] += from[k];
+    }
+  }
+  WeightGradient(v, d, e, d_table, d, embedding, e, p.dw(weight), e);
+  WeightGradient(place_rows, d, e, d_place, d, p.w(kTokenPositions), e, p.dw(weight), e);
+  BiasGradient(p.layout.bias_rows(length), d, p.layout.bag ? d_table : d_place, p.dw(bias));
+  InputGradient(v, d, e, d_table, d, p.w(weight), e, p.dw(kEmbedding), e, 1.0f);
+  InputGradient(place_rows, d, e, d_place, d, p.w(weight), e, p.dw(kTokenPositions), e, 1.0f);
+}
+
+// What the scores need from the keys: their products with the query's colour weights and bias
+// (the query is linear in a slot's colour).
+void QueryScores(const Pass& p, BlocksCode* code) {
+  const int rows = p.rows, length = p.length, d = p.d;
+  float* colour_scores = Sized(code->colour_scores, static_cast<size_t>(rows) * length * kNumColors);
+  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows * length, kNumColors, d, 1.0f, code->keys.data(), d,
+              p.w(kQueryWeight), kNumColors, 0.0f, colour_scores, kNumColors);
+  float* bias_scores = Sized(code->bias_scores, static_cast<size_t>(rows) * length);
+  const float* query_bias = p.w(kQueryBias);
+  for (int t = 0; t < rows * length; ++t) {
+    const float* key = code->keys.data() + static_cast<size_t>(t) * d;
+    float sum = 0.0f;
+    for (int k = 0; k < d; ++k) sum += key[k] * query_bias[k];
+    bias_scores[t] = sum;
+  }
+}
+// Its backward, from s.d_colour_scores and s.d_bias_scores: the keys' gradient into s.d_keys, and
+// the query's.
+void QueryScoresBackward(const Pass& p, const BlocksCode& code, BlocksScratch* s) {
+  const int tokens = p.tokens, d = p.d;
+  const float* d_colour_scores = s->d_colour_scores.data();
+  const float* d_bias_scores = s->d_bias_scores.data();
+  float* d_keys = Sized(s->d_keys, static_cast<size_t>(tokens) * d);
+  Product(tokens, d, kNumColors, d_colour_scores, kNumColors, p.w(kQueryWeight), kNumColors, d_keys, d, 0.0f);
+  WeightGradient(tokens, d, kNumColors, code.keys.data(), d, d_colour_scores, kNumColors, p.dw(kQueryWeight), kNumColors);
+  const float* query_bias = p.w(kQueryBias);
+  float* d_query_bias = p.dw(kQueryBias);
+  for (int t = 0; t < tokens; ++t) {
+    const float* key = code.keys.data() + static_cast<size_t>(t) * d;
+    for (int k = 0; k < d; ++k) {
+      d_keys[static_cast<size_t>(t) * d + k] += d_bias_scores[t] * query_bias[k];
+      d_query_bias[k] += d_bias_scores[t] * key[k];
+    }
+  }
+}
+
+// The code's FiLM parameters and its share of layer1, the same for every slot of a row.
+void CodeFilm(const Pass& p, BlocksCode* code) {
+  const int rows = p.rows, g = p.g, h = p.h, own_h = p.in1;
+  const float* codes = code->code.data();
+  auto linear = [&](BlocksTensor weight, BlocksTensor bias, std::vector<float>& out) {
+    float* out_data = Sized(out, static_cast<size_t>(rows) * 2 * h);
+    Product(rows, 2 * h, g, codes, g, p.w(weight), g, out_data, 2 * h, 0.0f);
+    AddBias(rows, 2 * h, p.w(bias), out_data);
+  };
+  linear(kFilmPairWeight, kFilmPairBias, code->film_pair);
+  linear(kFilm1Weight, kFilm1Bias, code->film1);
+  linear(kFilm2Weight, kFilm2Bias, code->film2);
+  Product(rows, h, g, codes, g, p.w(kLayer1Weight) + (own_h), own_h + g, Sized(code->layer1_code, static_cast<size_t>(rows) * h),
+          h, 0.0f);
+}
+// Its backward, from the three FiLMs' gradients, adding to s.d_code (layer1's share of it is
+// Layer1Backward's).
+void CodeFilmBackward(const Pass& p, const BlocksCode& code, BlocksScratch* s) {
+  const int rows = p.rows, g = p.g, h = p.h;
+  float* d_code = s->d_code.data();
+  auto film_backward = [&](const float* d_film, BlocksTensor weight, BlocksTensor bias) {
+    WeightGradient(rows, 2 * h, g, d_film, 2 * h, code.code.data(), g, p.dw(weight), g);
+    BiasGradient(rows, 2 * h, d_film, p.dw(bias));
+    InputGradient(rows, 2 * h, g, d_film, 2 * h, p.w(weight), g, d_code, g, 1.0f);
+  };
+  film_backward(s->d_film_pair.data(), kFilmPairWeight, kFilmPairBias);
+  film_backward(s->d_film1.data(), kFilm1Weight, kFilm1Bias);
+  film_backward(s->d_film2.data(), kFilm2Weight, kFilm2Bias);
+}
+
+// --- The blocks ---
+
+// Each slot's own features (position, colour, pusher relative to it) and what it sends.
+void SlotFeatures(const Pass& p, const BlocksInput& input, BlocksHead* head) {
+  const int rows = p.rows, n = p.n, own_w = p.own_w, sender_w = p.sender_w, obs = p.layout.observation_size();
+  const size_t slots = static_cast<size_t>(rows) * n;
+  const float* scale = p.layout.observation_scale.data();
+  float* colours = Sized(head->colours, slots * kNumColors);
+  float* own = Sized(head->own, slots * own_w);
+  float* sender = Sized(head->sender, slots * sender_w);
+  for (int b = 0; b < rows; ++b) {
+    const float* x = input.observations + static_cast<size_t>(b) * obs;
+    const float pusher_x = x[n * kFloatsPerBlock] * scale[n * kFloatsPerBlock];
+    const float pusher_y = x[n * kFloatsPerBlock + 1] * scale[n * kFloatsPerBlock + 1];
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      float* o = own + slot * own_w;
+      float* s = sender + slot * sender_w;
+      for (int k = 0; k < kFloatsPerBlock; ++k) o[k] = s[k] = x[i * kFloatsPerBlock + k] * scale[i * kFloatsPerBlock + k];
+      o[kFloatsPerBlock] = pusher_x - o[0];
+      o[kFloatsPerBlock + 1] = pusher_y - o[1];
+      std::copy_n(o + 2, kNumColors, colours + slot * kNumColors);
+    }
+  }
+}
+
+// Slot attention: each slot's colour scores the tokens, and the softmax-weighted values are what
+// it reads (into its own features and what it sends).
+void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
+  const int rows = p.rows, n = p.n, d = p.d, length = p.length, own_w = p.own_w, sender_w = p.sender_w;
+  const size_t slots = static_cast<size_t>(rows) * n;
+  const float* colours = head->colours.data();
+  float* own = head->own.data();
+  float* sender = head->sender.data();
+  float* attention = Sized(head->attention, slots * length);
+  const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      const float* colour = colours + slot * kNumColors;
+      float* a = attention + slot * length;
+      float top = kMaskedScore;
+      for (int l = 0; l < length; ++l) {
+        const size_t t = static_cast<size_t>(b) * length + l;
+        float score = code.bias_scores[t];
+        for (int c = 0; c < kNumColors; ++c) score += colour[c] * code.colour_scores[t * kNumColors + c];
+        a[l] = code.tokens[t] == 0 ? kMaskedScore : score * inverse_sqrt_width;
+        top = std::max(top, a[l]);
+      }
+      float sum = 0.0f;
+      for (int l = 0; l < length; ++l) sum += (a[l] = std::exp(a[l] - top));
+      for (int l = 0; l < length; ++l) a[l] /= sum;
+      float* context = own + slot * own_w + kOwnFeatures;
+      std::fill_n(context, d, 0.0f);
+      for (int l = 0; l < length; ++l) {
+        const float* value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
+        for (int k = 0; k < d; ++k) context[k] += a[l] * value[k];
+      }
+      std::copy_n(context, d, sender + slot * sender_w + kFloatsPerBlock);
+    }
+  }
+}
+// Its backward, from the reads' gradients in s.d_own and s.d_sender_input: the read's gradient
+// reaches the values (s.d_values) and, through the softmax, the scores (s.d_colour_scores and
+// s.d_bias_scores).
+void SlotAttentionBackward(const Pass& p, const BlocksCode& code, const BlocksHead& head, BlocksScratch* s) {
+  const int rows = p.rows, n = p.n, d = p.d, length = p.length, tokens = p.tokens, own_w = p.own_w, sender_w = p.sender_w;
+  const float* d_own = s->d_own.data();
+  const float* d_sender_input = s->d_sender_input.data();
+  float* d_values = Zeroed(s->d_values, static_cast<size_t>(tokens) * d);
+  float* d_colour_scores = Zeroed(s->d_colour_scores, static_cast<size_t>(tokens) * kNumColors);
+  float* d_bias_scores = Zeroed(s->d_bias_scores, static_cast<size_t>(tokens));
+  float* d_scores = Sized(s->d_scores, static_cast<size_t>(length));
+  if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
+  const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      const float* a = head.attention.data() + slot * length;
+      const float* own_context = d_own + slot * own_w + kOwnFeatures;
+      const float* sent_context = d_sender_input + slot * sender_w + kFloatsPerBlock;
+      float d_context[kMaxAttention];
+      for (int k = 0; k < d; ++k) d_context[k] = own_context[k] + sent_context[k];
+      float weighted = 0.0f;
+      for (int l = 0; l < length; ++l) {
+        const size_t t = static_cast<size_t>(b) * length + l;
+        const float* value = code.values.data() + t * d;
+        float* d_value = d_values + t * d;
+        float dot = 0.0f;
+        for (int k = 0; k < d; ++k) {
+          dot += d_context[k] * value[k];
+          d_value[k] += a[l] * d_context[k];
+        }
+        d_scores[l] = dot;
+        weighted += a[l] * dot;
+      }
+      const float* colour = head.colours.data() + slot * kNumColors;
+      for (int l = 0; l < length; ++l) {
+        const size_t t = static_cast<size_t>(b) * length + l;
+        if (code.tokens[t] == 0) continue;  // masked: the score was replaced
+        const float d_score = a[l] * (d_scores[l] - weighted) * inverse_sqrt_width;
+        for (int c = 0; c < kNumColors; ++c) d_colour_scores[t * kNumColors + c] += d_score * colour[c];
+        d_bias_scores[t] += d_score;
+      }
+    }
+  }
+}
+
+// Messages: receiver i and sender j through one layer (its two parts computed per slot), FiLM,
+// and the mean over j != i; layer1's input is each slot's own features and its message.
+void Messages(const Pass& p, const BlocksCode& code, BlocksHead* head) {
+  const int rows = p.rows, n = p.n, h = p.h, own_w = p.own_w, sender_w = p.sender_w, in1 = p.in1;
+  const size_t slots = static_cast<size_t>(rows) * n;
+  const float* own = head->own.data();
+  const float* sender = head->sender.data();
+  float* receiver = Sized(head->receiver, slots * h);
+  float* sent = Sized(head->sent, slots * h);
+  Product(static_cast<int>(slots), h, own_w, own, own_w, p.w(kReceiverWeight), own_w, receiver, h, 0.0f);
+  AddBias(static_cast<int>(slots), h, p.w(kReceiverBias), receiver);
+  Product(static_cast<int>(slots), h, sender_w, sender, sender_w, p.w(kSenderWeight), sender_w, sent, h, 0.0f);
+  float* pair_input = Sized(head->pair_input, slots * n * h);
+  float* pair_output = Sized(head->pair_output, slots * n * h);
+  float* layer1_input = Sized(head->layer1_input, slots * in1);
+  const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
+  for (int b = 0; b < rows; ++b) {
+    const float* gamma = code.film_pair.data() + static_cast<size_t>(b) * 2 * h;
+    const float* beta = gamma + h;
+    for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      float* __restrict message = layer1_input + slot * in1 + own_w;
+      std::copy_n(own + slot * own_w, own_w, layer1_input + slot * in1);
+      std::fill_n(message, h, 0.0f);
+      const float* __restrict to = receiver + slot * h;
+      for (int j = 0; j < n; ++j) {
+        const float* __restrict from = sent + (static_cast<size_t>(b) * n + j) * h;
+        float* __restrict in = pair_input + (slot * n + j) * h;
+        float* __restrict out = pair_output + (slot * n + j) * h;  // before the relu
+        for (int k = 0; k < h; ++k) {
+          in[k] = to[k] + from[k];
+          out[k] = in[k] * (1.0f + gamma[k]) + beta[k];
+        }
+        if (j == i) continue;
+        for (int k = 0; k < h; ++k) message[k] += std::max(0.0f, out[k]);
+      }
+      for (int k = 0; k < h; ++k) message[k] *= share;
+    }
+  }
+}
+// Its backward, from layer1's input gradient (s.d_layer1_input): the pair FiLM's (s.d_film_pair),
+// and each slot's own features' (s.d_own, also through layer1) and sent read's (s.d_sender_input).
+void MessagesBackward(const Pass& p, const BlocksCode& code, const BlocksHead& head, BlocksScratch* s) {
+  const int rows = p.rows, n = p.n, h = p.h, own_w = p.own_w, sender_w = p.sender_w, in1 = p.in1, slots = p.slots;
+  const float* d_layer1_input = s->d_layer1_input.data();
+  float* d_pair = Zeroed(s->d_pair, static_cast<size_t>(slots) * n * h);
+  const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
+  for (int slot = 0; slot < slots; ++slot) {
+    const float* d_message = d_layer1_input + static_cast<size_t>(slot) * in1 + own_w;
+    for (int j = 0; j < n; ++j) {
+      if (j == slot % n) continue;
+      float* to = d_pair + (static_cast<size_t>(slot) * n + j) * h;
+      for (int k = 0; k < h; ++k) to[k] = d_message[k] * share;
+    }
+  }
+  float* d_film_pair = Sized(s->d_film_pair, static_cast<size_t>(rows) * 2 * h);
+  float* d_pair_input = Sized(s->d_pair_input, static_cast<size_t>(slots) * n * h);
+  FilmBackward(rows, n * n, h, code.film_pair.data(), head.pair_input.data(), head.pair_output.data(), d_pair,
+               d_pair_input, d_film_pair);
+  float* d_receiver = Zeroed(s->d_receiver, static_cast<size_t>(slots) * h);
+  float* d_sender = Zeroed(s->d_sender, static_cast<size_t>(slots) * h);
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < n; ++i) {
+      for (int j = 0; j < n; ++j) {
+        const float* __restrict from = d_pair_input + ((static_cast<size_t>(b) * n + i) * n + j) * h;
+        float* __restrict to_receiver = d_receiver + (static_cast<size_t>(b) * n + i) * h;
+        float* __restrict to_sender = d_sender + (static_cast<size_t>(b) * n + j) * h;
+        for (int k = 0; k < h; ++k) {
+          to_receiver[k] += from[k];
+          to_sender[k] += from[k];
+        }
+      }
+    }
+  }
+  WeightGradient(slots, h, own_w, d_receiver, h, head.own.data(), own_w, p.dw(kReceiverWeight), own_w);
+  BiasGradient(slots, h, d_receiver, p.dw(kReceiverBias));
+  WeightGradient(slots, h, sender_w, d_sender, h, head.sender.data(), sender_w, p.dw(kSenderWeight), sender_w);
+  float* d_own = Sized(s->d_own, static_cast<size_t>(slots) * own_w);
+  InputGradient(slots, h, own_w, d_receiver, h, p.w(kReceiverWeight), own_w, d_own, own_w, 0.0f);
+  for (int slot = 0; slot < slots; ++slot) {  // layer1 reads a slot's own features too
+    const float* from = d_layer1_input + static_cast<size_t>(slot) * in1;
+    float* to = d_own + static_cast<size_t>(slot) * own_w;
+    for (int k = 0; k < own_w; ++k) to[k] += from[k];
+  }
+  float* d_sender_input = Sized(s->d_sender_input, static_cast<size_t>(slots) * sender_w);
+  InputGradient(slots, h, sender_w, d_sender, h, p.w(kSenderWeight), sender_w, d_sender_input, sender_w, 0.0f);
+}
+
+// Layer 1 over (own, messages) plus the code's share, with FiLM.
+void Layer1(const Pass& p, const BlocksCode& code, BlocksHead* head) {
+  const int rows = p.rows, n = p.n, h = p.h, in1 = p.in1;
+  const size_t slots = static_cast<size_t>(rows) * n;
+  float* layer1_output = Sized(head->layer1_output, slots * h);
+  Product(static_cast<int>(slots), h, in1, head->layer1_input.data(), in1, p.w(kLayer1Weight), in1 + p.g, layer1_output, h,
+          0.0f);
+  const float* bias1 = p.w(kLayer1Bias);
+  for (size_t slot = 0; slot < slots; ++slot) {
+    const float* from_code = code.layer1_code.data() + (slot / n) * h;
+    for (int k = 0; k < h; ++k) layer1_output[slot * h + k] += bias1[k] + from_code[k];
+  }
+  float* hidden1 = Sized(head->hidden1, slots * h);
+  Film(rows, n, h, code.film1.data(), layer1_output, hidden1);
+}
+// Its backward, from s.d_hidden1: its FiLM's (s.d_film1), the code's (s.d_code, set) and its
+// input's (s.d_layer1_input); the code's share collects each row's slots.
+void Layer1Backward(const Pass& p, const BlocksCode& code, const BlocksHead& head, BlocksScratch* s) {
+  const int rows = p.rows, n = p.n, h = p.h, g = p.g, in1 = p.in1, slots = p.slots;
+  float* d_layer1 = Sized(s->d_layer1, static_cast<size_t>(slots) * h);
+  float* d_film1 = Sized(s->d_film1, static_cast<size_t>(rows) * 2 * h);
+  FilmBackward(rows, n, h, code.film1.data(), head.layer1_output.data(), head.hidden1.data(), s->d_hidden1.data(), d_layer1,
+               d_film1);
+  const int ld1 = in1 + g;
+  WeightGradient(slots, h, in1, d_layer1, h, head.layer1_input.data(), in1, p.dw(kLayer1Weight), ld1);
+  BiasGradient(slots, h, d_layer1, p.dw(kLayer1Bias));
+  float* d_layer1_rows = Zeroed(s->d_layer1_rows, static_cast<size_t>(rows) * h);
+  for (int slot = 0; slot < slots; ++slot) {
+    for (int k = 0; k < h; ++k) d_layer1_rows[(slot / n) * h + k] += d_layer1[slot * h + k];
+  }
+  WeightGradient(rows, h, g, d_layer1_rows, h, code.code.data(), g, p.dw(kLayer1Weight) + in1, ld1);
+  float* d_code = Sized(s->d_code, static_cast<size_t>(rows) * g);
+  InputGradient(rows, h, g, d_layer1_rows, h, p.w(kLayer1Weight) + in1, ld1, d_code, g, 0.0f);
+  float* d_layer1_input = Sized(s->d_layer1_input, static_cast<size_t>(slots) * in1);
+  InputGradient(slots, h, in1, d_layer1, h, p.w(kLayer1Weight), ld1, d_layer1_input, in1, 0.0f);
+}
+
+// Layer 2 with FiLM: the block codes.
+void Layer2(const Pass& p, const BlocksCode& code, BlocksHead* head) {
+  const int rows = p.rows, n = p.n, h = p.h;
+  const size_t slots = static_cast<size_t>(rows) * n;
+  float* layer2_output = Sized(head->layer2_output, slots * h);
+  Product(static_cast<int>(slots), h, h, head->hidden1.data(), h, p.w(kLayer2Weight), h, layer2_output, h, 0.0f);
+  AddBias(static_cast<int>(slots), h, p.w(kLayer2Bias), layer2_output);
+  float* hidden2 = Sized(head->hidden2, slots * h);
+  Film(rows, n, h, code.film2.data(), layer2_output, hidden2);
+}
+// Its backward, from s.d_hidden2: its FiLM's (s.d_film2) and layer 1's output's (s.d_hidden1).
+void Layer2Backward(const Pass& p, const BlocksCode& code, const BlocksHead& head, BlocksScratch* s) {
+  const int rows = p.rows, n = p.n, h = p.h, slots = p.slots;
+  float* d_layer2 = Sized(s->d_layer2, static_cast<size_t>(slots) * h);
+  float* d_film2 = Sized(s->d_film2, static_cast<size_t>(rows) * 2 * h);
+  FilmBackward(rows, n, h, code.film2.data(), head.layer2_output.data(), head.hidden2.data(), s->d_hidden2.data(), d_layer2,
+               d_film2);
+  WeightGradient(slots, h, h, d_layer2, h, head.hidden1.data(), h, p.dw(kLayer2Weight), h);
+  BiasGradient(slots, h, d_layer2, p.dw(kLayer2Bias));
+  float* d_hidden1 = Sized(s->d_hidden1, static_cast<size_t>(slots) * h);
+  InputGradient(slots, h, h, d_layer2, h, p.w(kLayer2Weight), h, d_hidden1, h, 0.0f);
+}
+
+// Dueling head: each slot's pushes from its code, the value from their maximum.
+void DuelingHead(const Pass& p, BlocksHead* head) {
+  const int rows = p.rows, n = p.n, h = p.h, dirs = p.dirs, actions = p.actions;
+  const size_t slots = static_cast<size_t>(rows) * n;
+  const float* hidden2 = head->hidden2.data();
+  float* q = Sized(head->q, static_cast<size_t>(rows) * actions);
+  Product(static_cast<int>(slots), dirs, h, hidden2, h, p.w(kAdvantageWeight), h, q, dirs, 0.0f);
+  AddBias(static_cast<int>(slots), dirs, p.w(kAdvantageBias), q);
+  float* pooled = Sized(head->pooled, static_cast<size_t>(rows) * h);
+  int32_t* pooled_slot = Sized(head->pooled_slot, static_cast<size_t>(rows) * h);
+  const float* value_weight = p.w(kValueHeadWeight);
+  const float value_bias = *p.w(kValueHeadBias);
+  for (int b = 0; b < rows; ++b) {
+    float value = value_bias;
+    for (int k = 0; k < h; ++k) {
+      int best = 0;
+      for (int i = 1; i < n; ++i) {
+        if (hidden2[(static_cast<size_t>(b) * n + i) * h + k] > hidden2[(static_cast<size_t>(b) * n + best) * h + k]) best = i;
+      }
+      pooled_slot[b * h + k] = best;
+      pooled[b * h + k] = hidden2[(static_cast<size_t>(b) * n + best) * h + k];
+      value += pooled[b * h + k] * value_weight[k];
+    }
+    float* row = q + static_cast<size_t>(b) * actions;
+    float mean = 0.0f;
+    for (int a = 0; a < actions; ++a) mean += row[a];
+    mean /= static_cast<float>(actions);
+    for (int a = 0; a < actions; ++a) row[a] += value - mean;
+  }
+}
+// Its backward, Q = V + A - mean(A): the block codes' gradient into s.d_hidden2.
+void DuelingHeadBackward(const Pass& p, const BlocksHead& head, const float* d_q, BlocksScratch* s) {
+  const int rows = p.rows, n = p.n, h = p.h, dirs = p.dirs, actions = p.actions, slots = p.slots;
+  float* d_advantage = Sized(s->d_advantage, static_cast<size_t>(rows) * actions);
+  float* d_hidden2 = Zeroed(s->d_hidden2, static_cast<size_t>(slots) * h);
+  const float* value_weight = p.w(kValueHeadWeight);
+  float* d_value_weight = p.dw(kValueHeadWeight);
+  for (int b = 0; b < rows; ++b) {
+    const float* row = d_q + static_cast<size_t>(b) * actions;
+    float d_value = 0.0f;
+    for (int a = 0; a < actions; ++a) d_value += row[a];
+    for (int a = 0; a < actions; ++a) d_advantage[b * actions + a] = row[a] - d_value / static_cast<float>(actions);
+    *p.dw(kValueHeadBias) += d_value;
+    for (int k = 0; k < h; ++k) {
+      d_value_weight[k] += d_value * head.pooled[b * h + k];
+      d_hidden2[(static_cast<size_t>(b) * n + head.pooled_slot[b * h + k]) * h + k] += d_value * value_weight[k];
+    }
+  }
+  WeightGradient(slots, dirs, h, d_advantage, dirs, head.hidden2.data(), h, p.dw(kAdvantageWeight), h);
+  BiasGradient(slots, dirs, d_advantage, p.dw(kAdvantageBias));
+  InputGradient(slots, dirs, h, d_advantage, dirs, p.w(kAdvantageWeight), h, d_hidden2, h, 1.0f);
 }
 
 }  // namespace
@@ -190,406 +651,45 @@ std::array<int64_t, kNumBlocksTensors> BlocksLayout::Sizes() const {
 }
 
 void BlocksEncode(const BlocksLayout& layout, const float* weights, const BlocksInput& input, BlocksCode* code) {
-  const int rows = input.rows, e = layout.embedding, g = layout.code, d = layout.attention;
-  const int h = layout.hidden, own_h = kOwnFeatures + d + h;
-  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
-
   // The batch's tokens up to its longest instruction, each checked against the vocabulary.
   ReadTokens(layout, input, code);
-  const int length = code->length;
-  const int32_t* code_tokens = code->code_tokens.data();
-
-  // The code: every position's embedding (colour words as <unk> with colour_free_code), or with
-  // bag their sum, through one layer and a relu.
-  const float* embedding = w(kEmbedding);
-  const int flat_w = layout.flat_width(length), flat_ld = layout.flat_stride();
-  float* flat = layout.bag ? Zeroed(code->flat_input, static_cast<size_t>(rows) * e)
-                           : Sized(code->flat_input, static_cast<size_t>(rows) * length * e);
-  for (int t = 0; t < rows * length; ++t) {
-    const float* from = embedding + static_cast<size_t>(code_tokens[t]) * e;
-    if (!layout.bag) {
-      std::copy_n(from, e, flat + t * e);
-      continue;
-    }
-    float* to = flat + static_cast<size_t>(t / length) * e;
-    for (int k = 0; k < e; ++k) to[k] += from[k];
-  }
-  float* codes = Sized(code->code, static_cast<size_t>(rows) * g);
-  Product(rows, g, flat_w, flat, flat_w, w(kFlatWeight), flat_ld, codes, g, 0.0f);
-  AddBias(rows, g, w(kFlatBias), codes);
-  for (int i = 0; i < rows * g; ++i) codes[i] = std::max(0.0f, codes[i]);
-
-  // Keys and values: the vocabulary's and the positions' projections, summed per token.
-  ProjectTokens(layout, weights, kKeyWeight, kKeyBias, *code, code->key_table, code->key_place, code->keys);
-  ProjectTokens(layout, weights, kValueWeight, kValueBias, *code, code->value_table, code->value_place, code->values);
-
-  // What the scores need from the keys: their products with the query's colour weights and
-  // bias (the query is linear in a slot's colour).
-  float* colour_scores = Sized(code->colour_scores, static_cast<size_t>(rows) * length * kNumColors);
-  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows * length, kNumColors, d, 1.0f, code->keys.data(), d,
-              w(kQueryWeight), kNumColors, 0.0f, colour_scores, kNumColors);
-  float* bias_scores = Sized(code->bias_scores, static_cast<size_t>(rows) * length);
-  const float* query_bias = w(kQueryBias);
-  for (int t = 0; t < rows * length; ++t) {
-    const float* key = code->keys.data() + static_cast<size_t>(t) * d;
-    float sum = 0.0f;
-    for (int k = 0; k < d; ++k) sum += key[k] * query_bias[k];
-    bias_scores[t] = sum;
-  }
-
+  const Pass p(layout, weights, nullptr, input.rows, code->length);
+  // The instruction's code; its tokens' keys and values; what the slots' scores need of the keys.
+  InstructionCode(p, code);
+  ProjectTokens(p, kKeyWeight, kKeyBias, *code, code->key_table, code->key_place, code->keys);
+  ProjectTokens(p, kValueWeight, kValueBias, *code, code->value_table, code->value_place, code->values);
+  QueryScores(p, code);
   // The code's FiLM parameters and its share of layer1, the same for every slot of a row.
-  auto linear = [&](BlocksTensor weight, BlocksTensor bias, std::vector<float>& out) {
-    float* out_data = Sized(out, static_cast<size_t>(rows) * 2 * h);
-    Product(rows, 2 * h, g, codes, g, w(weight), g, out_data, 2 * h, 0.0f);
-    AddBias(rows, 2 * h, w(bias), out_data);
-  };
-  linear(kFilmPairWeight, kFilmPairBias, code->film_pair);
-  linear(kFilm1Weight, kFilm1Bias, code->film1);
-  linear(kFilm2Weight, kFilm2Bias, code->film2);
-  Product(rows, h, g, codes, g, w(kLayer1Weight) + (own_h), own_h + g, Sized(code->layer1_code, static_cast<size_t>(rows) * h),
-          h, 0.0f);
+  CodeFilm(p, code);
 }
 
 void BlocksForward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
                    BlocksHead* head) {
-  const int rows = input.rows, n = layout.num_blocks, d = layout.attention, h = layout.hidden;
-  const int length = code.length, dirs = layout.directions, actions = n * dirs, obs = layout.observation_size();
-  const int own_w = kOwnFeatures + d, sender_w = kFloatsPerBlock + d, in1 = own_w + h;
-  const size_t slots = static_cast<size_t>(rows) * n;
-  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
-  const float* scale = layout.observation_scale.data();
-
-  // Each slot's own features (position, colour, pusher relative to it) and what it sends.
-  float* colours = Sized(head->colours, slots * kNumColors);
-  float* own = Sized(head->own, slots * own_w);
-  float* sender = Sized(head->sender, slots * sender_w);
-  for (int b = 0; b < rows; ++b) {
-    const float* x = input.observations + static_cast<size_t>(b) * obs;
-    const float pusher_x = x[n * kFloatsPerBlock] * scale[n * kFloatsPerBlock];
-    const float pusher_y = x[n * kFloatsPerBlock + 1] * scale[n * kFloatsPerBlock + 1];
-    for (int i = 0; i < n; ++i) {
-      const size_t slot = static_cast<size_t>(b) * n + i;
-      float* o = own + slot * own_w;
-      float* s = sender + slot * sender_w;
-      for (int k = 0; k < kFloatsPerBlock; ++k) o[k] = s[k] = x[i * kFloatsPerBlock + k] * scale[i * kFloatsPerBlock + k];
-      o[kFloatsPerBlock] = pusher_x - o[0];
-      o[kFloatsPerBlock + 1] = pusher_y - o[1];
-      std::copy_n(o + 2, kNumColors, colours + slot * kNumColors);
-    }
-  }
-
-  // Slot attention: each slot's colour scores the tokens, and the softmax-weighted values are
-  // what it reads (into its own features and what it sends).
-  float* attention = Sized(head->attention, slots * length);
-  const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
-  for (int b = 0; b < rows; ++b) {
-    for (int i = 0; i < n; ++i) {
-      const size_t slot = static_cast<size_t>(b) * n + i;
-      const float* colour = colours + slot * kNumColors;
-      float* a = attention + slot * length;
-      float top = kMaskedScore;
-      for (int l = 0; l < length; ++l) {
-        const size_t t = static_cast<size_t>(b) * length + l;
-        float score = code.bias_scores[t];
-        for (int c = 0; c < kNumColors; ++c) score += colour[c] * code.colour_scores[t * kNumColors + c];
-        a[l] = code.tokens[t] == 0 ? kMaskedScore : score * inverse_sqrt_width;
-        top = std::max(top, a[l]);
-      }
-      float sum = 0.0f;
-      for (int l = 0; l < length; ++l) sum += (a[l] = std::exp(a[l] - top));
-      for (int l = 0; l < length; ++l) a[l] /= sum;
-      float* context = own + slot * own_w + kOwnFeatures;
-      std::fill_n(context, d, 0.0f);
-      for (int l = 0; l < length; ++l) {
-        const float* value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
-        for (int k = 0; k < d; ++k) context[k] += a[l] * value[k];
-      }
-      std::copy_n(context, d, sender + slot * sender_w + kFloatsPerBlock);
-    }
-  }
-
-  // Messages: receiver i and sender j through one layer (its two parts computed per slot),
-  // FiLM, and the mean over j != i.
-  float* receiver = Sized(head->receiver, slots * h);
-  float* sent = Sized(head->sent, slots * h);
-  Product(static_cast<int>(slots), h, own_w, own, own_w, w(kReceiverWeight), own_w, receiver, h, 0.0f);
-  AddBias(static_cast<int>(slots), h, w(kReceiverBias), receiver);
-  Product(static_cast<int>(slots), h, sender_w, sender, sender_w, w(kSenderWeight), sender_w, sent, h, 0.0f);
-  float* pair_input = Sized(head->pair_input, slots * n * h);
-  float* pair_output = Sized(head->pair_output, slots * n * h);
-  float* layer1_input = Sized(head->layer1_input, slots * in1);
-  const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
-  for (int b = 0; b < rows; ++b) {
-    const float* gamma = code.film_pair.data() + static_cast<size_t>(b) * 2 * h;
-    const float* beta = gamma + h;
-    for (int i = 0; i < n; ++i) {
-      const size_t slot = static_cast<size_t>(b) * n + i;
-      float* __restrict message = layer1_input + slot * in1 + own_w;
-      std::copy_n(own + slot * own_w, own_w, layer1_input + slot * in1);
-      std::fill_n(message, h, 0.0f);
-      const float* __restrict to = receiver + slot * h;
-      for (int j = 0; j < n; ++j) {
-        const float* __restrict from = sent + (static_cast<size_t>(b) * n + j) * h;
-        float* __restrict in = pair_input + (slot * n + j) * h;
-        float* __restrict out = pair_output + (slot * n + j) * h;  // before the relu
-        for (int k = 0; k < h; ++k) {
-          in[k] = to[k] + from[k];
-          out[k] = in[k] * (1.0f + gamma[k]) + beta[k];
-        }
-        if (j == i) continue;
-        for (int k = 0; k < h; ++k) message[k] += std::max(0.0f, out[k]);
-      }
-      for (int k = 0; k < h; ++k) message[k] *= share;
-    }
-  }
-
-  // Block codes: layer1 over (own, messages) plus the code's share, then layer2, each with FiLM.
-  float* layer1_output = Sized(head->layer1_output, slots * h);
-  Product(static_cast<int>(slots), h, in1, layer1_input, in1, w(kLayer1Weight), in1 + layout.code, layer1_output, h, 0.0f);
-  const float* bias1 = w(kLayer1Bias);
-  for (size_t slot = 0; slot < slots; ++slot) {
-    const float* from_code = code.layer1_code.data() + (slot / n) * h;
-    for (int k = 0; k < h; ++k) layer1_output[slot * h + k] += bias1[k] + from_code[k];
-  }
-  float* hidden1 = Sized(head->hidden1, slots * h);
-  Film(rows, n, h, code.film1.data(), layer1_output, hidden1);
-  float* layer2_output = Sized(head->layer2_output, slots * h);
-  Product(static_cast<int>(slots), h, h, hidden1, h, w(kLayer2Weight), h, layer2_output, h, 0.0f);
-  AddBias(static_cast<int>(slots), h, w(kLayer2Bias), layer2_output);
-  float* hidden2 = Sized(head->hidden2, slots * h);
-  Film(rows, n, h, code.film2.data(), layer2_output, hidden2);
-
-  // Dueling head: each slot's pushes from its code, the value from their maximum.
-  float* q = Sized(head->q, static_cast<size_t>(rows) * actions);
-  Product(static_cast<int>(slots), dirs, h, hidden2, h, w(kAdvantageWeight), h, q, dirs, 0.0f);
-  AddBias(static_cast<int>(slots), dirs, w(kAdvantageBias), q);
-  float* pooled = Sized(head->pooled, static_cast<size_t>(rows) * h);
-  int32_t* pooled_slot = Sized(head->pooled_slot, static_cast<size_t>(rows) * h);
-  const float* value_weight = w(kValueHeadWeight);
-  const float value_bias = *w(kValueHeadBias);
-  for (int b = 0; b < rows; ++b) {
-    float value = value_bias;
-    for (int k = 0; k < h; ++k) {
-      int best = 0;
-      for (int i = 1; i < n; ++i) {
-        if (hidden2[(static_cast<size_t>(b) * n + i) * h + k] > hidden2[(static_cast<size_t>(b) * n + best) * h + k]) best = i;
-      }
-      pooled_slot[b * h + k] = best;
-      pooled[b * h + k] = hidden2[(static_cast<size_t>(b) * n + best) * h + k];
-      value += pooled[b * h + k] * value_weight[k];
-    }
-    float* row = q + static_cast<size_t>(b) * actions;
-    float mean = 0.0f;
-    for (int a = 0; a < actions; ++a) mean += row[a];
-    mean /= static_cast<float>(actions);
-    for (int a = 0; a < actions; ++a) row[a] += value - mean;
-  }
+  const Pass p(layout, weights, nullptr, input.rows, code.length);
+  SlotFeatures(p, input, head);  // each slot's own features and what it sends
+  SlotAttention(p, code, head);  // what each slot reads of the instruction
+  Messages(p, code, head);       // the mean message from the other blocks
+  Layer1(p, code, head);         // the block codes, two layers with FiLM
+  Layer2(p, code, head);
+  DuelingHead(p, head);          // the Q-values
 }
 
 void BlocksBackward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
                     const BlocksHead& head, const float* d_q, BlocksScratch* scratch, float* grads) {
-  const int rows = input.rows, n = layout.num_blocks, d = layout.attention, h = layout.hidden, g = layout.code;
-  const int e = layout.embedding, v = layout.vocab_size, length = code.length, dirs = layout.directions;
-  const int actions = n * dirs, own_w = kOwnFeatures + d, sender_w = kFloatsPerBlock + d, in1 = own_w + h;
-  const int slots = rows * n, tokens = rows * length;
-  auto w = [&](BlocksTensor t) { return weights + layout.offset[t]; };
-  auto dw = [&](BlocksTensor t) { return grads + layout.offset[t]; };
-  BlocksScratch& s = *scratch;
-
-  // Dueling head: Q = V + A - mean(A).
-  float* d_advantage = Sized(s.d_advantage, static_cast<size_t>(rows) * actions);
-  float* d_hidden2 = Zeroed(s.d_hidden2, static_cast<size_t>(slots) * h);
-  const float* value_weight = w(kValueHeadWeight);
-  float* d_value_weight = dw(kValueHeadWeight);
-  for (int b = 0; b < rows; ++b) {
-    const float* row = d_q + static_cast<size_t>(b) * actions;
-    float d_value = 0.0f;
-    for (int a = 0; a < actions; ++a) d_value += row[a];
-    for (int a = 0; a < actions; ++a) d_advantage[b * actions + a] = row[a] - d_value / static_cast<float>(actions);
-    *dw(kValueHeadBias) += d_value;
-    for (int k = 0; k < h; ++k) {
-      d_value_weight[k] += d_value * head.pooled[b * h + k];
-      d_hidden2[(static_cast<size_t>(b) * n + head.pooled_slot[b * h + k]) * h + k] += d_value * value_weight[k];
-    }
-  }
-  WeightGradient(slots, dirs, h, d_advantage, dirs, head.hidden2.data(), h, dw(kAdvantageWeight), h);
-  BiasGradient(slots, dirs, d_advantage, dw(kAdvantageBias));
-  InputGradient(slots, dirs, h, d_advantage, dirs, w(kAdvantageWeight), h, d_hidden2, h, 1.0f);
-
-  // Layer 2 and its FiLM.
-  float* d_layer2 = Sized(s.d_layer2, static_cast<size_t>(slots) * h);
-  float* d_film2 = Sized(s.d_film2, static_cast<size_t>(rows) * 2 * h);
-  FilmBackward(rows, n, h, code.film2.data(), head.layer2_output.data(), head.hidden2.data(), d_hidden2, d_layer2, d_film2);
-  WeightGradient(slots, h, h, d_layer2, h, head.hidden1.data(), h, dw(kLayer2Weight), h);
-  BiasGradient(slots, h, d_layer2, dw(kLayer2Bias));
-  float* d_hidden1 = Sized(s.d_hidden1, static_cast<size_t>(slots) * h);
-  InputGradient(slots, h, h, d_layer2, h, w(kLayer2Weight), h, d_hidden1, h, 0.0f);
-
-  // Layer 1 and its FiLM; the code's share of layer1 collects each row's slots.
-  float* d_layer1 = Sized(s.d_layer1, static_cast<size_t>(slots) * h);
-  float* d_film1 = Sized(s.d_film1, static_cast<size_t>(rows) * 2 * h);
-  FilmBackward(rows, n, h, code.film1.data(), head.layer1_output.data(), head.hidden1.data(), d_hidden1, d_layer1, d_film1);
-  const int ld1 = in1 + g;
-  WeightGradient(slots, h, in1, d_layer1, h, head.layer1_input.data(), in1, dw(kLayer1Weight), ld1);
-  BiasGradient(slots, h, d_layer1, dw(kLayer1Bias));
-  float* d_layer1_rows = Zeroed(s.d_layer1_rows, static_cast<size_t>(rows) * h);
-  for (int slot = 0; slot < slots; ++slot) {
-    for (int k = 0; k < h; ++k) d_layer1_rows[(slot / n) * h + k] += d_layer1[slot * h + k];
-  }
-  WeightGradient(rows, h, g, d_layer1_rows, h, code.code.data(), g, dw(kLayer1Weight) + in1, ld1);
-  float* d_code = Sized(s.d_code, static_cast<size_t>(rows) * g);
-  InputGradient(rows, h, g, d_layer1_rows, h, w(kLayer1Weight) + in1, ld1, d_code, g, 0.0f);
-  float* d_layer1_input = Sized(s.d_layer1_input, static_cast<size_t>(slots) * in1);
-  InputGradient(slots, h, in1, d_layer1, h, w(kLayer1Weight), ld1, d_layer1_input, in1, 0.0f);
-
-  // Messages: each message is the mean over senders j != i of FiLM(receiver_i + sender_j).
-  float* d_pair = Zeroed(s.d_pair, static_cast<size_t>(slots) * n * h);
-  const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
-  for (int slot = 0; slot < slots; ++slot) {
-    const float* d_message = d_layer1_input + static_cast<size_t>(slot) * in1 + own_w;
-    for (int j = 0; j < n; ++j) {
-      if (j == slot % n) continue;
-      float* to = d_pair + (static_cast<size_t>(slot) * n + j) * h;
-      for (int k = 0; k < h; ++k) to[k] = d_message[k] * share;
-    }
-  }
-  float* d_film_pair = Sized(s.d_film_pair, static_cast<size_t>(rows) * 2 * h);
-  float* d_pair_input = Sized(s.d_pair_input, static_cast<size_t>(slots) * n * h);
-  FilmBackward(rows, n * n, h, code.film_pair.data(), head.pair_input.data(), head.pair_output.data(), d_pair,
-               d_pair_input, d_film_pair);
-  float* d_receiver = Zeroed(s.d_receiver, static_cast<size_t>(slots) * h);
-  float* d_sender = Zeroed(s.d_sender, static_cast<size_t>(slots) * h);
-  for (int b = 0; b < rows; ++b) {
-    for (int i = 0; i < n; ++i) {
-      for (int j = 0; j < n; ++j) {
-        const float* __restrict from = d_pair_input + ((static_cast<size_t>(b) * n + i) * n + j) * h;
-        float* __restrict to_receiver = d_receiver + (static_cast<size_t>(b) * n + i) * h;
-        float* __restrict to_sender = d_sender + (static_cast<size_t>(b) * n + j) * h;
-        for (int k = 0; k < h; ++k) {
-          to_receiver[k] += from[k];
-          to_sender[k] += from[k];
-        }
-      }
-    }
-  }
-  WeightGradient(slots, h, own_w, d_receiver, h, head.own.data(), own_w, dw(kReceiverWeight), own_w);
-  BiasGradient(slots, h, d_receiver, dw(kReceiverBias));
-  WeightGradient(slots, h, sender_w, d_sender, h, head.sender.data(), sender_w, dw(kSenderWeight), sender_w);
-  float* d_own = Sized(s.d_own, static_cast<size_t>(slots) * own_w);
-  InputGradient(slots, h, own_w, d_receiver, h, w(kReceiverWeight), own_w, d_own, own_w, 0.0f);
-  for (int slot = 0; slot < slots; ++slot) {  // layer1 reads a slot's own features too
-    const float* from = d_layer1_input + static_cast<size_t>(slot) * in1;
-    float* to = d_own + static_cast<size_t>(slot) * own_w;
-    for (int k = 0; k < own_w; ++k) to[k] += from[k];
-  }
-  float* d_sender_input = Sized(s.d_sender_input, static_cast<size_t>(slots) * sender_w);
-  InputGradient(slots, h, sender_w, d_sender, h, w(kSenderWeight), sender_w, d_sender_input, sender_w, 0.0f);
-
-  // The code's FiLM parameters.
-  auto film_backward = [&](const float* d_film, BlocksTensor weight, BlocksTensor bias) {
-    WeightGradient(rows, 2 * h, g, d_film, 2 * h, code.code.data(), g, dw(weight), g);
-    BiasGradient(rows, 2 * h, d_film, dw(bias));
-    InputGradient(rows, 2 * h, g, d_film, 2 * h, w(weight), g, d_code, g, 1.0f);
-  };
-  film_backward(d_film_pair, kFilmPairWeight, kFilmPairBias);
-  film_backward(d_film1, kFilm1Weight, kFilm1Bias);
-  film_backward(d_film2, kFilm2Weight, kFilm2Bias);
-
-  // Slot attention: the read's gradient reaches the values and, through the softmax, the
-  // scores; the scores' reaches the keys' products with the query.
-  float* d_values = Zeroed(s.d_values, static_cast<size_t>(tokens) * d);
-  float* d_colour_scores = Zeroed(s.d_colour_scores, static_cast<size_t>(tokens) * kNumColors);
-  float* d_bias_scores = Zeroed(s.d_bias_scores, static_cast<size_t>(tokens));
-  float* d_scores = Sized(s.d_scores, static_cast<size_t>(length));
-  if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
-  const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
-  for (int b = 0; b < rows; ++b) {
-    for (int i = 0; i < n; ++i) {
-      const size_t slot = static_cast<size_t>(b) * n + i;
-      const float* a = head.attention.data() + slot * length;
-      const float* own_context = d_own + slot * own_w + kOwnFeatures;
-      const float* sent_context = d_sender_input + slot * sender_w + kFloatsPerBlock;
-      float d_context[kMaxAttention];
-      for (int k = 0; k < d; ++k) d_context[k] = own_context[k] + sent_context[k];
-      float weighted = 0.0f;
-      for (int l = 0; l < length; ++l) {
-        const size_t t = static_cast<size_t>(b) * length + l;
-        const float* value = code.values.data() + t * d;
-        float* d_value = d_values + t * d;
-        float dot = 0.0f;
-        for (int k = 0; k < d; ++k) {
-          dot += d_context[k] * value[k];
-          d_value[k] += a[l] * d_context[k];
-        }
-        d_scores[l] = dot;
-        weighted += a[l] * dot;
-      }
-      const float* colour = head.colours.data() + slot * kNumColors;
-      for (int l = 0; l < length; ++l) {
-        const size_t t = static_cast<size_t>(b) * length + l;
-        if (code.tokens[t] == 0) continue;  // masked: the score was replaced
-        const float d_score = a[l] * (d_scores[l] - weighted) * inverse_sqrt_width;
-        for (int c = 0; c < kNumColors; ++c) d_colour_scores[t * kNumColors + c] += d_score * colour[c];
-        d_bias_scores[t] += d_score;
-      }
-    }
-  }
-  float* d_keys = Sized(s.d_keys, static_cast<size_t>(tokens) * d);
-  Product(tokens, d, kNumColors, d_colour_scores, kNumColors, w(kQueryWeight), kNumColors, d_keys, d, 0.0f);
-  WeightGradient(tokens, d, kNumColors, code.keys.data(), d, d_colour_scores, kNumColors, dw(kQueryWeight), kNumColors);
-  const float* query_bias = w(kQueryBias);
-  float* d_query_bias = dw(kQueryBias);
-  for (int t = 0; t < tokens; ++t) {
-    const float* key = code.keys.data() + static_cast<size_t>(t) * d;
-    for (int k = 0; k < d; ++k) {
-      d_keys[static_cast<size_t>(t) * d + k] += d_bias_scores[t] * query_bias[k];
-      d_query_bias[k] += d_bias_scores[t] * key[k];
-    }
-  }
-
-  // Keys and values back to their vocabulary and place tables, and those to the embedding,
-  // the positions (or the context table) and the projections.
-  const float* embedding = w(kEmbedding);
-  const int place_rows = layout.place_rows(length);
-  auto project_backward = [&](const float* d_out, BlocksTensor weight, BlocksTensor bias, std::vector<float>& table,
-                              std::vector<float>& place) {
-    float* d_table = Zeroed(table, static_cast<size_t>(v) * d);
-    float* d_place = Zeroed(place, static_cast<size_t>(place_rows) * d);
-    for (int t = 0; t < tokens; ++t) {
-      const float* from = d_out + static_cast<size_t>(t) * d;
-      float* to_table = d_table + static_cast<size_t>(code.tokens[t]) * d;
-      for (int k = 0; k < d; ++k) to_table[k] += from[k];
-      for (int32_t place_row : PlaceRows(layout, code, t / length, t % length)) {
-        if (place_row < 0) continue;
-        float* to_place = d_place + static_cast<size_t>(place_row) * d;
-        for (int k = 0; k < d; ++k) to_place[k] += from[k];
-      }
-    }
-    WeightGradient(v, d, e, d_table, d, embedding, e, dw(weight), e);
-    WeightGradient(place_rows, d, e, d_place, d, w(kTokenPositions), e, dw(weight), e);
-    BiasGradient(layout.bias_rows(length), d, layout.bag ? d_table : d_place, dw(bias));
-    InputGradient(v, d, e, d_table, d, w(weight), e, dw(kEmbedding), e, 1.0f);
-    InputGradient(place_rows, d, e, d_place, d, w(weight), e, dw(kTokenPositions), e, 1.0f);
-  };
-  project_backward(d_keys, kKeyWeight, kKeyBias, s.d_key_table, s.d_key_place);
-  project_backward(d_values, kValueWeight, kValueBias, s.d_value_table, s.d_value_place);
-
-  // The flat (or bag) encoder; the padding id's embedding gets no gradient (torch's padding_idx).
-  float* d_code_pre = Sized(s.d_code_pre, static_cast<size_t>(rows) * g);
-  for (int i = 0; i < rows * g; ++i) d_code_pre[i] = code.code[i] > 0.0f ? d_code[i] : 0.0f;
-  const int flat_w = layout.flat_width(length), flat_ld = layout.flat_stride();
-  WeightGradient(rows, g, flat_w, d_code_pre, g, code.flat_input.data(), flat_w, dw(kFlatWeight), flat_ld);
-  BiasGradient(rows, g, d_code_pre, dw(kFlatBias));
-  float* d_flat = Sized(s.d_flat_input, static_cast<size_t>(rows) * flat_w);
-  InputGradient(rows, g, flat_w, d_code_pre, g, w(kFlatWeight), flat_ld, d_flat, flat_w, 0.0f);
-  float* d_embedding = dw(kEmbedding);
-  for (int t = 0; t < tokens; ++t) {
-    const int32_t id = code.code_tokens[t];
-    if (id == 0) continue;
-    // flat: each position's own slice; bag: the row's one sum, which every token fed.
-    const float* from = d_flat + static_cast<size_t>(layout.bag ? t / length : t) * e;
-    for (int k = 0; k < e; ++k) d_embedding[static_cast<size_t>(id) * e + k] += from[k];
-  }
+  const Pass p(layout, weights, grads, input.rows, code.length);
+  // The forward's layers in reverse, each passing its input's gradient to the one before.
+  DuelingHeadBackward(p, head, d_q, scratch);
+  Layer2Backward(p, code, head, scratch);
+  Layer1Backward(p, code, head, scratch);
+  MessagesBackward(p, code, head, scratch);
+  CodeFilmBackward(p, code, scratch);
+  SlotAttentionBackward(p, code, head, scratch);
+  // The instruction's side: the scores to the keys, keys and values to their tables, the code.
+  QueryScoresBackward(p, code, scratch);
+  ProjectTokensBackward(p, code, scratch->d_keys.data(), kKeyWeight, kKeyBias, scratch->d_key_table, scratch->d_key_place);
+  ProjectTokensBackward(p, code, scratch->d_values.data(), kValueWeight, kValueBias, scratch->d_value_table,
+                        scratch->d_value_place);
+  InstructionCodeBackward(p, code, scratch);
 }
 
 }  // namespace higher
