@@ -581,6 +581,10 @@ const std::map<std::string, Variant>& Variants() {
         {"higher-balance", {RelabelKind::kHigher, {"generator.balance_kinds=true"}}},
         // One label per described state, the generator's best goal.
         {"higher-argmax", {RelabelKind::kHigher, {"generator.candidates=\"argmax\"", "generator.min_probability=0"}}},
+        // The ladder's other additions removed from the default one at a time: only the final
+        // state described; no colour permutation of the training pairs.
+        {"higher-final-state", {RelabelKind::kHigher, {"generator.label_states=\"final\""}}},
+        {"higher-no-colour-augment", {RelabelKind::kHigher, {"generator.augment_colours=false"}}},
     };
     // Without the grammar in the relabel path: the pretrained text decoder's own words, never
     // parsed or said again by the realizer, with the default's labelling and reward. (The
@@ -590,6 +594,11 @@ const std::map<std::string, Variant>& Variants() {
         {"generator.decoder=\"text\"", "generator.start_from=\"models/relation_generator_text\"",
          "generator.candidates=\"argmax\"", "generator.min_probability=0", "generator.require_parse=false",
          "generator.paraphrase=false"}};
+    // The default with the pretrained text decoder in place of the goal decoder: its text is
+    // still parsed and said again in a training phrasing (higher-no-grammar without those two).
+    all["higher-text-decoder"] = all["higher-no-grammar"];
+    all["higher-text-decoder"].overrides.insert(all["higher-text-decoder"].overrides.end(),
+                                                {"generator.require_parse=true", "generator.paraphrase=true"});
     std::vector<std::string> climbed;
     for (const Rung& rung : LadderRungs()) {
       climbed.insert(climbed.end(), rung.adds.begin(), rung.adds.end());

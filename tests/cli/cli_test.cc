@@ -855,15 +855,16 @@ TEST(CliReport, BenchCompareWritesItsFiguresAndThePageOfItsRuns) {
   EXPECT_NE(ReadText(dir + "/none/seed0/config.json").find("\"gamma\": 0.7"), std::string::npos);
 }
 
-// The ladder from the paper's recipe to the default (docs/higher.md): every rung, and the
-// variant without the grammar, trains on a short budget; the recipe writes text from scratch, and
+// The ladder from the paper's recipe to the default (docs/higher.md): every rung, the variant
+// without the grammar and the default with the text decoder train on a short budget; the recipe writes text from scratch, and
 // the last rung's run is the default HIGhER run's, config for config.
 TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
   const std::string dir = testing::TempDir() + "/cli_bench_ladder";
   std::filesystem::remove_all(dir);
   const std::string variants =
       "higher-paper,ladder-1-all-states,ladder-2-colour-augment,ladder-3-parse,ladder-4-consistent-reward,"
-      "ladder-5-pretrained,ladder-6-goal-decoder,ladder-7-transition-start,ladder-8-paraphrase,higher,higher-no-grammar";
+      "ladder-5-pretrained,ladder-6-goal-decoder,ladder-7-transition-start,ladder-8-paraphrase,higher,higher-no-grammar,"
+      "higher-text-decoder";
   const Output out = RunShellCommand(std::string(HIGHER_BINARY) + " bench compare --steps 600 --seeds 0 --variants " +
                                      variants + " --json --out " + dir +
                                      " --set agent.eval_every=600 --set agent.eval_episodes=4"
@@ -878,7 +879,8 @@ TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
   // generator relabel already (an untrained text decoder's text rarely parses).
   for (const std::string variant : {"higher-paper", "ladder-1-all-states", "ladder-2-colour-augment", "ladder-3-parse",
                                     "ladder-4-consistent-reward", "ladder-5-pretrained", "ladder-6-goal-decoder",
-                                    "ladder-7-transition-start", "ladder-8-paraphrase", "higher-no-grammar"}) {
+                                    "ladder-7-transition-start", "ladder-8-paraphrase", "higher-no-grammar",
+                                    "higher-text-decoder"}) {
     ASSERT_TRUE(figures["variants"].contains(variant)) << variant;
     const std::vector<std::string> lines = higher::MetricsWithoutWallTime(dir + "/" + variant + "/seed0");
     ASSERT_FALSE(lines.empty()) << variant;
@@ -886,7 +888,7 @@ TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
     EXPECT_TRUE(last["generator_active"].get<bool>()) << variant;
     EXPECT_GT(last["generator_steps"].get<int64_t>(), 0) << variant;
     if (variant == "higher-paper" || variant == "ladder-5-pretrained" || variant == "ladder-8-paraphrase" ||
-        variant == "higher-no-grammar") {
+        variant == "higher-no-grammar" || variant == "higher-text-decoder") {
       EXPECT_GT(last["relabel_share"].get<double>(), 0) << variant << " relabelled nothing";
     }
   }
@@ -897,6 +899,10 @@ TEST(CliBench, EveryLadderRungTrainsAndTheLastIsTheDefault) {
   EXPECT_EQ(run_config("higher-no-grammar")["generator"]["decoder"], "text");
   EXPECT_EQ(run_config("higher-no-grammar")["generator"]["require_parse"], false);
   EXPECT_EQ(run_config("higher-no-grammar")["generator"]["paraphrase"], false);
+  // The text decoder in the default's place: its text parsed and said again.
+  EXPECT_EQ(run_config("higher-text-decoder")["generator"]["decoder"], "text");
+  EXPECT_EQ(run_config("higher-text-decoder")["generator"]["require_parse"], true);
+  EXPECT_EQ(run_config("higher-text-decoder")["generator"]["paraphrase"], true);
 }
 
 TEST(CliAgent, CompareAndPlotReadRuns) {
