@@ -1220,7 +1220,8 @@ TEST(CliDistributed, BadLaunchArgumentsAreRefusedBeforeTraining) {
 }
 
 // higher report: one page with its images beside it, every text from the run escaped; opened in
-// headless Chromium, every image loads and the screenshot is a page, not a blank.
+// headless Chromium, every image loads, every episode GIF shows its blocks, and the screenshot is
+// a page, not a blank.
 TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   const std::string dir = testing::TempDir() + "/cli_report";
   std::filesystem::remove_all(dir);
@@ -1271,15 +1272,32 @@ TEST(CliReport, APageOfTheRunOpensInABrowserWithEveryImage) {
   if (RunShellCommand("command -v chromium").text.empty()) {
     GTEST_SKIP() << "chromium is not installed (bash scripts/install-deps.sh installs it): the page was not opened";
   }
-  // The browser: a copy of the page that counts its images that did not load.
+  // The browser: a copy of the page that counts its images that did not load and, in each
+  // episode GIF as the browser draws it, the strongly coloured pixels above the caption band
+  // (the lowest fifth): the blocks (the table and the captions are grey and white).
   std::string checked = page;
   checked.insert(checked.find("</body>"),
-                 "<script>window.onload=function(){var b=0;for(var i of document.images){if(!(i.complete&&i.naturalWidth>0))b++;}"
-                 "document.body.setAttribute('data-broken',b);}</script>");
+                 "<script>window.onload=function(){var b=0,shown=[];for(var i of document.images){"
+                 "if(!(i.complete&&i.naturalWidth>0)){b++;continue;}if(!/\\.gif$/.test(i.src))continue;"
+                 "var c=document.createElement('canvas');c.width=i.naturalWidth;c.height=i.naturalHeight;"
+                 "var x=c.getContext('2d');x.drawImage(i,0,0);"
+                 "var d=x.getImageData(0,0,c.width,Math.floor(c.height*4/5)).data,n=0;"
+                 "for(var p=0;p<d.length;p+=4){if(Math.max(d[p],d[p+1],d[p+2])-Math.min(d[p],d[p+1],d[p+2])>80)n++;}"
+                 "shown.push(n);}"
+                 "document.body.setAttribute('data-broken',b);document.body.setAttribute('data-block-pixels',shown.join(' '));}"
+                 "</script>");
   std::ofstream(dir + "/page/check.html") << checked;
   const std::string chromium = "timeout 120 chromium --headless --no-sandbox --disable-gpu --hide-scrollbars ";
-  const std::string dom = RunShellCommand(chromium + "--virtual-time-budget=5000 --dump-dom file://" + dir + "/page/check.html 2>/dev/null").text;
+  const std::string dom = RunShellCommand(chromium + "--allow-file-access-from-files --virtual-time-budget=5000 --dump-dom file://" +
+                                          dir + "/page/check.html 2>/dev/null").text;
   EXPECT_NE(dom.find("data-broken=\"0\""), std::string::npos) << dom.substr(0, 300);
+  // Three blocks at 320x240 show about 250-300 such pixels; one block hidden would leave ~2/3.
+  const size_t shown_at = dom.find("data-block-pixels=\"");
+  ASSERT_NE(shown_at, std::string::npos) << dom.substr(0, 300);
+  std::istringstream shown(dom.substr(shown_at + 19, dom.find('"', shown_at + 19) - shown_at - 19));
+  int gifs_seen = 0;
+  for (int pixels; shown >> pixels; ++gifs_seen) EXPECT_GE(pixels, 180) << "GIF " << gifs_seen << " hides its blocks";
+  EXPECT_EQ(gifs_seen, gifs);
   RunShellCommand(chromium + "--window-size=1100,2400 --screenshot=" + dir + "/page/shot.png file://" + dir + "/page/index.html 2>&1");
   const std::string shot = ReadText(dir + "/page/shot.png");
   EXPECT_EQ(shot.substr(1, 3), "PNG");
