@@ -74,6 +74,56 @@ nlohmann::json EvalResult::ToJson() const {
   return out;
 }
 
+namespace {
+
+// Opens episode `episode`'s scene in env i: a sampled task of the episode's kind in the seed's
+// fixed scene, or the next given instruction in the first scene where it is open.
+BlockWorld* OpenEpisodeScene(const EvalSpec& spec, const std::vector<GoalKind>& kinds, int episode, int i, float* observation,
+                             VecEnv* envs, EvalEpisode* record) {
+  BlockWorld* world = nullptr;
+  if (spec.instructions.empty()) {
+    record->seed = spec.seed_base + episode;
+    world = &envs->Select(i, record->seed);  // the world of the seed's count
+    world->mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
+    world->Reset(record->seed, observation);
+    std::mt19937_64 rng(record->seed);
+    record->text = RealizeRandom(world->goal(), spec.phrasings, rng);
+    return world;
+  }
+  const auto& [text, goal] = spec.instructions[episode % spec.instructions.size()];
+  for (int attempt = 0;; ++attempt) {
+    if (attempt == kSceneAttempts) {
+      throw std::runtime_error(Quoted(text) + ": no scene among " + std::to_string(kSceneAttempts) +
+                               " leaves it open (its blocks present and the goal not yet true)");
+    }
+    record->seed = spec.seed_base + static_cast<uint64_t>(episode) * kSceneAttempts + attempt;
+    world = &envs->Reset(i, record->seed, observation);
+    if (GoalOpen(world->oracle(), goal, world->State())) break;
+  }
+  world->SetGoal(goal);
+  record->text = text;
+  return world;
+}
+
+// A finished episode of `steps` pushes counted in *result, by kind, relation and block count.
+void Tally(const EvalEpisode& record, int steps, EvalResult* result) {
+  const Goal& goal = record.goal;
+  const int success = record.success ? 1 : 0;
+  result->episodes_by_kind[static_cast<int>(goal.kind)] += 1;
+  result->successes_by_kind[static_cast<int>(goal.kind)] += success;
+  if (goal.kind == GoalKind::kRelation) {
+    result->episodes_by_relation[static_cast<int>(goal.relation)] += 1;
+    result->successes_by_relation[static_cast<int>(goal.relation)] += success;
+  }
+  result->episodes_by_blocks[record.num_blocks] += 1;
+  result->successes_by_blocks[record.num_blocks] += success;
+  result->episodes += 1;
+  result->successes += success;
+  if (record.success) result->steps_of_successes += steps;
+}
+
+}  // namespace
+
 EvalResult Evaluate(const Learner& learner, const std::shared_ptr<const WorldModel>& model, const Tokenizer& tokenizer,
                     const EvalSpec& spec, std::vector<EvalEpisode>* records) {
   return Evaluate(learner, WorldModels{model}, tokenizer, spec, records);
@@ -96,8 +146,7 @@ EvalResult Evaluate(const Learner& learner, const WorldModels& models, const Tok
   std::vector<EvalEpisode> episodes(spec.episodes);
   int started = 0, finished = 0;
 
-  // Starts the next episode in env i, if any remain: a sampled task in a fixed scene, or the
-  // next given instruction in the first scene where it is open.
+  // Starts the next episode in env i, if any remain.
   auto start = [&](int i) {
     if (started >= spec.episodes) {
       episode_of[i] = -1;
@@ -106,28 +155,7 @@ EvalResult Evaluate(const Learner& learner, const WorldModels& models, const Tok
     const int episode = started++;
     EvalEpisode& record = episodes[episode];
     float* observation = observations.data() + i * obs_size;
-    BlockWorld* world = nullptr;
-    if (spec.instructions.empty()) {
-      record.seed = spec.seed_base + episode;
-      world = &envs.Select(i, record.seed);  // the world of the seed's count
-      world->mutable_sampler().SetOnlyKind(kinds[episode % kinds.size()]);
-      world->Reset(record.seed, observation);
-      std::mt19937_64 rng(record.seed);
-      record.text = RealizeRandom(world->goal(), spec.phrasings, rng);
-    } else {
-      const auto& [text, goal] = spec.instructions[episode % spec.instructions.size()];
-      for (int attempt = 0;; ++attempt) {
-        if (attempt == kSceneAttempts) {
-          throw std::runtime_error(Quoted(text) + ": no scene among " + std::to_string(kSceneAttempts) +
-                                   " leaves it open (its blocks present and the goal not yet true)");
-        }
-        record.seed = spec.seed_base + static_cast<uint64_t>(episode) * kSceneAttempts + attempt;
-        world = &envs.Reset(i, record.seed, observation);
-        if (GoalOpen(world->oracle(), goal, world->State())) break;
-      }
-      world->SetGoal(goal);
-      record.text = text;
-    }
+    BlockWorld* world = OpenEpisodeScene(spec, kinds, episode, i, observation, &envs, &record);
     record.goal = world->goal();
     record.num_blocks = world->config().num_blocks;
     observation_sizes[i] = world->observation_size();
@@ -152,20 +180,8 @@ EvalResult Evaluate(const Learner& learner, const WorldModels& models, const Tok
       envs.env(i).Step(actions[i], observations.data() + i * obs_size, &step);
       record.actions.push_back(actions[i]);
       if (!step.terminated && !step.truncated) continue;
-      // Tally the finished episode.
       record.success = step.terminated;
-      const Goal& goal = record.goal;
-      result.episodes_by_kind[static_cast<int>(goal.kind)] += 1;
-      result.successes_by_kind[static_cast<int>(goal.kind)] += step.terminated;
-      if (goal.kind == GoalKind::kRelation) {
-        result.episodes_by_relation[static_cast<int>(goal.relation)] += 1;
-        result.successes_by_relation[static_cast<int>(goal.relation)] += step.terminated;
-      }
-      result.episodes_by_blocks[record.num_blocks] += 1;
-      result.successes_by_blocks[record.num_blocks] += step.terminated;
-      result.episodes += 1;
-      result.successes += step.terminated;
-      if (step.terminated) result.steps_of_successes += envs.env(i).steps();
+      Tally(record, envs.env(i).steps(), &result);
       ++finished;
       start(i);
     }

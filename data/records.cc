@@ -71,84 +71,88 @@ std::string ReadColor(const nlohmann::json& value, const std::string& where, Col
   return "";
 }
 
-// A state in either form into an observation vector. num_blocks 0: take it from the state.
-// colors empty: take them from the state; else they must match.
-std::string ReadState(const nlohmann::json& json, const std::string& where, int* num_blocks,
-                      std::vector<Color>* colors, std::vector<float>* out) {
-  std::vector<float> observation;
-  if (json.is_array()) {
-    // Vector form: 7 n + 2 numbers.
-    const int size = static_cast<int>(json.size());
-    const int inferred = (size - 2) / kFloatsPerBlock;
-    const int n = *num_blocks > 0 ? *num_blocks : inferred;
-    if (size != ObservationSize(n) || n < 2 || n > kMaxBlocks) {
-      return where + ": expected " +
-             (*num_blocks > 0 ? std::to_string(ObservationSize(n))
-                              : std::string("7 * num_blocks + 2 (num_blocks 2 to 5)")) +
-             " numbers, got " + std::to_string(size);
-    }
-    observation.resize(size);
-    for (int i = 0; i < size; ++i) {
-      if (std::string error = ReadNumber(json[i], where + "[" + std::to_string(i) + "]", &observation[i]);
-          !error.empty()) {
-        return error;
-      }
-    }
-    *num_blocks = n;
-  } else if (json.is_object()) {
-    // Named form: {"blocks": [{"color", "x", "y"}...], "pusher": {"x", "y"}}.
-    if (std::string error = OnlyKeys(json, {"blocks", "pusher"}, where + ": "); !error.empty()) return error;
-    const auto blocks = json.find("blocks");
-    if (blocks == json.end() || !blocks->is_array()) return where + ": expected \"blocks\": [...]";
-    const int n = static_cast<int>(blocks->size());
-    if (n < 2 || n > kMaxBlocks || (*num_blocks > 0 && n != *num_blocks)) {
-      return where + ".blocks: expected " +
-             (*num_blocks > 0 ? std::to_string(*num_blocks) : std::string("2 to 5")) +
-             " blocks, got " + std::to_string(n);
-    }
-    WorldState state;
-    state.num_blocks = n;
-    for (int slot = 0; slot < n; ++slot) {
-      const nlohmann::json& block = (*blocks)[slot];
-      const std::string at = where + ".blocks[" + std::to_string(slot) + "]";
-      if (!block.is_object()) return at + ": expected {\"color\", \"x\", \"y\"}";
-      if (std::string error = OnlyKeys(block, {"color", "x", "y"}, at + ": "); !error.empty()) return error;
-      if (!block.contains("color") || !block.contains("x") || !block.contains("y")) {
-        return at + ": expected {\"color\", \"x\", \"y\"}";
-      }
-      float x, y;
-      std::string error = ReadColor(block["color"], at + ".color", &state.colors[slot]);
-      if (error.empty()) error = ReadNumber(block["x"], at + ".x", &x);
-      if (error.empty()) error = ReadNumber(block["y"], at + ".y", &y);
-      if (!error.empty()) return error;
-      state.positions[slot] = {x, y};
-    }
-    if (const auto pusher = json.find("pusher"); pusher != json.end()) {
-      if (!pusher->is_object() || !pusher->contains("x") || !pusher->contains("y")) {
-        return where + ".pusher: expected {\"x\", \"y\"}";
-      }
-      float x, y;
-      std::string error = ReadNumber((*pusher)["x"], where + ".pusher.x", &x);
-      if (error.empty()) error = ReadNumber((*pusher)["y"], where + ".pusher.y", &y);
-      if (!error.empty()) return error;
-      state.pusher = {x, y};
-    }
-    observation.resize(ObservationSize(n));
-    EncodeObservation(state, observation.data());
-    *num_blocks = n;
-  } else {
-    return where + ": expected a state (an array of numbers or {\"blocks\": ...}), got " +
-           std::string(json.type_name());
+// A state in vector form, 7 n + 2 numbers, into *observation. *num_blocks 0: take it from the
+// state's size.
+std::string ReadVectorState(const nlohmann::json& json, const std::string& where, int* num_blocks,
+                            std::vector<float>* observation) {
+  const int size = static_cast<int>(json.size());
+  const int inferred = (size - 2) / kFloatsPerBlock;
+  const int n = *num_blocks > 0 ? *num_blocks : inferred;
+  if (size != ObservationSize(n) || n < 2 || n > kMaxBlocks) {
+    return where + ": expected " +
+           (*num_blocks > 0 ? std::to_string(ObservationSize(n))
+                            : std::string("7 * num_blocks + 2 (num_blocks 2 to 5)")) +
+           " numbers, got " + std::to_string(size);
   }
+  observation->resize(size);
+  for (int i = 0; i < size; ++i) {
+    if (std::string error = ReadNumber(json[i], where + "[" + std::to_string(i) + "]", &(*observation)[i]);
+        !error.empty()) {
+      return error;
+    }
+  }
+  *num_blocks = n;
+  return "";
+}
 
+// A state in named form, {"blocks": [{"color", "x", "y"}...], "pusher": {"x", "y"}}, into
+// *observation. *num_blocks 0: take it from the blocks.
+std::string ReadNamedState(const nlohmann::json& json, const std::string& where, int* num_blocks,
+                           std::vector<float>* observation) {
+  if (std::string error = OnlyKeys(json, {"blocks", "pusher"}, where + ": "); !error.empty()) return error;
+  const auto blocks = json.find("blocks");
+  if (blocks == json.end() || !blocks->is_array()) return where + ": expected \"blocks\": [...]";
+  const int n = static_cast<int>(blocks->size());
+  if (n < 2 || n > kMaxBlocks || (*num_blocks > 0 && n != *num_blocks)) {
+    return where + ".blocks: expected " +
+           (*num_blocks > 0 ? std::to_string(*num_blocks) : std::string("2 to 5")) +
+           " blocks, got " + std::to_string(n);
+  }
+  WorldState state;
+  state.num_blocks = n;
+  for (int slot = 0; slot < n; ++slot) {
+    const nlohmann::json& block = (*blocks)[slot];
+    const std::string at = where + ".blocks[" + std::to_string(slot) + "]";
+    if (!block.is_object()) return at + ": expected {\"color\", \"x\", \"y\"}";
+    if (std::string error = OnlyKeys(block, {"color", "x", "y"}, at + ": "); !error.empty()) return error;
+    if (!block.contains("color") || !block.contains("x") || !block.contains("y")) {
+      return at + ": expected {\"color\", \"x\", \"y\"}";
+    }
+    float x, y;
+    std::string error = ReadColor(block["color"], at + ".color", &state.colors[slot]);
+    if (error.empty()) error = ReadNumber(block["x"], at + ".x", &x);
+    if (error.empty()) error = ReadNumber(block["y"], at + ".y", &y);
+    if (!error.empty()) return error;
+    state.positions[slot] = {x, y};
+  }
+  if (const auto pusher = json.find("pusher"); pusher != json.end()) {
+    if (!pusher->is_object() || !pusher->contains("x") || !pusher->contains("y")) {
+      return where + ".pusher: expected {\"x\", \"y\"}";
+    }
+    float x, y;
+    std::string error = ReadNumber((*pusher)["x"], where + ".pusher.x", &x);
+    if (error.empty()) error = ReadNumber((*pusher)["y"], where + ".pusher.y", &y);
+    if (!error.empty()) return error;
+    state.pusher = {x, y};
+  }
+  observation->resize(ObservationSize(n));
+  EncodeObservation(state, observation->data());
+  *num_blocks = n;
+  return "";
+}
+
+// A read observation's colours must be one-hot and distinct and agree with the scene's
+// (*colors empty: they are taken), and its positions on a table.
+std::string CheckState(const std::vector<float>& observation, const std::string& where, int num_blocks,
+                       std::vector<Color>* colors) {
   // The colours must be one-hot and distinct, and agree with the scene's.
   WorldState decoded;
-  if (std::string error = DecodeObservation(observation.data(), *num_blocks, &decoded); !error.empty()) {
+  if (std::string error = DecodeObservation(observation.data(), num_blocks, &decoded); !error.empty()) {
     return where + ": " + error;
   }
   // Positions on a table: a block 10^6 m away is a unit or writer error, not a scene.
-  for (int slot = 0; slot <= *num_blocks; ++slot) {
-    const bool pusher = slot == *num_blocks;
+  for (int slot = 0; slot <= num_blocks; ++slot) {
+    const bool pusher = slot == num_blocks;
     const Eigen::Vector2d p = pusher ? decoded.pusher : decoded.positions[slot];
     if (std::abs(p.x()) > kMaxRecordCoordinate || std::abs(p.y()) > kMaxRecordCoordinate) {
       char position[96];
@@ -159,15 +163,34 @@ std::string ReadState(const nlohmann::json& json, const std::string& where, int*
     }
   }
   if (colors->empty()) {
-    colors->assign(decoded.colors.begin(), decoded.colors.begin() + *num_blocks);
+    colors->assign(decoded.colors.begin(), decoded.colors.begin() + num_blocks);
   } else {
-    for (int slot = 0; slot < *num_blocks; ++slot) {
+    for (int slot = 0; slot < num_blocks; ++slot) {
       if (decoded.colors[slot] != (*colors)[slot]) {
         return where + ": block " + std::to_string(slot) + " is " + ColorName(decoded.colors[slot]) +
                ", the scene says " + ColorName((*colors)[slot]);
       }
     }
   }
+  return "";
+}
+
+// A state in either form into an observation vector. num_blocks 0: take it from the state.
+// colors empty: take them from the state; else they must match.
+std::string ReadState(const nlohmann::json& json, const std::string& where, int* num_blocks,
+                      std::vector<Color>* colors, std::vector<float>* out) {
+  std::vector<float> observation;
+  std::string error;
+  if (json.is_array()) {
+    error = ReadVectorState(json, where, num_blocks, &observation);
+  } else if (json.is_object()) {
+    error = ReadNamedState(json, where, num_blocks, &observation);
+  } else {
+    return where + ": expected a state (an array of numbers or {\"blocks\": ...}), got " +
+           std::string(json.type_name());
+  }
+  if (error.empty()) error = CheckState(observation, where, *num_blocks, colors);
+  if (!error.empty()) return error;
   out->insert(out->end(), observation.begin(), observation.end());
   return "";
 }
