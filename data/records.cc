@@ -195,12 +195,17 @@ std::string ReadState(const nlohmann::json& json, const std::string& where, int*
   return "";
 }
 
-// The instruction must parse; a given goal must be the one it says.
-std::string ReadInstruction(const nlohmann::json& object, std::string* instruction,
+// The record's instruction must parse, and a given goal must be the one it says. An empty
+// instruction names no goal; `empty_means` says what it is in this kind of record.
+std::string ReadInstruction(const nlohmann::json& object, const std::string& empty_means, std::string* instruction,
                             std::optional<Goal>* goal) {
   const auto text = object.find("instruction");
   if (text == object.end() || !text->is_string()) return "expected \"instruction\": a string";
   *instruction = text->get<std::string>();
+  if (instruction->empty()) {
+    const auto given = object.find("goal");
+    return given != object.end() && !given->is_null() ? "goal: " + empty_means + " names no goal" : "";
+  }
   const ParseResult parsed = Parse(*instruction);
   if (!parsed.ok) return "instruction: " + parsed.error.message;
   if (const auto given = object.find("goal"); given != object.end() && !given->is_null()) {
@@ -308,15 +313,12 @@ std::string ParseEpisode(const nlohmann::json& json, EpisodeRecord* episode) {
   }
   if (std::string error = ParseEpisodeScene(json, episode); !error.empty()) return error;
   // An empty instruction: an unlabelled episode (play), which names no goal and succeeds at nothing.
-  const auto text = json.find("instruction");
-  const bool unlabelled = text != json.end() && text->is_string() && text->get<std::string>().empty();
-  if (unlabelled) {
-    if (const auto given = json.find("goal"); given != json.end() && !given->is_null()) {
-      return "goal: an unlabelled episode (empty instruction) names no goal";
-    }
-  } else if (std::string error = ReadInstruction(json, &episode->instruction, &episode->goal); !error.empty()) {
+  if (std::string error =
+          ReadInstruction(json, "an unlabelled episode (empty instruction)", &episode->instruction, &episode->goal);
+      !error.empty()) {
     return error;
   }
+  const bool unlabelled = episode->instruction.empty();
   if (std::string error = ParseEpisodeSteps(json, episode); !error.empty()) return error;
   return ParseEpisodeOutcome(json, unlabelled, episode);
 }
@@ -328,13 +330,8 @@ std::string ParsePair(const nlohmann::json& json, PairRecord* pair) {
     return error;
   }
   // An empty instruction says that nothing was achieved between the two states.
-  const auto text = json.find("instruction");
-  const bool nothing = text != json.end() && text->is_string() && text->get<std::string>().empty();
-  if (nothing) {
-    if (const auto given = json.find("goal"); given != json.end() && !given->is_null()) {
-      return "goal: an empty instruction (nothing achieved) names no goal";
-    }
-  } else if (std::string error = ReadInstruction(json, &pair->instruction, &pair->goal); !error.empty()) {
+  if (std::string error = ReadInstruction(json, "an empty instruction (nothing achieved)", &pair->instruction, &pair->goal);
+      !error.empty()) {
     return error;
   }
   std::vector<Color> colors;
