@@ -19,7 +19,7 @@ std::vector<std::string>& Arguments() {
 void RememberArguments(int argc, char** argv) { Arguments().assign(argv, argv + argc); }
 const std::vector<std::string>& RememberedArguments() { return Arguments(); }
 
-void WriteErrorLine(const std::string& line) {
+void WriteStderrLine(const std::string& line) {
   const std::string text = line + "\n";
   size_t written = 0;
   while (written < text.size()) {

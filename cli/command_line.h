@@ -32,7 +32,7 @@ const std::vector<std::string>& RememberedArguments();
 
 // Writes `line` and a newline to stderr in one write(2): the ranks of train --workers and their
 // launcher share stderr, and a message written piecewise interleaves with another process's.
-void WriteErrorLine(const std::string& line);
+void WriteStderrLine(const std::string& line);
 
 // The subcommands of each command file, in the order `higher --help` lists them. Each stores its
 // options with its callbacks, which set *exit_code to the command's.

@@ -73,13 +73,13 @@ int main(int argc, char** argv) {
     return 0;
   } catch (const CLI::ParseError& e) {
     const std::string unknown = UnknownCommandMessage(app);
-    WriteErrorLine("higher: " + (unknown.empty() ? std::string(e.what()) : unknown) + " (see --help)");
+    WriteStderrLine("higher: " + (unknown.empty() ? std::string(e.what()) : unknown) + " (see --help)");
     return 2;
   } catch (const ConfigError& e) {
-    WriteErrorLine(std::string("higher: config error: ") + e.what());
+    WriteStderrLine(std::string("higher: config error: ") + e.what());
     return 2;
   } catch (const std::exception& e) {
-    WriteErrorLine(std::string("higher: error: ") + e.what());
+    WriteStderrLine(std::string("higher: error: ") + e.what());
     return 1;
   }
   return exit_code;

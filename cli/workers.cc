@@ -63,7 +63,7 @@ int RunWorkers(const TrainCommandOptions& command) {
   const int port = FreeLoopbackPort();
 
   // Start the ranks: copies of this executable; only rank 0 writes to stdout.
-  WriteErrorLine("train: " + std::to_string(world) + " workers, meeting at 127.0.0.1:" + std::to_string(port));
+  WriteStderrLine("train: " + std::to_string(world) + " workers, meeting at 127.0.0.1:" + std::to_string(port));
   setenv(kLaunchCommandVariable, ShellCommand(RememberedArguments()).c_str(), 1);
   const pid_t launcher = getpid();
   for (int rank = 0; rank < world; ++rank) {
@@ -80,11 +80,11 @@ int RunWorkers(const TrainCommandOptions& command) {
       for (std::string& argument : arguments) argv.push_back(argument.data());
       argv.push_back(nullptr);
       execv("/proc/self/exe", argv.data());
-      WriteErrorLine("train --workers: cannot run " + arguments[0] + ": " + std::strerror(errno));
+      WriteStderrLine("train --workers: cannot run " + arguments[0] + ": " + std::strerror(errno));
       _exit(127);
     }
     g_ranks.push_back(pid);
-    WriteErrorLine("train: rank " + std::to_string(rank) + " is PID " + std::to_string(pid));
+    WriteStderrLine("train: rank " + std::to_string(rank) + " is PID " + std::to_string(pid));
   }
   signal(SIGINT, ForwardStop);
   signal(SIGTERM, ForwardStop);
@@ -117,7 +117,7 @@ int RunWorkers(const TrainCommandOptions& command) {
     if (exit_code != 0 || code == 0) continue;
     exit_code = code;
     if (code == 130) continue;  // a stop, which every rank checkpointed: no failure
-    WriteErrorLine("train --workers: rank " + std::to_string(rank) + " (PID " + std::to_string(pid) + ") " + Ending(status));
+    WriteStderrLine("train --workers: rank " + std::to_string(rank) + " (PID " + std::to_string(pid) + ") " + Ending(status));
     deadline = Clock::now() + std::chrono::milliseconds(static_cast<int64_t>(command.rank_timeout * 1000) + 5000);
   }
   signal(SIGINT, SIG_DFL);
