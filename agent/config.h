@@ -28,12 +28,12 @@ struct AgentConfig {
   // with each slot's pushes scored from its own code: the same weights whatever slot a colour
   // lands in). Needs the push world's observation layout (envs/goal.h). Blocks is the default:
   // held-out relation success 0.61 against 0.53 at 80k env steps, 0.30 against 0.10 at 20k
-  // (docs/agent.md).
+  // (docs/agent-history.md).
   std::string state_net = "blocks";
   // Blocks network: each slot's colour also queries the instruction's tokens (dot-product
   // attention over token embeddings with learned positions), so a slot reads whether and where
   // its colour is named rather than decoding that from one instruction code. At 20k env steps:
-  // held-out relation success 0.66 against 0.30 without (docs/agent.md).
+  // held-out relation success 0.66 against 0.30 without (docs/agent-history.md).
   bool slot_attention = true;
   // With slot attention: the instruction code (FiLM's input) reads colour words as <unk>, so it
   // carries what to do (relation, region, near) and the slots' attention alone says which
@@ -44,7 +44,7 @@ struct AgentConfig {
   bool dueling = true;              // Q = V + A − mean(A)
   bool film = true;                 // FiLM-condition the state layers (else only the concatenated code)
   // Factor on block and pusher positions (metres within +-0.4) before the first layer: 4 gave
-  // held-out success 0.81 against 0.63-0.67 at 80k env steps (docs/agent.md)
+  // held-out success 0.81 against 0.63-0.67 at 80k env steps (docs/agent-history.md)
   double position_scale = 4.0;
   // Learner: double DQN, Huber loss, Adam
   double learning_rate = 5e-4;
