@@ -30,7 +30,7 @@ void UseOneComputeThread() {
   if (auto set = reinterpret_cast<SetThreads>(dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(1);
   // Keep freed tensors' memory in the heap: by default glibc maps each block above 128 KiB
   // afresh and unmaps it when freed, so every update paid page faults and zeroing for its
-  // intermediate tensors (an update took 1.6x longer; docs/performance.md).
+  // intermediate tensors (an update took 1.6x longer; docs/performance-history.md).
   mallopt(M_MMAP_THRESHOLD, kHeapBlockLimit);
   mallopt(M_TRIM_THRESHOLD, kHeapBlockLimit);
 }

@@ -321,7 +321,7 @@ torch::Tensor QNetworkImpl::BlocksHead(const torch::Tensor& observations, const 
     // The query is linear in the colour, q = W c + b, so q . k = c . (W^T k) + b . k: each
     // token's key is projected onto the colours once, [B, L, colours], and a slot's scores are
     // its colour's weights over that. No batched matmul: CPU torch runs one as a small matrix
-    // product per row of the batch, which cost more than the arithmetic (docs/performance.md).
+    // product per row of the batch, which cost more than the arithmetic (docs/performance-history.md).
     const torch::Tensor& keys = instruction.keys;
     const torch::Tensor colour_scores = torch::matmul(keys, query_->weight);          // [B, L, colours]
     const torch::Tensor bias_scores = torch::matmul(keys, query_->bias).unsqueeze(1);  // [B, 1, L]
