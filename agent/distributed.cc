@@ -1,6 +1,7 @@
 #include "agent/distributed.h"
 
 #include <gloo/allreduce_ring.h>
+#include <gloo/allreduce_ring_chunked.h>
 #include <gloo/rendezvous/context.h>
 #include <gloo/rendezvous/store.h>
 #include <glog/logging.h>
@@ -13,6 +14,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <chrono>
@@ -80,6 +82,38 @@ std::shared_ptr<gloo::transport::Device> MeetingDevice(const std::string& master
   return c10d::ProcessGroupGloo::createDefaultDevice();
 }
 
+// Every rank's host address as Gloo's errors print it ("[10.0.0.2]"), rank by rank: each rank puts
+// its own in the store and reads the others'. (Each of this Gloo's pairs listens on a port of its
+// own, so only the host part names a rank.)
+std::vector<std::string> ShareAddresses(c10d::Store& store, gloo::rendezvous::Context& context, int rank, int world_size) {
+  if (world_size < 2) return {};
+  std::string own = context.getPair(rank == 0 ? 1 : 0)->address().str();
+  own.resize(std::min(own.size(), own.find(']') + 1));
+  store.set("address/" + std::to_string(rank), std::vector<uint8_t>(own.begin(), own.end()));
+  std::vector<std::string> addresses;
+  for (int other = 0; other < world_size; ++other) {
+    const std::vector<uint8_t> bytes = store.get("address/" + std::to_string(other));
+    addresses.emplace_back(bytes.begin(), bytes.end());
+  }
+  return addresses;
+}
+
+// The peer of a failed connection, from the host address in Gloo's error: "rank 2 at
+// [10.0.0.3]" when that rank alone has it (not on one machine's loopback); else, with two ranks,
+// the other one; else "another rank".
+std::string PeerInError(const std::string& error, const std::vector<std::string>& addresses, int rank) {
+  int found = -1, matches = 0;
+  for (size_t other = 0; other < addresses.size(); ++other) {
+    if (!addresses[other].empty() && error.find(addresses[other]) != std::string::npos) {
+      found = static_cast<int>(other);
+      ++matches;
+    }
+  }
+  if (matches == 1 && found != rank) return "rank " + std::to_string(found) + " at " + addresses[static_cast<size_t>(found)];
+  if (addresses.size() == 2) return "rank " + std::to_string(1 - rank);
+  return "another rank";
+}
+
 }  // namespace
 
 struct RankGroup::Impl {
@@ -91,10 +125,13 @@ struct RankGroup::Impl {
   // per type and size, over a buffer of its own; rings are made in the same order on every rank,
   // at the first sum of each size. ProcessGroupGloo carries the byte messages.
   std::shared_ptr<gloo::rendezvous::Context> sync_context;
+  // Each rank's Gloo address ("[IP]:PORT", as Gloo's errors print a peer), so a broken
+  // connection is named by the rank at its other end.
+  std::vector<std::string> addresses;
   template <typename T>
   struct Ring {
     std::vector<T> buffer;
-    std::unique_ptr<gloo::AllreduceRing<T>> ring;
+    std::unique_ptr<gloo::Algorithm> ring;
   };
   std::map<int64_t, Ring<float>> float_rings;
   std::map<int64_t, Ring<double>> double_rings;
@@ -105,8 +142,16 @@ struct RankGroup::Impl {
     Ring<T>& ring = (*rings)[count];
     if (ring.ring == nullptr) {
       ring.buffer.resize(static_cast<size_t>(count));
-      ring.ring = std::make_unique<gloo::AllreduceRing<T>>(sync_context, std::vector<T*>{ring.buffer.data()},
-                                                           static_cast<int>(count));
+      const std::vector<T*> buffers = {ring.buffer.data()};
+      // Two ranks: the plain ring, one exchange of the whole message, and a + b is b + a to the
+      // bit. From three on, the plain ring adds in another order on every rank, so their sums
+      // differ in the last bits and the networks drift apart; the chunked ring reduces each
+      // chunk once, along one path, and then copies it to every rank.
+      if (sync_context->size == 2) {
+        ring.ring = std::make_unique<gloo::AllreduceRing<T>>(sync_context, buffers, static_cast<int>(count));
+      } else {
+        ring.ring = std::make_unique<gloo::AllreduceRingChunked<T>>(sync_context, buffers, static_cast<int>(count));
+      }
     }
     std::copy(values, values + count, ring.buffer.begin());
     ring.ring->run();
@@ -193,6 +238,7 @@ RankGroup::RankGroup(const RankOptions& options) : options_(options), impl_(std:
     for (int other = 0; other < options.world_size; ++other) {
       if (other != options.rank) impl_->sync_context->getPair(other)->setSync(/*sync=*/true, /*busyPoll=*/false);
     }
+    impl_->addresses = ShareAddresses(*impl_->store, *impl_->sync_context, options.rank, options.world_size);
   } catch (const std::exception& e) {
     throw RankError("rank " + std::to_string(options.rank) + ": the ranks found each other at " + master +
                     " but could not connect: " + FirstLine(e));
@@ -208,10 +254,10 @@ void RankGroup::Run(const char* what, Collective collective) {
     collective();
     seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   } catch (const std::exception& e) {
-    const std::string other = options_.world_size == 2 ? "rank " + std::to_string(1 - options_.rank) : "another rank";
-    throw RankError("rank " + std::to_string(options_.rank) + ": " + what + " failed: " + other +
-                    " ended or the network broke (no answer within " + std::to_string(static_cast<int>(options_.timeout_s)) +
-                    " s or a closed connection): " + FirstLine(e));
+    const std::string error = FirstLine(e);
+    throw RankError("rank " + std::to_string(options_.rank) + ": " + what + " failed: " +
+                    PeerInError(error, impl_->addresses, options_.rank) + " ended or the network broke (no answer within " +
+                    std::to_string(static_cast<int>(options_.timeout_s)) + " s or a closed connection): " + error);
   }
 }
 

@@ -19,7 +19,8 @@ struct RankOptions {
 };
 
 // A collective that failed: a rank ended, or the network between them broke. The message names
-// the rank when it can be known (two ranks: the other one).
+// the rank at the connection's other end and its address when Gloo's error gives the address
+// (two ranks: the other one in any case).
 struct RankError : std::runtime_error {
   using std::runtime_error::runtime_error;
 };

@@ -2,6 +2,8 @@
 // processes of this machine meeting over loopback, against message size and number of ranks
 // (docs/distributed.md). The last line gives the default Q-network's gradient size.
 //   ./build/bench_allreduce --ranks 2,3,4 --floats 1000,10000,100000,1000000 --rounds 50
+// Or one rank of a group across hosts, each host starting its own, as `train` does:
+//   ./build/bench_allreduce --rank R --world-size N --master HOST:PORT --floats ...
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -11,6 +13,7 @@
 #include <chrono>
 #include <cstdio>
 #include <nlohmann/json.hpp>
+#include <string>
 #include <vector>
 
 #include "agent/distributed.h"
@@ -56,7 +59,32 @@ int main(int argc, char** argv) {
   app.add_option("--ranks", ranks, "Numbers of ranks (comma-separated)")->delimiter(',')->check(CLI::Range(2, 16));
   app.add_option("--floats", sizes, "Message sizes in floats (comma-separated)")->delimiter(',')->check(CLI::Range(1, 100000000));
   app.add_option("--rounds", rounds, "Timed sums per size (the median is printed)")->check(CLI::Range(1, 100000));
+  int rank = -1, world_size = 0;
+  std::string master;
+  app.add_option("--rank", rank, "This process's rank of a group across hosts (with --world-size and --master)")
+      ->check(CLI::Range(0, 1023));
+  app.add_option("--world-size", world_size, "Ranks of the group across hosts")->check(CLI::Range(2, 1024));
+  app.add_option("--master", master, "HOST:PORT of rank 0's rendezvous");
   CLI11_PARSE(app, argc, argv);
+
+  // One rank of a group across hosts: the same sums, over the network GLOO_SOCKET_IFNAME names.
+  if (rank >= 0) {
+    higher::RankOptions options;
+    options.rank = rank;
+    options.world_size = world_size;
+    if (world_size < 2 || rank >= world_size || !higher::ParseMasterAddress(master, &options.master_host, &options.master_port)) {
+      std::fprintf(stderr, "bench_allreduce: --rank needs --world-size above it and --master HOST:PORT\n");
+      return 2;
+    }
+    higher::UseOneComputeThread();
+    try {
+      TimeRank(options, sizes, rounds);
+    } catch (const higher::RankError& e) {
+      std::fprintf(stderr, "bench_allreduce: %s\n", e.what());
+      return 1;
+    }
+    return 0;
+  }
 
   // Each world: that many processes of this one, forked before any torch thread exists.
   for (const int world : ranks) {

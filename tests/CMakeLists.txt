@@ -39,7 +39,7 @@ target_compile_definitions(agent_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURC
 target_compile_options(agent_test PRIVATE ${TORCH_CXX_FLAGS})
 
 # The executable, driven as a user would.
-higher_test(cli_test LIBRARIES nlohmann_json::nlohmann_json SOURCES cli/cli_test.cc)
+higher_test(cli_test LIBRARIES nlohmann_json::nlohmann_json SOURCES cli/cli_test.cc cli/multi_host_test.cc)
 target_compile_definitions(cli_test PRIVATE HIGHER_BINARY="$<TARGET_FILE:higher>"
                                             HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_include_directories(cli_test PRIVATE ${PROJECT_SOURCE_DIR})  # tests/run_metrics.h

@@ -69,6 +69,23 @@ TEST(RankGroup, SumsAndSendsBetweenTwoRanks) {
   EXPECT_EQ(empty, "");
 }
 
+// From three ranks on, float addition's order matters (1e8 + 1 is 1e8): every rank must still get
+// the same bits, or their networks drift apart (a plain ring adds in another order on each rank).
+TEST(RankGroup, ThreeRanksGetTheSameBitsOfASum) {
+  const int port = FreeLoopbackPort();
+  std::vector<std::vector<float>> sums(3);
+  OnRanks(3, [&](int rank) {
+    RankGroup group(Loopback(rank, 3, port));
+    const float big[3] = {1e8f, 1.0f, -1e8f};
+    std::vector<float> values(5000);
+    for (int i = 0; i < 5000; ++i) values[i] = big[(rank + i) % 3] + 0.25f * static_cast<float>(i % 7);
+    group.Sum(values.data(), static_cast<int64_t>(values.size()));
+    sums[rank] = values;
+  });
+  EXPECT_TRUE(sums[0] == sums[1]) << "ranks 0 and 1 got different sums";
+  EXPECT_TRUE(sums[0] == sums[2]) << "ranks 0 and 2 got different sums";
+}
+
 // Bad launches are refused before training, within the timeout, by name.
 TEST(RankGroup, AnUnreachableMasterOrABusyPortIsNamed) {
   const int port = FreeLoopbackPort();
