@@ -218,7 +218,8 @@ void TrainingRun::RecordCommand() const {
   std::error_code unknown;
   const std::string where = std::filesystem::current_path(unknown).string();
   commands += std::string("# ") + when + (options_.resume ? ", resumed at " + std::to_string(env_steps_) + " " + Unit() : "") +
-              (where.empty() ? "" : ", in " + where) + "\n" + options_.command + "\n";
+              (options_.restart_cause.empty() ? "" : ", " + options_.restart_cause) + (where.empty() ? "" : ", in " + where) +
+              "\n" + options_.command + "\n";
   WriteFileAtomically(path, commands);
 }
 

@@ -267,6 +267,7 @@ int RunTrain(const TrainCommandOptions& command) {
   options.resume = command.resume;
   const char* launched_as = std::getenv(kLaunchCommandVariable);
   options.command = launched_as != nullptr ? launched_as : ShellCommand(RememberedArguments());
+  if (const char* cause = std::getenv(kRestartCauseVariable)) options.restart_cause = cause;
   options.instructions = choice.instructions;
   options.datasets = command.datasets;
   options.offline = choice.offline;
@@ -333,6 +334,10 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
       ->excludes(workers);
   train_command->add_option("--master", train->master, "HOST:PORT where rank 0 meets the others (env MASTER_ADDR, MASTER_PORT)")
       ->excludes(workers);
+  train_command->add_option("--max-restarts", train->max_restarts,
+                            "With --workers: when a rank fails, restart the group from the last checkpoint, up to K times")
+      ->check(CLI::Range(0, 1000))
+      ->needs(workers);
   train_command->add_option("--rank-timeout", train->rank_timeout,
                             "Seconds a rank waits for the others before it stops with an error")
       ->check(CLI::Range(1.0, 3600.0));

@@ -8,6 +8,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cstring>
+#include <filesystem>
 #include <iostream>
 #include <stdexcept>
 #include <string>
@@ -27,19 +28,23 @@ extern "C" void ForwardStop(int signal) {
   for (const pid_t pid : g_ranks) kill(pid, signal);
 }
 
-// This command line without --workers, as rank `rank` of `world` meeting at the port. Each rank
-// runs on one thread: N processes already use N cores.
-std::vector<std::string> RankArguments(int rank, int world, int port) {
+// This command line without --workers and --max-restarts, as rank `rank` of `world` meeting at
+// the port (and resuming, for a restart). Each rank runs on one thread: N processes already use
+// N cores.
+std::vector<std::string> RankArguments(int rank, int world, int port, bool resume) {
   std::vector<std::string> arguments;
   const std::vector<std::string>& own = RememberedArguments();
+  bool resumes = false;
   for (size_t i = 0; i < own.size(); ++i) {
-    if (own[i] == "--workers") {
+    if (own[i] == "--workers" || own[i] == "--max-restarts") {
       ++i;
       continue;
     }
-    if (own[i].rfind("--workers=", 0) == 0) continue;
+    if (own[i].rfind("--workers=", 0) == 0 || own[i].rfind("--max-restarts=", 0) == 0) continue;
+    resumes = resumes || own[i] == "--resume";
     arguments.push_back(own[i]);
   }
+  if (resume && !resumes) arguments.push_back("--resume");
   for (const std::string& extra : {std::string("--rank"), std::to_string(rank), std::string("--world-size"),
                                    std::to_string(world), std::string("--master"), "127.0.0.1:" + std::to_string(port),
                                    std::string("--set"), std::string("agent.actor_thread=false")}) {
@@ -56,18 +61,15 @@ std::string Ending(int status) {
   return "";
 }
 
-}  // namespace
-
-int RunWorkers(const TrainCommandOptions& command) {
-  const int world = command.workers;
+// Starts the ranks: copies of this executable meeting at a fresh loopback port; only rank 0
+// writes to stdout.
+void StartRanks(int world, bool resume) {
   const int port = FreeLoopbackPort();
-
-  // Start the ranks: copies of this executable; only rank 0 writes to stdout.
   WriteStderrLine("train: " + std::to_string(world) + " workers, meeting at 127.0.0.1:" + std::to_string(port));
-  setenv(kLaunchCommandVariable, ShellCommand(RememberedArguments()).c_str(), 1);
   const pid_t launcher = getpid();
+  g_ranks.clear();
   for (int rank = 0; rank < world; ++rank) {
-    std::vector<std::string> arguments = RankArguments(rank, world, port);
+    std::vector<std::string> arguments = RankArguments(rank, world, port, resume);
     const pid_t pid = fork();
     if (pid < 0) throw std::runtime_error(std::string("train --workers: cannot start a process: ") + std::strerror(errno));
     if (pid == 0) {
@@ -86,15 +88,24 @@ int RunWorkers(const TrainCommandOptions& command) {
     g_ranks.push_back(pid);
     WriteStderrLine("train: rank " + std::to_string(rank) + " is PID " + std::to_string(pid));
   }
-  signal(SIGINT, ForwardStop);
-  signal(SIGTERM, ForwardStop);
+}
 
-  // Wait for all. The first to fail is named; the others then fail on their own within
-  // --rank-timeout (their peer is gone), and are killed if they outlast it.
+// How the group ended: the first failed rank's exit code (0: all done; 130: stopped) and, for a
+// failure, what happened to which rank.
+struct GroupEnding {
+  int exit_code = 0;
+  std::string cause;
+};
+
+// Waits for all ranks. The first to fail is named; the others then fail on their own within
+// --rank-timeout (their peer is gone), and are killed if they outlast it.
+GroupEnding WaitForRanks(double rank_timeout_s) {
   using Clock = std::chrono::steady_clock;
+  const int world = static_cast<int>(g_ranks.size());
   Clock::time_point deadline = Clock::time_point::max();
   std::vector<bool> ended(world, false);
-  int exit_code = 0, running = world;
+  GroupEnding ending;
+  int running = world;
   while (running > 0) {
     int status = 0;
     const pid_t pid = waitpid(-1, &status, WNOHANG);
@@ -114,16 +125,43 @@ int RunWorkers(const TrainCommandOptions& command) {
     ended[rank] = true;
     --running;
     const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 1;
-    if (exit_code != 0 || code == 0) continue;
-    exit_code = code;
+    if (ending.exit_code != 0 || code == 0) continue;
+    ending.exit_code = code;
     if (code == 130) continue;  // a stop, which every rank checkpointed: no failure
-    WriteStderrLine("train --workers: rank " + std::to_string(rank) + " (PID " + std::to_string(pid) + ") " + Ending(status));
-    deadline = Clock::now() + std::chrono::milliseconds(static_cast<int64_t>(command.rank_timeout * 1000) + 5000);
+    ending.cause = "rank " + std::to_string(rank) + " (PID " + std::to_string(pid) + ") " + Ending(status);
+    WriteStderrLine("train --workers: " + ending.cause);
+    deadline = Clock::now() + std::chrono::milliseconds(static_cast<int64_t>(rank_timeout_s * 1000) + 5000);
+  }
+  return ending;
+}
+
+}  // namespace
+
+int RunWorkers(const TrainCommandOptions& command) {
+  setenv(kLaunchCommandVariable, ShellCommand(RememberedArguments()).c_str(), 1);
+  signal(SIGINT, ForwardStop);
+  signal(SIGTERM, ForwardStop);
+  // The group, and after a rank's failure the group again from the last checkpoint, up to
+  // --max-restarts times (what torchrun's elastic agent does). A stop is not a failure.
+  GroupEnding ending;
+  for (int restart = 0;; ++restart) {
+    StartRanks(command.workers, restart > 0);
+    ending = WaitForRanks(command.rank_timeout);
+    // Exit code 2 is input the program refused: the same again would be refused again.
+    if (ending.exit_code == 0 || ending.exit_code == 2 || ending.exit_code == 130 || restart == command.max_restarts) break;
+    if (!std::filesystem::exists(command.out + "/checkpoint.bin")) {
+      WriteStderrLine("train --workers: no restart: " + command.out + " has no checkpoint yet to restart from");
+      break;
+    }
+    const std::string cause = "restart " + std::to_string(restart + 1) + " of " + std::to_string(command.max_restarts) +
+                              " after " + ending.cause;
+    WriteStderrLine("train --workers: " + cause + "; from the last checkpoint");
+    setenv(kRestartCauseVariable, cause.c_str(), 1);
   }
   signal(SIGINT, SIG_DFL);
   signal(SIGTERM, SIG_DFL);
   g_ranks.clear();
-  return exit_code;
+  return ending.exit_code;
 }
 
 }  // namespace higher

@@ -1094,6 +1094,54 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;
 }
 
+// The PID the launcher's stderr gave rank `rank` last ("train: rank 1 is PID N"); -1 if none yet.
+pid_t LastRankPid(const std::string& errors, int rank) {
+  const std::string text = ReadText(errors), key = "train: rank " + std::to_string(rank) + " is PID ";
+  const size_t at = text.rfind(key);
+  return at == std::string::npos ? -1 : std::stoi(text.substr(at + key.size()));
+}
+
+// train --workers 2 --max-restarts 2: rank 1 SIGKILLed twice, each time after a checkpoint; the
+// launcher restarts the group from the last checkpoint each time, the run ends as an
+// uninterrupted one, and commands.txt records each restart with its cause.
+TEST(CliDistributed, AGroupRestartsItselfFromItsCheckpointWhenARankDies) {
+  const std::string dir = testing::TempDir() + "/cli_workers_restarts", straight = dir + "_straight";
+  const std::string errors = dir + ".stderr";
+  std::filesystem::remove_all(dir);
+  std::filesystem::remove_all(straight);
+  const std::vector<std::string> workers = {"--workers", "2", "--rank-timeout", "10", "--seed", "4"};
+  std::vector<std::string> restarting = workers;
+  restarting.insert(restarting.end(), {"--max-restarts", "2"});
+  const pid_t launcher = StartTraining(dir, 4000, false, restarting, errors);
+  for (int kill_number = 1; kill_number <= 2; ++kill_number) {
+    // Kill the rank started last, once its group has written a checkpoint of its own.
+    const int lines = MetricLines(dir);
+    ASSERT_TRUE(WaitForMetrics(dir, lines + 1)) << ReadText(errors);
+    const auto written = std::filesystem::exists(dir + "/checkpoint.bin") ? std::filesystem::last_write_time(dir + "/checkpoint.bin")
+                                                                           : std::filesystem::file_time_type::min();
+    for (int i = 0; i < 600 && (!std::filesystem::exists(dir + "/checkpoint.bin") ||
+                                std::filesystem::last_write_time(dir + "/checkpoint.bin") == written); ++i) {
+      usleep(100000);
+    }
+    const pid_t rank1 = LastRankPid(errors, 1);
+    ASSERT_GT(rank1, 0) << ReadText(errors);
+    kill(rank1, SIGKILL);
+    for (int i = 0; i < 300 && LastRankPid(errors, 1) == rank1; ++i) usleep(100000);  // the restart
+    ASSERT_NE(LastRankPid(errors, 1), rank1) << "no restart after kill " << kill_number << ":\n" << ReadText(errors);
+  }
+  EXPECT_EQ(WaitExit(launcher), 0) << ReadText(errors);
+  const std::string said = ReadText(errors);
+  EXPECT_NE(said.find("train --workers: restart 1 of 2 after rank 1 (PID "), std::string::npos) << said;
+  EXPECT_NE(said.find("train --workers: restart 2 of 2 after rank 1 (PID "), std::string::npos) << said;
+  const std::string commands = ReadText(dir + "/commands.txt");
+  EXPECT_NE(commands.find(", restart 1 of 2 after rank 1 (PID "), std::string::npos) << commands;
+  EXPECT_NE(commands.find(", restart 2 of 2 after rank 1 (PID "), std::string::npos) << commands;
+  EXPECT_NE(commands.find("was killed by signal 9 (Killed)"), std::string::npos) << commands;
+
+  EXPECT_EQ(WaitExit(StartTraining(straight, 4000, false, workers)), 0);
+  EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
+}
+
 // A master that accepts connections but never answers (here a socket that listens and is never
 // read) stops the rank with a one-line error after the rendezvous's time (#37: it hung past
 // --rank-timeout).
