@@ -27,8 +27,9 @@ port=29600
 for rate in ${rates//,/ }; do
   for host in "$a" "$b"; do
     tc -n "$host" qdisc del dev eth0 root 2>/dev/null || true
-    # A small bucket (32 KB), so that a ring step's chunk waits for the link as on a real one.
-    [ "$rate" = none ] || tc -n "$host" qdisc add dev eth0 root tbf rate "$rate" burst 32kb latency 400ms
+    # The bucket (BURST, default 128 KB: about 1 ms at 1 Gbit/s) small enough that a sum waits for the
+    # link as on a real one; at 32 KB this VM's timers let 1gbit pass only a third of its rate.
+    [ "$rate" = none ] || tc -n "$host" qdisc add dev eth0 root tbf rate "$rate" burst "${BURST:-128kb}" latency 400ms
   done
   port=$((port + 1))
   ip netns exec "$b" env GLOO_SOCKET_IFNAME=eth0 "$bench" --rank 1 --world-size 2 --master 10.232.0.1:$port \

@@ -196,6 +196,7 @@ TEST(MultiHost, AHostWhoseLinkGoesDownIsNamedWithinTheTimeout) {
   EXPECT_EQ(WaitExit(rank0), 1);
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - cut).count();
   EXPECT_LT(seconds, 5 + 3) << "--rank-timeout is 5 s";
+  RecordProperty("seconds_to_stop", std::to_string(seconds));  // in --gtest_output=json
   std::string error = ReadText(errors0);
   error = error.substr(error.rfind('\n', error.size() - 2) + 1);
   EXPECT_NE(error.find("higher: error: rank 0: "), std::string::npos) << error;
