@@ -29,6 +29,7 @@ packages=(
   python3-numpy         # its arrays
   python3-pytest        # its tests, run by ctest
   python3-torch         # examples/python: a DQN written in PyTorch over the module
+  iproute2              # ip netns and tc: the multi-host tests, scripts/bench-allreduce-link.sh
 )
 
 missing=()
