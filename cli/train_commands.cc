@@ -1,5 +1,7 @@
 // higher train, and what the training benchmarks share with it (train_options.h)
+#include <algorithm>
 #include <atomic>
+#include <chrono>
 #include <charconv>
 #include <cstdlib>
 #include <cmath>
@@ -9,6 +11,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <thread>
 
 #include "agent/checkpoint.h"
 #include "agent/distributed.h"
@@ -257,7 +260,46 @@ TrainChoice ChooseTraining(const TrainCommandOptions& command) {
 
 }  // namespace
 
+// Trains as this process's rank of its group (or alone). A rank started by hand with
+// --max-restarts returns to the rendezvous when a peer fails: it waits there, up to
+// --rank-timeout, for the group to re-form, then resumes from rank 0's last checkpoint; a
+// rendezvous that fails (the lost rank is not back yet) is retried after a back-off of 1, 2, 4 …
+// seconds. Each attempt counts one of the K restarts.
+nlohmann::json TrainInGroup(const TrainCommandOptions& command, TrainOptions* options, bool* speaks) {
+  for (int restart = 0;; ++restart) {
+    try {
+      const std::unique_ptr<RankGroup> ranks = JoinRanks(command);
+      options->ranks = ranks.get();
+      *speaks = ranks == nullptr || ranks->rank() == 0;
+      std::signal(SIGINT, RequestStop);
+      std::signal(SIGTERM, RequestStop);
+      nlohmann::json last = TrainWithProgress(*options, "train");
+      std::signal(SIGINT, SIG_DFL);
+      std::signal(SIGTERM, SIG_DFL);
+      options->ranks = nullptr;
+      return last;
+    } catch (const RankError& error) {
+      options->ranks = nullptr;
+      std::signal(SIGINT, SIG_DFL);
+      std::signal(SIGTERM, SIG_DFL);
+      const bool rank0 = command.rank <= 0 && (std::getenv("RANK") == nullptr || std::string(std::getenv("RANK")) == "0");
+      if (restart >= command.max_restarts || (rank0 && !std::filesystem::exists(command.out + "/checkpoint.bin"))) throw;
+      const int back_off_s = 1 << std::min(restart, 5);
+      WriteStderrLine("train: " + std::string(error.what()) + "; restart " + std::to_string(restart + 1) + " of " +
+                      std::to_string(command.max_restarts) + " in " + std::to_string(back_off_s) +
+                      " s: waiting for the group to re-form from the last checkpoint");
+      std::this_thread::sleep_for(std::chrono::seconds(back_off_s));
+      options->resume = true;
+      options->restart_cause = "restart " + std::to_string(restart + 1) + " of " + std::to_string(command.max_restarts) +
+                               " after " + error.what();
+    }
+  }
+}
+
 int RunTrain(const TrainCommandOptions& command) {
+  if (command.max_restarts > 0 && command.workers == 0 && command.rank < 0 && std::getenv("RANK") == nullptr) {
+    throw CLI::ValidationError("--max-restarts", "restarts a group: needs --workers N, or --rank R of ranks started by hand");
+  }
   if (command.workers > 0) return RunWorkers(command);
   const TrainChoice choice = ChooseTraining(command);
   TrainOptions options = OptionsFromConfig(choice.config, ParseRelabel(choice.relabel), command.generator);
@@ -273,14 +315,8 @@ int RunTrain(const TrainCommandOptions& command) {
   options.offline = choice.offline;
   options.from = command.from;
   options.stop = &g_stop_requested;
-  const std::unique_ptr<RankGroup> ranks = JoinRanks(command);
-  options.ranks = ranks.get();
-  const bool speaks = ranks == nullptr || ranks->rank() == 0;  // rank 0 speaks for the group
-  std::signal(SIGINT, RequestStop);
-  std::signal(SIGTERM, RequestStop);
-  const nlohmann::json last = TrainWithProgress(options, "train");
-  std::signal(SIGINT, SIG_DFL);
-  std::signal(SIGTERM, SIG_DFL);
+  bool speaks = true;  // rank 0 speaks for the group
+  const nlohmann::json last = TrainInGroup(command, &options, &speaks);
   if (last.value("interrupted", false)) {
     if (!speaks) return 130;
     const bool offline = options.offline;
@@ -335,9 +371,9 @@ void AddTrainCommand(CLI::App* app, int* exit_code) {
   train_command->add_option("--master", train->master, "HOST:PORT where rank 0 meets the others (env MASTER_ADDR, MASTER_PORT)")
       ->excludes(workers);
   train_command->add_option("--max-restarts", train->max_restarts,
-                            "With --workers: when a rank fails, restart the group from the last checkpoint, up to K times")
-      ->check(CLI::Range(0, 1000))
-      ->needs(workers);
+                            "When a rank fails, restart the group from the last checkpoint, up to K times (with --workers; or, "
+                            "on ranks started by hand, return to the rendezvous and wait for the group to re-form)")
+      ->check(CLI::Range(0, 1000));
   train_command->add_option("--rank-timeout", train->rank_timeout,
                             "Seconds a rank waits for the others before it stops with an error")
       ->check(CLI::Range(1.0, 3600.0));

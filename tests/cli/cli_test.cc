@@ -1142,6 +1142,49 @@ TEST(CliDistributed, AGroupRestartsItselfFromItsCheckpointWhenARankDies) {
   EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
 }
 
+// A loopback port no process listens on now (the kernel's pick).
+int FreePort() {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in address{};
+  address.sin_family = AF_INET;
+  address.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  socklen_t length = sizeof(address);
+  bind(fd, reinterpret_cast<sockaddr*>(&address), sizeof(address));
+  getsockname(fd, reinterpret_cast<sockaddr*>(&address), &length);
+  close(fd);
+  return ntohs(address.sin_port);
+}
+
+// Ranks started by hand with --max-restarts: rank 1 is SIGKILLed; rank 0 returns to the rendezvous
+// and waits there; rank 1 started again by hand with --resume rejoins, and the run ends as an
+// uninterrupted one, its commands.txt saying why it restarted.
+TEST(CliDistributed, RanksStartedByHandWaitForALostRankAndResume) {
+  const std::string dir = testing::TempDir() + "/cli_hand_restart", straight = dir + "_straight";
+  const std::string errors0 = dir + ".rank0.stderr", errors1 = dir + ".rank1.stderr";
+  for (const std::string& run : {dir, dir + "_rank1", straight}) std::filesystem::remove_all(run);
+  const std::string master = "127.0.0.1:" + std::to_string(FreePort());
+  auto rank_options = [&](int rank) {
+    return std::vector<std::string>{"--rank", std::to_string(rank), "--world-size", "2", "--master", master,
+                                    "--rank-timeout", "10", "--max-restarts", "2", "--seed", "4"};
+  };
+  const pid_t rank0 = StartTraining(dir, 4000, false, rank_options(0), errors0);
+  pid_t rank1 = StartTraining(dir + "_rank1", 4000, false, rank_options(1), errors1);
+  for (int i = 0; i < 600 && !std::filesystem::exists(dir + "/checkpoint.bin"); ++i) usleep(100000);
+  ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.bin")) << ReadText(errors0);
+  kill(rank1, SIGKILL);
+  WaitExit(rank1);
+  for (int i = 0; i < 300 && ReadText(errors0).find("waiting for the group to re-form") == std::string::npos; ++i) usleep(100000);
+  ASSERT_NE(ReadText(errors0).find("restart 1 of 2 in 1 s: waiting for the group to re-form"), std::string::npos) << ReadText(errors0);
+  rank1 = StartTraining(dir + "_rank1", 4000, true, rank_options(1), errors1);
+  EXPECT_EQ(WaitExit(rank1), 0) << ReadText(errors1);
+  EXPECT_EQ(WaitExit(rank0), 0) << ReadText(errors0);
+  const std::string commands = ReadText(dir + "/commands.txt");
+  EXPECT_NE(commands.find(", restart 1 of 2 after rank 0: "), std::string::npos) << commands;
+
+  EXPECT_EQ(WaitExit(StartTraining(straight, 4000, false, {"--workers", "2", "--seed", "4"})), 0);
+  EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
+}
+
 // A master that accepts connections but never answers (here a socket that listens and is never
 // read) stops the rank with a one-line error after the rendezvous's time (#37: it hung past
 // --rank-timeout).
