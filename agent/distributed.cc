@@ -125,8 +125,8 @@ struct RankGroup::Impl {
   // per type and size, over a buffer of its own; rings are made in the same order on every rank,
   // at the first sum of each size. ProcessGroupGloo carries the byte messages.
   std::shared_ptr<gloo::rendezvous::Context> sync_context;
-  // Each rank's Gloo address ("[IP]:PORT", as Gloo's errors print a peer), so a broken
-  // connection is named by the rank at its other end.
+  // Each rank's host address ("[IP]", as Gloo's errors print a peer), so a broken connection is
+  // named by the rank at its other end.
   std::vector<std::string> addresses;
   template <typename T>
   struct Ring {

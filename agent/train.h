@@ -36,7 +36,7 @@ struct TrainOptions {
   // The command line that starts or resumes the run, appended to the run's commands.txt with
   // when and where it ran (how to reproduce the run); empty: nothing recorded.
   std::string command;
-  // Why this start is a restart (train --workers --max-restarts), added to its commands.txt line.
+  // Why this start is a restart of its group (--max-restarts), added to its commands.txt line.
   std::string restart_cause;
   // Training goals given as instruction lines (text, parsed goal); empty: the task sampler.
   std::vector<std::pair<std::string, Goal>> instructions;

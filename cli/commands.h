@@ -131,7 +131,7 @@ struct TrainCommandOptions {
   int world_size = 0;
   std::string master;        // HOST:PORT of rank 0
   double rank_timeout = 30;  // seconds a collective waits for the other ranks
-  int max_restarts = 0;      // with --workers: restarts of the group from its last checkpoint
+  int max_restarts = 0;      // restarts of the group from its last checkpoint (--workers, or ranks by hand)
   // Whether --seed and --relabel were given: a resume takes the run's where they were not.
   bool seed_given = false;
   bool relabel_given = false;
@@ -142,7 +142,7 @@ int RunWorkers(const TrainCommandOptions& options);
 // The command line `train --workers` was given, which it passes to its ranks in this environment
 // variable so that rank 0 records it in the run's commands.txt (and not its own rank arguments).
 constexpr const char* kLaunchCommandVariable = "HIGHER_LAUNCH_COMMAND";
-// Why the launcher restarted the group, for the run's commands.txt (train --workers --max-restarts).
+// Why `train --workers --max-restarts` restarted the group, for the run's commands.txt.
 constexpr const char* kRestartCauseVariable = "HIGHER_RESTART_CAUSE";
 
 struct BenchLearnOptions {

@@ -258,8 +258,6 @@ TrainChoice ChooseTraining(const TrainCommandOptions& command) {
   return choice;
 }
 
-}  // namespace
-
 // Trains as this process's rank of its group (or alone). A rank started by hand with
 // --max-restarts returns to the rendezvous when a peer fails: it waits there, up to
 // --rank-timeout, for the group to re-form, then resumes from rank 0's last checkpoint; a
@@ -295,6 +293,8 @@ nlohmann::json TrainInGroup(const TrainCommandOptions& command, TrainOptions* op
     }
   }
 }
+
+}  // namespace
 
 int RunTrain(const TrainCommandOptions& command) {
   if (command.max_restarts > 0 && command.workers == 0 && command.rank < 0 && std::getenv("RANK") == nullptr) {

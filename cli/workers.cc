@@ -24,7 +24,9 @@ namespace {
 
 // The ranks' processes, for the signal handler to pass a stop on to.
 std::vector<pid_t> g_ranks;
+volatile sig_atomic_t g_stopping = 0;  // a stop asked for: no restart after it
 extern "C" void ForwardStop(int signal) {
+  g_stopping = 1;
   for (const pid_t pid : g_ranks) kill(pid, signal);
 }
 
@@ -68,6 +70,7 @@ void StartRanks(int world, bool resume) {
   WriteStderrLine("train: " + std::to_string(world) + " workers, meeting at 127.0.0.1:" + std::to_string(port));
   const pid_t launcher = getpid();
   g_ranks.clear();
+  g_ranks.reserve(static_cast<size_t>(world));  // the signal handler reads it: no reallocation under it
   for (int rank = 0; rank < world; ++rank) {
     std::vector<std::string> arguments = RankArguments(rank, world, port, resume);
     const pid_t pid = fork();
@@ -148,7 +151,10 @@ int RunWorkers(const TrainCommandOptions& command) {
     StartRanks(command.workers, restart > 0);
     ending = WaitForRanks(command.rank_timeout);
     // Exit code 2 is input the program refused: the same again would be refused again.
-    if (ending.exit_code == 0 || ending.exit_code == 2 || ending.exit_code == 130 || restart == command.max_restarts) break;
+    if (ending.exit_code == 0 || ending.exit_code == 2 || ending.exit_code == 130 || g_stopping ||
+        restart == command.max_restarts) {
+      break;
+    }
     if (!std::filesystem::exists(command.out + "/checkpoint.bin")) {
       WriteStderrLine("train --workers: no restart: " + command.out + " has no checkpoint yet to restart from");
       break;
