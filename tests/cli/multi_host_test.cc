@@ -68,8 +68,13 @@ class Hosts {
     if (!made) why_not_ = "could not make network namespaces: " + ReadText(log_);
   }
   ~Hosts() {
-    for (const pid_t pid : started_) kill(pid, SIGKILL);
-    for (const pid_t pid : started_) waitpid(pid, nullptr, WNOHANG);
+    // Only a child still running is killed: a reaped one's PID may be another process's now.
+    for (const pid_t pid : started_) {
+      if (waitpid(pid, nullptr, WNOHANG) == 0) {
+        kill(pid, SIGKILL);
+        waitpid(pid, nullptr, 0);
+      }
+    }
     for (int host = 0; host < count_; ++host) Shell("ip netns del " + Namespace(host), log_);
     Shell("ip netns del " + prefix_ + "switch", log_);
   }
