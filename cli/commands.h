@@ -144,6 +144,8 @@ int RunWorkers(const TrainCommandOptions& options);
 constexpr const char* kLaunchCommandVariable = "HIGHER_LAUNCH_COMMAND";
 // Why `train --workers --max-restarts` restarted the group, for the run's commands.txt.
 constexpr const char* kRestartCauseVariable = "HIGHER_RESTART_CAUSE";
+// "restart R of K after WHAT": how a restart of a group is said and recorded (R counts from 1).
+std::string RestartCause(int restart, int max_restarts, const std::string& what);
 
 struct BenchLearnOptions {
   std::string config;

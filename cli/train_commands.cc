@@ -11,6 +11,7 @@
 #include <iostream>
 #include <map>
 #include <memory>
+#include <optional>
 #include <thread>
 
 #include "agent/checkpoint.h"
@@ -151,10 +152,10 @@ bool ParseCount(const std::string& text, int* value) {
   return error == std::errc() && end == text.data() + text.size();
 }
 
-// The rank group of a data-parallel run, from --rank, --world-size and --master or else
-// torchrun's environment variables; null for one process. Bad values are refused (exit 2)
-// and the rendezvous made before anything trains.
-std::unique_ptr<RankGroup> JoinRanks(const TrainCommandOptions& command) {
+// This process's place in a data-parallel run, from --rank, --world-size and --master or else
+// torchrun's environment variables; none for one process. Bad values are refused (exit 2)
+// before anything trains.
+std::optional<RankOptions> RankOptionsOf(const TrainCommandOptions& command) {
   RankOptions ranks;
   ranks.rank = command.rank;
   ranks.world_size = command.world_size;
@@ -175,7 +176,7 @@ std::unique_ptr<RankGroup> JoinRanks(const TrainCommandOptions& command) {
   if (master.empty() && std::getenv("MASTER_ADDR") != nullptr) {
     master = std::string(std::getenv("MASTER_ADDR")) + ":" + (std::getenv("MASTER_PORT") ? std::getenv("MASTER_PORT") : "29500");
   }
-  if (ranks.world_size <= 1 && ranks.rank <= 0) return nullptr;
+  if (ranks.world_size <= 1 && ranks.rank <= 0) return std::nullopt;
   if (ranks.world_size < 1) throw CLI::ValidationError("--rank", "needs --world-size (or WORLD_SIZE)");
   if (ranks.rank < 0 || ranks.rank >= ranks.world_size) {
     throw CLI::ValidationError("--rank", "is " + std::to_string(ranks.rank) + ", expected 0 to " +
@@ -187,7 +188,7 @@ std::unique_ptr<RankGroup> JoinRanks(const TrainCommandOptions& command) {
     throw CLI::ValidationError("--master", "expected HOST:PORT with a port from 1 to 65535, got " + Quoted(master));
   }
   ranks.timeout_s = command.rank_timeout;
-  return std::make_unique<RankGroup>(ranks);
+  return ranks;
 }
 
 }  // namespace
@@ -264,11 +265,14 @@ TrainChoice ChooseTraining(const TrainCommandOptions& command) {
 // rendezvous that fails (the lost rank is not back yet) is retried after a back-off of 1, 2, 4 …
 // seconds. Each attempt counts one of the K restarts.
 nlohmann::json TrainInGroup(const TrainCommandOptions& command, TrainOptions* options, bool* speaks) {
+  const std::optional<RankOptions> place = RankOptionsOf(command);
+  const bool rank0 = !place || place->rank == 0;
+  *speaks = rank0;  // rank 0 speaks for the group
   for (int restart = 0;; ++restart) {
     try {
-      const std::unique_ptr<RankGroup> ranks = JoinRanks(command);
+      // The rendezvous, before anything trains.
+      const std::unique_ptr<RankGroup> ranks = place ? std::make_unique<RankGroup>(*place) : nullptr;
       options->ranks = ranks.get();
-      *speaks = ranks == nullptr || ranks->rank() == 0;
       std::signal(SIGINT, RequestStop);
       std::signal(SIGTERM, RequestStop);
       nlohmann::json last = TrainWithProgress(*options, "train");
@@ -280,7 +284,6 @@ nlohmann::json TrainInGroup(const TrainCommandOptions& command, TrainOptions* op
       options->ranks = nullptr;
       std::signal(SIGINT, SIG_DFL);
       std::signal(SIGTERM, SIG_DFL);
-      const bool rank0 = command.rank <= 0 && (std::getenv("RANK") == nullptr || std::string(std::getenv("RANK")) == "0");
       if (restart >= command.max_restarts || (rank0 && !std::filesystem::exists(command.out + "/checkpoint.bin"))) throw;
       const int back_off_s = 1 << std::min(restart, 5);
       WriteStderrLine("train: " + std::string(error.what()) + "; restart " + std::to_string(restart + 1) + " of " +
@@ -288,8 +291,7 @@ nlohmann::json TrainInGroup(const TrainCommandOptions& command, TrainOptions* op
                       " s: waiting for the group to re-form from the last checkpoint");
       std::this_thread::sleep_for(std::chrono::seconds(back_off_s));
       options->resume = true;
-      options->restart_cause = "restart " + std::to_string(restart + 1) + " of " + std::to_string(command.max_restarts) +
-                               " after " + error.what();
+      options->restart_cause = RestartCause(restart + 1, command.max_restarts, error.what());
     }
   }
 }
@@ -315,7 +317,7 @@ int RunTrain(const TrainCommandOptions& command) {
   options.offline = choice.offline;
   options.from = command.from;
   options.stop = &g_stop_requested;
-  bool speaks = true;  // rank 0 speaks for the group
+  bool speaks = true;
   const nlohmann::json last = TrainInGroup(command, &options, &speaks);
   if (last.value("interrupted", false)) {
     if (!speaks) return 130;

@@ -140,6 +140,10 @@ GroupEnding WaitForRanks(double rank_timeout_s) {
 
 }  // namespace
 
+std::string RestartCause(int restart, int max_restarts, const std::string& what) {
+  return "restart " + std::to_string(restart) + " of " + std::to_string(max_restarts) + " after " + what;
+}
+
 int RunWorkers(const TrainCommandOptions& command) {
   setenv(kLaunchCommandVariable, ShellCommand(RememberedArguments()).c_str(), 1);
   signal(SIGINT, ForwardStop);
@@ -159,8 +163,7 @@ int RunWorkers(const TrainCommandOptions& command) {
       WriteStderrLine("train --workers: no restart: " + command.out + " has no checkpoint yet to restart from");
       break;
     }
-    const std::string cause = "restart " + std::to_string(restart + 1) + " of " + std::to_string(command.max_restarts) +
-                              " after " + ending.cause;
+    const std::string cause = RestartCause(restart + 1, command.max_restarts, ending.cause);
     WriteStderrLine("train --workers: " + cause + "; from the last checkpoint");
     setenv(kRestartCauseVariable, cause.c_str(), 1);
   }

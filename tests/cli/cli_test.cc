@@ -22,9 +22,14 @@
 
 #include <nlohmann/json.hpp>
 
+#include "tests/child_process.h"
 #include "tests/run_metrics.h"
 
 namespace {
+
+using higher::ReadText;
+using higher::WaitExit;
+using higher::WeightChecksums;
 
 struct Output {
   int exit_code;
@@ -465,11 +470,6 @@ namespace {
 // The model that ships in models/default (trained by `higher train --relabel higher`, see its
 // COMMAND file); these tests drive it as a user would.
 const std::string kModel = std::string(HIGHER_SOURCE_DIR) + "/models/default";
-
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
-}
 
 // Block counts the world does not take are refused by name on every command that makes a
 // world, before anything is written.
@@ -960,23 +960,9 @@ pid_t StartTraining(const std::string& dir, int64_t steps, bool resume, std::vec
                                    "--set", "agent.num_envs=4"};
   if (resume) args.push_back("--resume");
   args.insert(args.end(), more.begin(), more.end());
-  std::vector<char*> argv;
-  for (std::string& arg : args) argv.push_back(arg.data());
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-  posix_spawn_file_actions_addopen(&actions, 2, errors.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  pid_t pid = -1;
-  EXPECT_EQ(posix_spawn(&pid, HIGHER_BINARY, &actions, nullptr, argv.data(), environ), 0);
-  posix_spawn_file_actions_destroy(&actions);
+  const pid_t pid = higher::StartChild(args, errors);
+  EXPECT_GT(pid, 0) << "cannot start " << HIGHER_BINARY;
   return pid;
-}
-
-int WaitExit(pid_t pid) {
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
 int MetricLines(const std::string& dir) {
@@ -1046,6 +1032,13 @@ TEST(CliReliability, InterruptAndKillThenResumeFinishTheRun) {
   EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
 }
 
+// The PID the launcher's stderr gave rank `rank` last ("train: rank 1 is PID N"); -1 if none yet.
+pid_t LastRankPid(const std::string& errors, int rank) {
+  const std::string text = ReadText(errors), key = "train: rank " + std::to_string(rank) + " is PID ";
+  const size_t at = text.rfind(key);
+  return at == std::string::npos ? -1 : std::stoi(text.substr(at + key.size()));
+}
+
 // train --workers 2: rank 1 killed with SIGKILL mid-run; rank 0 stops within --rank-timeout
 // naming it, and --resume on two workers finishes the run from the last checkpoint.
 TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
@@ -1058,10 +1051,8 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   // The metrics line comes before its checkpoint, which needs rank 1's state: kill after it.
   for (int i = 0; i < 600 && !std::filesystem::exists(dir + "/checkpoint.bin"); ++i) usleep(100000);
   ASSERT_TRUE(std::filesystem::exists(dir + "/checkpoint.bin"));
-  const std::string started = ReadText(errors);
-  const size_t at = started.find("rank 1 is PID ");
-  ASSERT_NE(at, std::string::npos) << started;
-  const pid_t rank1 = std::stoi(started.substr(at + 14));
+  const pid_t rank1 = LastRankPid(errors, 1);
+  ASSERT_GT(rank1, 0) << ReadText(errors);
   const auto killed = std::chrono::steady_clock::now();
   kill(rank1, SIGKILL);
   EXPECT_NE(WaitExit(pid), 0);
@@ -1077,12 +1068,7 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   EXPECT_EQ(nlohmann::json::parse(lines.back())["env_steps"], 6000);
   // The two processes' networks are the same bits: the checkpoint holds each rank's checksum of
   // its weights (rank 0's meta, and rank 1's inside its section), and they agree.
-  const std::string checkpoint = ReadText(dir + "/checkpoint.bin");
-  std::vector<std::string> checksums;
-  for (size_t at = checkpoint.find("\"weights_checksum\":"); at != std::string::npos;
-       at = checkpoint.find("\"weights_checksum\":", at + 1)) {
-    checksums.push_back(checkpoint.substr(at + 19, checkpoint.find_first_of(",}", at) - at - 19));
-  }
+  const std::vector<std::string> checksums = WeightChecksums(dir);
   ASSERT_EQ(checksums.size(), 2u);
   EXPECT_EQ(checksums[0], checksums[1]);
   // The run records the command as launched, not the ranks' own arguments.
@@ -1092,13 +1078,6 @@ TEST(CliDistributed, AKilledRankStopsTheOtherByNameAndTheRunResumes) {
   // On one process instead, the two-rank run is refused by name.
   const Output single = RunHigher("train --steps 8000 --resume --out " + dir);
   EXPECT_NE(single.text.find("was trained on 2 ranks; resume it with --workers 2"), std::string::npos) << single.text;
-}
-
-// The PID the launcher's stderr gave rank `rank` last ("train: rank 1 is PID N"); -1 if none yet.
-pid_t LastRankPid(const std::string& errors, int rank) {
-  const std::string text = ReadText(errors), key = "train: rank " + std::to_string(rank) + " is PID ";
-  const size_t at = text.rfind(key);
-  return at == std::string::npos ? -1 : std::stoi(text.substr(at + key.size()));
 }
 
 // train --workers 2 --max-restarts 2: rank 1 SIGKILLed twice, each time after a checkpoint; the
@@ -1220,12 +1199,10 @@ TEST(CliDistributed, RanksDieWithTheirLauncher) {
   const std::vector<std::string> workers = {"--workers", "2", "--rank-timeout", "10"};
   const pid_t launcher = StartTraining(dir, 1000000, false, workers, errors);
   ASSERT_TRUE(WaitForMetrics(dir, 1));
-  const std::string started = ReadText(errors);
   std::vector<pid_t> ranks;
-  for (const char* rank : {"rank 0 is PID ", "rank 1 is PID "}) {
-    const size_t at = started.find(rank);
-    ASSERT_NE(at, std::string::npos) << started;
-    ranks.push_back(std::stoi(started.substr(at + std::strlen(rank))));
+  for (const int rank : {0, 1}) {
+    ranks.push_back(LastRankPid(errors, rank));
+    ASSERT_GT(ranks.back(), 0) << ReadText(errors);
   }
   kill(launcher, SIGKILL);
   WaitExit(launcher);

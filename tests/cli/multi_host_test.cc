@@ -3,44 +3,30 @@
 // across machines") says to run them. Making namespaces needs root (CI runs as root); elsewhere
 // these tests skip and say why.
 #include <gtest/gtest.h>
-#include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
 
+#include "tests/child_process.h"
 #include "tests/run_metrics.h"
-
-extern char** environ;
 
 namespace {
 
-std::string ReadText(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
+using higher::ReadText;
+using higher::WaitExit;
+using higher::WeightChecksums;
 
 // A shell command's exit code; its output goes to `log`.
 int Shell(const std::string& command, const std::string& log) {
   return std::system((command + " >> " + log + " 2>&1").c_str());
-}
-
-int WaitExit(pid_t pid) {
-  int status = 0;
-  waitpid(pid, &status, 0);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
 // `count` hosts, 10.231.0.1, .2, ..., each a network namespace with one interface, eth0, whose
@@ -92,16 +78,8 @@ class Hosts {
   pid_t Start(int host, const std::vector<std::string>& arguments, const std::string& errors) {
     std::vector<std::string> args = {"ip", "netns", "exec", Namespace(host), "env", "GLOO_SOCKET_IFNAME=eth0", HIGHER_BINARY};
     args.insert(args.end(), arguments.begin(), arguments.end());
-    std::vector<char*> argv;
-    for (std::string& arg : args) argv.push_back(arg.data());
-    argv.push_back(nullptr);
-    posix_spawn_file_actions_t actions;
-    posix_spawn_file_actions_init(&actions);
-    posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-    posix_spawn_file_actions_addopen(&actions, 2, errors.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-    pid_t pid = -1;
-    EXPECT_EQ(posix_spawnp(&pid, "ip", &actions, nullptr, argv.data(), environ), 0);
-    posix_spawn_file_actions_destroy(&actions);
+    const pid_t pid = higher::StartChild(args, errors, /*search_path=*/true);
+    EXPECT_GT(pid, 0) << "cannot start ip netns exec";
     started_.push_back(pid);
     return pid;
   }
@@ -142,18 +120,6 @@ bool TrainOnHosts(Hosts* hosts, int ranks, int64_t steps, const std::string& out
                ReadText(out + ".rank" + std::to_string(rank) + ".stderr") + "\n";
   }
   return all_done;
-}
-
-// Each rank's checksum of its weights, as rank 0's checkpoint holds them (its meta, then one per
-// other rank's section).
-std::vector<std::string> WeightChecksums(const std::string& run) {
-  const std::string checkpoint = ReadText(run + "/checkpoint.bin");
-  std::vector<std::string> checksums;
-  const std::string key = "\"weights_checksum\":";
-  for (size_t at = checkpoint.find(key); at != std::string::npos; at = checkpoint.find(key, at + 1)) {
-    checksums.push_back(checkpoint.substr(at + key.size(), checkpoint.find_first_of(",}", at) - at - key.size()));
-  }
-  return checksums;
 }
 
 // Three ranks on three hosts, the master on the first, train one run: their weights are the same
