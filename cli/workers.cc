@@ -98,6 +98,7 @@ void StartRanks(int world, bool resume) {
 struct GroupEnding {
   int exit_code = 0;
   std::string cause;
+  bool run_finished = false;  // rank 0 ended with 0: the run reached its steps and checkpointed them
 };
 
 // Waits for all ranks. The first to fail is named; the others then fail on their own within
@@ -128,6 +129,7 @@ GroupEnding WaitForRanks(double rank_timeout_s) {
     ended[rank] = true;
     --running;
     const int code = WIFEXITED(status) ? WEXITSTATUS(status) : 1;
+    if (rank == 0 && WIFEXITED(status) && code == 0) ending.run_finished = true;
     if (ending.exit_code != 0 || code == 0) continue;
     ending.exit_code = code;
     if (code == 130) continue;  // a stop, which every rank checkpointed: no failure
@@ -157,6 +159,10 @@ int RunWorkers(const TrainCommandOptions& command) {
     // Exit code 2 is input the program refused: the same again would be refused again.
     if (ending.exit_code == 0 || ending.exit_code == 2 || ending.exit_code == 130 || g_stopping ||
         restart == command.max_restarts) {
+      break;
+    }
+    if (ending.run_finished) {
+      WriteStderrLine("train --workers: no restart: rank 0 finished the run and its last checkpoint");
       break;
     }
     if (!std::filesystem::exists(command.out + "/checkpoint.bin")) {

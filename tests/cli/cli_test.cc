@@ -1091,7 +1091,7 @@ TEST(CliDistributed, AGroupRestartsItselfFromItsCheckpointWhenARankDies) {
   const std::vector<std::string> workers = {"--workers", "2", "--rank-timeout", "10", "--seed", "4"};
   std::vector<std::string> restarting = workers;
   restarting.insert(restarting.end(), {"--max-restarts", "2"});
-  const pid_t launcher = StartTraining(dir, 4000, false, restarting, errors);
+  const pid_t launcher = StartTraining(dir, 6000, false, restarting, errors);
   for (int kill_number = 1; kill_number <= 2; ++kill_number) {
     // Kill the rank started last, once its group has written a checkpoint of its own.
     const int lines = MetricLines(dir);
@@ -1117,7 +1117,7 @@ TEST(CliDistributed, AGroupRestartsItselfFromItsCheckpointWhenARankDies) {
   EXPECT_NE(commands.find(", restart 2 of 2 after rank 1 (PID "), std::string::npos) << commands;
   EXPECT_NE(commands.find("was killed by signal 9 (Killed)"), std::string::npos) << commands;
 
-  EXPECT_EQ(WaitExit(StartTraining(straight, 4000, false, workers)), 0);
+  EXPECT_EQ(WaitExit(StartTraining(straight, 6000, false, workers)), 0);
   EXPECT_EQ(higher::MetricsWithoutWallTime(dir), higher::MetricsWithoutWallTime(straight));
 }
 
