@@ -1,5 +1,6 @@
 #include "agent/training_run.h"
 
+#include <pthread.h>
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -75,6 +76,7 @@ class Helper {
  public:
   Helper()
       : thread_([this] {
+          pthread_setname_np(pthread_self(), "higher-actor");  // told apart in top -H and perf
           UseOneComputeThread();
           std::unique_lock<std::mutex> lock(mutex_);
           for (;;) {
@@ -145,7 +147,15 @@ void RunBoth(Helper* helper, const std::function<void()>& a, const std::function
 }  // namespace
 
 nlohmann::json PartTimes::ToJson() const {
-  return {{"collect", collect}, {"learn", learn}, {"meet", meet}, {"evaluate", evaluate}, {"checkpoint", checkpoint}};
+  return {{"collect", collect},
+          {"learn", learn},
+          {"meet", meet},
+          {"evaluate", evaluate},
+          {"checkpoint", checkpoint},
+          {"rounds", rounds},
+          {"collect_parts",
+           {{"generator_training", generator_training}, {"describing", describing}, {"acting", acting}, {"stepping", stepping}}},
+          {"learn_parts", {{"sampling", sampling}, {"updating", updating}}}};
 }
 
 TrainingRun::TrainingRun(const TrainOptions& options)
@@ -452,7 +462,10 @@ void TrainingRun::Step() {
     env_steps_ += updates;
     return;
   }
-  RunBoth(helper_.get(), [&] { Learn(static_cast<double>(num_envs_) * c_.updates_per_step); }, [&] { Collect(); });
+  {
+    AddTime timed(&times_.rounds);
+    RunBoth(helper_.get(), [&] { Learn(static_cast<double>(num_envs_) * c_.updates_per_step); }, [&] { Collect(); });
+  }
   Meet();
   env_steps_ += static_cast<int64_t>(num_envs_) * world_;  // every rank steps as many
 }
@@ -460,16 +473,25 @@ void TrainingRun::Step() {
 void TrainingRun::Collect() {
   AddTime timed(&times_.collect);
   // The source's own work, and the labels of what the last meeting stored.
-  if (source_ != nullptr) source_->Work();
-  for (const int64_t id : stored_ids_) DescribeStored(id);
-  stored_ids_.clear();
+  if (source_ != nullptr) {
+    AddTime timed(&times_.generator_training);
+    source_->Work();
+  }
+  {
+    AddTime timed(&times_.describing);
+    for (const int64_t id : stored_ids_) DescribeStored(id);
+    stored_ids_.clear();
+  }
 
   // Act: greedy on the actor's network, or at random.
   const double epsilon = Epsilon(c_, env_steps_);
   std::uniform_real_distribution<double> unit(0, 1);
   for (int i = 0; i < num_envs_; ++i) observation_sizes_[i] = envs_.observation_size(i);
-  GreedyActionsByRow(*actor_, observations_.data(), obs_size_, observation_sizes_.data(), tokens_.data(), lengths_.data(),
-                     num_envs_, token_length_, chosen_.data());
+  {
+    AddTime timed(&times_.acting);
+    GreedyActionsByRow(*actor_, observations_.data(), obs_size_, observation_sizes_.data(), tokens_.data(),
+                       lengths_.data(), num_envs_, token_length_, chosen_.data());
+  }
   for (int i = 0; i < num_envs_; ++i) {
     // A random push of one of the env's own blocks.
     if (unit(actor_rng_) < epsilon) {
@@ -478,7 +500,10 @@ void TrainingRun::Collect() {
   }
 
   // Step the envs, record, and stage the finished episodes for the meeting.
-  envs_.Step(chosen_.data(), next_observations_.data(), results_.data());
+  {
+    AddTime timed(&times_.stepping);
+    envs_.Step(chosen_.data(), next_observations_.data(), results_.data());
+  }
   for (int i = 0; i < num_envs_; ++i) {
     const float* next = next_observations_.data() + i * obs_size_;
     states_[i].insert(states_[i].end(), next, next + observation_sizes_[i]);
@@ -502,8 +527,15 @@ void TrainingRun::Learn(double updates) {
   if (!ReadyToLearn()) return;
   while (owed_updates_ >= 1) {
     owed_updates_ -= 1;
-    replay_.Sample(sample_, source_, learner_rng_, &batch_);
-    const UpdateStats stats = learner_.Update(batch_);
+    {
+      AddTime timed(&times_.sampling);
+      replay_.Sample(sample_, source_, learner_rng_, &batch_);
+    }
+    UpdateStats stats;
+    {
+      AddTime timed(&times_.updating);
+      stats = learner_.Update(batch_);
+    }
     // A non-finite update is skipped; too many in a row stop the run.
     if (!stats.finite) {
       ++nonfinite_;

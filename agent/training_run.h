@@ -36,9 +36,15 @@ namespace higher {
 class Helper;  // the actor's thread (training_run.cc)
 
 // Seconds spent in each part of the loop by this process (the parts overlap with an actor
-// thread): where the time goes, for docs/performance.md.
+// thread): where the time goes, for docs/performance.md. `rounds` is the wall time of the
+// rounds (Collect beside Learn), so rounds - learn is what the learner waited for the actor and
+// rounds - collect what the actor waited for the learner. Collect and Learn are split in their
+// stages: the generator's training slices, describing stored episodes, acting and stepping the
+// envs; sampling batches and updating.
 struct PartTimes {
-  double collect = 0, learn = 0, meet = 0, evaluate = 0, checkpoint = 0;
+  double collect = 0, learn = 0, meet = 0, evaluate = 0, checkpoint = 0, rounds = 0;
+  double generator_training = 0, describing = 0, acting = 0, stepping = 0;  // inside collect
+  double sampling = 0, updating = 0;                                         // inside learn
   nlohmann::json ToJson() const;
 };
 

@@ -300,13 +300,22 @@ std::vector<HigherRelabel::LabelCandidate> HigherRelabel::KeptCandidates(const E
     for (int k = 0; k < d->per_row; ++k) {
       ++issued_;
       int32_t* ids = d->tokens.data() + (static_cast<size_t>(i) * d->per_row + k) * L;
-      ParseResult parsed = Parse(tokenizer_.Decode(ids, d->count(i, k)));
+      // The goal decoder says which goal it wrote (in a phrasing the grammar reads back as it).
+      const int32_t written = d->goals.empty() ? -1 : d->goals[static_cast<size_t>(i) * d->per_row + k];
+      ParseResult parsed;
+      if (d->goals.empty()) {
+        parsed = Parse(tokenizer_.Decode(ids, d->count(i, k)));
+      } else if (written >= 0) {
+        parsed.ok = true;
+        parsed.goal = GoalFromIndex(written);
+      }
       // A held-out goal whose fact is a training goal said the other way round ("B right of A"
       // for a held-out "A left of B") is said that way: the protocol keeps held-out goals out of
       // training, not the facts they share with training goals (oracle hindsight uses them too).
       if (parsed.ok && SplitOf(parsed.goal) != GoalSplit::kTrain && SplitOf(OtherWayRound(parsed.goal)) == GoalSplit::kTrain) {
         parsed.goal = OtherWayRound(parsed.goal);
         d->counts[static_cast<size_t>(i) * d->per_row + k] = tokenizer_.EncodePadded(Describe(parsed.goal), ids);
+        if (!d->goals.empty()) d->goals[static_cast<size_t>(i) * d->per_row + k] = GoalIndex(parsed.goal);
       }
       const bool own = (parsed.ok && own_goal.ok && parsed.goal == own_goal.goal) ||
                        (d->count(i, k) == episode.token_count && std::equal(ids, ids + L, episode.tokens));

@@ -459,7 +459,7 @@ struct InstructionGenerator::Impl {
     const int k = static_cast<int>(chosen.size(1)), L = token_length;
     const GoalCandidates candidates = Candidates(row_size);
     Descriptions out{n, k, L, std::vector<int32_t>(static_cast<size_t>(n) * k * L, kPadId), std::vector<int32_t>(n * k),
-                     std::vector<float>(n * k)};
+                     std::vector<float>(n * k), std::vector<int32_t>(n * k, -1)};
     const auto chosen_a = chosen.accessor<int64_t, 2>();
     const auto log_a = log_probs.accessor<float, 2>();
     for (int i = 0; i < n; ++i) {
@@ -476,6 +476,7 @@ struct InstructionGenerator::Impl {
           continue;
         }
         const Goal goal = candidates.CandidateGoal(candidate, colours);
+        out.goals[i * k + j] = GoalIndex(goal);
         const int phrasing = static_cast<int>((start_hash ^ (GoalIndex(goal) * 0x9E3779B97F4A7C15ULL)) % phrasings->phrasings(goal));
         int count = 0;
         const int32_t* ids = phrasings->Tokens(goal, phrasing, &count);

@@ -45,11 +45,14 @@ struct PairSet {
 std::vector<std::vector<int>> RowsBySize(const PairSet& pairs, const std::vector<int>& rows);
 
 // Decoded descriptions for n rows, `per_row` each: padded ids, their counts, log-probabilities.
+// The goal decoder also gives the goal it wrote (GoalIndex; -1 for "nothing"), so a caller need
+// not parse its own text back; the token decoders leave `goals` empty.
 struct Descriptions {
   int rows = 0, per_row = 0, token_length = 0;
   std::vector<int32_t> tokens;   // rows x per_row x token_length
   std::vector<int32_t> counts;   // rows x per_row
   std::vector<float> log_probs;  // rows x per_row
+  std::vector<int32_t> goals;    // rows x per_row, or empty
   const int32_t* ids(int row, int k) const {
     return tokens.data() + (static_cast<size_t>(row) * per_row + k) * token_length;
   }

@@ -8,6 +8,7 @@
 #include <numeric>
 #include <set>
 
+#include "agent/relabel.h"
 #include "envs/goal.h"
 #include "envs/language.h"
 #include "tokenizer/tokenizer.h"
@@ -262,6 +263,14 @@ TEST(GoalDecoder, LearnsEachPairsGoalAndWritesItInWordsTheGrammarParses) {
                             RelationDirection(said.goal.relation).dot(RelationDirection(told.goal.relation)) < 0;
       EXPECT_TRUE(same || reversed) << text;
     }
+    // The goal it says it wrote is the one its text says (HigherRelabel reads it instead of parsing).
+    ASSERT_EQ(greedy.goals.size(), 4u);
+    EXPECT_EQ(GoalFromIndex(greedy.goals[i]), said.goal) << text;
+    for (int k = 0; k < 3; ++k) {
+      const ParseResult beam_said = Parse(GrammarTokenizer().Decode(beam.ids(i, k), beam.count(i, k)));
+      ASSERT_TRUE(beam_said.ok);
+      EXPECT_EQ(GoalFromIndex(beam.goals[i * 3 + k]), beam_said.goal);
+    }
     // The best beam is the greedy goal; beams come best first.
     EXPECT_EQ(GrammarTokenizer().Decode(beam.ids(i, 0), beam.count(i, 0)), text);
     EXPECT_GE(beam.log_prob(i, 0), beam.log_prob(i, 1));
@@ -274,6 +283,27 @@ TEST(GoalDecoder, LearnsEachPairsGoalAndWritesItInWordsTheGrammarParses) {
   loaded.SetTokenizer(GrammarTokenizer());
   loaded.Deserialize(generator.Serialize());
   EXPECT_EQ(loaded.Greedy(pairs.start(0), pairs.end(0), 4).tokens, greedy.tokens);
+}
+
+// The goal decoder writes a goal in one of its training phrasings and tells which goal it
+// wrote; HigherRelabel trusts that rather than parsing the text back. So every training
+// phrasing of every goal, tokenized, must read back as that goal.
+TEST(GoalDecoder, EveryPhrasingItWritesReadsBackAsItsGoal) {
+  const InstructionTable table(GrammarTokenizer(), PhrasingSplit::kTrain);
+  int checked = 0;
+  for (int index = 0; index < kNumGoalIndices; ++index) {
+    const Goal goal = GoalFromIndex(index);
+    for (int p = 0; p < table.phrasings(goal); ++p) {
+      int count = 0;
+      const int32_t* ids = table.Tokens(goal, p, &count);
+      const std::string text = GrammarTokenizer().Decode(ids, count);
+      const ParseResult parsed = Parse(text);
+      ASSERT_TRUE(parsed.ok) << text;
+      EXPECT_EQ(parsed.goal, goal) << text;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, kNumGoalIndices);
 }
 
 // Pairs whose instruction is empty (nothing was achieved) teach describe_nothing's candidate: the
@@ -297,6 +327,7 @@ TEST(GoalDecoder, SaysNothingWhereItsDataSaysNothingWasAchieved) {
       const std::string text = GrammarTokenizer().Decode(greedy.ids(i, 0), greedy.count(i, 0));
       if (nothing && texts[i].empty()) {
         EXPECT_EQ(greedy.count(i, 0), 2) << text;
+        EXPECT_EQ(greedy.goals[i], -1) << "nothing names no goal";
       } else {
         EXPECT_TRUE(Parse(text).ok) << "row " << i << ": " << text;
       }
