@@ -154,8 +154,13 @@ nlohmann::json PartTimes::ToJson() const {
           {"checkpoint", checkpoint},
           {"rounds", rounds},
           {"collect_parts",
-           {{"generator_training", generator_training}, {"describing", describing}, {"acting", acting}, {"stepping", stepping}}},
-          {"learn_parts", {{"sampling", sampling}, {"updating", updating}}}};
+           {{"generator_training", generator_training},
+            {"describing", describing},
+            {"acting", acting},
+            {"stepping", stepping},
+            {"waiting_for_envs", waiting_for_envs},
+            {"stepping_by_learner", stepping_by_learner}}},
+          {"learn_parts", {{"sampling", sampling}, {"updating", updating}, {"sampling_by_actor", sampling_by_actor}}}};
 }
 
 TrainingRun::TrainingRun(const TrainOptions& options)
@@ -464,7 +469,23 @@ void TrainingRun::Step() {
   }
   {
     AddTime timed(&times_.rounds);
-    RunBoth(helper_.get(), [&] { Learn(static_cast<double>(num_envs_) * c_.updates_per_step); }, [&] { Collect(); });
+    actions_chosen_.store(false);
+    next_env_.store(0);
+    envs_stepped_.store(0);
+    // The batches the actor may sample ahead: known once learning has started.
+    const double added = static_cast<double>(num_envs_) * c_.updates_per_step;
+    round_batches_ = learning_ready_ ? static_cast<int>(owed_updates_ + added) : 0;
+    batches_sampled_ = 0;
+    if (static_cast<int>(batches_.size()) < round_batches_) batches_.resize(round_batches_);
+    const double learner_before = times_.learn + times_.stepping_by_learner, actor_before = times_.collect;
+    RunBoth(
+        helper_.get(),
+        [&] {
+          Learn(added);
+          StepClaimedEnvs(&times_.stepping_by_learner);
+        },
+        [&] { Collect(); });
+    sample_first_ = times_.learn + times_.stepping_by_learner - learner_before > times_.collect - actor_before;
   }
   Meet();
   env_steps_ += static_cast<int64_t>(num_envs_) * world_;  // every rank steps as many
@@ -472,6 +493,11 @@ void TrainingRun::Step() {
 
 void TrainingRun::Collect() {
   AddTime timed(&times_.collect);
+  // Act first: from then on the learner may step envs once its updates are done.
+  ChooseActions();
+  if (c_.env_threads == 0) actions_chosen_.store(true, std::memory_order_release);
+  if (sample_first_) SampleAhead();  // the learner is the one the rounds wait for
+
   // The source's own work, and the labels of what the last meeting stored.
   if (source_ != nullptr) {
     AddTime timed(&times_.generator_training);
@@ -483,7 +509,21 @@ void TrainingRun::Collect() {
     stored_ids_.clear();
   }
 
-  // Act: greedy on the actor's network, or at random.
+  // Step the envs the learner has not claimed (or all, on the VecEnv's own threads), then record.
+  if (c_.env_threads > 0) {
+    AddTime timed(&times_.stepping);
+    envs_.Step(chosen_.data(), next_observations_.data(), results_.data());
+  } else {
+    StepClaimedEnvs(&times_.stepping);
+    SampleAhead();
+    AddTime timed(&times_.waiting_for_envs);
+    while (envs_stepped_.load(std::memory_order_acquire) < num_envs_) std::this_thread::yield();
+  }
+  RecordSteps();
+}
+
+void TrainingRun::ChooseActions() {
+  // Greedy on the actor's network, or at random.
   const double epsilon = Epsilon(c_, env_steps_);
   std::uniform_real_distribution<double> unit(0, 1);
   for (int i = 0; i < num_envs_; ++i) observation_sizes_[i] = envs_.observation_size(i);
@@ -498,12 +538,24 @@ void TrainingRun::Collect() {
       chosen_[i] = std::uniform_int_distribution<int>(0, envs_.env(i).num_actions() - 1)(actor_rng_);
     }
   }
+}
 
-  // Step the envs, record, and stage the finished episodes for the meeting.
-  {
-    AddTime timed(&times_.stepping);
-    envs_.Step(chosen_.data(), next_observations_.data(), results_.data());
+void TrainingRun::StepClaimedEnvs(double* seconds) {
+  if (!actions_chosen_.load(std::memory_order_acquire)) return;  // the actor steps them all
+  AddTime timed(seconds);
+  for (int i = next_env_.fetch_add(1); i < num_envs_; i = next_env_.fetch_add(1)) {
+    try {
+      envs_.env(i).Step(chosen_[i], next_observations_.data() + i * obs_size_, &results_[i]);
+    } catch (...) {
+      envs_stepped_.fetch_add(1, std::memory_order_release);  // the actor must not wait for it
+      throw;
+    }
+    envs_stepped_.fetch_add(1, std::memory_order_release);
   }
+}
+
+void TrainingRun::RecordSteps() {
+  // Record each env's step, and stage the finished episodes for the meeting.
   for (int i = 0; i < num_envs_; ++i) {
     const float* next = next_observations_.data() + i * obs_size_;
     states_[i].insert(states_[i].end(), next, next + observation_sizes_[i]);
@@ -525,16 +577,13 @@ void TrainingRun::Learn(double updates) {
   AddTime timed(&times_.learn);
   owed_updates_ += updates;
   if (!ReadyToLearn()) return;
-  while (owed_updates_ >= 1) {
+  for (int j = 0; owed_updates_ >= 1; ++j) {
     owed_updates_ -= 1;
-    {
-      AddTime timed(&times_.sampling);
-      replay_.Sample(sample_, source_, learner_rng_, &batch_);
-    }
+    const Batch& batch = NextBatch(j);
     UpdateStats stats;
     {
       AddTime timed(&times_.updating);
-      stats = learner_.Update(batch_);
+      stats = learner_.Update(batch);
     }
     // A non-finite update is skipped; too many in a row stop the run.
     if (!stats.finite) {
@@ -551,9 +600,31 @@ void TrainingRun::Learn(double updates) {
     loss_sum_ += stats.loss;
     q_sum_ += stats.mean_q;
     ++update_count_;
-    relabelled_ += batch_.relabelled;
-    if (batch_.relabelled > 0 && first_relabel_step_ < 0) first_relabel_step_ = env_steps_;
-    sampled_ += batch_.size;
+    relabelled_ += batch.relabelled;
+    if (batch.relabelled > 0 && first_relabel_step_ < 0) first_relabel_step_ = env_steps_;
+    sampled_ += batch.size;
+  }
+  std::lock_guard<std::mutex> lock(sample_mutex_);
+  round_batches_ = batches_sampled_ = 0;  // a Learn called on its own starts afresh
+}
+
+const Batch& TrainingRun::NextBatch(int j) {
+  std::lock_guard<std::mutex> lock(sample_mutex_);
+  if (j < batches_sampled_) return batches_[j];  // the actor drew it
+  if (j >= static_cast<int>(batches_.size())) batches_.resize(j + 1);  // beyond what the actor may touch
+  AddTime timed(&times_.sampling);
+  replay_.Sample(sample_, source_, learner_rng_, &batches_[j]);
+  batches_sampled_ = j + 1;
+  return batches_[j];
+}
+
+void TrainingRun::SampleAhead() {
+  for (;;) {
+    std::lock_guard<std::mutex> lock(sample_mutex_);
+    if (batches_sampled_ >= round_batches_) return;
+    AddTime timed(&times_.sampling_by_actor);
+    replay_.Sample(sample_, source_, learner_rng_, &batches_[batches_sampled_]);
+    ++batches_sampled_;
   }
 }
 

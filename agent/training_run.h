@@ -8,11 +8,13 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <deque>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <string>
 #include <vector>
@@ -40,11 +42,16 @@ class Helper;  // the actor's thread (training_run.cc)
 // rounds (Collect beside Learn), so rounds - learn is what the learner waited for the actor and
 // rounds - collect what the actor waited for the learner. Collect and Learn are split in their
 // stages: the generator's training slices, describing stored episodes, acting and stepping the
-// envs; sampling batches and updating.
+// envs; sampling batches and updating. Each thread does some of the other's work when it has
+// time: the envs the learner stepped count as stepping_by_learner, the batches the actor
+// sampled ahead as sampling_by_actor.
 struct PartTimes {
   double collect = 0, learn = 0, meet = 0, evaluate = 0, checkpoint = 0, rounds = 0;
   double generator_training = 0, describing = 0, acting = 0, stepping = 0;  // inside collect
+  double waiting_for_envs = 0;  // inside collect: for the envs the learner is stepping
+  double stepping_by_learner = 0;  // the envs the learner stepped, after its updates (not in learn)
   double sampling = 0, updating = 0;                                         // inside learn
+  double sampling_by_actor = 0;  // the learner's batches the actor sampled ahead (inside collect)
   nlohmann::json ToJson() const;
 };
 
@@ -80,7 +87,7 @@ class TrainingRun {
   // labels; Learn samples the buffer and writes the learner, learner_rng_ and the update
   // counters. Nothing else runs until Meet, which alone writes the buffer and publishes labels.
   void Step();
-  void Collect();               // describe what the last Meet stored, act, step the envs
+  void Collect();               // act, describe what the last Meet stored, step the envs, record
   void Learn(double updates);   // owed updates, once the buffer has learning_starts transitions
   void Meet();                  // finished episodes into the buffer, labels published, network copied
   // Greedy evaluation of the three splits, its metrics line and a checkpoint; false when a stop
@@ -117,6 +124,17 @@ class TrainingRun {
   void StartFrom(const std::string& path);  // --from: a trained agent's networks and optimizer  // refuses datasets an offline run cannot learn from
   const char* Unit() const { return options_.offline ? "updates" : "env steps"; }  // what the run counts
   bool ReadyToLearn();   // the buffer holds learning_starts transitions (on every rank)
+  // A round's env steps, shared by the two threads: once the actor has chosen the actions,
+  // either thread claims the next env and steps it (the learner when its updates are done), so
+  // the physics fills whichever thread has time. An env's step is the same on either thread.
+  void ChooseActions();
+  void StepClaimedEnvs(double* seconds);
+  void RecordSteps();  // after every env stepped: the episodes' records, finished ones staged
+  // A round's batches, in the order its updates use them: the learner samples each when it needs
+  // it, unless the actor, done with its own work, sampled it ahead. Both sample under
+  // sample_mutex_, in turn, from learner_rng_: the same batches whichever thread drew them.
+  const Batch& NextBatch(int j);  // the learner's j-th batch of this Learn call
+  void SampleAhead();             // the actor's share
   bool StopRequested();  // a stop (Ctrl-C) here or on any other rank
   void BeginEpisode(int i);
   void DescribeStored(int64_t id);  // the source labels a stored episode; the oracle judges the labels
@@ -184,12 +202,19 @@ class TrainingRun {
   std::vector<int> chosen_;
   std::vector<int> observation_sizes_;  // per env, its scene's (the envs' rows hold the largest)
   std::vector<StepResult> results_;
+  std::atomic<bool> actions_chosen_{false};          // this round's chosen_ are set
+  std::atomic<int> next_env_{0}, envs_stepped_{0};  // this round's claims and finished steps
   std::vector<Finished> finished_;
   std::vector<int64_t> stored_ids_;  // episodes added at the last meeting, to be described
   std::deque<int> recent_;           // outcomes of the last collected episodes
 
+  std::vector<Batch> batches_;
+  std::mutex sample_mutex_;
+  int round_batches_ = 0;    // the updates this round will make, when known before it (else 0)
+  int batches_sampled_ = 0;  // of this round's, under sample_mutex_
+  bool sample_first_ = false;  // the learner took longer last round: the actor samples before its own work
+
   // Metrics accumulated between evaluations.
-  Batch batch_;
   PartTimes times_;
   double loss_sum_ = 0, q_sum_ = 0;
   int64_t update_count_ = 0, relabelled_ = 0, sampled_ = 0;
