@@ -469,9 +469,6 @@ void TrainingRun::Step() {
   }
   {
     AddTime timed(&times_.rounds);
-    actions_chosen_.store(false);
-    next_env_.store(0);
-    envs_stepped_.store(0);
     // The batches the actor may sample ahead: known once learning has started.
     const double added = static_cast<double>(num_envs_) * c_.updates_per_step;
     round_batches_ = learning_ready_ ? static_cast<int>(owed_updates_ + added) : 0;
@@ -494,6 +491,8 @@ void TrainingRun::Step() {
 void TrainingRun::Collect() {
   AddTime timed(&times_.collect);
   // Act first: from then on the learner may step envs once its updates are done.
+  next_env_.store(0);
+  envs_stepped_.store(0);
   ChooseActions();
   if (c_.env_threads == 0) actions_chosen_.store(true, std::memory_order_release);
   if (sample_first_) SampleAhead();  // the learner is the one the rounds wait for
@@ -518,6 +517,7 @@ void TrainingRun::Collect() {
     SampleAhead();
     AddTime timed(&times_.waiting_for_envs);
     while (envs_stepped_.load(std::memory_order_acquire) < num_envs_) std::this_thread::yield();
+    actions_chosen_.store(false);  // no more claims until the next Collect has chosen
   }
   RecordSteps();
 }

@@ -20,13 +20,14 @@
 #include "envs/goal.h"
 
 int main(int argc, char** argv) {
-  int updates = 300, rounds = 5, batch_size = 128;
+  int updates = 300, rounds = 5, batch_size = 128, hidden = higher::AgentConfig{}.hidden;
   std::vector<std::string> encoders = {"flat"};
   std::vector<int> block_counts = {3};
   CLI::App app{"Learner update timing on a random batch (prints JSON)"};
   app.add_option("--updates", updates, "Updates per round")->check(CLI::Range(1, 100000));
   app.add_option("--rounds", rounds, "Rounds (the median is printed)")->check(CLI::Range(1, 100));
   app.add_option("--batch", batch_size, "Batch size")->check(CLI::Range(1, 4096));
+  app.add_option("--hidden", hidden, "Width of the state layers (agent.hidden)")->check(CLI::Range(8, 1024));
   app.add_option("--encoders", encoders, "Instruction encoders, timed in alternating rounds (comma-separated)")
       ->delimiter(',')
       ->check(CLI::IsMember({"flat", "bag", "gru"}));
@@ -44,6 +45,7 @@ int main(int argc, char** argv) {
   constexpr int kTokens = 24, kVocab = 128;
   higher::AgentConfig config;
   config.batch_size = batch_size;
+  config.hidden = hidden;
   std::mt19937 rng(0);
   std::uniform_real_distribution<float> uniform(-0.4f, 0.4f);
   auto random_batch = [&](int blocks) {
@@ -89,7 +91,7 @@ int main(int argc, char** argv) {
       if (round > 0) seconds[e].push_back(s);  // round 0 warms up
     }
   }
-  nlohmann::json out = {{"batch", batch_size}, {"rounds", rounds}, {"updates_per_round", updates}};
+  nlohmann::json out = {{"batch", batch_size}, {"hidden", hidden}, {"rounds", rounds}, {"updates_per_round", updates}};
   for (size_t e = 0; e < cases.size(); ++e) {
     std::sort(seconds[e].begin(), seconds[e].end());
     const double median = 1000 * seconds[e][seconds[e].size() / 2];
