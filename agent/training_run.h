@@ -85,7 +85,10 @@ class TrainingRun {
   // this one. Collect reads the buffer and writes only the actor's state (its network copy,
   // actor_rng_, the envs, the episodes under way, finished_, recent_) and the source's pending
   // labels; Learn samples the buffer and writes the learner, learner_rng_ and the update
-  // counters. Nothing else runs until Meet, which alone writes the buffer and publishes labels.
+  // counters. Two hand-overs cross between them: an env the learner claims (StepClaimedEnvs,
+  // after its updates) is stepped on its thread, and a batch the actor samples ahead
+  // (SampleAhead, under sample_mutex_) is drawn on the actor's. Nothing else runs until Meet,
+  // which alone writes the buffer and publishes labels.
   void Step();
   void Collect();               // act, describe what the last Meet stored, step the envs, record
   void Learn(double updates);   // owed updates, once the buffer has learning_starts transitions

@@ -301,11 +301,10 @@ std::vector<HigherRelabel::LabelCandidate> HigherRelabel::KeptCandidates(const E
       ++issued_;
       int32_t* ids = d->tokens.data() + (static_cast<size_t>(i) * d->per_row + k) * L;
       // The goal decoder says which goal it wrote (in a phrasing the grammar reads back as it).
-      const int32_t written = d->goals.empty() ? -1 : d->goals[static_cast<size_t>(i) * d->per_row + k];
       ParseResult parsed;
       if (d->goals.empty()) {
         parsed = Parse(tokenizer_.Decode(ids, d->count(i, k)));
-      } else if (written >= 0) {
+      } else if (const int32_t written = d->goals[static_cast<size_t>(i) * d->per_row + k]; written >= 0) {
         parsed.ok = true;
         parsed.goal = GoalFromIndex(written);
       }
