@@ -39,8 +39,8 @@ class Helper;  // the actor's thread (training_run.cc)
 
 // Seconds spent in each part of the loop by this process (the parts overlap with an actor
 // thread): where the time goes, for docs/performance.md. `rounds` is the wall time of the
-// rounds (Collect beside Learn), so rounds - learn is what the learner waited for the actor and
-// rounds - collect what the actor waited for the learner. Collect and Learn are split in their
+// rounds (Collect beside Learn), so rounds - learn - stepping_by_learner is what the learner
+// waited for the actor and rounds - collect what the actor waited for the learner. Collect and Learn are split in their
 // stages: the generator's training slices, describing stored episodes, acting and stepping the
 // envs; sampling batches and updating. Each thread does some of the other's work when it has
 // time: the envs the learner stepped count as stepping_by_learner, the batches the actor
