@@ -469,9 +469,10 @@ void TrainingRun::Step() {
   }
   {
     AddTime timed(&times_.rounds);
-    // The batches the actor may sample ahead: known once learning has started.
+    // The batches the actor may sample ahead: known once learning has started, and only worth
+    // drawing on the actor's own thread (one thread samples each as the update needs it).
     const double added = static_cast<double>(num_envs_) * c_.updates_per_step;
-    round_batches_ = learning_ready_ ? static_cast<int>(owed_updates_ + added) : 0;
+    round_batches_ = helper_ != nullptr && learning_ready_ ? static_cast<int>(owed_updates_ + added) : 0;
     batches_sampled_ = 0;
     if (static_cast<int>(batches_.size()) < round_batches_) batches_.resize(round_batches_);
     const double learner_before = times_.learn + times_.stepping_by_learner, actor_before = times_.collect;

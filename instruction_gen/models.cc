@@ -476,8 +476,9 @@ struct InstructionGenerator::Impl {
           continue;
         }
         const Goal goal = candidates.CandidateGoal(candidate, colours);
-        out.goals[i * k + j] = GoalIndex(goal);
-        const int phrasing = static_cast<int>((start_hash ^ (GoalIndex(goal) * 0x9E3779B97F4A7C15ULL)) % phrasings->phrasings(goal));
+        const int goal_index = GoalIndex(goal);
+        out.goals[i * k + j] = goal_index;
+        const int phrasing = static_cast<int>((start_hash ^ (goal_index * 0x9E3779B97F4A7C15ULL)) % phrasings->phrasings(goal));
         int count = 0;
         const int32_t* ids = phrasings->Tokens(goal, phrasing, &count);
         std::copy_n(ids, L, out.tokens.data() + (static_cast<size_t>(i) * k + j) * L);
