@@ -338,6 +338,7 @@ void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   float* own = head->own.data();
   float* sender = head->sender.data();
   float* attention = Sized(head->attention, slots * length);
+  if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
   const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
   for (int b = 0; b < rows; ++b) {
     for (int i = 0; i < n; ++i) {
@@ -352,15 +353,22 @@ void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
         a[l] = code.tokens[t] == 0 ? kMaskedScore : score * inverse_sqrt_width;
         top = std::max(top, a[l]);
       }
+      // A masked token's weight is exactly 0 (its exp underflows) unless every token is masked.
+      const bool any_unmasked = top > kMaskedScore;
       float sum = 0.0f;
-      for (int l = 0; l < length; ++l) sum += (a[l] = std::exp(a[l] - top));
-      for (int l = 0; l < length; ++l) a[l] /= sum;
-      float* context = own + slot * own_w + kOwnFeatures;
-      std::fill_n(context, d, 0.0f);
       for (int l = 0; l < length; ++l) {
-        const float* value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
+        a[l] = any_unmasked && a[l] == kMaskedScore ? 0.0f : std::exp(a[l] - top);
+        sum += a[l];
+      }
+      for (int l = 0; l < length; ++l) a[l] /= sum;
+      // Tokens of weight 0 add nothing to the read, so they are skipped.
+      float context[kMaxAttention] = {};
+      for (int l = 0; l < length; ++l) {
+        if (a[l] == 0.0f) continue;
+        const float* __restrict value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
         for (int k = 0; k < d; ++k) context[k] += a[l] * value[k];
       }
+      std::copy_n(context, d, own + slot * own_w + kOwnFeatures);
       std::copy_n(context, d, sender + slot * sender_w + kFloatsPerBlock);
     }
   }
@@ -386,28 +394,48 @@ void SlotAttentionBackward(const Pass& p, const BlocksCode& code, const BlocksHe
       const float* sent_context = d_sender_input + slot * sender_w + kFloatsPerBlock;
       float d_context[kMaxAttention];
       for (int k = 0; k < d; ++k) d_context[k] = own_context[k] + sent_context[k];
+      // Tokens of weight 0 (masked ones among them) pass no gradient to their value or score.
       float weighted = 0.0f;
       for (int l = 0; l < length; ++l) {
+        if (a[l] == 0.0f) continue;
         const size_t t = static_cast<size_t>(b) * length + l;
         const float* value = code.values.data() + t * d;
         float* d_value = d_values + t * d;
         float dot = 0.0f;
-        for (int k = 0; k < d; ++k) {
-          dot += d_context[k] * value[k];
-          d_value[k] += a[l] * d_context[k];
-        }
+        for (int k = 0; k < d; ++k) dot += d_context[k] * value[k];
+        for (int k = 0; k < d; ++k) d_value[k] += a[l] * d_context[k];  // apart, so that it vectorizes
         d_scores[l] = dot;
         weighted += a[l] * dot;
       }
       const float* colour = head.colours.data() + slot * kNumColors;
       for (int l = 0; l < length; ++l) {
         const size_t t = static_cast<size_t>(b) * length + l;
-        if (code.tokens[t] == 0) continue;  // masked: the score was replaced
+        if (code.tokens[t] == 0 || a[l] == 0.0f) continue;  // masked: the score was replaced
         const float d_score = a[l] * (d_scores[l] - weighted) * inverse_sqrt_width;
         for (int c = 0; c < kNumColors; ++c) d_colour_scores[t * kNumColors + c] += d_score * colour[c];
         d_bias_scores[t] += d_score;
       }
     }
+  }
+}
+
+// One pair's FiLM before the relu, (receiver + sender) (1 + gamma) + beta. The forward and the
+// backward both compute it, so that the pairs [rows, n, n, h] are never stored.
+inline float PairFilm(float to, float from, float gamma, float beta) { return (to + from) * (1.0f + gamma) + beta; }
+
+// One pair's backward, from its slot's message gradient times `keep`: adds the gradient through
+// its FiLM's relu to gamma, beta, the receiver and the sender.
+void PairBackward(int h, const float* __restrict to, const float* __restrict from, const float* __restrict gamma,
+                  const float* __restrict beta, const float* __restrict d_message, float keep, float* __restrict d_gamma,
+                  float* __restrict d_beta, float* __restrict d_to, float* __restrict d_from) {
+  for (int k = 0; k < h; ++k) {
+    const float passed = d_message[k] * keep;
+    const float d = PairFilm(to[k], from[k], gamma[k], beta[k]) > 0.0f ? passed : 0.0f;
+    const float d_in = d * (1.0f + gamma[k]);
+    d_gamma[k] += d * (to[k] + from[k]);
+    d_beta[k] += d;
+    d_to[k] += d_in;
+    d_from[k] += d_in;
   }
 }
 
@@ -423,13 +451,11 @@ void Messages(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   Product(static_cast<int>(slots), h, own_w, own, own_w, p.w(kReceiverWeight), own_w, receiver, h, 0.0f);
   AddBias(static_cast<int>(slots), h, p.w(kReceiverBias), receiver);
   Product(static_cast<int>(slots), h, sender_w, sender, sender_w, p.w(kSenderWeight), sender_w, sent, h, 0.0f);
-  float* pair_input = Sized(head->pair_input, slots * n * h);
-  float* pair_output = Sized(head->pair_output, slots * n * h);
   float* layer1_input = Sized(head->layer1_input, slots * in1);
   const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
   for (int b = 0; b < rows; ++b) {
-    const float* gamma = code.film_pair.data() + static_cast<size_t>(b) * 2 * h;
-    const float* beta = gamma + h;
+    const float* __restrict gamma = code.film_pair.data() + static_cast<size_t>(b) * 2 * h;
+    const float* __restrict beta = gamma + h;
     for (int i = 0; i < n; ++i) {
       const size_t slot = static_cast<size_t>(b) * n + i;
       float* __restrict message = layer1_input + slot * in1 + own_w;
@@ -437,15 +463,9 @@ void Messages(const Pass& p, const BlocksCode& code, BlocksHead* head) {
       std::fill_n(message, h, 0.0f);
       const float* __restrict to = receiver + slot * h;
       for (int j = 0; j < n; ++j) {
-        const float* __restrict from = sent + (static_cast<size_t>(b) * n + j) * h;
-        float* __restrict in = pair_input + (slot * n + j) * h;
-        float* __restrict out = pair_output + (slot * n + j) * h;  // before the relu
-        for (int k = 0; k < h; ++k) {
-          in[k] = to[k] + from[k];
-          out[k] = in[k] * (1.0f + gamma[k]) + beta[k];
-        }
         if (j == i) continue;
-        for (int k = 0; k < h; ++k) message[k] += std::max(0.0f, out[k]);
+        const float* __restrict from = sent + (static_cast<size_t>(b) * n + j) * h;
+        for (int k = 0; k < h; ++k) message[k] += std::max(0.0f, PairFilm(to[k], from[k], gamma[k], beta[k]));
       }
       for (int k = 0; k < h; ++k) message[k] *= share;
     }
@@ -453,35 +473,31 @@ void Messages(const Pass& p, const BlocksCode& code, BlocksHead* head) {
 }
 // Its backward, from layer1's input gradient (s.d_layer1_input): the pair FiLM's (s.d_film_pair),
 // and each slot's own features' (s.d_own, also through layer1) and sent read's (s.d_sender_input).
+// One pass over the pairs, recomputing each; the sums run in the order of a pass over stored pairs.
 void MessagesBackward(const Pass& p, const BlocksCode& code, const BlocksHead& head, BlocksScratch* s) {
   const int rows = p.rows, n = p.n, h = p.h, own_w = p.own_w, sender_w = p.sender_w, in1 = p.in1, slots = p.slots;
   const float* d_layer1_input = s->d_layer1_input.data();
-  float* d_pair = Zeroed(s->d_pair, static_cast<size_t>(slots) * n * h);
+  const float* receiver = head.receiver.data();
+  const float* sent = head.sent.data();
   const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
-  for (int slot = 0; slot < slots; ++slot) {
-    const float* d_message = d_layer1_input + static_cast<size_t>(slot) * in1 + own_w;
-    for (int j = 0; j < n; ++j) {
-      if (j == slot % n) continue;
-      float* to = d_pair + (static_cast<size_t>(slot) * n + j) * h;
-      for (int k = 0; k < h; ++k) to[k] = d_message[k] * share;
-    }
-  }
-  float* d_film_pair = Sized(s->d_film_pair, static_cast<size_t>(rows) * 2 * h);
-  float* d_pair_input = Sized(s->d_pair_input, static_cast<size_t>(slots) * n * h);
-  FilmBackward(rows, n * n, h, code.film_pair.data(), head.pair_input.data(), head.pair_output.data(), d_pair,
-               d_pair_input, d_film_pair);
+  float* d_film_pair = Zeroed(s->d_film_pair, static_cast<size_t>(rows) * 2 * h);
   float* d_receiver = Zeroed(s->d_receiver, static_cast<size_t>(slots) * h);
   float* d_sender = Zeroed(s->d_sender, static_cast<size_t>(slots) * h);
   for (int b = 0; b < rows; ++b) {
+    const float* __restrict gamma = code.film_pair.data() + static_cast<size_t>(b) * 2 * h;
+    const float* __restrict beta = gamma + h;
+    float* __restrict d_gamma = d_film_pair + static_cast<size_t>(b) * 2 * h;
+    float* __restrict d_beta = d_gamma + h;
     for (int i = 0; i < n; ++i) {
+      const size_t slot = static_cast<size_t>(b) * n + i;
+      const float* __restrict d_message = d_layer1_input + slot * in1 + own_w;
+      const float* __restrict to = receiver + slot * h;
+      float* __restrict to_receiver = d_receiver + slot * h;
       for (int j = 0; j < n; ++j) {
-        const float* __restrict from = d_pair_input + ((static_cast<size_t>(b) * n + i) * n + j) * h;
-        float* __restrict to_receiver = d_receiver + (static_cast<size_t>(b) * n + i) * h;
+        const float keep = j == i ? 0.0f : share;  // a slot's message leaves out its own pair
+        const float* __restrict from = sent + (static_cast<size_t>(b) * n + j) * h;
         float* __restrict to_sender = d_sender + (static_cast<size_t>(b) * n + j) * h;
-        for (int k = 0; k < h; ++k) {
-          to_receiver[k] += from[k];
-          to_sender[k] += from[k];
-        }
+        PairBackward(h, to, from, gamma, beta, d_message, keep, d_gamma, d_beta, to_receiver, to_sender);
       }
     }
   }
@@ -559,6 +575,15 @@ void Layer2Backward(const Pass& p, const BlocksCode& code, const BlocksHead& hea
   InputGradient(slots, h, h, d_layer2, h, p.w(kLayer2Weight), h, d_hidden1, h, 0.0f);
 }
 
+// best = max(best, slot) elementwise, and best_slot = index where the slot is above (ties stay).
+void MaxInto(int h, const float* __restrict slot, int32_t index, float* __restrict best, int32_t* __restrict best_slot) {
+  for (int k = 0; k < h; ++k) {  // the index by a mask, so that the loop vectorizes
+    const int32_t above = -static_cast<int32_t>(slot[k] > best[k]);
+    best_slot[k] = (index & above) | (best_slot[k] & ~above);
+  }
+  for (int k = 0; k < h; ++k) best[k] = slot[k] > best[k] ? slot[k] : best[k];
+}
+
 // Dueling head: each slot's pushes from its code, the value from their maximum.
 void DuelingHead(const Pass& p, BlocksHead* head) {
   const int rows = p.rows, n = p.n, h = p.h, dirs = p.dirs, actions = p.actions;
@@ -572,16 +597,14 @@ void DuelingHead(const Pass& p, BlocksHead* head) {
   const float* value_weight = p.w(kValueHeadWeight);
   const float value_bias = *p.w(kValueHeadBias);
   for (int b = 0; b < rows; ++b) {
+    // The max over slots, slot by slot across the width (the first slot wins ties).
+    float* __restrict best = pooled + static_cast<size_t>(b) * h;
+    int32_t* __restrict best_slot = pooled_slot + static_cast<size_t>(b) * h;
+    std::copy_n(hidden2 + static_cast<size_t>(b) * n * h, h, best);
+    std::fill_n(best_slot, h, 0);
+    for (int i = 1; i < n; ++i) MaxInto(h, hidden2 + (static_cast<size_t>(b) * n + i) * h, i, best, best_slot);
     float value = value_bias;
-    for (int k = 0; k < h; ++k) {
-      int best = 0;
-      for (int i = 1; i < n; ++i) {
-        if (hidden2[(static_cast<size_t>(b) * n + i) * h + k] > hidden2[(static_cast<size_t>(b) * n + best) * h + k]) best = i;
-      }
-      pooled_slot[b * h + k] = best;
-      pooled[b * h + k] = hidden2[(static_cast<size_t>(b) * n + best) * h + k];
-      value += pooled[b * h + k] * value_weight[k];
-    }
+    for (int k = 0; k < h; ++k) value += best[k] * value_weight[k];
     float* row = q + static_cast<size_t>(b) * actions;
     float mean = 0.0f;
     for (int a = 0; a < actions; ++a) mean += row[a];

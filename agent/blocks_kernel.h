@@ -106,8 +106,7 @@ struct BlocksHead {
   std::vector<float> colours;         // [rows, n, colours]
   std::vector<float> attention;       // [rows, n, length]: softmax weights
   std::vector<float> own, sender;     // [rows, n, own] and [rows, n, sender] inputs
-  std::vector<float> receiver, sent;  // [rows, n, h]: the message layer's two parts
-  std::vector<float> pair_input, pair_output;  // [rows, n, n, h]: receiver + sender, after FiLM
+  std::vector<float> receiver, sent;  // [rows, n, h]: the message layer's two parts (its pairs are recomputed from them)
   std::vector<float> layer1_input;    // [rows, n, own + h]
   std::vector<float> layer1_output, hidden1;  // [rows, n, h]: before FiLM, after FiLM and relu
   std::vector<float> layer2_output, hidden2;  // [rows, n, h]
@@ -118,7 +117,7 @@ struct BlocksHead {
 
 // Scratch for the backward (kept between calls).
 struct BlocksScratch {
-  std::vector<float> d_hidden2, d_layer2, d_hidden1, d_layer1, d_layer1_input, d_pair, d_pair_input;
+  std::vector<float> d_hidden2, d_layer2, d_hidden1, d_layer1, d_layer1_input;
   std::vector<float> d_receiver, d_sender;
   std::vector<float> d_own, d_sender_input, d_context, d_scores, d_colour_scores, d_bias_scores;
   std::vector<float> d_keys, d_values, d_key_table, d_value_table, d_key_place, d_value_place;
