@@ -12,9 +12,11 @@ target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
 add_library(agent_kernel STATIC blocks_kernel.cc)
 target_include_directories(agent_kernel PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_kernel PUBLIC envs BLAS::BLAS)
-# Lets GCC compute both sides of a float select, so that the loops with a relu's select
-# vectorize; it changes no result (only which floating-point exception flags may be raised).
-target_compile_options(agent_kernel PRIVATE -fno-trapping-math)
+# -fno-trapping-math lets GCC compute both sides of a float select, so that the loops with a
+# relu's select vectorize; it changes no result (only which floating-point exception flags may
+# be raised). -ffp-contract=off keeps a * b + c two roundings in the kernel's AVX2 copy, as in
+# its baseline copy (blocks_kernel.cc).
+target_compile_options(agent_kernel PRIVATE -fno-trapping-math -ffp-contract=off)
 
 add_library(agent_torch STATIC q_network.cc learner.cc bit_flip_her.cc throughput.cc)
 target_link_libraries(agent_torch PUBLIC agent_core agent_kernel ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})

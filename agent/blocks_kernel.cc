@@ -9,6 +9,16 @@
 
 #include "envs/goal.h"
 
+// Each entry point is compiled twice, for x86-64-v3 (AVX2) and for the baseline, and the loader
+// picks the one this CPU runs; flatten puts the helpers' loops into each copy. (OpenBLAS picks
+// its own kernels.) FMA contraction is off for this file (agent/CMakeLists.txt), so both copies
+// compute the same floats.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define HIGHER_KERNEL_ENTRY __attribute__((target_clones("arch=x86-64-v3", "default"), flatten))
+#else
+#define HIGHER_KERNEL_ENTRY
+#endif
+
 namespace higher {
 
 namespace {
@@ -673,6 +683,7 @@ std::array<int64_t, kNumBlocksTensors> BlocksLayout::Sizes() const {
   return sizes;
 }
 
+HIGHER_KERNEL_ENTRY
 void BlocksEncode(const BlocksLayout& layout, const float* weights, const BlocksInput& input, BlocksCode* code) {
   // The batch's tokens up to its longest instruction, each checked against the vocabulary.
   ReadTokens(layout, input, code);
@@ -686,6 +697,7 @@ void BlocksEncode(const BlocksLayout& layout, const float* weights, const Blocks
   CodeFilm(p, code);
 }
 
+HIGHER_KERNEL_ENTRY
 void BlocksForward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
                    BlocksHead* head) {
   const Pass p(layout, weights, nullptr, input.rows, code.length);
@@ -697,6 +709,7 @@ void BlocksForward(const BlocksLayout& layout, const float* weights, const Block
   DuelingHead(p, head);          // the Q-values
 }
 
+HIGHER_KERNEL_ENTRY
 void BlocksBackward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
                     const BlocksHead& head, const float* d_q, BlocksScratch* scratch, float* grads) {
   const Pass p(layout, weights, grads, input.rows, code.length);
