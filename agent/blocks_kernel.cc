@@ -372,7 +372,8 @@ void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
       }
       for (int l = 0; l < length; ++l) a[l] /= sum;
       // Tokens of weight 0 add nothing to the read, so they are skipped.
-      float context[kMaxAttention] = {};
+      float context[kMaxAttention];
+      std::fill_n(context, d, 0.0f);
       for (int l = 0; l < length; ++l) {
         if (a[l] == 0.0f) continue;
         const float* __restrict value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
