@@ -145,7 +145,10 @@ struct Pass {
   Pass(const BlocksLayout& l, const float* weights_in, float* grads_in, int rows_in, int length_in)
       : layout(l), weights(weights_in), grads(grads_in), rows(rows_in), n(l.num_blocks), d(l.attention), h(l.hidden),
         g(l.code), e(l.embedding), v(l.vocab_size), length(length_in), dirs(l.directions), actions(n * dirs),
-        own_w(kOwnFeatures + d), sender_w(kFloatsPerBlock + d), in1(own_w + h), slots(rows * n), tokens(rows * length) {}
+        own_w(kOwnFeatures + d), sender_w(kFloatsPerBlock + d), in1(own_w + h), slots(rows * n), tokens(rows * length) {
+    // Slot attention keeps a slot's read and its gradient in buffers of this width.
+    if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
+  }
   const float* w(BlocksTensor t) const { return weights + layout.offset[t]; }
   float* dw(BlocksTensor t) const { return grads + layout.offset[t]; }
 };
@@ -348,7 +351,6 @@ void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   float* own = head->own.data();
   float* sender = head->sender.data();
   float* attention = Sized(head->attention, slots * length);
-  if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
   const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
   for (int b = 0; b < rows; ++b) {
     for (int i = 0; i < n; ++i) {
@@ -395,7 +397,6 @@ void SlotAttentionBackward(const Pass& p, const BlocksCode& code, const BlocksHe
   float* d_colour_scores = Zeroed(s->d_colour_scores, static_cast<size_t>(tokens) * kNumColors);
   float* d_bias_scores = Zeroed(s->d_bias_scores, static_cast<size_t>(tokens));
   float* d_scores = Sized(s->d_scores, static_cast<size_t>(length));
-  if (d > kMaxAttention) throw std::logic_error("blocks kernel: attention width above " + std::to_string(kMaxAttention));
   const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
   for (int b = 0; b < rows; ++b) {
     for (int i = 0; i < n; ++i) {
