@@ -3,8 +3,9 @@
 #   agent_kernel:  the default Q-network's forward and backward as BLAS products (plain C++)
 #   agent_torch:   the Q-network and learner; torch stays in these files, behind a
 #                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)
-#   agent_relabel: the oracle relabel source, its instruction token tables (SentencePiece) and
-#                  the mislabelling one of labeller-error experiments
+#   agent_relabel: the oracle relabel source, its instruction token tables (SentencePiece), the
+#                  mislabelling one of labeller-error experiments, and the memo of what token
+#                  ids read as
 add_library(agent_core STATIC config.cc replay.cc action_likelihood.cc)
 target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
@@ -31,7 +32,7 @@ target_compile_definitions(agent_distributed PRIVATE USE_C10D_GLOO)
 target_compile_options(agent_distributed PRIVATE ${TORCH_CXX_FLAGS})
 target_link_libraries(agent_distributed PUBLIC ${TORCH_LIBRARIES} gloo glog)
 
-add_library(agent_relabel STATIC relabel.cc mislabelling.cc)
+add_library(agent_relabel STATIC relabel.cc mislabelling.cc readings.cc)
 target_link_libraries(agent_relabel PUBLIC agent_core tokenizer)
 
 # The training loop: collection, evaluation, checkpoints (no torch headers: it uses learner.h).

@@ -208,7 +208,8 @@ TrainingRun::TrainingRun(const TrainOptions& options)
       chosen_(num_envs_),
       observation_sizes_(num_envs_, obs_size_),
       results_(num_envs_),
-      judge_(options.env) {
+      judge_(options.env),
+      issued_readings_(tokenizer_) {
   if (options.relabel == RelabelKind::kOracle) source_ = &oracle_relabel_;
   if (options.relabel == RelabelKind::kHigher) {
     if (!options.make_learned_source) throw std::logic_error("--relabel higher: no learned relabel source was given");
@@ -450,9 +451,9 @@ void TrainingRun::DescribeStored(int64_t id) {
   for (const IssuedLabel& label : issued_) {
     if (!replay_.Valid(label.episode)) continue;
     const EpisodeView episode = replay_.Episode(label.episode);
+    const Reading& said = issued_readings_.Read(label.tokens.data(), static_cast<int>(label.tokens.size()));
     const DescriptionVerdict verdict =
-        JudgeDescription(judge_, tokenizer_.Decode(label.tokens.data(), static_cast<int>(label.tokens.size())),
-                         episode.state(label.from_state), episode.state(label.state),
+        JudgeDescription(judge_, said.text, said.parsed, episode.state(label.from_state), episode.state(label.state),
                          BlockCountOf(episode.observation_size));
     judged_[verdict.kind] += 1;
     correct_[verdict.kind] += verdict.achieved;

@@ -25,6 +25,7 @@
 #include "agent/evaluate.h"
 #include "agent/learner.h"
 #include "agent/mislabelling.h"
+#include "agent/readings.h"
 #include "agent/relabel.h"
 #include "agent/replay.h"
 #include "agent/train.h"
@@ -223,6 +224,7 @@ class TrainingRun {
   int64_t update_count_ = 0, relabelled_ = 0, sampled_ = 0;
   // The oracle judges each label a learned source issued (only measured, never fed back).
   const Oracle judge_;
+  Readings issued_readings_;  // the issued labels' texts, read on the actor thread
   std::array<int64_t, kNumVerdictKinds> judged_{}, correct_{};  // by verdict kind of the text
   std::vector<IssuedLabel> issued_;
 };

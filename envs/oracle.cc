@@ -117,6 +117,11 @@ std::optional<Goal> TaskSampler::Sample(const WorldState& state, std::mt19937_64
 
 DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const float* start,
                                     const float* end, int num_blocks) {
+  return JudgeDescription(oracle, text, Parse(text), start, end, num_blocks);
+}
+
+DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const ParseResult& parsed,
+                                    const float* start, const float* end, int num_blocks) {
   DescriptionVerdict verdict;
   WorldState from, to;
   DecodeObservation(start, num_blocks, &from);
@@ -126,7 +131,6 @@ DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& tex
     verdict.achieved = oracle.Achieved(from, to).empty();
     return verdict;
   }
-  const ParseResult parsed = Parse(text);
   if (!parsed.ok) return verdict;
   verdict.kind = static_cast<int>(parsed.goal.kind);
   verdict.achieved = oracle.Satisfied(parsed.goal, to) && !oracle.Satisfied(parsed.goal, from);

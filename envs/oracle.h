@@ -9,6 +9,7 @@
 
 #include "envs/config.h"
 #include "envs/goal.h"
+#include "envs/language.h"
 
 namespace higher {
 
@@ -54,6 +55,9 @@ struct DescriptionVerdict {
 };
 DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const float* start,
                                     const float* end, int num_blocks);
+// The same for a text already parsed: `parsed` is Parse(text).
+DescriptionVerdict JudgeDescription(const Oracle& oracle, const std::string& text, const ParseResult& parsed,
+                                    const float* start, const float* end, int num_blocks);
 // A verdict kind's name: the goal kind's, "unparsed" or "nothing".
 const char* VerdictKindName(int kind);
 

@@ -10,6 +10,7 @@
 #include <random>
 #include <sstream>
 
+#include "agent/readings.h"
 #include "agent/relabel.h"
 #include "base/random_state.h"
 #include "envs/goal.h"
@@ -424,6 +425,9 @@ struct InstructionGenerator::Impl {
   // phrasing of every goal in its ids.
   const Tokenizer* tokenizer = nullptr;
   std::unique_ptr<InstructionTable> phrasings;
+  // The pairs' texts as read, for the targets of every training step (a const method's memo: one
+  // generator is used by one thread at a time).
+  mutable std::unique_ptr<Readings> readings;
 
   bool goal_decoder() const { return config.decoder == "goal"; }
   // Rows of row_size floats, 0 standing for the generator's own observation size.
@@ -443,9 +447,9 @@ struct InstructionGenerator::Impl {
     torch::Tensor targets = torch::zeros({static_cast<int64_t>(rows.size()), candidates.size()}, torch::kBool);
     auto a = targets.accessor<bool, 2>();
     for (size_t i = 0; i < rows.size(); ++i) {
-      const std::string text = tokenizer->Decode(pairs.ids(rows[i]), pairs.counts[rows[i]]);
-      if (text.empty() && config.describe_nothing) a[i][candidates.goals()] = true;
-      const ParseResult parsed = Parse(text);
+      const Reading& reading = readings->Read(pairs.ids(rows[i]), pairs.counts[rows[i]]);
+      if (reading.text.empty() && config.describe_nothing) a[i][candidates.goals()] = true;
+      const ParseResult& parsed = reading.parsed;
       if (!parsed.ok) continue;
       for (int c : candidates.CandidatesOf(parsed.goal, candidates.SlotColours(pairs.start(rows[i])))) a[i][c] = true;
     }
@@ -679,6 +683,7 @@ void InstructionGenerator::SetTokenizer(const Tokenizer& tokenizer) {
   if (m.config.augment_colours) m.colour_tokens = ColourTokenIds(tokenizer);
   if (!m.goal_decoder()) return;
   m.tokenizer = &tokenizer;
+  m.readings = std::make_unique<Readings>(tokenizer);
   m.phrasings = std::make_unique<InstructionTable>(tokenizer, PhrasingSplit::kTrain);
 }
 
