@@ -1,9 +1,9 @@
 # The hindsight instruction generator (HIGhER):
-#   instruction_gen_models: the generator and the achievement checker; torch stays in models.cc,
-#                           behind a precompiled header
+#   instruction_gen_models: the generator and the achievement checker; torch stays in models.cc
+#                           and its one layer (linear_beside_shared.cc), behind a precompiled header
 #   instruction_gen:        config, the `higher` relabel source (no oracle in its type), and the
 #                           offline tools (dataset pairs, training, the oracle-scored report)
-add_library(instruction_gen_models STATIC models.cc)
+add_library(instruction_gen_models STATIC models.cc linear_beside_shared.cc)
 target_include_directories(instruction_gen_models PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(instruction_gen_models PUBLIC envs tokenizer agent_relabel nlohmann_json::nlohmann_json ${TORCH_LIBRARIES})
 target_compile_options(instruction_gen_models PRIVATE ${TORCH_CXX_FLAGS})

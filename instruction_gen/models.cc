@@ -15,6 +15,7 @@
 #include "base/random_state.h"
 #include "envs/goal.h"
 #include "envs/language.h"
+#include "instruction_gen/linear_beside_shared.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -224,8 +225,7 @@ class GeneratorNetImpl : public torch::nn::Module {
   // the pooled code of the whole scene (the last one that code alone).
   torch::Tensor GoalLogits(const Code& code) {
     auto head = [&](const torch::Tensor& codes, torch::nn::Linear& first, torch::nn::Linear& second) {
-      const torch::Tensor scene = code.pair.unsqueeze(1).expand({-1, codes.size(1), -1});
-      return second->forward(torch::relu(first->forward(torch::cat({codes, scene}, 2)))).flatten(1);
+      return second->forward(torch::relu(LinearBesideShared(first, codes, code.pair))).flatten(1);
     };
     std::vector<torch::Tensor> scores = {head(code.pairs, relation_head1_, relation_head2_),
                                          head(code.blocks, region_head1_, region_head2_)};
