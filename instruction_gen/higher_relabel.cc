@@ -30,6 +30,7 @@ HigherRelabel::HigherRelabel(const GeneratorConfig& config, const Tokenizer& tok
                              uint64_t seed, std::vector<int> block_counts)
     : config_(config),
       tokenizer_(tokenizer),
+      readings_(tokenizer),
       phrasings_(tokenizer, PhrasingSplit::kTrain),
       replay_(replay),
       observation_size_(replay.observation_size()),
@@ -295,7 +296,7 @@ std::vector<HigherRelabel::LabelCandidate> HigherRelabel::KeptCandidates(const E
   // not a held-out goal, parsed by the grammar (require_parse), and, with abstention, accepted
   // by the checker.
   std::vector<LabelCandidate> kept;
-  const ParseResult own_goal = Parse(tokenizer_.Decode(episode.tokens, episode.token_count));
+  const ParseResult own_goal = readings_.Read(episode.tokens, episode.token_count).parsed;
   for (int i = 0; i < n; ++i) {
     for (int k = 0; k < d->per_row; ++k) {
       ++issued_;
@@ -303,7 +304,7 @@ std::vector<HigherRelabel::LabelCandidate> HigherRelabel::KeptCandidates(const E
       // The goal decoder says which goal it wrote (in a phrasing the grammar reads back as it).
       ParseResult parsed;
       if (d->goals.empty()) {
-        parsed = Parse(tokenizer_.Decode(ids, d->count(i, k)));
+        parsed = readings_.Read(ids, d->count(i, k)).parsed;
       } else if (const int32_t written = d->goals[static_cast<size_t>(i) * d->per_row + k]; written >= 0) {
         parsed.ok = true;
         parsed.goal = GoalFromIndex(written);

@@ -11,6 +11,7 @@
 #include <utility>
 #include <vector>
 
+#include "agent/readings.h"
 #include "agent/relabel.h"
 #include "agent/replay.h"
 #include "instruction_gen/config.h"
@@ -132,6 +133,7 @@ class HigherRelabel : public RelabelSource {
 
   GeneratorConfig config_;
   const Tokenizer& tokenizer_;
+  Readings readings_;                 // what the episodes' and a token decoder's texts say
   const InstructionTable phrasings_;  // every training phrasing of every goal, for paraphrase
   const ReplayBuffer& replay_;
   int observation_size_, token_length_;
