@@ -1,6 +1,6 @@
 // What token ids say, decoded and parsed once per distinct text. A run's labels repeat a few
 // thousand texts (the goals' training phrasings) hundreds of thousands of times; decoding and
-// parsing each again was a fifth of describing and a twentieth of the generator's training step.
+// parsing each again was a fifth of describing and a tenth of the generator's training step.
 #pragma once
 
 #include <cstdint>
