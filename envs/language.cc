@@ -661,9 +661,4 @@ std::vector<std::string> GrammarCorpus() {
   return corpus;
 }
 
-int KindOfText(const std::string& text) {
-  const ParseResult parsed = Parse(text);
-  return parsed.ok ? static_cast<int>(parsed.goal.kind) : -1;
-}
-
 }  // namespace higher

@@ -107,9 +107,6 @@ constexpr size_t kMaxInstructionLineBytes = 4096;
 // shares it, stay those of the core language.
 std::vector<std::string> GrammarCorpus();
 
-// The goal kind a text names, from the grammar alone; -1 when it does not parse.
-int KindOfText(const std::string& text);
-
 // Every word the grammar knows, sorted.
 std::vector<std::string> Vocabulary();
 

@@ -198,7 +198,8 @@ void HigherRelabel::OnEpisodeStored(const EpisodeView& episode) {
   const float* start = episode.state(0);
   const float* end = episode.state(episode.length);
   if (episode.terminated) {
-    const int kind = KindOfText(tokenizer_.Decode(episode.tokens, episode.token_count));
+    const ParseResult& own = readings_.Read(episode.tokens, episode.token_count).parsed;
+    const int kind = own.ok ? static_cast<int>(own.goal.kind) : -1;  // -1: it does not parse
     const int last_from = config_.describe_from == "transition_start" ? episode.length - 1 : 0;
     for (int f = 0; f <= last_from; ++f) {
       pairs_.Add(episode.state(f), end, episode.tokens, episode.token_count, kind, episode.observation_size);
