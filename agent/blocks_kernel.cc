@@ -1,12 +1,11 @@
 #include "agent/blocks_kernel.h"
 
-#include <cblas.h>
-
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
 
+#include "agent/kernel_parts.h"
 #include "envs/goal.h"
 
 // Each entry point is compiled twice, for x86-64-v3 (AVX2) and for the baseline, and the loader
@@ -29,44 +28,6 @@ constexpr int kOwnFeatures = kFloatsPerBlock + 2;
 constexpr float kMaskedScore = -1e9f;
 // Widest attention the backward's per-slot buffer holds (the network's is 32).
 constexpr int kMaxAttention = 256;
-
-// A buffer of at least n floats (contents unspecified).
-template <typename T>
-T* Sized(std::vector<T>& buffer, size_t n) {
-  if (buffer.size() < n) buffer.resize(n);
-  return buffer.data();
-}
-template <typename T>
-T* Zeroed(std::vector<T>& buffer, size_t n) {
-  T* data = Sized(buffer, n);
-  std::fill_n(data, n, T{});
-  return data;
-}
-
-// y[m, n] = x[m, k] w[n, k]^T + beta y: a linear layer's product, w a weight (or a range of a
-// wider weight's columns, ldw its row stride).
-void Product(int m, int n, int k, const float* x, int ldx, const float* w, int ldw, float* y, int ldy, float beta) {
-  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, m, n, k, 1.0f, x, ldx, w, ldw, beta, y, ldy);
-}
-// dw[n, k] += dy[m, n]^T x[m, k]: a weight's gradient.
-void WeightGradient(int m, int n, int k, const float* dy, int lddy, const float* x, int ldx, float* dw, int lddw) {
-  cblas_sgemm(CblasRowMajor, CblasTrans, CblasNoTrans, n, k, m, 1.0f, dy, lddy, x, ldx, 1.0f, dw, lddw);
-}
-// dx[m, k] = dy[m, n] w[n, k] + beta dx: the input's gradient.
-void InputGradient(int m, int n, int k, const float* dy, int lddy, const float* w, int ldw, float* dx, int lddx,
-                   float beta) {
-  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, m, k, n, 1.0f, dy, lddy, w, ldw, beta, dx, lddx);
-}
-void AddBias(int m, int n, const float* bias, float* y) {
-  for (int r = 0; r < m; ++r) {
-    for (int c = 0; c < n; ++c) y[r * n + c] += bias[c];
-  }
-}
-void BiasGradient(int m, int n, const float* dy, float* db) {
-  for (int r = 0; r < m; ++r) {
-    for (int c = 0; c < n; ++c) db[c] += dy[r * n + c];
-  }
-}
 
 // FiLM: out = relu(z (1 + gamma) + beta), with each row's (gamma, beta) [rows, 2h] shared by
 // its `slots` vectors of z [rows, slots, h].
