@@ -7,6 +7,7 @@
 #include <functional>
 #include <mutex>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -15,7 +16,8 @@
 #include "base/random_state.h"
 #include "envs/goal.h"
 #include "envs/language.h"
-#include "instruction_gen/linear_beside_shared.h"
+#include "instruction_gen/generator_net.h"
+#include "instruction_gen/goal_kernel.h"
 #include "tokenizer/tokenizer.h"
 
 namespace higher {
@@ -69,16 +71,6 @@ torch::Tensor TokenRows(const int32_t* data, int n, int width) {
   return torch::from_blob(const_cast<int32_t*>(data), {n, width}, torch::kInt32).to(torch::kInt64);
 }
 
-// Positions are metres within +-0.4 while colours are one-hot: positions scaled to about +-1.6.
-constexpr float kPositionScale = 4.0f;
-
-// What the encoders read: both states and what changed between them.
-torch::Tensor StatePair(const torch::Tensor& starts, const torch::Tensor& states) {
-  const torch::Tensor scale = torch::tensor(ObservationScale(static_cast<int>(starts.size(1)), kPositionScale));
-  const torch::Tensor a = starts * scale, b = states * scale;
-  return torch::cat({a, b, b - a}, 1);
-}
-
 std::string ArchiveBytes(const torch::nn::Module& module, const torch::optim::Adam& optimizer, int64_t steps) {
   torch::serialize::OutputArchive archive, network, adam;
   module.save(network);
@@ -120,179 +112,6 @@ int64_t LoadArchive(const std::string& bytes, const char* what, torch::nn::Modul
     throw std::runtime_error(std::string(what) + " does not load: " + message.substr(0, message.find('\n')));
   }
 }
-
-// A shared MLP encodes each block (its start and end position, its move, its colour), and their
-// max-pool codes the scene; with pair codes (pair_codes, or the goal decoder) a second MLP
-// encodes each ordered pair of blocks (where one is from the other at the start and now, and
-// both colours). The goal decoder scores every goal from those codes (GoalLogits); the text
-// decoder is a GRU that starts from the scene's code and attends, at every step, over the block
-// codes and apart over the pair codes, so naming a block's colour and then its place reads one
-// block instead of untangling slots from a flat vector. No weight depends on the block count:
-// a forward reads its rows' count from their width (the rows of one count at a time).
-class GeneratorNetImpl : public torch::nn::Module {
- public:
-  GeneratorNetImpl(const GeneratorConfig& c, int vocab_size) {
-    encoder2_ = register_module("encoder2", torch::nn::Linear(c.hidden, c.hidden));
-    block1_ = register_module("block1", torch::nn::Linear(3 * kFloatsPerBlock, c.hidden));
-    block2_ = register_module("block2", torch::nn::Linear(c.hidden, c.hidden));
-    if (c.decoder != "goal") embedding_ = register_module("embedding", torch::nn::Embedding(vocab_size, c.embedding_dim));
-    hidden_ = c.hidden;
-    const bool pairs = c.pair_codes || c.decoder == "goal";
-    attended_ = (pairs ? 2 : 1) * c.hidden;
-    if (c.decoder == "goal") {
-      relation_head1_ = register_module("relation_head1", torch::nn::Linear(2 * c.hidden, c.hidden));
-      relation_head2_ = register_module("relation_head2", torch::nn::Linear(c.hidden, kScoresPerPair));
-      region_head1_ = register_module("region_head1", torch::nn::Linear(2 * c.hidden, c.hidden));
-      region_head2_ = register_module("region_head2", torch::nn::Linear(c.hidden, kNumRegions));
-      if (c.describe_nothing) nothing_head_ = register_module("nothing_head", torch::nn::Linear(c.hidden, 1));
-    } else if (c.input_feeding) {
-      cell_ = register_module("cell", torch::nn::GRUCell(torch::nn::GRUCellOptions(
-                                          c.embedding_dim + c.hidden + attended_, c.hidden)));
-    } else {
-      gru_ = register_module(
-          "gru", torch::nn::GRU(torch::nn::GRUOptions(c.embedding_dim + c.hidden, c.hidden).batch_first(true)));
-    }
-    if (c.decoder != "goal") output_ = register_module("output", torch::nn::Linear(c.hidden + attended_, vocab_size));
-    if (pairs) {
-      for (int n = 2; n <= kMaxBlocks; ++n) {
-        std::vector<int64_t> first, second;
-        for (int i = 0; i < n; ++i) {
-          for (int j = 0; j < n; ++j) {
-            if (i != j) first.push_back(i), second.push_back(j);
-          }
-        }
-        pair_first_[n] = torch::tensor(first, torch::kInt64);
-        pair_second_[n] = torch::tensor(second, torch::kInt64);
-      }
-      pair_geometry_ = c.pair_geometry;
-      const int per_state = pair_geometry_ ? kPairGeometry : 2;
-      pair1_ = register_module("pair1", torch::nn::Linear(2 * per_state + 2 * kNumColors, c.hidden));
-      pair2_ = register_module("pair2", torch::nn::Linear(c.hidden, c.hidden));
-      if (c.colour_keys && c.decoder != "goal") pair_key_ = register_module("pair_key", torch::nn::Linear(2 * kNumColors, c.hidden));
-    }
-    if (c.colour_keys && c.decoder != "goal") block_key_ = register_module("block_key", torch::nn::Linear(kNumColors, c.hidden));
-  }
-
-  struct Code {
-    torch::Tensor pair;    // [B, H], also the first hidden state
-    torch::Tensor blocks;  // [B, n, H]
-    torch::Tensor pairs;   // [B, n(n-1), H] with pair_codes, else undefined
-    // What the attention matches its query against: the codes, plus with colour_keys a
-    // projection of the colours (each block's; each pair's first and second).
-    torch::Tensor block_keys, pair_keys;
-    Code Repeated(int copies) const {
-      auto repeat = [&](const torch::Tensor& t) { return t.defined() ? t.repeat_interleave(copies, 0) : t; };
-      return {repeat(pair), repeat(blocks), repeat(pairs), repeat(block_keys), repeat(pair_keys)};
-    }
-  };
-  // [B, 3D] (start, state, change) of rows of one block count -> codes.
-  Code Encode(const torch::Tensor& pair) {
-    const int64_t batch = pair.size(0), D = pair.size(1) / 3;
-    const int n = BlockCountOf(static_cast<int>(D));
-    // Each block's floats in the three parts, side by side: [B, n, 3 * kFloatsPerBlock].
-    std::vector<torch::Tensor> parts;
-    for (int part = 0; part < 3; ++part) {
-      parts.push_back(pair.narrow(1, part * D, n * kFloatsPerBlock).view({batch, n, kFloatsPerBlock}));
-    }
-    Code code;
-    code.blocks = torch::relu(block2_->forward(torch::relu(block1_->forward(torch::cat(parts, 2)))));
-    const torch::Tensor colours = parts[1].narrow(2, 2, kNumColors);
-    code.block_keys = block_key_ ? code.blocks + block_key_->forward(colours) : code.blocks;
-    if (pair1_) {
-      // Where the first block is from the second, at the start and now: the offset, its length
-      // and its direction. Relations are a cone around a direction within a distance, so with
-      // the length and direction as inputs each limit is one threshold of one input.
-      auto geometry = [&](const torch::Tensor& part) {
-        const torch::Tensor positions = part.narrow(2, 0, 2);
-        const torch::Tensor offset = positions.index_select(1, pair_first_[n]) - positions.index_select(1, pair_second_[n]);
-        if (!pair_geometry_) return offset;
-        const torch::Tensor length = offset.norm(2, 2, true);
-        return torch::cat({offset, length, offset / length.clamp_min(kMinPairDistance)}, 2);
-      };
-      const torch::Tensor pair_colours =
-          torch::cat({colours.index_select(1, pair_first_[n]), colours.index_select(1, pair_second_[n])}, 2);
-      const torch::Tensor input = torch::cat({geometry(parts[0]), geometry(parts[1]), pair_colours}, 2);
-      code.pairs = torch::relu(pair2_->forward(torch::relu(pair1_->forward(input))));
-      code.pair_keys = pair_key_ ? code.pairs + pair_key_->forward(pair_colours) : code.pairs;
-    }
-    // The pair code pools the block codes: the same for any order of the block slots.
-    code.pair = torch::tanh(encoder2_->forward(std::get<0>(code.blocks.max(1))));
-    return code;
-  }
-  // The goal decoder's scores [B, candidates]: per ordered pair of blocks (first, second), one per
-  // relation of the first to the second, then "near"; then per block one per region; with
-  // describe_nothing, last, "nothing was achieved". Each reads its pair's or block's code beside
-  // the pooled code of the whole scene (the last one that code alone).
-  torch::Tensor GoalLogits(const Code& code) {
-    auto head = [&](const torch::Tensor& codes, torch::nn::Linear& first, torch::nn::Linear& second) {
-      return second->forward(torch::relu(LinearBesideShared(first, codes, code.pair))).flatten(1);
-    };
-    std::vector<torch::Tensor> scores = {head(code.pairs, relation_head1_, relation_head2_),
-                                         head(code.blocks, region_head1_, region_head2_)};
-    if (nothing_head_) scores.push_back(nothing_head_->forward(code.pair));
-    return torch::cat(scores, 1);
-  }
-  // The goal decoder's candidates per pair: a relation each, then "near".
-  static constexpr int kScoresPerPair = kNumRelations + 1;
-
-  // The decoder's state before the first token, [1, B, S]: the GRU's hidden state (the pooled
-  // code) and, with input feeding, the attended codes of the step before (zeros at first).
-  torch::Tensor InitialState(const Code& code) const {
-    if (!cell_) return code.pair.unsqueeze(0);
-    return torch::cat({code.pair, torch::zeros({code.pair.size(0), attended_})}, 1).unsqueeze(0);
-  }
-  // Tokens [B, T] with codes and a state [1, B, S] -> logits [B, T, V], the state after them.
-  std::pair<torch::Tensor, torch::Tensor> Decode(const torch::Tensor& tokens, const Code& code,
-                                                 const torch::Tensor& state) {
-    const torch::Tensor embedded = embedding_->forward(tokens);
-    if (!cell_) {
-      const torch::Tensor context = code.pair.unsqueeze(1).expand({-1, tokens.size(1), -1});
-      auto [outputs, next] = gru_->forward(torch::cat({embedded, context}, 2), state);
-      return {output_->forward(torch::cat({outputs, Attend(outputs, code)}, 2)), next};
-    }
-    // Input feeding: each step reads what the step before attended to, so the block or pair
-    // it named a colour from is the one it goes on to name a direction, region and reference
-    // from (without it, most wrong relations had the right blocks in the wrong direction).
-    torch::Tensor hidden = state[0].narrow(1, 0, hidden_), attended = state[0].narrow(1, hidden_, attended_);
-    std::vector<torch::Tensor> logits;
-    for (int64_t t = 0; t < tokens.size(1); ++t) {
-      hidden = cell_->forward(torch::cat({embedded.select(1, t), code.pair, attended}, 1), hidden);
-      attended = Attend(hidden.unsqueeze(1), code).squeeze(1);
-      logits.push_back(output_->forward(torch::cat({hidden, attended}, 1)));
-    }
-    return {torch::stack(logits, 1), torch::cat({hidden, attended}, 1).unsqueeze(0)};
-  }
-
- private:
-  // Dot-product attention of decoder outputs [B, T, H] over the block codes, and apart over the
-  // pair codes when there are some: [B, T, attended_].
-  torch::Tensor Attend(const torch::Tensor& outputs, const Code& code) const {
-    auto attend = [&](const torch::Tensor& keys, const torch::Tensor& codes) {
-      return torch::bmm(torch::softmax(torch::bmm(outputs, keys.transpose(1, 2)), 2), codes);
-    };
-    if (!code.pairs.defined()) return attend(code.block_keys, code.blocks);
-    return torch::cat({attend(code.block_keys, code.blocks), attend(code.pair_keys, code.pairs)}, 2);
-  }
-
-  // Pair inputs per state: offset (2), its length, its direction (2); at the block inputs'
-  // scale (metres x kPositionScale).
-  static constexpr int kPairGeometry = 5;
-  // Below this (scaled) length a direction is noise; blocks are never this close (5 cm cubes).
-  static constexpr float kMinPairDistance = 1e-3f;
-  int hidden_ = 0, attended_ = 0;  // GRU width; width of the attended codes
-  bool pair_geometry_ = false;
-  torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};
-  torch::nn::Linear pair1_{nullptr}, pair2_{nullptr};
-  torch::nn::Linear block_key_{nullptr}, pair_key_{nullptr};  // with colour_keys
-  torch::nn::Linear relation_head1_{nullptr}, relation_head2_{nullptr}, region_head1_{nullptr}, region_head2_{nullptr};
-  torch::nn::Linear nothing_head_{nullptr};  // describe_nothing
-  // Per block count, the block indices of each ordered pair.
-  std::array<torch::Tensor, kMaxBlocks + 1> pair_first_, pair_second_;
-  torch::nn::Embedding embedding_{nullptr};
-  torch::nn::GRU gru_{nullptr};       // without input feeding: the whole sequence in one call
-  torch::nn::GRUCell cell_{nullptr};  // with it: one step at a time
-};
-TORCH_MODULE(GeneratorNet);
 
 // Flat instruction code (every position's embedding through one layer), then an MLP over the
 // state pair whose layers the code FiLM-conditions (relations need colour-selected features).
@@ -428,6 +247,13 @@ struct InstructionGenerator::Impl {
   // The pairs' texts as read, for the targets of every training step (a const method's memo: one
   // generator is used by one thread at a time).
   mutable std::unique_ptr<Readings> readings;
+  // The goal decoder's parameters in GoalTensor's order, for its kernel (goal_kernel.h), and the
+  // kernel's buffers.
+  GoalLayout goal_layout;
+  std::vector<torch::Tensor> goal_parameters;
+  GoalForward goal_forward;
+  GoalScratch goal_scratch;
+  std::vector<float> goal_d_logits;
 
   bool goal_decoder() const { return config.decoder == "goal"; }
   // Rows of row_size floats, 0 standing for the generator's own observation size.
@@ -437,23 +263,39 @@ struct InstructionGenerator::Impl {
     return std::hash<std::string>{}(std::string(reinterpret_cast<const char*>(start), row_size * sizeof(float)));
   }
   GoalCandidates Candidates(int row_size) const { return {BlockCountOf(row_size), config.describe_nothing}; }
-  // [rows, candidates] for rows of one block count: true where a candidate says the row's
+  // [rows, candidates] for rows of one block count: 1 where a candidate says the row's
   // instruction, or "nothing" for an empty one (none when its text does not parse or names a
   // block the scene lacks, or is empty without describe_nothing: such rows do not train the goal
-  // decoder).
-  torch::Tensor GoalTargets(const PairSet& pairs, const std::vector<int>& rows) const {
+  // decoder). `trained` gets how many rows have one.
+  std::vector<uint8_t> GoalTargets(const PairSet& pairs, const std::vector<int>& rows, int* trained) const {
     if (tokenizer == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
     const GoalCandidates candidates = Candidates(pairs.row_size(rows.front()));
-    torch::Tensor targets = torch::zeros({static_cast<int64_t>(rows.size()), candidates.size()}, torch::kBool);
-    auto a = targets.accessor<bool, 2>();
+    const int C = candidates.size();
+    std::vector<uint8_t> targets(rows.size() * C, 0);
+    *trained = 0;
     for (size_t i = 0; i < rows.size(); ++i) {
+      uint8_t* row = targets.data() + i * C;
       const Reading& reading = readings->Read(pairs.ids(rows[i]), pairs.counts[rows[i]]);
-      if (reading.text.empty() && config.describe_nothing) a[i][candidates.goals()] = true;
+      if (reading.text.empty() && config.describe_nothing) row[candidates.goals()] = 1;
       const ParseResult& parsed = reading.parsed;
-      if (!parsed.ok) continue;
-      for (int c : candidates.CandidatesOf(parsed.goal, candidates.SlotColours(pairs.start(rows[i])))) a[i][c] = true;
+      if (parsed.ok) {
+        for (int c : candidates.CandidatesOf(parsed.goal, candidates.SlotColours(pairs.start(rows[i])))) row[c] = 1;
+      }
+      *trained += std::any_of(row, row + C, [](uint8_t t) { return t != 0; });
     }
     return targets;
+  }
+  // The goal decoder's parameters, in GoalTensor's order (undefined where absent).
+  GoalWeights GoalWeightPointers() const {
+    GoalWeights weights{};
+    for (int t = 0; t < kNumGoalTensors; ++t) {
+      if (goal_parameters[t].defined()) weights[t] = goal_parameters[t].data_ptr<float>();
+    }
+    return weights;
+  }
+  // Scores [rows, candidates] of rows of one block count into goal_forward.logits.
+  void GoalScoresOf(const float* starts, const float* states, int n, int row_size) {
+    GoalScores(goal_layout, GoalWeightPointers(), starts, states, n, row_size, &goal_forward);
   }
   // The goal decoder's descriptions: for each row `chosen` candidates [n, k], written in a
   // training phrasing that depends on the goal and the row's start state only, so that one
@@ -499,9 +341,11 @@ struct InstructionGenerator::Impl {
   torch::Tensor GoalLogProbs(const float* starts, const float* states, int n, int row_size) {
     torch::NoGradGuard no_grad;
     if (phrasings == nullptr) throw std::logic_error("the goal decoder needs SetTokenizer");
-    const torch::Tensor views = torch::log_softmax(net->GoalLogits(Encode(starts, states, n, row_size, 1)), 1);
     const GoalCandidates candidates = Candidates(row_size);
     const int C = candidates.size();
+    GoalScoresOf(starts, states, n, row_size);
+    const torch::Tensor views =
+        torch::log_softmax(torch::from_blob(goal_forward.logits.data(), {n, C}, torch::kFloat32), 1);
     std::vector<int64_t> reverse(C);
     for (int c = 0; c < C; ++c) reverse[c] = candidates.Reverse(c);
     const torch::Tensor reverse_index = torch::tensor(reverse, torch::kInt64);
@@ -522,13 +366,19 @@ struct InstructionGenerator::Impl {
     return facts.masked_fill(open.logical_not(), -INFINITY);
   }
 
-  // Pair rows of one block count as tensors: state pairs [n, 3D] and tokens [n, L]; `augment`
+  // Pair rows of one block count, copied: starts and ends [n, D] and ids [n, L]; `augment`
   // permutes colours.
-  void Gather(const PairSet& pairs, const std::vector<int>& rows, bool augment, torch::Tensor* pair,
-              torch::Tensor* tokens) {
+  struct GatheredRows {
+    std::vector<float> starts, ends;
+    std::vector<int32_t> ids;
+  };
+  GatheredRows GatherRows(const PairSet& pairs, const std::vector<int>& rows, bool augment) {
     const int n = static_cast<int>(rows.size()), D = pairs.row_size(rows.front());
-    std::vector<float> starts(static_cast<size_t>(n) * D), ends(starts.size());
-    std::vector<int32_t> ids(static_cast<size_t>(n) * token_length);
+    GatheredRows gathered{std::vector<float>(static_cast<size_t>(n) * D), std::vector<float>(static_cast<size_t>(n) * D),
+                          std::vector<int32_t>(static_cast<size_t>(n) * token_length)};
+    std::vector<float>& starts = gathered.starts;
+    std::vector<float>& ends = gathered.ends;
+    std::vector<int32_t>& ids = gathered.ids;
     const int num_blocks = BlockCountOf(D);
     std::array<int, kNumColors> permutation;
     for (int i = 0; i < n; ++i) {
@@ -559,8 +409,15 @@ struct InstructionGenerator::Impl {
         }
       }
     }
-    *pair = StatePair(Rows(starts.data(), n, D), Rows(ends.data(), n, D));
-    *tokens = TokenRows(ids.data(), n, token_length);
+    return gathered;
+  }
+  // The same rows as tensors: state pairs [n, 3D] and tokens [n, L].
+  void Gather(const PairSet& pairs, const std::vector<int>& rows, bool augment, torch::Tensor* pair,
+              torch::Tensor* tokens) {
+    const int n = static_cast<int>(rows.size()), D = pairs.row_size(rows.front());
+    const GatheredRows gathered = GatherRows(pairs, rows, augment);
+    *pair = StatePair(Rows(gathered.starts.data(), n, D), Rows(gathered.ends.data(), n, D));
+    *tokens = TokenRows(gathered.ids.data(), n, token_length);
   }
 
   // The codes of n (start, state) rows of row_size floats, each repeated `copies` times in a row.
@@ -623,21 +480,40 @@ struct InstructionGenerator::Impl {
     }
     return total.defined() ? total / weight : total;
   }
-  // The goal decoder's loss on colour-augmented rows: that of each row's goal said either way
-  // round. The targets come from the rows as they are (augmentation leaves the block slots, and
-  // so the candidates, unchanged). Undefined when no row names a goal of its scene.
-  torch::Tensor GoalLoss(const PairSet& pairs, const std::vector<int>& rows) {
-    return Pooled(RowsBySize(pairs, rows), [&](const std::vector<int>& group) -> std::pair<torch::Tensor, double> {
-      torch::Tensor pair, tokens;
-      const torch::Tensor targets = GoalTargets(pairs, group);
-      Gather(pairs, group, true, &pair, &tokens);
-      const torch::Tensor logits = net->GoalLogits(net->Encode(pair));
-      const torch::Tensor said = torch::logsumexp(logits.masked_fill(targets.logical_not(), -INFINITY), 1);
-      const torch::Tensor trained = targets.any(1);
-      const int64_t trained_rows = trained.sum().item<int64_t>();
-      if (trained_rows == 0) return {};
-      return {(torch::logsumexp(logits, 1) - said).masked_select(trained).mean(), static_cast<double>(trained_rows)};
-    });
+  // The goal decoder's gradients of its loss on colour-augmented rows into its parameters'
+  // grads: the mean over the rows that name a goal of their scene of the loss of that goal said
+  // either way round. The targets come from the rows as they are (augmentation leaves the block
+  // slots, and so the candidates, unchanged). Returns the loss, or nothing when no row names a goal.
+  std::optional<float> GoalLossGradients(const PairSet& pairs, const std::vector<int>& rows) {
+    const std::vector<std::vector<int>> groups = RowsBySize(pairs, rows);
+    // Every count's targets first: each row's gradient is divided by all the trained rows.
+    std::vector<std::vector<uint8_t>> targets;
+    int trained = 0;
+    for (const std::vector<int>& group : groups) {
+      int group_trained = 0;
+      targets.push_back(GoalTargets(pairs, group, &group_trained));
+      trained += group_trained;
+    }
+    GoalGradients grads{};
+    for (int t = 0; t < kNumGoalTensors; ++t) {
+      torch::Tensor& parameter = goal_parameters[t];
+      if (!parameter.defined()) continue;
+      if (!parameter.grad().defined()) parameter.mutable_grad() = torch::zeros_like(parameter);
+      grads[t] = parameter.mutable_grad().data_ptr<float>();
+      std::fill_n(grads[t], parameter.numel(), 0.0f);
+    }
+    double loss = 0;
+    for (size_t i = 0; i < groups.size(); ++i) {
+      // Gathered even when nothing trains, so the augmentation's stream moves as it always did.
+      const GatheredRows gathered = GatherRows(pairs, groups[i], true);
+      if (trained == 0) continue;
+      const int n = static_cast<int>(groups[i].size());
+      GoalScoresOf(gathered.starts.data(), gathered.ends.data(), n, pairs.row_size(groups[i].front()));
+      loss += GoalLossGradient(goal_forward, targets[i].data(), 1.0f / trained, &goal_d_logits);
+      GoalBackward(goal_layout, GoalWeightPointers(), goal_forward, goal_d_logits.data(), &goal_scratch, grads);
+    }
+    if (trained == 0) return std::nullopt;
+    return static_cast<float>(loss / trained);
   }
   // The text decoder's teacher-forced cross-entropy on colour-augmented rows (padding ignored).
   torch::Tensor TextLoss(const PairSet& pairs, const std::vector<int>& rows) {
@@ -671,6 +547,10 @@ InstructionGenerator::InstructionGenerator(const GeneratorConfig& config, int ob
   m.vocab_size = vocab_size;
   m.token_length = token_length;
   m.net = GeneratorNet(config, vocab_size);
+  if (m.goal_decoder()) {
+    m.goal_layout = GoalLayoutOf(config);
+    m.goal_parameters = GoalParameters(*m.net);
+  }
   m.augment_rng.seed(seed + 7);
   m.optimizer = std::make_unique<torch::optim::Adam>(m.net->parameters(),
                                                      torch::optim::AdamOptions(config.learning_rate));
@@ -691,7 +571,14 @@ int64_t InstructionGenerator::steps() const { return impl_->steps; }
 
 float InstructionGenerator::TrainStep(const PairSet& pairs, const std::vector<int>& rows) {
   Impl& m = *impl_;
-  const torch::Tensor loss = m.goal_decoder() ? m.GoalLoss(pairs, rows) : m.TextLoss(pairs, rows);
+  if (m.goal_decoder()) {
+    const std::optional<float> loss = m.GoalLossGradients(pairs, rows);
+    if (!loss) return 0.0f;
+    m.optimizer->step();
+    ++m.steps;
+    return *loss;
+  }
+  const torch::Tensor loss = m.TextLoss(pairs, rows);
   if (!loss.defined()) return 0.0f;
   m.optimizer->zero_grad();
   loss.backward();
@@ -710,12 +597,17 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
     torch::Tensor pair, tokens;
     if (m.goal_decoder()) {
       // The share of rows whose best goal is the row's instruction (said either way round).
-      const torch::Tensor targets = m.GoalTargets(pairs, group);
-      m.Gather(pairs, group, false, &pair, &tokens);
-      const torch::Tensor best = m.net->GoalLogits(m.net->Encode(pair)).argmax(1, true);
-      const torch::Tensor trained = targets.any(1);
-      right += (targets.gather(1, best).squeeze(1) & trained).sum().item<int64_t>();
-      counted += trained.sum().item<int64_t>();
+      int trained = 0;
+      const std::vector<uint8_t> targets = m.GoalTargets(pairs, group, &trained);
+      const Impl::GatheredRows gathered = m.GatherRows(pairs, group, false);
+      const int n = static_cast<int>(group.size()), C = m.Candidates(pairs.row_size(group.front())).size();
+      m.GoalScoresOf(gathered.starts.data(), gathered.ends.data(), n, pairs.row_size(group.front()));
+      for (int i = 0; i < n; ++i) {
+        const float* logits = m.goal_forward.logits.data() + static_cast<size_t>(i) * C;
+        const uint8_t* target = targets.data() + static_cast<size_t>(i) * C;
+        right += target[std::max_element(logits, logits + C) - logits];  // a row with no target counts 0
+      }
+      counted += trained;
       continue;
     }
     m.Gather(pairs, group, false, &pair, &tokens);

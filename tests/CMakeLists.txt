@@ -48,9 +48,10 @@ add_dependencies(cli_test higher)
 higher_test(instruction_gen_test LIBRARIES instruction_gen agent_train
             SOURCES instruction_gen/config_test.cc instruction_gen/models_test.cc instruction_gen/offline_test.cc
                     instruction_gen/higher_relabel_test.cc instruction_gen/label_test.cc
-                    instruction_gen/linear_beside_shared_test.cc)
+                    instruction_gen/linear_beside_shared_test.cc instruction_gen/goal_kernel_test.cc)
 target_compile_definitions(instruction_gen_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
-# linear_beside_shared_test checks a layer against its concatenated form in torch.
+# linear_beside_shared_test checks a layer against its concatenated form in torch, and
+# goal_kernel_test the goal decoder's kernel against its torch network.
 target_compile_options(instruction_gen_test PRIVATE ${TORCH_CXX_FLAGS})
 
 # The Python module, through pytest with Debian's interpreter (python/: PYTHONPATH=build/python).
