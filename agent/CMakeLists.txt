@@ -1,6 +1,7 @@
 # The learning core, in libraries so that each program links only what it uses:
 #   agent_core:    config and the replay buffer with hindsight (plain C++)
-#   agent_kernel:  the default Q-network's forward and backward as BLAS products (plain C++)
+#   agent_kernel:  the default Q-network's forward and backward as BLAS products, and Adam in
+#                  one pass (plain C++)
 #   agent_torch:   the Q-network and learner; torch stays in these files, behind a
 #                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)
 #   agent_relabel: the oracle relabel source, its instruction token tables (SentencePiece), the
@@ -10,7 +11,7 @@ add_library(agent_core STATIC config.cc replay.cc action_likelihood.cc)
 target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
 
-add_library(agent_kernel STATIC blocks_kernel.cc)
+add_library(agent_kernel STATIC blocks_kernel.cc adam_step.cc)
 target_include_directories(agent_kernel PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_kernel PUBLIC envs BLAS::BLAS)
 # -fno-trapping-math lets GCC compute both sides of a float select, so that the loops with a
@@ -18,6 +19,8 @@ target_link_libraries(agent_kernel PUBLIC envs BLAS::BLAS)
 # be raised). -ffp-contract=off keeps a * b + c two roundings in the kernel's AVX2 copy, as in
 # its baseline copy (blocks_kernel.cc).
 target_compile_options(agent_kernel PRIVATE -fno-trapping-math -ffp-contract=off)
+# Adam's square roots vectorize only when they need not set errno (they never see a negative).
+set_source_files_properties(adam_step.cc PROPERTIES COMPILE_OPTIONS -fno-math-errno)
 
 add_library(agent_torch STATIC q_network.cc learner.cc bit_flip_her.cc throughput.cc)
 target_link_libraries(agent_torch PUBLIC agent_core agent_kernel ${TORCH_LIBRARIES} ${CMAKE_DL_LIBS})

@@ -10,6 +10,16 @@
 #include <cstddef>
 #include <vector>
 
+// Each kernel entry point is compiled twice, for x86-64-v3 (AVX2) and for the baseline, and the
+// loader picks the one this CPU runs; flatten puts the helpers' loops into each copy. (OpenBLAS
+// picks its own kernels.) FMA contraction is off for agent_kernel (agent/CMakeLists.txt), so
+// both copies compute the same floats.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__)
+#define HIGHER_KERNEL_ENTRY __attribute__((target_clones("arch=x86-64-v3", "default"), flatten))
+#else
+#define HIGHER_KERNEL_ENTRY
+#endif
+
 namespace higher {
 
 // A buffer of at least n elements (contents unspecified).

@@ -1,0 +1,27 @@
+#include "agent/adam_step.h"
+
+#include <cmath>
+
+#include "agent/kernel_parts.h"
+
+namespace higher {
+
+HIGHER_KERNEL_ENTRY void AdamStep(const AdamSettings& s, int64_t step, size_t n, const float* __restrict grad, float* __restrict param,
+              float* __restrict exp_avg, float* __restrict exp_avg_sq) {
+  // The scalars in double, as torch computes them, then used as floats, as its kernels do.
+  const double correction1 = 1 - std::pow(s.beta1, static_cast<double>(step));
+  const double correction2 = 1 - std::pow(s.beta2, static_cast<double>(step));
+  const float beta1 = static_cast<float>(s.beta1), beta2 = static_cast<float>(s.beta2);
+  const float rest1 = static_cast<float>(1 - s.beta1), rest2 = static_cast<float>(1 - s.beta2);
+  const float root2 = static_cast<float>(std::sqrt(correction2)), eps = static_cast<float>(s.eps);
+  const float step_size = static_cast<float>(s.learning_rate / correction1);
+  for (size_t i = 0; i < n; ++i) {
+    const float g = grad[i];
+    const float m = exp_avg[i] * beta1 + rest1 * g;
+    const float v = exp_avg_sq[i] * beta2 + rest2 * g * g;
+    exp_avg[i] = m, exp_avg_sq[i] = v;
+    param[i] -= step_size * (m / (std::sqrt(v) / root2 + eps));
+  }
+}
+
+}  // namespace higher
