@@ -1,10 +1,15 @@
 // One learner update of the default network on a random batch, timed (prints JSON): the quick
 // loop for learner speed work (docs/performance.md). `higher bench all` times the same update
 // on a batch sampled from real replay, beside its raw limits.
-//   ./build/bench_learner_update --updates 400 --rounds 5 [--encoders flat,bag,gru] [--blocks 2,3,4,5]
+//   ./build/bench_learner_update --updates 400 --rounds 5 [--encoders flat,bag,gru] [--blocks 2,3,4,5] [--products]
 // With several block counts, one learner (a mixed world's: made for the largest) updates on a
-// batch of each count in turn.
+// batch of each count in turn. --products also times, in rounds of their own, each matrix
+// product of the update (the blocks kernel's cblas_sgemm calls, caught by this program's own
+// cblas_sgemm, which times them and passes them on), against a bare 512x512 product: how near
+// the products alone come to the core's peak, and what the rest of the update costs.
 #include <CLI/CLI.hpp>
+#include <cblas.h>
+#include <dlfcn.h>
 
 #include <algorithm>
 #include <chrono>
@@ -19,10 +24,40 @@
 #include "envs/block_world.h"
 #include "envs/goal.h"
 
+namespace {
+
+// While `timing` is set, each product's seconds and float operations add up here.
+struct ProductTally {
+  bool timing = false;
+  double seconds = 0, flops = 0;
+} g_products;
+
+using SgemmFunction = void (*)(CBLAS_LAYOUT, CBLAS_TRANSPOSE, CBLAS_TRANSPOSE, CBLAS_INT, CBLAS_INT, CBLAS_INT, float,
+                               const float*, CBLAS_INT, const float*, CBLAS_INT, float, float*, CBLAS_INT);
+SgemmFunction OpenBlasSgemm() {
+  static const SgemmFunction next = reinterpret_cast<SgemmFunction>(dlsym(RTLD_NEXT, "cblas_sgemm"));
+  return next;
+}
+
+}  // namespace
+
+// The kernel's products land here (this definition is linked before OpenBLAS's), then in OpenBLAS.
+extern "C" void cblas_sgemm(CBLAS_LAYOUT order, CBLAS_TRANSPOSE trans_a, CBLAS_TRANSPOSE trans_b, const CBLAS_INT m,
+                            const CBLAS_INT n, const CBLAS_INT k, const float alpha, const float* a,
+                            const CBLAS_INT lda, const float* b, const CBLAS_INT ldb, const float beta, float* c,
+                            const CBLAS_INT ldc) {
+  if (!g_products.timing) return OpenBlasSgemm()(order, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
+  const auto start = std::chrono::steady_clock::now();
+  OpenBlasSgemm()(order, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
+  g_products.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  g_products.flops += 2.0 * m * n * k;
+}
+
 int main(int argc, char** argv) {
   int updates = 300, rounds = 5, batch_size = 128, hidden = higher::AgentConfig{}.hidden;
   std::vector<std::string> encoders = {"flat"};
   std::vector<int> block_counts = {3};
+  bool products = false;
   CLI::App app{"Learner update timing on a random batch (prints JSON)"};
   app.add_option("--updates", updates, "Updates per round")->check(CLI::Range(1, 100000));
   app.add_option("--rounds", rounds, "Rounds (the median is printed)")->check(CLI::Range(1, 100));
@@ -34,9 +69,18 @@ int main(int argc, char** argv) {
   app.add_option("--blocks", block_counts, "Block counts of the batches, timed in alternating rounds (comma-separated)")
       ->delimiter(',')
       ->check(CLI::Range(2, higher::kMaxBlocks));
+  app.add_flag("--products", products, "Also time the update's matrix products alone, against a bare 512x512 product");
   CLI11_PARSE(app, argc, argv);
   if (encoders.size() > 1 && block_counts.size() > 1) {
     std::cerr << "bench_learner_update: give several --encoders or several --blocks, not both\n";
+    return 2;
+  }
+  if (products && (encoders.size() > 1 || block_counts.size() > 1)) {
+    std::cerr << "bench_learner_update: --products times one case: give one encoder and one block count\n";
+    return 2;
+  }
+  if (products && OpenBlasSgemm() == nullptr) {
+    std::cerr << "bench_learner_update: --products finds no cblas_sgemm after this program's: " << dlerror() << "\n";
     return 2;
   }
   higher::UseOneComputeThread();
@@ -99,6 +143,43 @@ int main(int argc, char** argv) {
     out[prefix + "update_ms_median"] = median;
     out[prefix + "update_ms_min"] = 1000 * seconds[e].front();
     if (e > 0) out[cases[e].name + "_over_" + cases[0].name] = median / out[cases[0].name + "_update_ms_median"].get<double>();
+  }
+  if (products) {
+    // Rounds of the update with its products timed, beside rounds of the bare product.
+    constexpr int kSide = 512;
+    std::vector<float> left(kSide * kSide, 0.5f), right(kSide * kSide, 0.25f), result(kSide * kSide);
+    std::vector<double> product_s, timed_update_s, peak;
+    double flops_per_update = 0;
+    for (int round = 0; round <= rounds; ++round) {
+      g_products = {true, 0, 0};
+      const auto start = std::chrono::steady_clock::now();
+      for (int i = 0; i < updates; ++i) cases[0].learner->Update(cases[0].batch);
+      const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / updates;
+      g_products.timing = false;
+      const auto bare = std::chrono::steady_clock::now();
+      for (int i = 0; i < updates; ++i) {
+        cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, kSide, kSide, kSide, 1.0f, left.data(), kSide,
+                    right.data(), kSide, 0.0f, result.data(), kSide);
+      }
+      const double p = std::chrono::duration<double>(std::chrono::steady_clock::now() - bare).count() / updates;
+      if (round == 0) continue;  // warm-up
+      product_s.push_back(g_products.seconds / updates);
+      timed_update_s.push_back(s);
+      peak.push_back(2.0 * kSide * kSide * kSide / p);
+      flops_per_update = g_products.flops / updates;
+    }
+    const auto median = [](std::vector<double> v) {
+      std::sort(v.begin(), v.end());
+      return v[v.size() / 2];
+    };
+    const double update_s = median(timed_update_s), product = median(product_s), peak_flops = median(peak);
+    out["products"] = {{"update_ms_median", 1000 * update_s},
+                       {"products_ms_median", 1000 * product},
+                       {"rest_ms", 1000 * (update_s - product)},
+                       {"product_mflop_per_update", flops_per_update / 1e6},
+                       {"peak_gflops", peak_flops / 1e9},
+                       {"products_share_of_peak", flops_per_update / product / peak_flops},
+                       {"update_share_of_peak", flops_per_update / update_s / peak_flops}};
   }
   std::cout << out.dump() << "\n";
   return 0;
