@@ -179,11 +179,6 @@ class GeneratorNetImpl : public torch::nn::Module {
     return torch::cat({attend(code.block_keys, code.blocks), attend(code.pair_keys, code.pairs)}, 2);
   }
 
-  // Pair inputs per state: offset (2), its length, its direction (2); at the block inputs'
-  // scale (metres x kPositionScale).
-  static constexpr int kPairGeometry = 5;
-  // Below this (scaled) length a direction is noise; blocks are never this close (5 cm cubes).
-  static constexpr float kMinPairDistance = 1e-3f;
   int hidden_ = 0, attended_ = 0;  // GRU width; width of the attended codes
   bool pair_geometry_ = false;
   torch::nn::Linear encoder2_{nullptr}, block1_{nullptr}, block2_{nullptr}, output_{nullptr};

@@ -13,10 +13,6 @@ namespace higher {
 
 namespace {
 
-// Pair inputs per state: offset (2), its length, its direction (2); or the offset alone.
-constexpr int kPairGeometry = 5;
-// Below this (scaled) length a direction is noise (GeneratorNetImpl's clamp).
-constexpr float kMinPairDistance = 1e-3f;
 constexpr int kBlockInput = 3 * kFloatsPerBlock;
 
 void Relu(size_t n, float* __restrict x) {

@@ -27,6 +27,12 @@ enum GoalTensor {
   kPair2Weight, kPair2Bias,                  // [H, H]
   kNumGoalTensors
 };
+// Pair inputs per state with pair_geometry: the offset (2), its length, its direction (2); at the
+// block inputs' scale (metres x position_scale). Without it, the offset alone.
+constexpr int kPairGeometry = 5;
+// Below this (scaled) length a direction is noise; blocks are never this close (5 cm cubes).
+constexpr float kMinPairDistance = 1e-3f;
+
 using GoalWeights = std::array<const float*, kNumGoalTensors>;  // nullptr for an absent one
 using GoalGradients = std::array<float*, kNumGoalTensors>;
 
