@@ -14,10 +14,15 @@ struct AdamSettings {
   double learning_rate = 1e-3, beta1 = 0.9, beta2 = 0.999, eps = 1e-8;
 };
 
-// `step`: this step's number, counting from 1. With m and v the moments:
+// `step`: this step's number, counting from 1. With g the gradient times grad_scale (a clip's
+// factor, or 1) and m and v the moments:
 //   m = beta1 m + (1 - beta1) g,  v = beta2 v + (1 - beta2) g^2,
 //   p -= (lr / (1 - beta1^step)) m / (sqrt(v) / sqrt(1 - beta2^step) + eps).
-void AdamStep(const AdamSettings& settings, int64_t step, size_t n, const float* grad, float* param, float* exp_avg,
-              float* exp_avg_sq);
+void AdamStep(const AdamSettings& settings, int64_t step, size_t n, const float* grad, float grad_scale, float* param,
+              float* exp_avg, float* exp_avg_sq);
+
+// The factor torch::nn::utils::clip_grad_norm_ scales a gradient by: max_norm over its 2-norm
+// (plus 1e-6), at most 1.
+float ClipFactor(const float* grad, size_t n, double max_norm);
 
 }  // namespace higher

@@ -12,6 +12,7 @@
 #include <stdexcept>
 
 #include "agent/action_likelihood.h"
+#include "agent/adam_in_one_pass.h"
 #include "agent/q_network.h"
 #include "envs/goal.h"
 #include "base/random_state.h"
@@ -65,11 +66,6 @@ torch::Tensor Flattened(const std::vector<torch::Tensor>& parameters) {
   std::vector<torch::Tensor> pieces;
   for (const auto& parameter : parameters) pieces.push_back(parameter.detach().reshape(-1));
   return torch::cat(pieces);
-}
-
-// The key torch's optimizers file a parameter's state under.
-std::string ParameterKey(const torch::Tensor& parameter) {
-  return c10::guts::to_string(parameter.unsafeGetTensorImpl());
 }
 
 // Adam's state for the flat parameter vector, read from a checkpoint's optimizer archive, or
@@ -306,8 +302,9 @@ UpdateStats Learner::Update(const Batch& batch) {
     stats.finite = stats.finite && torch::isfinite(m.online_grads).all().item<bool>();
   }
   if (!stats.finite) return stats;  // skipped: a non-finite step would poison every weight
-  torch::nn::utils::clip_grad_norm_(m.online_flat, c.grad_clip);
-  m.optimizer->step();
+  // The global norm clip, then Adam: each one pass over the flat gradient (adam_in_one_pass.h).
+  const float clip = ClipFactor(m.online_grads.data_ptr<float>(), m.online_grads.numel(), c.grad_clip);
+  StepAdamInOnePass(*m.optimizer, clip);
   ++m.updates;
 
   // Target network: Polyak average every update, or a hard copy every target_every.

@@ -11,7 +11,7 @@
 #include <random>
 #include <sstream>
 
-#include "agent/adam_step.h"
+#include "agent/adam_in_one_pass.h"
 #include "agent/readings.h"
 #include "agent/relabel.h"
 #include "base/random_state.h"
@@ -516,32 +516,6 @@ struct InstructionGenerator::Impl {
     if (trained == 0) return std::nullopt;
     return static_cast<float>(loss / trained);
   }
-  // The optimizer's step on the goal decoder's parameters, one pass each (agent/adam_step.h).
-  // The moments and step counts stay in the optimizer's own state, where torch's step keeps
-  // them, so that Serialize saves them and a loaded generator goes on from them.
-  void GoalAdamStep() {
-    const auto& options = static_cast<const torch::optim::AdamOptions&>(optimizer->param_groups().front().options());
-    AdamSettings settings;
-    settings.learning_rate = options.lr();
-    settings.beta1 = std::get<0>(options.betas());
-    settings.beta2 = std::get<1>(options.betas());
-    settings.eps = options.eps();
-    for (const torch::Tensor& parameter : optimizer->param_groups().front().params()) {
-      if (!parameter.grad().defined()) continue;
-      std::unique_ptr<torch::optim::OptimizerParamState>& slot =
-          optimizer->state()[c10::guts::to_string(parameter.unsafeGetTensorImpl())];
-      if (!slot) {
-        auto fresh = std::make_unique<torch::optim::AdamParamState>();
-        fresh->exp_avg(torch::zeros_like(parameter));
-        fresh->exp_avg_sq(torch::zeros_like(parameter));
-        slot = std::move(fresh);
-      }
-      auto& state = static_cast<torch::optim::AdamParamState&>(*slot);
-      state.step(state.step() + 1);
-      AdamStep(settings, state.step(), static_cast<size_t>(parameter.numel()), parameter.grad().data_ptr<float>(),
-               parameter.data_ptr<float>(), state.exp_avg().data_ptr<float>(), state.exp_avg_sq().data_ptr<float>());
-    }
-  }
   // The text decoder's teacher-forced cross-entropy on colour-augmented rows (padding ignored).
   torch::Tensor TextLoss(const PairSet& pairs, const std::vector<int>& rows) {
     return Pooled(RowsBySize(pairs, rows), [&](const std::vector<int>& group) -> std::pair<torch::Tensor, double> {
@@ -601,7 +575,8 @@ float InstructionGenerator::TrainStep(const PairSet& pairs, const std::vector<in
   if (m.goal_decoder()) {
     const std::optional<float> loss = m.GoalLossGradients(pairs, rows);
     if (!loss) return 0.0f;
-    m.GoalAdamStep();
+    // Adam in one pass per parameter (torch's makes eight operations of each).
+    StepAdamInOnePass(*m.optimizer);
     ++m.steps;
     return *loss;
   }
