@@ -1,5 +1,5 @@
 // One Adam step on a parameter's floats in one pass over it, its gradient and its two moments,
-// with torch::optim::Adam's arithmetic (no weight decay, no amsgrad): torch makes seven passes,
+// with torch::optim::Adam's arithmetic (no weight decay, no amsgrad): torch makes eight passes,
 // each an operation with its own dispatch, which for a small network cost more than the
 // arithmetic (docs/performance.md). The caller keeps the moments and the step count, so they
 // can be torch's own optimizer state and be saved with it.

@@ -137,8 +137,6 @@ class GeneratorNetImpl : public torch::nn::Module {
     if (nothing_head_) scores.push_back(nothing_head_->forward(code.pair));
     return torch::cat(scores, 1);
   }
-  // The goal decoder's candidates per pair: a relation each, then "near".
-  static constexpr int kScoresPerPair = kNumRelations + 1;
 
   // The decoder's state before the first token, [1, B, S]: the GRU's hidden state (the pooled
   // code) and, with input feeding, the attended codes of the step before (zeros at first).

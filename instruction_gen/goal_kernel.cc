@@ -119,14 +119,13 @@ void ReluLayerBackward(int m, int out, int k, const float* x, const float* y, fl
 }  // namespace
 
 int GoalLayout::pair_input() const { return 2 * (pair_geometry ? kPairGeometry : 2) + 2 * kNumColors; }
-int GoalLayout::scores_per_pair() const { return kNumRelations + 1; }
 int GoalLayout::candidates(int num_blocks) const {
-  return num_blocks * (num_blocks - 1) * scores_per_pair() + num_blocks * kNumRegions + (describe_nothing ? 1 : 0);
+  return num_blocks * (num_blocks - 1) * kScoresPerPair + num_blocks * kNumRegions + (describe_nothing ? 1 : 0);
 }
 
 void GoalScores(const GoalLayout& layout, const GoalWeights& w, const float* starts, const float* states, int rows,
                 int row_size, GoalForward* f) {
-  const int n = BlockCountOf(row_size), h = layout.hidden, S = layout.scores_per_pair();
+  const int n = BlockCountOf(row_size), h = layout.hidden, S = kScoresPerPair;
   if (n < 2 || n > kMaxBlocks) throw std::invalid_argument("goal decoder: rows of " + std::to_string(row_size) + " floats hold no 2 to 5 blocks");
   f->rows = rows, f->blocks = n, f->pairs = n * (n - 1), f->candidates = layout.candidates(n);
   const int P = f->pairs;
@@ -214,7 +213,7 @@ double GoalLossGradient(const GoalForward& f, const uint8_t* targets, float scal
 void GoalBackward(const GoalLayout& layout, const GoalWeights& w, const GoalForward& f, const float* d_logits,
                   GoalScratch* s, const GoalGradients& g) {
   const int rows = f.rows, n = f.blocks, P = f.pairs, C = f.candidates, h = layout.hidden;
-  const int S = layout.scores_per_pair();
+  const int S = kScoresPerPair;
   // The scores' gradients, per head.
   float* d_relation_scores = Sized(s->d_relation_scores, static_cast<size_t>(rows) * P * S);
   float* d_region_scores = Sized(s->d_region_scores, static_cast<size_t>(rows) * n * kNumRegions);

@@ -11,6 +11,8 @@
 #include <cstdint>
 #include <vector>
 
+#include "envs/goal.h"
+
 namespace higher {
 
 // The network's parameters (torch Linear layers: weight [out, in], bias [out]).
@@ -32,6 +34,8 @@ enum GoalTensor {
 constexpr int kPairGeometry = 5;
 // Below this (scaled) length a direction is noise; blocks are never this close (5 cm cubes).
 constexpr float kMinPairDistance = 1e-3f;
+// Scores per ordered pair: one per relation of the first block to the second, then "near".
+constexpr int kScoresPerPair = kNumRelations + 1;
 
 using GoalWeights = std::array<const float*, kNumGoalTensors>;  // nullptr for an absent one
 using GoalGradients = std::array<float*, kNumGoalTensors>;
@@ -43,7 +47,6 @@ struct GoalLayout {
   float position_scale = 1;      // what the blocks' positions are multiplied by (colours are not)
 
   int pair_input() const;
-  int scores_per_pair() const;
   // Scores of a scene of n blocks: per ordered pair its relations and "near", per block its
   // regions, then "nothing" (GoalCandidates' order).
   int candidates(int num_blocks) const;

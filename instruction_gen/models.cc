@@ -173,7 +173,7 @@ struct GoalCandidates {
   bool with_nothing;
 
   int pairs() const { return blocks * (blocks - 1); }
-  int goals() const { return pairs() * GeneratorNetImpl::kScoresPerPair + blocks * kNumRegions; }
+  int goals() const { return pairs() * kScoresPerPair + blocks * kNumRegions; }
   int size() const { return goals() + (with_nothing ? 1 : 0); }
   bool is_nothing(int candidate) const { return candidate == goals(); }
   // Ordered pair p's blocks, in GeneratorNetImpl's order: (0,1), (0,2), ..., (1,0), ...
@@ -192,13 +192,13 @@ struct GoalCandidates {
     return colours;
   }
   Goal CandidateGoal(int candidate, const std::vector<Color>& colours) const {
-    const int pair_scores = pairs() * GeneratorNetImpl::kScoresPerPair;
+    const int pair_scores = pairs() * kScoresPerPair;
     if (candidate >= pair_scores) {
       const int block = (candidate - pair_scores) / kNumRegions;
       return Goal::MakeRegion(colours[block], static_cast<Region>((candidate - pair_scores) % kNumRegions));
     }
-    const auto [first, second] = PairBlocks(candidate / GeneratorNetImpl::kScoresPerPair);
-    const int score = candidate % GeneratorNetImpl::kScoresPerPair;
+    const auto [first, second] = PairBlocks(candidate / kScoresPerPair);
+    const int score = candidate % kScoresPerPair;
     if (score == kNumRelations) return Goal::MakeNear(colours[first], colours[second]);
     return Goal::MakeRelation(colours[first], static_cast<Relation>(score), colours[second]);
   }
@@ -209,17 +209,17 @@ struct GoalCandidates {
     const int s = slot(goal.subject), r = slot(goal.reference);
     if (s >= blocks) return {};
     if (goal.kind == GoalKind::kRegion) {
-      return {pairs() * GeneratorNetImpl::kScoresPerPair + s * kNumRegions + static_cast<int>(goal.region)};
+      return {pairs() * kScoresPerPair + s * kNumRegions + static_cast<int>(goal.region)};
     }
     if (r >= blocks || r == s) return {};
-    const int own = PairIndex(s, r) * GeneratorNetImpl::kScoresPerPair +
+    const int own = PairIndex(s, r) * kScoresPerPair +
                     (goal.kind == GoalKind::kNear ? kNumRelations : static_cast<int>(goal.relation));
     return {own, Reverse(own)};
   }
   // The candidate that says the same fact the other way round: "A left of B" for "B right of
   // A", "B near A" for "A near B"; a region candidate itself.
   int Reverse(int candidate) const {
-    const int k = GeneratorNetImpl::kScoresPerPair, score = candidate % k;
+    const int k = kScoresPerPair, score = candidate % k;
     if (candidate >= pairs() * k) return candidate;
     const auto [first, second] = PairBlocks(candidate / k);
     // Colours stand in for the slots: only the relation's inverse is read.
@@ -596,14 +596,14 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
   // Right and counted rows (goal decoder) or tokens (text decoder), summed over the block counts.
   int64_t right = 0, counted = 0;
   for (const std::vector<int>& group : RowsBySize(pairs, rows)) {
-    torch::Tensor pair, tokens;
     if (m.goal_decoder()) {
       // The share of rows whose best goal is the row's instruction (said either way round).
       int trained = 0;
       const std::vector<uint8_t> targets = m.GoalTargets(pairs, group, &trained);
       const Impl::GatheredRows gathered = m.GatherRows(pairs, group, false);
-      const int n = static_cast<int>(group.size()), C = m.Candidates(pairs.row_size(group.front())).size();
-      m.GoalScoresOf(gathered.starts.data(), gathered.ends.data(), n, pairs.row_size(group.front()));
+      const int n = static_cast<int>(group.size()), row_size = pairs.row_size(group.front());
+      const int C = m.Candidates(row_size).size();
+      m.GoalScoresOf(gathered.starts.data(), gathered.ends.data(), n, row_size);
       for (int i = 0; i < n; ++i) {
         const float* logits = m.goal_forward.logits.data() + static_cast<size_t>(i) * C;
         const uint8_t* target = targets.data() + static_cast<size_t>(i) * C;
@@ -612,6 +612,7 @@ double InstructionGenerator::TokenAccuracy(const PairSet& pairs, const std::vect
       counted += trained;
       continue;
     }
+    torch::Tensor pair, tokens;
     m.Gather(pairs, group, false, &pair, &tokens);
     const torch::Tensor predicted = m.Logits(pair, tokens).argmax(2);
     const torch::Tensor targets = tokens.narrow(1, 1, m.token_length - 1);
