@@ -18,6 +18,8 @@ constexpr int kOwnFeatures = kFloatsPerBlock + 2;
 constexpr float kMaskedScore = -1e9f;
 // Widest attention the backward's per-slot buffer holds (the network's is 32).
 constexpr int kMaxAttention = 256;
+// A row's token scores: the query bias's, then each colour weight's (BlocksCode::token_scores).
+constexpr int kScoreRows = 1 + kNumColors;
 
 // FiLM: out = relu(z (1 + gamma) + beta), with each row's (gamma, beta) [rows, 2h] shared by
 // its `slots` vectors of z [rows, slots, h].
@@ -202,19 +204,25 @@ void ProjectTokensBackward(const Pass& p, const BlocksCode& code, const float* d
 }
 
 // What the scores need from the keys: their products with the query's colour weights and bias
-// (the query is linear in a slot's colour).
+// (the query is linear in a slot's colour), laid out per row as [1 + colours, length], so that a
+// slot's scores of the tokens are sums along contiguous rows.
 void QueryScores(const Pass& p, BlocksCode* code) {
   const int rows = p.rows, length = p.length, d = p.d;
   float* colour_scores = Sized(code->colour_scores, static_cast<size_t>(rows) * length * kNumColors);
   cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows * length, kNumColors, d, 1.0f, code->keys.data(), d,
               p.w(kQueryWeight), kNumColors, 0.0f, colour_scores, kNumColors);
-  float* bias_scores = Sized(code->bias_scores, static_cast<size_t>(rows) * length);
+  float* token_scores = Sized(code->token_scores, static_cast<size_t>(rows) * kScoreRows * length);
   const float* query_bias = p.w(kQueryBias);
-  for (int t = 0; t < rows * length; ++t) {
-    const float* key = code->keys.data() + static_cast<size_t>(t) * d;
-    float sum = 0.0f;
-    for (int k = 0; k < d; ++k) sum += key[k] * query_bias[k];
-    bias_scores[t] = sum;
+  for (int b = 0; b < rows; ++b) {
+    float* row = token_scores + static_cast<size_t>(b) * kScoreRows * length;
+    for (int l = 0; l < length; ++l) {
+      const size_t t = static_cast<size_t>(b) * length + l;
+      const float* key = code->keys.data() + t * d;
+      float sum = 0.0f;
+      for (int k = 0; k < d; ++k) sum += key[k] * query_bias[k];
+      row[l] = sum;
+      for (int c = 0; c < kNumColors; ++c) row[(c + 1) * length + l] = colour_scores[t * kNumColors + c];
+    }
   }
 }
 // Its backward, from s.d_colour_scores and s.d_bias_scores: the keys' gradient into s.d_keys, and
@@ -293,6 +301,23 @@ void SlotFeatures(const Pass& p, const BlocksInput& input, BlocksHead* head) {
   }
 }
 
+// out[k] = the sum over tokens l of weight[l] values[l, k], skipping weights of 0, each sum in
+// token order; `kWidth` columns at a time, so that the sums stay in registers.
+template <int kWidth>
+int AddWeightedColumns(int from, int d, int length, const float* __restrict weight, const float* __restrict values,
+                       float* __restrict out) {
+  for (; from + kWidth <= d; from += kWidth) {
+    float sum[kWidth] = {};
+    for (int l = 0; l < length; ++l) {
+      if (weight[l] == 0.0f) continue;
+      const float* __restrict value = values + static_cast<size_t>(l) * d + from;
+      for (int k = 0; k < kWidth; ++k) sum[k] += weight[l] * value[k];
+    }
+    std::copy_n(sum, kWidth, out + from);
+  }
+  return from;
+}
+
 // Slot attention: each slot's colour scores the tokens, and the softmax-weighted values are what
 // it reads (into its own features and what it sends).
 void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
@@ -304,18 +329,20 @@ void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   float* attention = Sized(head->attention, slots * length);
   const float inverse_sqrt_width = 1.0f / std::sqrt(static_cast<float>(d));
   for (int b = 0; b < rows; ++b) {
+    const float* __restrict scores = code.token_scores.data() + static_cast<size_t>(b) * kScoreRows * length;
+    const int32_t* __restrict tokens = code.tokens.data() + static_cast<size_t>(b) * length;
+    const float* values = code.values.data() + static_cast<size_t>(b) * length * d;
     for (int i = 0; i < n; ++i) {
       const size_t slot = static_cast<size_t>(b) * n + i;
-      const float* colour = colours + slot * kNumColors;
-      float* a = attention + slot * length;
-      float top = kMaskedScore;
+      const float* __restrict colour = colours + slot * kNumColors;
+      float* __restrict a = attention + slot * length;
       for (int l = 0; l < length; ++l) {
-        const size_t t = static_cast<size_t>(b) * length + l;
-        float score = code.bias_scores[t];
-        for (int c = 0; c < kNumColors; ++c) score += colour[c] * code.colour_scores[t * kNumColors + c];
-        a[l] = code.tokens[t] == 0 ? kMaskedScore : score * inverse_sqrt_width;
-        top = std::max(top, a[l]);
+        float score = scores[l];
+        for (int c = 0; c < kNumColors; ++c) score += colour[c] * scores[(c + 1) * length + l];
+        a[l] = tokens[l] == 0 ? kMaskedScore : score * inverse_sqrt_width;
       }
+      float top = kMaskedScore;
+      for (int l = 0; l < length; ++l) top = std::max(top, a[l]);
       // A masked token's weight is exactly 0 (its exp underflows) unless every token is masked.
       const bool any_unmasked = top > kMaskedScore;
       float sum = 0.0f;
@@ -326,12 +353,9 @@ void SlotAttention(const Pass& p, const BlocksCode& code, BlocksHead* head) {
       for (int l = 0; l < length; ++l) a[l] /= sum;
       // Tokens of weight 0 add nothing to the read, so they are skipped.
       float context[kMaxAttention];
-      std::fill_n(context, d, 0.0f);
-      for (int l = 0; l < length; ++l) {
-        if (a[l] == 0.0f) continue;
-        const float* __restrict value = code.values.data() + (static_cast<size_t>(b) * length + l) * d;
-        for (int k = 0; k < d; ++k) context[k] += a[l] * value[k];
-      }
+      int column = AddWeightedColumns<32>(0, d, length, a, values, context);
+      column = AddWeightedColumns<8>(column, d, length, a, values, context);
+      AddWeightedColumns<1>(column, d, length, a, values, context);
       std::copy_n(context, d, own + slot * own_w + kOwnFeatures);
       std::copy_n(context, d, sender + slot * sender_w + kFloatsPerBlock);
     }

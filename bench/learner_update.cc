@@ -6,7 +6,8 @@
 // batch of each count in turn. --products also times, in rounds of their own, each matrix
 // product of the update (the blocks kernel's cblas_sgemm calls, caught by this program's own
 // cblas_sgemm, which times them and passes them on), against a bare 512x512 product: how near
-// the products alone come to the core's peak, and what the rest of the update costs.
+// the products alone come to the core's peak, and what the rest of the update costs; and each
+// shape of product apart (products.by_shape, the dearest first).
 #include <CLI/CLI.hpp>
 #include <cblas.h>
 #include <dlfcn.h>
@@ -14,10 +15,12 @@
 #include <algorithm>
 #include <chrono>
 #include <iostream>
+#include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "agent/learner.h"
@@ -26,10 +29,18 @@
 
 namespace {
 
-// While `timing` is set, each product's seconds and float operations add up here.
+// One shape of product: whether A and B are transposed (row-major, as the kernel calls them), m, n, k.
+using ProductShape = std::tuple<bool, bool, int, int, int>;
+struct ShapeTally {
+  double seconds = 0, calls = 0;
+};
+
+// While `timing` is set, each product's seconds and float operations add up here, in all and by
+// shape (the shapes over every timed round).
 struct ProductTally {
   bool timing = false;
   double seconds = 0, flops = 0;
+  std::map<ProductShape, ShapeTally> by_shape;
 } g_products;
 
 using SgemmFunction = void (*)(CBLAS_LAYOUT, CBLAS_TRANSPOSE, CBLAS_TRANSPOSE, CBLAS_INT, CBLAS_INT, CBLAS_INT, float,
@@ -49,8 +60,12 @@ extern "C" void cblas_sgemm(CBLAS_LAYOUT order, CBLAS_TRANSPOSE trans_a, CBLAS_T
   if (!g_products.timing) return OpenBlasSgemm()(order, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
   const auto start = std::chrono::steady_clock::now();
   OpenBlasSgemm()(order, trans_a, trans_b, m, n, k, alpha, a, lda, b, ldb, beta, c, ldc);
-  g_products.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  g_products.seconds += seconds;
   g_products.flops += 2.0 * m * n * k;
+  ShapeTally& shape = g_products.by_shape[{trans_a == CblasTrans, trans_b == CblasTrans, m, n, k}];
+  shape.seconds += seconds;
+  shape.calls += 1;
 }
 
 int main(int argc, char** argv) {
@@ -151,7 +166,9 @@ int main(int argc, char** argv) {
     std::vector<double> product_s, timed_update_s, peak;
     double flops_per_update = 0;
     for (int round = 0; round <= rounds; ++round) {
-      g_products = {true, 0, 0};
+      if (round == 1) g_products.by_shape.clear();  // the warm-up's shapes are not counted
+      g_products.timing = true;
+      g_products.seconds = g_products.flops = 0;
       const auto start = std::chrono::steady_clock::now();
       for (int i = 0; i < updates; ++i) cases[0].learner->Update(cases[0].batch);
       const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() / updates;
@@ -180,6 +197,23 @@ int main(int argc, char** argv) {
                        {"peak_gflops", peak_flops / 1e9},
                        {"products_share_of_peak", flops_per_update / product / peak_flops},
                        {"update_share_of_peak", flops_per_update / update_s / peak_flops}};
+    // Each shape's time per update, the dearest first, and its own rate against the bare product's.
+    std::vector<std::pair<double, nlohmann::json>> shapes;
+    const double timed_updates = static_cast<double>(updates) * rounds;
+    for (const auto& [shape, tally] : g_products.by_shape) {
+      const auto [trans_a, trans_b, m, n, k] = shape;
+      const double flops = 2.0 * m * n * k;
+      shapes.push_back({tally.seconds, {{"m", m},
+                                        {"n", n},
+                                        {"k", k},
+                                        {"a", trans_a ? "transposed" : "as is"},
+                                        {"b", trans_b ? "transposed" : "as is"},
+                                        {"calls_per_update", tally.calls / timed_updates},
+                                        {"us_per_update", 1e6 * tally.seconds / timed_updates},
+                                        {"share_of_peak", flops * tally.calls / tally.seconds / peak_flops}}});
+    }
+    std::sort(shapes.begin(), shapes.end(), [](const auto& x, const auto& y) { return x.first > y.first; });
+    for (auto& shape : shapes) out["products"]["by_shape"].push_back(std::move(shape.second));
   }
   std::cout << out.dump() << "\n";
   return 0;
