@@ -1,7 +1,7 @@
 # The learning core, in libraries so that each program links only what it uses:
 #   agent_core:    config and the replay buffer with hindsight (plain C++)
-#   agent_kernel:  the default Q-network's forward and backward as BLAS products, and Adam in
-#                  one pass (plain C++)
+#   agent_kernel:  the default Q-network's forward and backward as BLAS products, and Adam and
+#                  the target's Polyak average each in one pass (plain C++)
 #   agent_torch:   the Q-network and learner; torch stays in these files, behind a
 #                  precompiled header (one torch translation unit costs ~25 s and 1.2 GB)
 #   agent_relabel: the oracle relabel source, its instruction token tables (SentencePiece), the
@@ -11,7 +11,7 @@ add_library(agent_core STATIC config.cc replay.cc action_likelihood.cc)
 target_include_directories(agent_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_core PUBLIC envs nlohmann_json::nlohmann_json)
 
-add_library(agent_kernel STATIC blocks_kernel.cc adam_step.cc)
+add_library(agent_kernel STATIC blocks_kernel.cc adam_step.cc polyak_average.cc)
 target_include_directories(agent_kernel PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(agent_kernel PUBLIC envs BLAS::BLAS)
 # -fno-trapping-math lets GCC compute both sides of a float select, so that the loops with a

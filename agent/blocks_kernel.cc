@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 #include <string>
 
@@ -20,6 +21,16 @@ constexpr float kMaskedScore = -1e9f;
 constexpr int kMaxAttention = 256;
 // A row's token scores: the query bias's, then each colour weight's (BlocksCode::token_scores).
 constexpr int kScoreRows = 1 + kNumColors;
+
+// Eight floats as one vector (GCC's vector extension): sums kept in registers, in an order that
+// is the same whichever instruction set a copy of the kernel is compiled for.
+constexpr int kLanes = 8;
+using Lanes = float __attribute__((vector_size(kLanes * sizeof(float))));
+inline Lanes LoadLanes(const float* from) {
+  Lanes lanes;
+  std::memcpy(&lanes, from, sizeof lanes);
+  return lanes;
+}
 
 // FiLM: out = relu(z (1 + gamma) + beta), with each row's (gamma, beta) [rows, 2h] shared by
 // its `slots` vectors of z [rows, slots, h].
@@ -127,8 +138,7 @@ void InstructionCode(const Pass& p, BlocksCode* code) {
     for (int k = 0; k < e; ++k) to[k] += from[k];
   }
   float* codes = Sized(code->code, static_cast<size_t>(rows) * g);
-  Product(rows, g, flat_w, flat, flat_w, p.w(kFlatWeight), flat_ld, codes, g, 0.0f);
-  AddBias(rows, g, p.w(kFlatBias), codes);
+  Linear(rows, g, flat_w, flat, flat_w, p.w(kFlatWeight), flat_ld, p.w(kFlatBias), codes, g);
   for (int i = 0; i < rows * g; ++i) codes[i] = std::max(0.0f, codes[i]);
 }
 // Its backward, from s.d_code; the padding id's embedding gets no gradient (torch's padding_idx).
@@ -203,46 +213,104 @@ void ProjectTokensBackward(const Pass& p, const BlocksCode& code, const float* d
   InputGradient(place_rows, d, e, d_place, d, p.w(weight), e, p.dw(kTokenPositions), e, 1.0f);
 }
 
-// What the scores need from the keys: their products with the query's colour weights and bias
+// The query's weights per width column: its bias, then one weight per colour, then zeros (a
+// vector's lanes; BlocksCode::token_scores's rows).
+static_assert(kScoreRows <= kLanes, "a width column's query weights fill one vector");
+void QueryLanes(const Pass& p, float (*lanes)[kLanes]) {
+  const float* weight = p.w(kQueryWeight);
+  const float* bias = p.w(kQueryBias);
+  for (int k = 0; k < p.d; ++k) {
+    std::fill_n(lanes[k], kLanes, 0.0f);
+    lanes[k][0] = bias[k];
+    for (int c = 0; c < kNumColors; ++c) lanes[k][1 + c] = weight[k * kNumColors + c];
+  }
+}
+
+// The scores of tokens `first` to `first + kCount` (each row's bias, then colours), summed over the
+// width in order; several tokens at a time, so that their sums stay in registers.
+template <int kCount>
+void ScoreTokens(const Pass& p, int first, const float* __restrict keys, const Lanes* __restrict lanes,
+                 float* __restrict token_scores) {
+  const int d = p.d, length = p.length;
+  Lanes sums[kCount] = {};
+  for (int k = 0; k < d; ++k) {
+    for (int j = 0; j < kCount; ++j) sums[j] += keys[static_cast<size_t>(first + j) * d + k] * lanes[k];
+  }
+  for (int j = 0; j < kCount; ++j) {
+    const int b = (first + j) / length, l = (first + j) % length;
+    float* row = token_scores + static_cast<size_t>(b) * kScoreRows * length;
+    for (int r = 0; r < kScoreRows; ++r) row[r * length + l] = sums[j][r];
+  }
+}
+
+// What the scores need from the keys: their products with the query's bias and colour weights
 // (the query is linear in a slot's colour), laid out per row as [1 + colours, length], so that a
 // slot's scores of the tokens are sums along contiguous rows.
 void QueryScores(const Pass& p, BlocksCode* code) {
-  const int rows = p.rows, length = p.length, d = p.d;
-  float* colour_scores = Sized(code->colour_scores, static_cast<size_t>(rows) * length * kNumColors);
-  cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasNoTrans, rows * length, kNumColors, d, 1.0f, code->keys.data(), d,
-              p.w(kQueryWeight), kNumColors, 0.0f, colour_scores, kNumColors);
-  float* token_scores = Sized(code->token_scores, static_cast<size_t>(rows) * kScoreRows * length);
-  const float* query_bias = p.w(kQueryBias);
-  for (int b = 0; b < rows; ++b) {
-    float* row = token_scores + static_cast<size_t>(b) * kScoreRows * length;
-    for (int l = 0; l < length; ++l) {
-      const size_t t = static_cast<size_t>(b) * length + l;
-      const float* key = code->keys.data() + t * d;
-      float sum = 0.0f;
-      for (int k = 0; k < d; ++k) sum += key[k] * query_bias[k];
-      row[l] = sum;
-      for (int c = 0; c < kNumColors; ++c) row[(c + 1) * length + l] = colour_scores[t * kNumColors + c];
+  constexpr int kTokensAtOnce = 4;
+  Lanes lanes[kMaxAttention];
+  QueryLanes(p, reinterpret_cast<float(*)[kLanes]>(lanes));
+  float* token_scores = Sized(code->token_scores, static_cast<size_t>(p.rows) * kScoreRows * p.length);
+  const float* keys = code->keys.data();
+  int first = 0;
+  for (; first + kTokensAtOnce <= p.tokens; first += kTokensAtOnce) ScoreTokens<kTokensAtOnce>(p, first, keys, lanes, token_scores);
+  for (; first < p.tokens; ++first) ScoreTokens<1>(p, first, keys, lanes, token_scores);
+}
+
+// The query's gradient for width columns `from` on, kWidth at a time (its sums over the tokens in
+// registers): d_bias[k] += sum_t d_bias_scores[t] keys[t, k], and likewise each colour's weight.
+template <int kWidth>
+int QueryGradientColumns(const Pass& p, int from, const float* __restrict keys, const float* __restrict d_colour_scores,
+                         const float* __restrict d_bias_scores) {
+  const int d = p.d;
+  float* d_weight = p.dw(kQueryWeight);
+  float* d_bias = p.dw(kQueryBias);
+  for (; from + kWidth <= d; from += kWidth) {
+    float sums[kScoreRows][kWidth] = {};
+    for (int t = 0; t < p.tokens; ++t) {
+      const float* __restrict key = keys + static_cast<size_t>(t) * d + from;
+      const float* __restrict d_colours = d_colour_scores + static_cast<size_t>(t) * kNumColors;
+      for (int k = 0; k < kWidth; ++k) sums[0][k] += d_bias_scores[t] * key[k];
+      for (int c = 0; c < kNumColors; ++c) {
+        for (int k = 0; k < kWidth; ++k) sums[1 + c][k] += d_colours[c] * key[k];
+      }
+    }
+    for (int k = 0; k < kWidth; ++k) {
+      d_bias[from + k] += sums[0][k];
+      for (int c = 0; c < kNumColors; ++c) d_weight[(from + k) * kNumColors + c] += sums[1 + c][k];
     }
   }
+  return from;
 }
+
 // Its backward, from s.d_colour_scores and s.d_bias_scores: the keys' gradient into s.d_keys, and
 // the query's.
 void QueryScoresBackward(const Pass& p, const BlocksCode& code, BlocksScratch* s) {
   const int tokens = p.tokens, d = p.d;
   const float* d_colour_scores = s->d_colour_scores.data();
   const float* d_bias_scores = s->d_bias_scores.data();
+  // The keys': each token's score gradients times the query's weights, a width column each.
+  float by_colour[kNumColors][kMaxAttention];
+  const float* weight = p.w(kQueryWeight);
+  for (int k = 0; k < d; ++k) {
+    for (int c = 0; c < kNumColors; ++c) by_colour[c][k] = weight[k * kNumColors + c];
+  }
+  const float* __restrict query_bias = p.w(kQueryBias);
   float* d_keys = Sized(s->d_keys, static_cast<size_t>(tokens) * d);
-  Product(tokens, d, kNumColors, d_colour_scores, kNumColors, p.w(kQueryWeight), kNumColors, d_keys, d, 0.0f);
-  WeightGradient(tokens, d, kNumColors, code.keys.data(), d, d_colour_scores, kNumColors, p.dw(kQueryWeight), kNumColors);
-  const float* query_bias = p.w(kQueryBias);
-  float* d_query_bias = p.dw(kQueryBias);
   for (int t = 0; t < tokens; ++t) {
-    const float* key = code.keys.data() + static_cast<size_t>(t) * d;
+    const float d_bias = d_bias_scores[t];
+    const float* __restrict d_colours = d_colour_scores + static_cast<size_t>(t) * kNumColors;
+    float* __restrict d_key = d_keys + static_cast<size_t>(t) * d;
     for (int k = 0; k < d; ++k) {
-      d_keys[static_cast<size_t>(t) * d + k] += d_bias_scores[t] * query_bias[k];
-      d_query_bias[k] += d_bias_scores[t] * key[k];
+      float sum = d_bias * query_bias[k];
+      for (int c = 0; c < kNumColors; ++c) sum += d_colours[c] * by_colour[c][k];
+      d_key[k] = sum;
     }
   }
+  // The query's: the keys times the score gradients, summed over the tokens.
+  const float* keys = code.keys.data();
+  const int column = QueryGradientColumns<8>(p, 0, keys, d_colour_scores, d_bias_scores);
+  QueryGradientColumns<1>(p, column, keys, d_colour_scores, d_bias_scores);
 }
 
 // The code's FiLM parameters and its share of layer1, the same for every slot of a row.
@@ -251,8 +319,7 @@ void CodeFilm(const Pass& p, BlocksCode* code) {
   const float* codes = code->code.data();
   auto linear = [&](BlocksTensor weight, BlocksTensor bias, std::vector<float>& out) {
     float* out_data = Sized(out, static_cast<size_t>(rows) * 2 * h);
-    Product(rows, 2 * h, g, codes, g, p.w(weight), g, out_data, 2 * h, 0.0f);
-    AddBias(rows, 2 * h, p.w(bias), out_data);
+    Linear(rows, 2 * h, g, codes, g, p.w(weight), g, p.w(bias), out_data, 2 * h);
   };
   linear(kFilmPairWeight, kFilmPairBias, code->film_pair);
   linear(kFilm1Weight, kFilm1Bias, code->film1);
@@ -435,8 +502,7 @@ void Messages(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   const float* sender = head->sender.data();
   float* receiver = Sized(head->receiver, slots * h);
   float* sent = Sized(head->sent, slots * h);
-  Product(static_cast<int>(slots), h, own_w, own, own_w, p.w(kReceiverWeight), own_w, receiver, h, 0.0f);
-  AddBias(static_cast<int>(slots), h, p.w(kReceiverBias), receiver);
+  Linear(static_cast<int>(slots), h, own_w, own, own_w, p.w(kReceiverWeight), own_w, p.w(kReceiverBias), receiver, h);
   Product(static_cast<int>(slots), h, sender_w, sender, sender_w, p.w(kSenderWeight), sender_w, sent, h, 0.0f);
   float* layer1_input = Sized(head->layer1_input, slots * in1);
   const float share = 1.0f / static_cast<float>(std::max(n - 1, 1));
@@ -544,8 +610,7 @@ void Layer2(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   const int rows = p.rows, n = p.n, h = p.h;
   const size_t slots = static_cast<size_t>(rows) * n;
   float* layer2_output = Sized(head->layer2_output, slots * h);
-  Product(static_cast<int>(slots), h, h, head->hidden1.data(), h, p.w(kLayer2Weight), h, layer2_output, h, 0.0f);
-  AddBias(static_cast<int>(slots), h, p.w(kLayer2Bias), layer2_output);
+  Linear(static_cast<int>(slots), h, h, head->hidden1.data(), h, p.w(kLayer2Weight), h, p.w(kLayer2Bias), layer2_output, h);
   float* hidden2 = Sized(head->hidden2, slots * h);
   Film(rows, n, h, code.film2.data(), layer2_output, hidden2);
 }
@@ -577,8 +642,7 @@ void DuelingHead(const Pass& p, BlocksHead* head) {
   const size_t slots = static_cast<size_t>(rows) * n;
   const float* hidden2 = head->hidden2.data();
   float* q = Sized(head->q, static_cast<size_t>(rows) * actions);
-  Product(static_cast<int>(slots), dirs, h, hidden2, h, p.w(kAdvantageWeight), h, q, dirs, 0.0f);
-  AddBias(static_cast<int>(slots), dirs, p.w(kAdvantageBias), q);
+  Linear(static_cast<int>(slots), dirs, h, hidden2, h, p.w(kAdvantageWeight), h, p.w(kAdvantageBias), q, dirs);
   float* pooled = Sized(head->pooled, static_cast<size_t>(rows) * h);
   int32_t* pooled_slot = Sized(head->pooled_slot, static_cast<size_t>(rows) * h);
   const float* value_weight = p.w(kValueHeadWeight);

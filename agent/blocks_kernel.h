@@ -95,8 +95,7 @@ struct BlocksCode {
   std::vector<float> key_table, value_table;  // [V, d]: the vocabulary's keys and values
   std::vector<float> key_place, value_place;  // [length, d]: the positions', with the biases (bag: [2V, d], the context's)
   std::vector<float> keys, values;   // [rows, length, d]
-  std::vector<float> colour_scores;  // [rows, length, colours]: keys onto the query's colour weights
-  std::vector<float> token_scores;   // [rows, 1 + colours, length]: keys onto the query's bias, then the above
+  std::vector<float> token_scores;   // [rows, 1 + colours, length]: keys onto the query's bias, then its colour weights
   std::vector<float> film_pair, film1, film2;  // [rows, 2h]: (gamma, beta) per FiLM
   std::vector<float> layer1_code;    // [rows, h]: the code's share of layer1
 };

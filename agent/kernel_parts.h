@@ -41,6 +41,13 @@ inline void Product(int m, int n, int k, const float* x, int ldx, const float* w
                     float beta) {
   cblas_sgemm(CblasRowMajor, CblasNoTrans, CblasTrans, m, n, k, 1.0f, x, ldx, w, ldw, beta, y, ldy);
 }
+// y[m, n] = x[m, k] w[n, k]^T + bias[n]: a linear layer with its bias. The bias is written first
+// and the product added to it, which saves a pass over y (and OpenBLAS's own, clearing it).
+inline void Linear(int m, int n, int k, const float* x, int ldx, const float* w, int ldw, const float* bias, float* y,
+                   int ldy) {
+  for (int r = 0; r < m; ++r) std::copy_n(bias, n, y + static_cast<size_t>(r) * ldy);
+  Product(m, n, k, x, ldx, w, ldw, y, ldy, 1.0f);
+}
 // dw[n, k] += dy[m, n]^T x[m, k]: a weight's gradient.
 inline void WeightGradient(int m, int n, int k, const float* dy, int lddy, const float* x, int ldx, float* dw,
                            int lddw) {

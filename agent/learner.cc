@@ -13,6 +13,7 @@
 
 #include "agent/action_likelihood.h"
 #include "agent/adam_in_one_pass.h"
+#include "agent/polyak_average.h"
 #include "agent/q_network.h"
 #include "envs/goal.h"
 #include "base/random_state.h"
@@ -310,7 +311,7 @@ UpdateStats Learner::Update(const Batch& batch) {
   // Target network: Polyak average every update, or a hard copy every target_every.
   torch::NoGradGuard no_grad;
   if (c.target_update == TargetUpdate::kPolyak) {
-    m.target_flat.mul_(1 - c.tau).add_(m.online_flat, c.tau);
+    PolyakAverage(m.target_flat.numel(), m.online_flat.data_ptr<float>(), c.tau, m.target_flat.data_ptr<float>());
   } else if (m.updates % c.target_every == 0) {
     m.target_flat.copy_(m.online_flat);
   }

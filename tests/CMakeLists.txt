@@ -34,7 +34,7 @@ higher_test(agent_test LIBRARIES agent_train
                     agent/q_network_test.cc agent/blocks_kernel_test.cc agent/train_test.cc agent/training_run_test.cc agent/evaluate_test.cc agent/trained_agent_test.cc
                     agent/distributed_test.cc
                     agent/bit_flip_her_test.cc agent/offline_loss_test.cc agent/mislabelling_test.cc agent/readings_test.cc
-                    agent/adam_step_test.cc)
+                    agent/adam_step_test.cc agent/polyak_average_test.cc)
 target_compile_definitions(agent_test PRIVATE HIGHER_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # learner_test and q_network_test check the networks' tensors against plain torch code.
 target_compile_options(agent_test PRIVATE ${TORCH_CXX_FLAGS})
