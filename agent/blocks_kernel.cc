@@ -473,6 +473,24 @@ void SlotAttentionBackward(const Pass& p, const BlocksCode& code, const BlocksHe
   }
 }
 
+// The reads (attention and what it read, in own and sender) of a forward of the same code whose
+// slots had the same colours; false, and nothing taken, if any colour differs.
+bool TakeReads(const Pass& p, const BlocksHead& from, BlocksHead* head) {
+  const int d = p.d, own_w = p.own_w, sender_w = p.sender_w;
+  const size_t slots = static_cast<size_t>(p.slots);
+  if (from.attention.size() < slots * p.length ||
+      !std::equal(head->colours.begin(), head->colours.begin() + slots * kNumColors, from.colours.begin())) {
+    return false;
+  }
+  std::copy_n(from.attention.begin(), slots * p.length, Sized(head->attention, slots * p.length));
+  for (size_t slot = 0; slot < slots; ++slot) {
+    std::copy_n(from.own.data() + slot * own_w + kOwnFeatures, d, head->own.data() + slot * own_w + kOwnFeatures);
+    std::copy_n(from.sender.data() + slot * sender_w + kFloatsPerBlock, d,
+                head->sender.data() + slot * sender_w + kFloatsPerBlock);
+  }
+  return true;
+}
+
 // One pair's FiLM before the relu, (receiver + sender) (1 + gamma) + beta. The forward and the
 // backward both compute it, so that the pairs [rows, n, n, h] are never stored.
 inline float PairFilm(float to, float from, float gamma, float beta) { return (to + from) * (1.0f + gamma) + beta; }
@@ -573,13 +591,14 @@ void Layer1(const Pass& p, const BlocksCode& code, BlocksHead* head) {
   const int rows = p.rows, n = p.n, h = p.h, in1 = p.in1;
   const size_t slots = static_cast<size_t>(rows) * n;
   float* layer1_output = Sized(head->layer1_output, slots * h);
-  Product(static_cast<int>(slots), h, in1, head->layer1_input.data(), in1, p.w(kLayer1Weight), in1 + p.g, layer1_output, h,
-          0.0f);
+  // The bias and the code's share first, and the product added to them (as Linear does).
   const float* bias1 = p.w(kLayer1Bias);
   for (size_t slot = 0; slot < slots; ++slot) {
     const float* from_code = code.layer1_code.data() + (slot / n) * h;
-    for (int k = 0; k < h; ++k) layer1_output[slot * h + k] += bias1[k] + from_code[k];
+    for (int k = 0; k < h; ++k) layer1_output[slot * h + k] = bias1[k] + from_code[k];
   }
+  Product(static_cast<int>(slots), h, in1, head->layer1_input.data(), in1, p.w(kLayer1Weight), in1 + p.g, layer1_output, h,
+          1.0f);
   float* hidden1 = Sized(head->hidden1, slots * h);
   Film(rows, n, h, code.film1.data(), layer1_output, hidden1);
 }
@@ -740,10 +759,11 @@ void BlocksEncode(const BlocksLayout& layout, const float* weights, const Blocks
 
 HIGHER_KERNEL_ENTRY
 void BlocksForward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
-                   BlocksHead* head) {
+                   BlocksHead* head, const BlocksHead* reads_of) {
   const Pass p(layout, weights, nullptr, input.rows, code.length);
   SlotFeatures(p, input, head);  // each slot's own features and what it sends
-  SlotAttention(p, code, head);  // what each slot reads of the instruction
+  // What each slot reads of the instruction: the other forward's, if its slots had these colours.
+  if (reads_of == nullptr || !TakeReads(p, *reads_of, head)) SlotAttention(p, code, head);
   Messages(p, code, head);       // the mean message from the other blocks
   Layer1(p, code, head);         // the block codes, two layers with FiLM
   Layer2(p, code, head);

@@ -127,8 +127,11 @@ struct BlocksScratch {
 void BlocksEncode(const BlocksLayout& layout, const float* weights, const BlocksInput& input, BlocksCode* code);
 
 // Q-values [rows, A] into head->q, for the input's observations and an encoding of its rows.
+// `reads_of`: a forward of the same weights and code (a transition's state, for its next
+// state's), whose reads of the instruction are taken over when every slot's colour is the same
+// in both, since what a slot reads depends on nothing else. Otherwise they are computed.
 void BlocksForward(const BlocksLayout& layout, const float* weights, const BlocksInput& input, const BlocksCode& code,
-                   BlocksHead* head);
+                   BlocksHead* head, const BlocksHead* reads_of = nullptr);
 
 // Adds to `grads` (same layout) the gradient of sum(d_q * Q) over the parameters, for the
 // forward that filled `code` and `head`.

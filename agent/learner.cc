@@ -394,12 +394,14 @@ UpdateStats Learner::Impl::KernelLossAndGradients(const Batch& batch) {
     BlocksForward(batch_layout, target_weights, next, target_code, &target_head);
   }
   BlocksEncode(batch_layout, online_weights, now, &online_code);
+  BlocksForward(batch_layout, online_weights, now, online_code, &head);
   const BlocksHead* chooser = &target_head;
   if (c.double_dqn && !cloning) {
-    BlocksForward(batch_layout, online_weights, next, online_code, &next_head);
+    // A block keeps its colour from one state to the next, so the next state's slots read the
+    // instruction as this state's did (BlocksForward checks that).
+    BlocksForward(batch_layout, online_weights, next, online_code, &next_head, &head);
     chooser = &next_head;
   }
-  BlocksForward(batch_layout, online_weights, now, online_code, &head);
 
   // Huber loss of Q(s, a) against the target, and its gradient per row (not for bc).
   d_q.assign(static_cast<size_t>(n) * num_actions, 0.0f);

@@ -112,6 +112,14 @@ int main(int argc, char** argv) {
     batch.Resize(batch_size, higher::ObservationSize(blocks), kTokens);
     for (float& x : batch.observations) x = uniform(rng);
     for (float& x : batch.next_observations) x = uniform(rng);
+    // A block keeps its colour from a state to the next, as in the world's transitions.
+    const int size = higher::ObservationSize(blocks);
+    for (int i = 0; i < batch_size; ++i) {
+      for (int block = 0; block < blocks; ++block) {
+        const size_t colour = static_cast<size_t>(i) * size + block * higher::kFloatsPerBlock + 2;
+        std::copy_n(batch.observations.begin() + colour, higher::kNumColors, batch.next_observations.begin() + colour);
+      }
+    }
     for (int i = 0; i < batch_size; ++i) {
       batch.lengths[i] = 8 + static_cast<int>(rng() % 7);
       for (int t = 0; t < batch.lengths[i]; ++t) batch.tokens[i * kTokens + t] = 4 + static_cast<int32_t>(rng() % (kVocab - 4));

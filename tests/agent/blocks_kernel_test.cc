@@ -78,6 +78,43 @@ TEST(BlocksKernel, GivesTheNetworksQValuesAndGradients) {
   }
 }
 
+// A next state's forward that takes over its state's reads of the instruction gives the Q-values
+// of one that computes them; and when a slot's colour differs, it computes them.
+TEST(BlocksKernel, TakesTheReadsOfAStateWithTheSameColours) {
+  AgentConfig config;
+  torch::manual_seed(3);
+  QNetwork network(config, BlocksShape());
+  BlocksLayout layout;
+  ASSERT_TRUE(network->KernelLayout(&layout));
+  const std::vector<float> weights = FlatParameters(network);
+  torch::Tensor observations, tokens, lengths;
+  RandomInputs(16, &observations, &tokens, &lengths);
+  const torch::Tensor padded = torch::constant_pad_nd(tokens, {0, kTokens - tokens.size(1)}, 0);
+  const std::vector<int32_t> token_rows = Int32(padded), length_rows = Int32(lengths);
+  const BlocksInput now{16, observations.data_ptr<float>(), token_rows.data(), length_rows.data(), kTokens};
+  BlocksCode code;
+  BlocksHead head;
+  BlocksEncode(layout, weights.data(), now, &code);
+  BlocksForward(layout, weights.data(), now, code, &head);
+
+  // The blocks moved, and the pusher; then also one block of one row recoloured.
+  torch::Tensor moved = observations.clone();
+  for (int slot = 0; slot < kBlocks; ++slot) moved.narrow(1, slot * kFloatsPerBlock, 2).uniform_(-0.5, 0.5);
+  moved.narrow(1, kBlocks * kFloatsPerBlock, 2).uniform_(-0.5, 0.5);
+  torch::Tensor recoloured = moved.clone();
+  recoloured.narrow(1, kFloatsPerBlock + 2, kNumColors)[5] = recoloured.narrow(1, kFloatsPerBlock + 2, kNumColors)[5].roll(1);
+  for (const auto& [name, next_observations] : {std::pair{"moved", moved}, std::pair{"recoloured", recoloured}}) {
+    SCOPED_TRACE(name);
+    BlocksInput next = now;
+    next.observations = next_observations.data_ptr<float>();
+    BlocksHead computed, taken;
+    BlocksForward(layout, weights.data(), next, code, &computed);
+    BlocksForward(layout, weights.data(), next, code, &taken, &head);
+    EXPECT_EQ(taken.q, computed.q);
+    EXPECT_NE(taken.q, head.q);
+  }
+}
+
 TEST(BlocksKernel, RefusesATokenOutsideTheVocabulary) {
   AgentConfig config;
   QNetwork network(config, BlocksShape());
