@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <stdexcept>
 #include <string>
 
@@ -26,11 +25,6 @@ constexpr int kScoreRows = 1 + kNumColors;
 // is the same whichever instruction set a copy of the kernel is compiled for.
 constexpr int kLanes = 8;
 using Lanes = float __attribute__((vector_size(kLanes * sizeof(float))));
-inline Lanes LoadLanes(const float* from) {
-  Lanes lanes;
-  std::memcpy(&lanes, from, sizeof lanes);
-  return lanes;
-}
 
 // FiLM: out = relu(z (1 + gamma) + beta), with each row's (gamma, beta) [rows, 2h] shared by
 // its `slots` vectors of z [rows, slots, h].
@@ -216,13 +210,14 @@ void ProjectTokensBackward(const Pass& p, const BlocksCode& code, const float* d
 // The query's weights per width column: its bias, then one weight per colour, then zeros (a
 // vector's lanes; BlocksCode::token_scores's rows).
 static_assert(kScoreRows <= kLanes, "a width column's query weights fill one vector");
-void QueryLanes(const Pass& p, float (*lanes)[kLanes]) {
+void QueryLanes(const Pass& p, Lanes* lanes) {
   const float* weight = p.w(kQueryWeight);
   const float* bias = p.w(kQueryBias);
   for (int k = 0; k < p.d; ++k) {
-    std::fill_n(lanes[k], kLanes, 0.0f);
-    lanes[k][0] = bias[k];
-    for (int c = 0; c < kNumColors; ++c) lanes[k][1 + c] = weight[k * kNumColors + c];
+    Lanes column = {};
+    column[0] = bias[k];
+    for (int c = 0; c < kNumColors; ++c) column[1 + c] = weight[k * kNumColors + c];
+    lanes[k] = column;
   }
 }
 
@@ -249,7 +244,7 @@ void ScoreTokens(const Pass& p, int first, const float* __restrict keys, const L
 void QueryScores(const Pass& p, BlocksCode* code) {
   constexpr int kTokensAtOnce = 4;
   Lanes lanes[kMaxAttention];
-  QueryLanes(p, reinterpret_cast<float(*)[kLanes]>(lanes));
+  QueryLanes(p, lanes);
   float* token_scores = Sized(code->token_scores, static_cast<size_t>(p.rows) * kScoreRows * p.length);
   const float* keys = code->keys.data();
   int first = 0;
