@@ -70,8 +70,7 @@ void GoalInputs(const GoalLayout& layout, const float* starts, const float* stat
 
 // relu(x w^T + b) for `m` rows of width `k` into y [m, out].
 void ReluLayer(int m, int out, int k, const float* x, const float* w, const float* b, float* y) {
-  Product(m, out, k, x, k, w, k, y, out, 0.0f);
-  AddBias(m, out, b, y);
+  Linear(m, out, k, x, k, w, k, b, y, out);
   Relu(static_cast<size_t>(m) * out, y);
 }
 
@@ -80,13 +79,14 @@ void ReluLayer(int m, int out, int k, const float* x, const float* w, const floa
 // per row), then the second layer, into scores [rows * items, outputs].
 void Head(int rows, int items, int h, int outputs, const float* codes, const float* scene, const float* w1,
           const float* b1, const float* w2, const float* b2, float* shared, float* hidden, float* scores) {
-  Product(rows, h, h, scene, h, w1 + h, 2 * h, shared, h, 0.0f);
-  AddBias(rows, h, b1, shared);
-  Product(rows * items, h, h, codes, h, w1, 2 * h, hidden, h, 0.0f);
-  for (int b = 0; b < rows; ++b) AddBias(items, h, shared + static_cast<size_t>(b) * h, hidden + static_cast<size_t>(b) * items * h);
+  Linear(rows, h, h, scene, h, w1 + h, 2 * h, b1, shared, h);
+  // Each row's scene share first, and the items' product added to it (as Linear does).
+  for (int b = 0; b < rows; ++b) {
+    for (int i = 0; i < items; ++i) std::copy_n(shared + static_cast<size_t>(b) * h, h, hidden + (static_cast<size_t>(b) * items + i) * h);
+  }
+  Product(rows * items, h, h, codes, h, w1, 2 * h, hidden, h, 1.0f);
   Relu(static_cast<size_t>(rows) * items * h, hidden);
-  Product(rows * items, outputs, h, hidden, h, w2, h, scores, outputs, 0.0f);
-  AddBias(rows * items, outputs, b2, scores);
+  Linear(rows * items, outputs, h, hidden, h, w2, h, b2, scores, outputs);
 }
 
 // The backward of Head: adds its parameters' gradients, sets d_codes and adds into d_scene.
@@ -148,8 +148,7 @@ void GoalScores(const GoalLayout& layout, const GoalWeights& w, const float* sta
     }
   }
   float* scene = Sized(f->scene, static_cast<size_t>(rows) * h);
-  Product(rows, h, h, pooled, h, w[kEncoder2Weight], h, scene, h, 0.0f);
-  AddBias(rows, h, w[kEncoder2Bias], scene);
+  Linear(rows, h, h, pooled, h, w[kEncoder2Weight], h, w[kEncoder2Bias], scene, h);
   for (size_t i = 0; i < static_cast<size_t>(rows) * h; ++i) scene[i] = std::tanh(scene[i]);
   // Pair codes.
   float* pair_hidden = Sized(f->pair_hidden, static_cast<size_t>(rows) * P * h);

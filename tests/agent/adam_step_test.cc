@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 #include <torch/torch.h>
 
+#include "agent/adam_in_one_pass.h"
+
 namespace higher {
 namespace {
 
@@ -24,7 +26,7 @@ TEST(AdamStep, FollowsTorchsAdamStepByStep) {
     adam.step();
     AdamStep(settings, step, n, grad.data_ptr<float>(), scale, param.data(), exp_avg.data(), exp_avg_sq.data());
     const auto& state = static_cast<const torch::optim::AdamParamState&>(
-        *adam.state().at(c10::guts::to_string(reference.unsafeGetTensorImpl())));
+        *adam.state().at(ParameterKey(reference)));
     const auto expect_near = [&](const std::vector<float>& got, const torch::Tensor& expected, const char* what) {
       const torch::Tensor got_tensor = torch::from_blob(const_cast<float*>(got.data()), {n}, torch::kFloat32);
       const double distance = (got_tensor - expected).abs().max().item<double>();

@@ -24,6 +24,25 @@ std::vector<int32_t> Int32(const torch::Tensor& t) {
   return std::vector<int32_t>(c.data_ptr<int32_t>(), c.data_ptr<int32_t>() + c.numel());
 }
 
+// Random rows as a batch holds them: tokens trimmed to the longest instruction (as the learner
+// trims them) for the torch network, and padded to the full token length for the kernel.
+struct KernelRows {
+  torch::Tensor observations, tokens, lengths;
+  std::vector<int32_t> token_rows, length_rows;
+  BlocksInput Input() const {
+    return {static_cast<int>(observations.size(0)), observations.data_ptr<float>(), token_rows.data(), length_rows.data(),
+            kTokens};
+  }
+};
+KernelRows RandomKernelRows(int rows) {
+  KernelRows out;
+  RandomInputs(rows, &out.observations, &out.tokens, &out.lengths);
+  out.tokens = out.tokens.narrow(1, 0, out.lengths.max().item<int64_t>());
+  out.token_rows = Int32(torch::constant_pad_nd(out.tokens, {0, kTokens - out.tokens.size(1)}, 0));
+  out.length_rows = Int32(out.lengths);
+  return out;
+}
+
 TEST(BlocksKernel, GivesTheNetworksQValuesAndGradients) {
   for (const auto& [encoder, colour_free] :
        std::vector<std::pair<std::string, bool>>{{"flat", true}, {"flat", false}, {"bag", true}, {"bag", false}}) {
@@ -43,19 +62,14 @@ TEST(BlocksKernel, GivesTheNetworksQValuesAndGradients) {
     const std::vector<float> weights = FlatParameters(network);
     ASSERT_EQ(static_cast<int64_t>(weights.size()), layout.size);
 
-    // Rows as a batch holds them: tokens padded to the full token length.
-    torch::Tensor observations, tokens, lengths;
-    RandomInputs(32, &observations, &tokens, &lengths);
-    tokens = tokens.narrow(1, 0, lengths.max().item<int64_t>());  // trimmed as the learner trims them
-    const torch::Tensor padded = torch::constant_pad_nd(tokens, {0, kTokens - tokens.size(1)}, 0);
-    const std::vector<int32_t> token_rows = Int32(padded), length_rows = Int32(lengths);
-    const BlocksInput input{32, observations.data_ptr<float>(), token_rows.data(), length_rows.data(), kTokens};
+    const KernelRows rows = RandomKernelRows(32);
+    const BlocksInput input = rows.Input();
 
     BlocksCode code;
     BlocksHead head;
     BlocksEncode(layout, weights.data(), input, &code);
     BlocksForward(layout, weights.data(), input, code, &head);
-    const torch::Tensor q = network->forward(observations, tokens, lengths);
+    const torch::Tensor q = network->forward(rows.observations, rows.tokens, rows.lengths);
     const torch::Tensor kernel_q = torch::from_blob(head.q.data(), q.sizes()).clone();
     EXPECT_TRUE(torch::allclose(kernel_q, q, 1e-4, 1e-5)) << (kernel_q - q).abs().max().item<float>();
 
@@ -87,18 +101,15 @@ TEST(BlocksKernel, TakesTheReadsOfAStateWithTheSameColours) {
   BlocksLayout layout;
   ASSERT_TRUE(network->KernelLayout(&layout));
   const std::vector<float> weights = FlatParameters(network);
-  torch::Tensor observations, tokens, lengths;
-  RandomInputs(16, &observations, &tokens, &lengths);
-  const torch::Tensor padded = torch::constant_pad_nd(tokens, {0, kTokens - tokens.size(1)}, 0);
-  const std::vector<int32_t> token_rows = Int32(padded), length_rows = Int32(lengths);
-  const BlocksInput now{16, observations.data_ptr<float>(), token_rows.data(), length_rows.data(), kTokens};
+  const KernelRows rows = RandomKernelRows(16);
+  const BlocksInput now = rows.Input();
   BlocksCode code;
   BlocksHead head;
   BlocksEncode(layout, weights.data(), now, &code);
   BlocksForward(layout, weights.data(), now, code, &head);
 
   // The blocks moved, and the pusher; then also one block of one row recoloured.
-  torch::Tensor moved = observations.clone();
+  torch::Tensor moved = rows.observations.clone();
   for (int slot = 0; slot < kBlocks; ++slot) moved.narrow(1, slot * kFloatsPerBlock, 2).uniform_(-0.5, 0.5);
   moved.narrow(1, kBlocks * kFloatsPerBlock, 2).uniform_(-0.5, 0.5);
   torch::Tensor recoloured = moved.clone();
